@@ -1,0 +1,1 @@
+"""Engine-agnostic analysis: frames, streaming observables, the hydrodynamic solver and fits."""

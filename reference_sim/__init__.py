@@ -1,0 +1,1 @@
+"""The exact event-driven engine for inelastic hard disks (numba-compiled Python)."""
