@@ -1,0 +1,35 @@
+# Two commands do all the set-up on a fresh machine with Python 3.11 and pip:
+#   make demo   creates .venv if missing, installs granlmp, runs `granlmp validate`
+#   make test   creates .venv if missing, installs granlmp with its test extra, runs the tests
+PYTHON ?= python3
+VENV ?= .venv
+BIN = $(VENV)/bin
+
+.PHONY: demo test test-slow install bench reproduce clean
+
+$(BIN)/.granlmp-installed: pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $@
+
+install: $(BIN)/.granlmp-installed
+
+demo: install
+	$(BIN)/granlmp validate --out runs/validate
+
+test: install
+	$(BIN)/python -m pytest -q
+
+test-slow: install
+	$(BIN)/python -m pytest -q --runslow
+
+bench: install
+	$(BIN)/python benchmarks/bench_reference.py
+	$(BIN)/python benchmarks/bench_lammps.py
+
+reproduce: install
+	$(BIN)/granlmp reproduce --out docs/reproduction --jobs 2
+
+clean:
+	rm -rf runs .pytest_cache

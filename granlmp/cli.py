@@ -1,0 +1,251 @@
+"""The ``granlmp`` command: one console script with subcommands.
+
+Exit status: 0 success; 2 bad input (a scene key, a parameter: one line, no
+traceback); 3 a run that stopped (LAMMPS error, lost atoms, watchdog: the
+partial output is marked interrupted); 4 a part that is not built; 130
+interrupted by the user (the run keeps what it measured; continue with
+``granlmp run --resume DIR``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib
+import sys
+from pathlib import Path
+
+from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
+from granlmp.scene import SceneError, load_scene, parse_override
+
+ENGINES = ("reference", "lammps")
+
+
+class NotBuiltError(RuntimeError):
+    """A subcommand whose part does not exist yet."""
+
+
+def _import(module: str, what: str):
+    """Import a part lazily; a missing part says so instead of pretending."""
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as err:
+        if err.name and (err.name == module or module.startswith(err.name + ".")):
+            raise NotBuiltError(f"{what} is not built yet (module {module} does not exist)") from None
+        raise
+
+
+def _function(module: str, name: str, what: str):
+    mod = _import(module, what)
+    fn = getattr(mod, name, None)
+    if fn is None:
+        raise NotBuiltError(f"{what} is not built yet ({module}.{name} does not exist)")
+    return fn
+
+
+def default_run_dir(scene, engine: str) -> Path:
+    """runs/<name>-<engine>-<hash of the resolved scene>: reruns of one scene share it."""
+    digest = hashlib.sha1(scene.to_toml().encode()).hexdigest()[:8]
+    return Path("runs") / f"{scene.name}-{engine}-{digest}"
+
+
+def run_engine(scene, engine: str, out: Path, *, resume: bool = False, quiet: bool = False,
+               n_procs: int = 1) -> dict:
+    """Run ``scene`` on ``engine`` into ``out``; returns the summary."""
+    if engine == "reference":
+        run_scene = _function("reference_sim", "run_scene", "the reference engine")
+        return run_scene(scene, out, resume=resume, quiet=quiet)
+    run_scene = _function("granlmp.lammps_engine", "run_scene", "the LAMMPS engine")
+    return run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs)
+
+
+# ----------------------------------------------------------------------------- subcommands
+def cmd_run(args) -> int:
+    if args.resume:
+        if args.out is None:
+            raise SceneError("--out", "--resume needs the run directory: granlmp run --resume --out DIR")
+        scene = load_scene(Path(args.out) / "scene.toml")
+        if args.set:
+            raise SceneError("--set", "cannot change a scene on --resume; start a new run instead")
+    else:
+        if args.scene is None:
+            raise SceneError("SCENE", "give a scene file (see inputs/scenes/), or --resume --out DIR")
+        scene = load_scene(args.scene)
+        if args.set:
+            scene = scene.with_overrides(dict(parse_override(s) for s in args.set))
+    out = Path(args.out) if args.out else default_run_dir(scene, args.engine)
+    summary = run_engine(scene, args.engine, out, resume=args.resume, quiet=args.quiet,
+                         n_procs=args.np)
+    if not args.quiet:
+        print(f"{summary.get('status', '?')}: {out}")
+    return 0 if summary.get("status") == "complete" else 130
+
+
+def cmd_check(args) -> int:
+    scene = load_scene(args.scene)
+    if args.set:
+        scene = scene.with_overrides(dict(parse_override(s) for s in args.set))
+    sys.stdout.write(scene.to_toml())
+    print(f"# area fraction {scene.area_fraction:.4f}, rho/rho_c {scene.density_ratio:.4f}, "
+          f"{scene.n_samples} samples", file=sys.stderr)
+    return 0
+
+
+def cmd_solve(args) -> int:
+    return _function("analysis.commands", "solve_main", "granlmp solve")(args)
+
+
+def cmd_fit(args) -> int:
+    return _function("analysis.commands", "fit_main", "granlmp fit")(args)
+
+
+def cmd_analyse(args) -> int:
+    main = _function("granlmp.analyse", "main", "granlmp analyse")
+    return main(args.dump, args.scene, args.out) or 0
+
+
+def cmd_bench(args) -> int:
+    if args.engine == "reference":
+        return _function("reference_sim.bench", "main", "the reference benchmark")(args.rest) or 0
+    return _function("granlmp.lammps_engine", "bench_main", "the LAMMPS benchmark")(args.rest) or 0
+
+
+def cmd_validate(args) -> int:
+    return _function("granlmp.validate", "main", "granlmp validate")(args)
+
+
+def cmd_report(args) -> int:
+    return _function("granlmp.reproduce", "report_main", "granlmp report")(args)
+
+
+def cmd_reproduce(args) -> int:
+    return _function("granlmp.reproduce", "main", "granlmp reproduce")(args)
+
+
+def cmd_tradeoff(args) -> int:
+    return _function("granlmp.tradeoff", "main", "granlmp tradeoff")(args)
+
+
+# ----------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="granlmp",
+        description="Granular hydrodynamics in 2D: the exact event-driven model, LAMMPS, and the "
+                    "hydrodynamic theory of Grossman, Zhou & Ben-Naim (PRE 55, 4200, 1997).")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run a scene on one engine into a run directory")
+    p.add_argument("scene", nargs="?", help="scene file (TOML)")
+    p.add_argument("--engine", choices=ENGINES, default="reference")
+    p.add_argument("--out", help="run directory (default runs/NAME-ENGINE-HASH)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene key, e.g. --set system.restitution=0.95 (repeatable)")
+    p.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks for the LAMMPS engine (default 1)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("check", help="validate a scene and print it fully resolved")
+    p.add_argument("scene")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("solve", help="solve the hydrodynamic density equation (eq. zgen) to CSV")
+    _add_optional(p, "analysis.commands", "add_solve_arguments")
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("fit", help="fit gamma and alpha to run directories")
+    _add_optional(p, "analysis.commands", "add_fit_arguments")
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("analyse", help="profiles of a run directory from a LAMMPS dump alone")
+    p.add_argument("dump", help="LAMMPS text dump (id type x y z vx vy vz)")
+    p.add_argument("--scene", required=True, help="the scene the dump belongs to")
+    p.add_argument("--out", required=True, help="directory for profiles.csv and friends")
+    p.set_defaults(func=cmd_analyse)
+
+    p = sub.add_parser("bench", help="speed benchmarks (see benchmarks/)")
+    p.add_argument("engine", choices=ENGINES)
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the benchmark (--help)")
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("validate", help="the main job: demo scene on both engines, cross-check, "
+                                        "fit, short report")
+    p.add_argument("scene", nargs="?", default=str(DEFAULT_SCENE),
+                   help=f"scene file (default {DEFAULT_SCENE.relative_to(SCENES_DIR.parent.parent)})")
+    p.add_argument("--out", default="runs/validate", help="output directory (default runs/validate)")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks for the LAMMPS run")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("report", help="report with figures from run directories")
+    p.add_argument("rundirs", nargs="+")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("reproduce", help="run the paper's scenes and write the reproduction report")
+    p.add_argument("--out", required=True)
+    p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--quick", action="store_true", help="reduced version, same report structure")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("tradeoff", help="LAMMPS speed against accuracy, measured against the reference")
+    p.add_argument("scene")
+    p.add_argument("--out", required=True)
+    p.add_argument("--quick", action="store_true")
+    p.set_defaults(func=cmd_tradeoff)
+    return parser
+
+
+def _add_optional(parser, module: str, name: str) -> None:
+    """Let an analysis module declare its own arguments; without it, accept anything."""
+    try:
+        adder = getattr(importlib.import_module(module), name)
+    except (ModuleNotFoundError, AttributeError):
+        parser.add_argument("rest", nargs=argparse.REMAINDER)
+        return
+    adder(parser)
+
+
+def _one_line_errors() -> tuple:
+    """Exception types that are the user's input, printed as one line with exit status 2."""
+    kinds = [SceneError]
+    try:
+        from analysis.hydro import HydroError
+        kinds.append(HydroError)
+    except ImportError:
+        pass
+    return tuple(kinds)
+
+
+def _run_errors() -> tuple:
+    kinds = []
+    for module in ("reference_sim", "granlmp.lammps_engine"):
+        try:
+            kinds.append(importlib.import_module(module).RunError)
+        except (ImportError, AttributeError):
+            pass
+    return tuple(kinds) or (type("_NoRunError", (Exception,), {}),)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except _one_line_errors() as err:
+        print(f"granlmp: error: {err}", file=sys.stderr)
+        return 2
+    except NotBuiltError as err:
+        print(f"granlmp {args.command}: {err}", file=sys.stderr)
+        return 4
+    except KeyboardInterrupt:
+        print("granlmp: interrupted", file=sys.stderr)
+        return 130
+    except _run_errors() as err:
+        print(f"granlmp {args.command}: stopped: {err}", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""The command line: help, one-line errors with exit status 2, no traceback."""
+
+import subprocess
+import sys
+
+import pytest
+
+from granlmp.cli import NotBuiltError, _function, build_parser, main
+from granlmp.paths import DEFAULT_SCENE
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "granlmp.cli", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_help_lists_every_subcommand():
+    out = run_cli("--help")
+    assert out.returncode == 0
+    for command in ("run", "check", "solve", "fit", "analyse", "bench", "validate", "report",
+                    "reproduce", "tradeoff"):
+        assert command in out.stdout
+
+
+@pytest.mark.parametrize("command", ["run", "check", "validate", "reproduce", "analyse"])
+def test_help_of_each_subcommand(command):
+    with pytest.raises(SystemExit) as info:
+        build_parser().parse_args([command, "--help"])
+    assert info.value.code == 0
+
+
+BAD_SCENES = {
+    "typo": ("[system]\nn_particles = 10\nlength = 10.0\nwidth = 10.0\nrestitusion = 0.9\n",
+             "system.restitusion: unknown key (did you mean 'restitution'?)"),
+    "range": ("[system]\nn_particles = 10\nlength = 10.0\nwidth = 10.0\nrestitution = 1.5\n",
+              "system.restitution: 1.5 is out of range; allowed [0.0, 1.0]"),
+    "type": ("[system]\nn_particles = \"ten\"\nlength = 10.0\nwidth = 10.0\nrestitution = 0.5\n",
+             "system.n_particles: expected an integer"),
+    "crowded": ("[system]\nn_particles = 500\nlength = 10.0\nwidth = 10.0\nrestitution = 0.5\n",
+                "system.n_particles: 500 disks"),
+    "interval": ("[system]\nn_particles = 10\nlength = 10.0\nwidth = 10.0\nrestitution = 0.5\n"
+                 "[run]\nsampling_time = 1.0\nsample_interval = 2.0\n",
+                 "run.sample_interval: 2.0 is longer than run.sampling_time"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SCENES))
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_bad_scene_one_line_exit_2(tmp_path, case, command):
+    text, expected = BAD_SCENES[case]
+    path = tmp_path / f"{case}.toml"
+    path.write_text('name = "bad"\n' + text)
+    out_dir = tmp_path / "out"
+    args = [command, str(path)] + (["--out", str(out_dir)] if command == "run" else [])
+    res = run_cli(*args)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert "Traceback" not in res.stderr
+    assert str(path) in lines[0] and expected in lines[0]
+    assert not out_dir.exists()  # nothing half-written
+
+
+def test_bad_override_exit_2(capsys):
+    assert main(["check", str(DEFAULT_SCENE), "--set", "run.sed=3"]) == 2
+    assert "run.sed: unknown key (did you mean 'seed'?)" in capsys.readouterr().err
+
+
+def test_check_prints_resolved_scene(capsys):
+    assert main(["check", str(DEFAULT_SCENE)]) == 0
+    out = capsys.readouterr().out
+    assert 'name = "demo"' in out and "[lammps]" in out
+
+
+def test_missing_part_says_not_built():
+    with pytest.raises(NotBuiltError, match="is not built yet"):
+        _function("granlmp.no_such_part", "main", "granlmp something")
+
+
+def test_import_granlmp_does_not_import_lammps():
+    code = "import sys, granlmp, granlmp.cli, granlmp.scene, analysis.observables; " \
+           "print('lammps' in sys.modules)"
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == "False"
