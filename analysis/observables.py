@@ -400,6 +400,10 @@ class SceneSampler:
     profiles: ProfileObservable
     flights: FlightObservable | None
     histograms: VelocityHistogramObservable | None
+    sample_interval: float = 1.0
+    #: collisional momentum transfer (:mod:`analysis.stress`), created by the first
+    #: :meth:`add_collisional_transfer` of an engine that provides it
+    stress: object = None
 
     @classmethod
     def for_scene(cls, scene, tag=None) -> "SceneSampler":
@@ -415,7 +419,7 @@ class SceneSampler:
             hist = VelocityHistogramObservable(sysc.length, [f * sysc.length for f in meas.histogram_positions],
                                                meas.histogram_width * sysc.length, v_max, meas.velocity_bins,
                                                block_time, t0, tag)
-        return cls(profiles, flights, hist)
+        return cls(profiles, flights, hist, run.sample_interval)
 
     def sample(self, frame: Frame) -> None:
         self.profiles.update(frame)
@@ -426,8 +430,23 @@ class SceneSampler:
         if self.flights is not None:
             self.flights.update_flights(start_x, lengths, time)
 
+    def add_collisional_transfer(self, x_a: np.ndarray, x_b: np.ndarray, transfer: np.ndarray,
+                                 time: float) -> None:
+        """Collisions of the sampling window: centres' x and J |n_x| (see :mod:`analysis.stress`)."""
+        if self.stress is None:
+            from analysis.stress import CollisionalStressObservable
+            p = self.profiles
+            self.stress = CollisionalStressObservable(p.length, p.width, p.bins, p.acc.block_time,
+                                                      p.acc.t_start, p.acc.tag)
+        self.stress.update(x_a, x_b, transfer, time)
+
     def merge(self, other: "SceneSampler") -> "SceneSampler":
         self.profiles.merge(other.profiles)
+        if other.stress is not None:
+            if self.stress is None:
+                self.stress = other.stress
+            else:
+                self.stress.merge(other.stress)
         if self.flights is not None and other.flights is not None:
             self.flights.merge(other.flights)
         if self.histograms is not None and other.histograms is not None:
@@ -444,6 +463,8 @@ class SceneSampler:
         else:
             cols["mean_free_path"] = np.full(self.profiles.bins, np.nan)
             cols["mean_free_path_err"] = np.full(self.profiles.bins, np.nan)
+        if self.stress is not None:
+            cols.update(self.stress.pressure_columns(self.profiles.acc, self.sample_interval))
         return cols
 
     def histogram_arrays(self) -> dict[str, np.ndarray] | None:

@@ -1,0 +1,92 @@
+"""The normal stress P_xx(x) across planes x = const: momentum balance of the steady state.
+
+In a steady state with no mean flow, the x-momentum flux through every plane x = const is
+the same, and equals the pressure on the far wall (the paper: "the momentum balance
+equations imply that the pressure is constant throughout the system").  The flux has two
+parts (Irving & Kirkwood, J. Chem. Phys. 18, 817 (1950), method of planes):
+
+* kinetic: rho <v_x^2>, from the disks whose centres are in the bin;
+* collisional: each collision transfers the impulse J n_x across every plane that the
+  segment between the two centres crosses (J the impulse magnitude, n the unit vector
+  between the centres).  Averaged over a bin [a, b], a collision contributes
+  J |n_x| * overlap([x_i, x_j], [a, b]) / (b - a).
+
+So, per bin and per block b,
+
+    P_xx = [ sum v_x^2 * dt_sample / dx  +  sum_collisions J |n_x| overlap / dx ] / (W tau_b)
+
+with tau_b = frames_b * dt_sample the block's sampled time.  Errors are block ratio errors
+(:func:`analysis.observables.ratio_and_error`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis.observables import BlockAccumulator, bin_edges, ratio_and_error
+
+
+def segment_bin_overlap(x_lo: np.ndarray, x_hi: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Length of [x_lo, x_hi] inside each bin, shape (M, bins)."""
+    lo = np.maximum(x_lo[:, None], edges[None, :-1])
+    hi = np.minimum(x_hi[:, None], edges[None, 1:])
+    return np.clip(hi - lo, 0.0, None)
+
+
+class CollisionalStressObservable:
+    """Collisional momentum transfer across planes, binned in x.
+
+    Parameters
+    ----------
+    length, width : float [length]
+    bins : int
+    block_time, t_start, tag : as :class:`analysis.observables.BlockAccumulator`.
+    """
+
+    QUANTITIES = ("transfer",)
+
+    def __init__(self, length: float, width: float, bins: int, block_time: float,
+                 t_start: float = 0.0, tag=0):
+        self.length, self.width, self.bins = float(length), float(width), int(bins)
+        self.edges = bin_edges(self.length, self.bins)
+        self.acc = BlockAccumulator(self.QUANTITIES, (self.bins,), block_time, t_start, tag)
+
+    def update(self, x_a: np.ndarray, x_b: np.ndarray, transfer: np.ndarray, time: float) -> None:
+        """Add collisions that happened in the block of ``time``.
+
+        Parameters
+        ----------
+        x_a, x_b : ndarray, shape (M,) [length]
+            x of the two centres at each collision.
+        transfer : ndarray, shape (M,) [momentum]
+            J |n_x| of each collision.
+        """
+        x_a, x_b = np.asarray(x_a, float), np.asarray(x_b, float)
+        if x_a.size == 0:
+            return
+        overlap = segment_bin_overlap(np.minimum(x_a, x_b), np.maximum(x_a, x_b), self.edges)
+        sums = (np.asarray(transfer, float)[:, None] * overlap).sum(axis=0)
+        self.acc.add(time, sums[None, :])
+
+    def merge(self, other: "CollisionalStressObservable") -> "CollisionalStressObservable":
+        self.acc.merge(other.acc)
+        return self
+
+    def pressure_columns(self, profile_acc: BlockAccumulator, sample_interval: float) -> dict:
+        """P_xx (kinetic + collisional) and the collisional part, per bin, with errors.
+
+        ``profile_acc`` is the :class:`~analysis.observables.ProfileObservable`'s accumulator
+        of the same run (same blocks), which holds the frame counts and sums of v_x^2.
+        """
+        prof = profile_acc.stacked()
+        keys = sorted(profile_acc.blocks, key=repr)
+        transfer = np.stack([self.acc.blocks[k][0] if k in self.acc.blocks else np.zeros(self.bins)
+                             for k in keys])
+        dx = np.diff(self.edges)[None, :]
+        tau_w = prof["frames"] * sample_interval * self.width
+        kinetic_a = prof["vx2"] * sample_interval / dx
+        coll_a = transfer / dx
+        p, p_err = ratio_and_error(kinetic_a + coll_a, tau_w)
+        pc, pc_err = ratio_and_error(coll_a, tau_w)
+        return {"pressure_xx": p, "pressure_xx_err": p_err,
+                "pressure_collisional": pc, "pressure_collisional_err": pc_err}
