@@ -25,6 +25,7 @@ was added raises :class:`NotComputedError`.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -261,7 +262,11 @@ def _pressgen_blocks(s: dict, area: np.ndarray) -> np.ndarray:
         t_b = 0.5 * (s["vx2"] + s["vy2"]) / s["count"]
         p_b = pressure_pressgen(rho_b, t_b)
         p_b = np.where(np.isfinite(p_b), p_b, np.nan)
-        return np.nanstd(p_b, axis=0, ddof=1) / np.sqrt(np.sum(np.isfinite(p_b), axis=0))
+        finite = np.sum(np.isfinite(p_b), axis=0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # bins with < 2 finite blocks: NaN
+            return np.where(finite >= 2, np.nanstd(p_b, axis=0, ddof=1), np.nan) / np.sqrt(
+                np.maximum(finite, 1))
 
 
 class FlightObservable:
