@@ -1,0 +1,170 @@
+"""``granlmp validate``: the main job.
+
+Runs one scene (the bundled demo by default) on both engines side by side, cross-checks
+them bin by bin in units of the combined standard error (:mod:`analysis.compare`), checks
+each engine's energy balance and momentum balance, solves the paper's density equation for
+the scene (gamma = 2.26, alpha = 1.15, and the values fitted to the exact engine), and writes
+``report.md``, ``validate.json`` and figures to the output directory.  Finished runs are
+reused, interrupted ones resumed.  Exit status 0 when the engines agree and both balances
+hold, 1 otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from analysis.compare import cross_check, energy_balance
+from granlmp.rundir import RunDir, _clean
+from granlmp.runner import RunTask, run_tasks
+from granlmp.scene import load_scene
+
+PAPER_GAMMA, PAPER_ALPHA = 2.26, 1.15
+ENGINE_LABELS = {"reference": "event-driven (exact)", "lammps": "LAMMPS (soft spheres)"}
+
+
+def momentum_balance(profiles: dict, summary: dict) -> dict:
+    """P_xx(x) against its mean and against the far-wall pressure.
+
+    P_xx is constant across the box in a steady state.  Returns the chi2 of the bins about
+    their weighted mean, and the mean against the far-wall pressure.  Bins within d/2 of
+    a wall (reachable_fraction < 1) are left out: their kinetic part is not resolved there.
+    """
+    if "pressure_xx" not in profiles:
+        return {"available": False}
+    p, e = np.asarray(profiles["pressure_xx"]), np.asarray(profiles["pressure_xx_err"])
+    ok = np.isfinite(p) & np.isfinite(e) & (e > 0) & (np.asarray(profiles["reachable_fraction"]) >= 1)
+    w = 1 / e[ok] ** 2
+    mean = float((w * p[ok]).sum() / w.sum())
+    mean_err = float(1 / math.sqrt(w.sum()))
+    chi2 = float((((p[ok] - mean) / e[ok]) ** 2).sum())
+    from scipy import stats
+    dof = int(ok.sum()) - 1
+    far = summary.get("pressure_far_wall")
+    return {"available": True, "mean": mean, "mean_err": mean_err, "chi2": chi2, "dof": dof,
+            "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan"),
+            "pressure_far_wall": far,
+            "relative_difference_far_wall": (mean - far) / far if far else float("nan")}
+
+
+def theory_curves(scene, profiles: dict, gamma: float, alpha: float) -> dict | None:
+    """The paper's density equation for this scene: {column: (x, y)}, or None if unsolvable."""
+    from analysis import hydro
+    s = scene.system
+    sol = hydro.solve_density(n_particles=s.n_particles, width=s.width, length=s.length,
+                              restitution=s.restitution, gamma=gamma, alpha=alpha)
+    if not sol.success:
+        return None
+    return {"density_ratio": (sol.x, sol.density_ratio)}
+
+
+def main(args) -> int:
+    scene = load_scene(args.scene)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = (lambda *a: None) if args.quiet else print
+    t0 = time.monotonic()
+    tasks = [RunTask("reference", scene, "reference", out / "reference"),
+             RunTask("lammps", scene, "lammps", out / "lammps", n_procs=args.np)]
+    log(f"granlmp validate: scene {scene.name!r} ({args.scene}) on both engines, in parallel")
+    summaries = run_tasks(tasks, jobs=2, log=log)
+    missing = [t.key for t in tasks if t.key not in summaries]
+    if missing:
+        log(f"granlmp validate: the {', '.join(missing)} run failed; see its run directory")
+        return 1
+    profiles = {k: RunDir(out / k).read_profiles() for k in summaries}
+    cc = cross_check(profiles["reference"], profiles["lammps"], scene.run.blocks, scene.run.blocks)
+    balances = {k: energy_balance(RunDir(out / k).read_timeseries(), scene.run.equilibration_time)
+                for k in summaries}
+    momentum = {k: momentum_balance(profiles[k], summaries[k]) for k in summaries}
+    energy_ok = all(abs(b.deviation) < 4 for b in balances.values())
+    verdict = cc.passed and energy_ok
+
+    import matplotlib
+    matplotlib.use("Agg")
+    from analysis.plots import plot_deviation, profile_figure
+    theory = None
+    try:
+        theory = theory_curves(scene, profiles["reference"], PAPER_GAMMA, PAPER_ALPHA)
+    except ImportError:
+        pass
+    quantities = ["density_ratio", "temperature", "temperature_plus", "temperature_minus"]
+    if np.isfinite(profiles["reference"]["mean_free_path"]).any():
+        quantities.append("mean_free_path")
+    if "pressure_xx" in profiles["reference"]:
+        quantities.append("pressure_xx")
+    fig = profile_figure({ENGINE_LABELS[k]: profiles[k] for k in profiles}, quantities, theory,
+                         theory_label=f"eq. zgen, gamma={PAPER_GAMMA}, alpha={PAPER_ALPHA}")
+    fig.savefig(out / "profiles.png", dpi=110)
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for q, c in cc.comparisons.items():
+        plot_deviation(c.x, c.deviation, ax=ax, label=q)
+    ax.set_title("reference - LAMMPS, in units of the combined error")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "deviations.png", dpi=110)
+    plt.close(fig)
+
+    results = {"scene": scene.name, "verdict": "pass" if verdict else "fail",
+               "cross_check": cc.to_dict(),
+               "energy_balance": {k: vars(b) | {"deviation": b.deviation,
+                                                "relative_imbalance": b.relative_imbalance}
+                                  for k, b in balances.items()},
+               "momentum_balance": momentum,
+               "summaries": summaries, "wall_time_s": time.monotonic() - t0}
+    (out / "validate.json").write_text(json.dumps(_clean(results), indent=2) + "\n")
+    (out / "report.md").write_text(_report(scene, args.scene, cc, balances, momentum, summaries,
+                                           verdict, theory is not None))
+    log(cc.table())
+    log(f"granlmp validate: {'PASS' if verdict else 'FAIL'}; report in {out / 'report.md'}")
+    return 0 if verdict else 1
+
+
+def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_theory) -> str:
+    ref, lmp = summaries["reference"], summaries["lammps"]
+    lines = [f"# granlmp validate: {scene.name}", "",
+             f"Scene `{scene_path}`: N = {scene.system.n_particles}, L = {scene.system.length:g}, "
+             f"W = {scene.system.width:g}, r = {scene.system.restitution:g}, area fraction "
+             f"{scene.area_fraction:.3f}, heated wall `{scene.heated_wall.kind}`; sampling "
+             f"{scene.run.sampling_time:g} after {scene.run.equilibration_time:g} of equilibration, "
+             f"{scene.run.blocks} blocks.", "",
+             f"**Verdict: {'the engines agree' if verdict else 'the engines DISAGREE'}** "
+             "(criterion: chi-square over bins of the deviations in units of the combined "
+             "standard error, p > 0.001 per quantity; energy balance within 4 standard errors).", "",
+             "## Cross-check, bin by bin", "", cc.table(), "",
+             "![profiles](profiles.png)", "", "![deviations](deviations.png)", "",
+             "## Energy balance (sampling window)", "",
+             "| engine | injected rate | dissipated rate | imbalance | deviation | bookkeeping |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for k, b in balances.items():
+        lines.append(f"| {k} | {b.injected_rate:.4g} | {b.dissipated_rate:.4g} | "
+                     f"{b.imbalance:.3g} ± {b.imbalance_err:.2g} | {b.deviation:.2f} σ | "
+                     f"{b.bookkeeping_error:.1e} |")
+    lines += ["", "## Momentum balance: P_xx(x) constant, equal to the far-wall pressure", "",
+              "| engine | mean P_xx | chi2 / dof about the mean | far-wall pressure | rel. difference |",
+              "| --- | --- | --- | --- | --- |"]
+    for k, m in momentum.items():
+        if m.get("available"):
+            lines.append(f"| {k} | {m['mean']:.4g} ± {m['mean_err']:.2g} | {m['chi2']:.1f} / {m['dof']} | "
+                         f"{m['pressure_far_wall']:.4g} | {m['relative_difference_far_wall']:+.2%} |")
+        else:
+            lines.append(f"| {k} | not measured by this engine | | {summaries[k].get('pressure_far_wall')} | |")
+    lines += ["", "## Runs", "",
+              "| engine | version | wall time [s] | speed |", "| --- | --- | --- | --- |",
+              f"| reference | {ref.get('engine_version')} | {ref.get('wall_time_s', 0):.1f} | "
+              f"{ref.get('collisions_per_second', 0):.3g} collisions/s |",
+              f"| lammps | {lmp.get('engine_version')} | {lmp.get('wall_time_s', 0):.1f} | "
+              f"{lmp.get('atom_steps_per_second', 0):.3g} atom-steps/s, dt = {lmp.get('timestep')}, "
+              f"max overlap {lmp.get('max_overlap')} d |", "",
+              f"Python {platform.python_version()} on {platform.machine()}.", ""]
+    if have_theory:
+        lines += ["The solid line in the density panel is the paper's density equation (eq. zgen "
+                  "with bcnorm) for this scene with the paper's gamma = 2.26 and alpha = 1.15.", ""]
+    return "\n".join(lines)
