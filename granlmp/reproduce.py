@@ -1,0 +1,95 @@
+"""``granlmp reproduce``: the paper's scenes, run in parallel processes, and the report.
+
+Runs are independent ``granlmp run`` processes (:mod:`granlmp.runner`), reused when
+complete and resumed when interrupted, so the command can be stopped and started again.
+``--quick`` runs fewer restitution values and shorter runs with the same report structure.
+The analysis is :mod:`granlmp.report`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from granlmp.paths import SCENES_DIR
+from granlmp.runner import RunTask, load_task_scene, run_tasks
+
+#: restitution values of the decay-length sweeps (scene files inputs/scenes/fig2, fig3)
+SWEEP_FULL = ("0.900", "0.950", "0.970", "0.980", "0.990", "0.995")
+SWEEP_QUICK = ("0.900", "0.950", "0.970", "0.990", "0.995")
+EOS_FULL = ("0.05", "0.10", "0.20", "0.30", "0.50", "0.70")
+EOS_QUICK = ("0.05", "0.20", "0.30", "0.50", "0.70")
+#: mixed-density runs of the joint (gamma, alpha) fit: fig4 at several r, and the demo
+MIXED_R = (0.98, 0.99, 0.995)
+
+
+def _short(eq: float, samp: float, interval: float | None = None, blocks: int = 10) -> dict:
+    out = {"run.equilibration_time": eq, "run.sampling_time": samp, "run.blocks": blocks}
+    if interval is not None:
+        out["run.sample_interval"] = interval
+    return out
+
+
+def plan(out: Path, quick: bool) -> list[RunTask]:
+    """Every run of the reproduction: key, scene (with quick-mode overrides), engine, directory."""
+    runs = out / "runs"
+    tasks: list[RunTask] = []
+
+    def add(key, path, engine, overrides=None, group=""):
+        scene = load_task_scene(path, overrides)
+        tasks.append(RunTask(key, scene, engine, runs / key, extra={"group": group}))
+
+    for r in (SWEEP_QUICK if quick else SWEEP_FULL):
+        add(f"fig2_r{r}", SCENES_DIR / "fig2" / f"r{r}.toml", "reference",
+            _short(300.0, 1000.0) if quick else None, "fig2")
+        add(f"fig3_r{r}", SCENES_DIR / "fig3" / f"r{r}.toml", "reference",
+            _short(600.0, 2400.0) if quick else None, "fig3")
+    fig4_quick = _short(150.0, 400.0)
+    for engine in ("reference", "lammps"):
+        add(f"fig4_{engine}", SCENES_DIR / "fig4.toml", engine, fig4_quick if quick else None, "fig4")
+    for r in MIXED_R:
+        if r == 0.99:
+            continue  # fig4_reference itself
+        over = dict(fig4_quick if quick else {}, **{"system.restitution": r,
+                                                    "name": f"fig4_r{r}"})
+        add(f"mixed_r{r}", SCENES_DIR / "fig4.toml", "reference", over, "mixed")
+    add("mixed_demo", SCENES_DIR / "demo.toml", "reference", None, "mixed")
+    far = _short(4000.0, 8000.0) if quick else None
+    add("fig5to9", SCENES_DIR / "fig5to9.toml", "reference", far, "fig5to9")
+    add("fig5to9_maxwell", SCENES_DIR / "fig5to9_maxwell.toml", "reference", far, "fig5to9")
+    for phi in (EOS_QUICK if quick else EOS_FULL):
+        for engine in ("reference", "lammps"):
+            add(f"eos_phi{phi}_{engine}", SCENES_DIR / "eos" / f"phi{phi}.toml", engine,
+                _short(50.0, 200.0) if quick else None, "eos")
+    return tasks
+
+
+def main(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    tasks = plan(out, args.quick)
+    summaries = run_tasks(tasks, jobs=args.jobs)
+    wall = time.monotonic() - t0
+    from granlmp.report import write_reproduction_report
+    manifest = {"tasks": [{"key": t.key, "engine": t.engine, "dir": str(t.out.relative_to(out)),
+                           "group": t.extra.get("group")} for t in tasks],
+                "quick": args.quick, "jobs": args.jobs, "command_wall_time_s": wall}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    write_reproduction_report(out, tasks, summaries, quick=args.quick, jobs=args.jobs,
+                              command_wall_time=wall)
+    missing = [t.key for t in tasks if t.key not in summaries]
+    if missing:
+        print(f"granlmp reproduce: {len(missing)} runs failed: {', '.join(missing)}")
+        return 1
+    print(f"granlmp reproduce: report in {out / 'report.md'}")
+    return 0
+
+
+def report_main(args) -> int:
+    """``granlmp report RUNDIR ... --out DIR``: figures and a summary of any run directories."""
+    from granlmp.report import write_runs_report
+    write_runs_report([Path(p) for p in args.rundirs], Path(args.out))
+    print(f"granlmp report: {Path(args.out) / 'report.md'}")
+    return 0
