@@ -1,1 +1,11 @@
-"""The exact event-driven engine for inelastic hard disks (numba-compiled Python)."""
+"""The exact event-driven engine for inelastic hard disks (numba-compiled Python).
+
+Entry points: :func:`run_scene` (a scene in, a run directory out) and
+``reference_sim.bench.main`` (the benchmark).  The kernels are in
+:mod:`reference_sim.core`, the state in :mod:`reference_sim.simulation`.
+"""
+
+from reference_sim.engine import ENGINE_VERSION as __version__
+from reference_sim.engine import RunError, run_scene
+
+__all__ = ["RunError", "run_scene", "__version__"]

@@ -1,0 +1,409 @@
+"""The run driver: a scene in, a run directory out (DESIGN.md, "Run directory contract").
+
+:func:`run_scene` advances a :class:`~reference_sim.simulation.Simulation` from
+stop to stop.  Stops are the union of the time-series grid (every
+``sample_interval`` from t = 0), the sample grid (``equilibration_time + k
+sample_interval``, k = 1..n_samples), the trajectory grid, the start of the
+sampling window and the end.  Between stops the kernel runs in chunks of
+events, so that a signal, the progress line and the periodic checkpoint are
+served within a fraction of a second; the chunking never changes the
+trajectory.
+
+Counters are cumulative since t = 0; the summary's window quantities are the
+differences from their values at the start of the sampling window.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import signal
+import sys
+import time as _time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from analysis.frames import Frame
+from analysis.observables import NotComputedError, SceneSampler
+from granlmp.placement import initial_state
+from granlmp.rundir import RunDir, TimeseriesWriter
+from granlmp.scene import Scene
+from reference_sim import core
+from reference_sim.simulation import JIT_ENABLED, Simulation
+
+ENGINE_NAME = "reference"
+ENGINE_VERSION = "0.1.0"
+CHECKPOINT_VERSION = 1
+#: LAMMPS dumps need integer steps: a frame at time t is written as step round(t / DUMP_TIME_UNIT).
+DUMP_TIME_UNIT = 1.0e-3
+#: Wall seconds between progress lines and between periodic checkpoints.
+PROGRESS_SECONDS = 2.0
+CHECKPOINT_SECONDS = 300.0
+#: Wall seconds one kernel call should take (the chunk adapts to the event rate).
+CHUNK_SECONDS = 0.2
+
+
+class RunError(RuntimeError):
+    """A run that cannot go on (watchdog stop, unreadable checkpoint); ``str()`` is one line."""
+
+
+# ----- stops -------------------------------------------------------------------
+def stop_schedule(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Times [time] at which the driver stops the kernel, and what to do there.
+
+    Returns
+    -------
+    times : ndarray, shape (S,), increasing
+    flags : ndarray of int, shape (S,): bit 1 time-series row, 2 sample, 4 trajectory frame,
+        8 start of the sampling window, 16 end.
+    """
+    run = scene.run
+    total = scene.total_time
+    dt = run.sample_interval
+    stops: dict[int, tuple[float, int]] = {}
+
+    def add(t: float, flag: int) -> None:
+        k = round(t * 1e9)  # times equal to 1e-9 are one stop
+        t0, f0 = stops.get(k, (t, 0))
+        stops[k] = (t0, f0 | flag)
+
+    for k in range(int(math.floor(total / dt + 1e-9)) + 1):
+        add(k * dt, 1)
+    for k in range(1, scene.n_samples + 1):
+        add(run.equilibration_time + k * dt, 2)
+    if scene.measure.trajectory_interval > 0:
+        ti = scene.measure.trajectory_interval
+        for k in range(int(math.floor(total / ti + 1e-9)) + 1):
+            add(k * ti, 4)
+    add(run.equilibration_time, 8)
+    add(total, 16)
+    keys = sorted(stops)
+    return (np.array([stops[k][0] for k in keys]), np.array([stops[k][1] for k in keys], dtype=np.int64))
+
+
+# ----- the run -----------------------------------------------------------------
+class _Run:
+    """One run directory being written (fresh or resumed)."""
+
+    def __init__(self, scene: Scene, out_dir, *, resume: bool, quiet: bool, debug_overlaps: bool):
+        self.rd = RunDir(out_dir)
+        self.quiet = quiet
+        if resume:
+            self._load_checkpoint()
+        else:
+            self.scene = scene
+            self.rd.create()
+            self.rd.write_scene(scene)
+            pos, vel = initial_state(scene)
+            self.sim = Simulation(scene, pos, vel, debug_overlaps=debug_overlaps)
+            self.sampler = SceneSampler.for_scene(scene)
+            self.stop_index = 0
+            self.last_stop_time = -math.inf
+            self.window_start: dict | None = None
+            self.wall_time_before = 0.0
+            self.traj_offset = 0
+            self.status_reason = None
+        self.times, self.flags = stop_schedule(self.scene)
+        self.ts_writer = TimeseriesWriter(self.rd.timeseries_file,
+                                          resume_after=self.last_stop_time if resume else None)
+        self.traj = None
+        if self.scene.measure.trajectory_interval > 0:
+            path = self.rd.trajectory_file
+            if resume and path.exists():
+                with open(path, "r+b") as fh:
+                    fh.truncate(self.traj_offset)
+                self.traj = open(path, "ab")
+            else:
+                self.traj = open(path, "wb")
+                self.traj_offset = 0
+
+    # ----- checkpoint ----------------------------------------------------------
+    def _load_checkpoint(self) -> None:
+        try:
+            self.scene = self.rd.read_scene()
+            with open(self.rd.checkpoint_file, "rb") as fh:
+                ck = pickle.load(fh)
+        except (OSError, pickle.UnpicklingError, EOFError) as err:
+            raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
+        if ck.get("version") != CHECKPOINT_VERSION:
+            raise RunError(f"cannot resume from {self.rd.path}: checkpoint version "
+                           f"{ck.get('version')!r}, expected {CHECKPOINT_VERSION}")
+        self.sim = Simulation.restore(self.scene, ck["simulation"])
+        self.sampler = ck["sampler"]
+        self.stop_index = ck["stop_index"]
+        self.last_stop_time = ck["last_stop_time"]
+        self.window_start = ck["window_start"]
+        self.wall_time_before = ck["wall_time_s"]
+        self.traj_offset = ck["trajectory_offset"]
+        self.status_reason = None
+
+    def write_checkpoint(self, wall_time: float) -> None:
+        ck = {"version": CHECKPOINT_VERSION, "simulation": self.sim.snapshot(), "sampler": self.sampler,
+              "stop_index": self.stop_index, "last_stop_time": self.last_stop_time,
+              "window_start": self.window_start, "wall_time_s": wall_time,
+              "trajectory_offset": self.traj_offset}
+        path = self.rd.checkpoint_file
+        tmp = path.with_name(f".{path.name}.tmp")
+        with open(tmp, "wb") as fh:
+            pickle.dump(ck, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+
+    # ----- stop actions ----------------------------------------------------------
+    def flush_flights(self) -> None:
+        start_x, lengths, end_t = self.sim.take_flights()
+        if len(start_x) == 0:
+            return
+        run = self.scene.run
+        block_time = run.sampling_time / run.blocks
+        block = np.floor((end_t - run.equilibration_time) / block_time + 1e-9).astype(np.int64)
+        for b in np.unique(block):
+            sel = block == b
+            self.sampler.add_flights(start_x[sel], lengths[sel], float(end_t[sel][0]))
+
+    def at_stop(self, t: float, flags: int) -> None:
+        sim = self.sim
+        if flags & 8:
+            self.window_start = sim.counters()
+            self.window_start["time"] = t
+        if flags & 1:
+            c = sim.counters()
+            ke = sim.kinetic_energy()
+            self.ts_writer.write(t, ke / sim.n, ke, c["collisions"], c["energy_injected"],
+                                 c["energy_dissipated"])
+        if flags & (2 | 4):
+            frame = Frame(time=t, length=self.scene.system.length, width=self.scene.system.width,
+                          positions=sim.positions_at(t), velocities=sim.velocities())
+            if flags & 2:
+                self.sampler.sample(frame)
+            if flags & 4:
+                self.traj_offset += write_dump_frame(self.traj, frame)
+
+    # ----- main loop -------------------------------------------------------------
+    def run(self, stop_requested) -> str:
+        """Advance to the end or until ``stop_requested()``; return 'complete' or 'interrupted'."""
+        sim = self.sim
+        start = _time.perf_counter()
+        last_progress = last_ckpt = start
+        chunk = 20_000
+        c_start = sim.counters()["collisions"]
+        total = self.scene.total_time
+        while self.stop_index < len(self.times):
+            t_stop = float(self.times[self.stop_index])
+            while True:
+                t_call = _time.perf_counter()
+                code = sim.advance(t_stop, chunk)
+                spent = _time.perf_counter() - t_call
+                if code == core.FLUSH_FLIGHTS:
+                    self.flush_flights()
+                    continue
+                if code == core.WATCHDOG:
+                    self.flush_flights()
+                    self.status_reason = "watchdog"
+                    return "interrupted"
+                if code == core.MAX_EVENTS:
+                    # aim at CHUNK_SECONDS per call, within [1e3, 1e7] events
+                    chunk = int(min(max(chunk * CHUNK_SECONDS / max(spent, 1e-4), 1e3), 1e7))
+                now = _time.perf_counter()
+                if not self.quiet and now - last_progress > PROGRESS_SECONDS:
+                    rate = (sim.counters()["collisions"] - c_start) / (now - start)
+                    self.progress(sim.time, total, rate)
+                    last_progress = now
+                if stop_requested():
+                    self.flush_flights()
+                    self.status_reason = "signal"
+                    return "interrupted"
+                if now - last_ckpt > CHECKPOINT_SECONDS:
+                    self.flush_flights()
+                    self.write_checkpoint(self.wall_time_before + now - start)
+                    last_ckpt = now
+                if code == core.DONE:
+                    break
+            self.flush_flights()
+            self.at_stop(t_stop, int(self.flags[self.stop_index]))
+            self.last_stop_time = t_stop
+            self.stop_index += 1
+        return "complete"
+
+    def progress(self, t: float, total: float, rate: float) -> None:
+        elapsed_rate = None
+        line = f"reference: t = {t:.6g} / {total:.6g}, {rate:,.0f} collisions/s"
+        if hasattr(self, "_progress_mark"):
+            t0, w0 = self._progress_mark
+            w = _time.perf_counter()
+            if t > t0 and w > w0:
+                elapsed_rate = (t - t0) / (w - w0)
+        self._progress_mark = (t, _time.perf_counter())
+        if elapsed_rate:
+            line += f", ETA {(total - t) / elapsed_rate:,.0f} s"
+        print(line, file=sys.stderr, flush=True)
+
+    # ----- outputs ---------------------------------------------------------------
+    def summary(self, status: str, wall_time: float) -> dict:
+        sim, scene = self.sim, self.scene
+        c = sim.counters()
+        t_now = float(self.times[self.stop_index - 1]) if status == "complete" else sim.time
+        w0 = self.window_start
+        sampling = max(0.0, t_now - scene.run.equilibration_time) if w0 is not None else 0.0
+
+        def window(key):
+            return c[key] - w0[key] if w0 is not None else 0
+
+        length, width = scene.system.length, scene.system.width
+        p_far = window("momentum_far_wall") / (width * sampling) if sampling > 0 else math.nan
+        p_side = window("momentum_side_walls") / (2.0 * length * sampling) if sampling > 0 else math.nan
+        p_heated = window("momentum_heated_wall") / (width * sampling) if sampling > 0 else math.nan
+        out = {
+            "engine": ENGINE_NAME,
+            "engine_version": f"{ENGINE_VERSION} (numba {numba.__version__}, "
+                              f"{'compiled' if JIT_ENABLED else 'interpreted'})",
+            "seed": scene.run.seed,
+            "status": status,
+            "stop_reason": self.status_reason if status != "complete" else None,
+            "wall_time_s": wall_time,
+            "simulated_time": t_now,
+            "sampling_time": sampling,
+            "n_particles": scene.system.n_particles,
+            "collisions_sampled": window("collisions"),
+            "wall_hits_sampled": window("heated_wall_hits"),
+            "energy_injected": window("energy_injected"),
+            "energy_dissipated": window("energy_dissipated"),
+            "pressure_far_wall": p_far,
+            "pressure_side_walls": p_side,
+            "pressure_heated_wall": p_heated,
+            "collisions_per_second": c["collisions"] / wall_time if wall_time > 0 else math.nan,
+            "events_per_second": c["events"] / wall_time if wall_time > 0 else math.nan,
+            "tc": scene.reference.tc,
+            "tc_collisions": c["tc_collisions"],
+            "tc_collisions_sampled": window("tc_collisions"),
+            "events": c["events"],
+            "collisions": c["collisions"],
+            "cell_crossings": c["cell_crossings"],
+            "stale_events": c["stale_events"],
+            "heated_wall_hits": c["heated_wall_hits"],
+            "far_wall_hits_sampled": window("far_wall_hits"),
+            "side_wall_hits_sampled": window("side_wall_hits"),
+            "energy_injected_total": c["energy_injected"],
+            "energy_dissipated_total": c["energy_dissipated"],
+            "kinetic_energy": sim.kinetic_energy(),
+            "cells": list(sim.grid),
+            "compiled": JIT_ENABLED,
+        }
+        if sim.debug_overlaps:
+            out["max_overlap"] = c["max_overlap"]
+        if scene.measure.trajectory_interval > 0:
+            out["trajectory_time_unit"] = DUMP_TIME_UNIT
+        return out
+
+    def write_results(self, status: str, wall_time: float) -> dict:
+        self.ts_writer.close()
+        if self.traj is not None:
+            self.traj.close()
+        try:
+            self.rd.write_profiles(self.sampler.profile_columns())
+        except NotComputedError:
+            pass  # interrupted before the first sample: no profiles yet
+        if self.scene.measure.velocity_histograms:
+            try:
+                arrays = self.sampler.histogram_arrays()
+            except NotComputedError:
+                arrays = None
+            if arrays is not None:
+                self.rd.write_histograms(arrays)
+        self.write_checkpoint(wall_time)
+        summary = self.summary(status, wall_time)
+        self.rd.write_summary(summary)
+        return summary
+
+
+def write_dump_frame(fh, frame: Frame) -> int:
+    """Append one LAMMPS ``dump custom`` frame (id type x y z vx vy vz, z = 0); return bytes written.
+
+    The box is [0, L] x [0, W] x [-0.5, 0.5], boundaries ``ff ff pp``; the step is
+    round(t / DUMP_TIME_UNIT).
+    """
+    n = frame.n_particles
+    head = (f"ITEM: TIMESTEP\n{int(round(frame.time / DUMP_TIME_UNIT))}\n"
+            f"ITEM: NUMBER OF ATOMS\n{n}\n"
+            f"ITEM: BOX BOUNDS ff ff pp\n0 {frame.length!r}\n0 {frame.width!r}\n-0.5 0.5\n"
+            "ITEM: ATOMS id type x y z vx vy vz\n")
+    table = np.column_stack([np.arange(1, n + 1), np.ones(n), frame.positions[:, 0], frame.positions[:, 1],
+                             np.zeros(n), frame.velocities[:, 0], frame.velocities[:, 1], np.zeros(n)])
+    lines = [f"{int(r[0])} 1 {r[2]!r} {r[3]!r} 0 {r[5]!r} {r[6]!r} 0" for r in table]
+    data = (head + "\n".join(lines) + "\n").encode()
+    fh.write(data)
+    fh.flush()
+    return len(data)
+
+
+def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool = False,
+              debug_overlaps: bool = False, _stop_requested=None) -> dict:
+    """Run ``scene`` with the exact event-driven engine and write the run directory ``out_dir``.
+
+    Parameters
+    ----------
+    scene : Scene
+        Ignored with ``resume=True`` (the scene is read from ``out_dir``).
+    out_dir : str or Path
+    resume : bool
+        Continue the interrupted run in ``out_dir`` from its checkpoint.
+    quiet : bool
+        No progress lines on stderr.
+    debug_overlaps : bool
+        Check every event for overlaps; the summary then has ``max_overlap`` [length].
+
+    Returns
+    -------
+    dict
+        The summary (also written to ``summary.json``).
+
+    Raises
+    ------
+    RunError
+        The watchdog stopped the run (the run directory and checkpoint are written
+        first), or the checkpoint cannot be read.
+
+    SIGINT and SIGTERM end the run cleanly: outputs and a checkpoint are written
+    with ``status = "interrupted"``; ``resume=True`` then continues to the same
+    result as an uninterrupted run.
+    """
+    out_dir = Path(out_dir)
+    if resume and not (out_dir / "checkpoint.pkl").exists():
+        raise RunError(f"cannot resume: no checkpoint.pkl in {out_dir}")
+    run = _Run(scene, out_dir, resume=resume, quiet=quiet, debug_overlaps=debug_overlaps)
+    received: list[int] = []
+
+    def handler(signum, _frame):
+        received.append(signum)
+
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            previous[sig] = signal.signal(sig, handler)
+        except ValueError:  # not the main thread: no signal handling
+            pass
+
+    def stop_requested() -> bool:
+        return bool(received) or (_stop_requested is not None and _stop_requested(run.sim))
+
+    start = _time.perf_counter()
+    try:
+        status = run.run(stop_requested)
+        wall = run.wall_time_before + _time.perf_counter() - start
+        summary = run.write_results(status, wall)
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+    if not quiet and status == "interrupted":
+        print(f"reference: interrupted at t = {run.sim.time:.6g}; continue with --resume",
+              file=sys.stderr, flush=True)
+    if run.status_reason == "watchdog":
+        sc = run.scene.reference
+        raise RunError(f"watchdog: {sc.watchdog_events} consecutive events advanced time by less than "
+                       f"{sc.watchdog_window:g} at t = {run.sim.time:.9g} (inelastic collapse?); "
+                       f"checkpoint written to {out_dir}; raise reference.tc (now {sc.tc:g})")
+    return summary

@@ -1,0 +1,242 @@
+"""The state of one event-driven run and the calls into the kernels of :mod:`reference_sim.core`.
+
+:class:`Simulation` owns every array the kernels use, the engine's random
+stream and the cumulative counters.  It knows nothing about files: the run
+driver (:mod:`reference_sim.engine`) decides when to stop, sample and write.
+
+With ``NUMBA_DISABLE_JIT=1`` the same kernels run in the interpreter; the
+state is then held in Python lists, which the interpreter indexes faster than
+numpy arrays.  :meth:`Simulation.snapshot` returns plain numpy arrays either way.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from granlmp.placement import STREAM_ENGINE, rng_streams
+from granlmp.scene import HEATED_WALL_KINDS, Scene
+from reference_sim import core
+
+#: Approach-velocity tolerance, in units of sqrt(T_w): a pair is predicted to
+#: collide only if dr . dv < -APPROACH_TOLERANCE sqrt(T_w).  Round-off in b is of
+#: order 1e-16 |dr| |dv| plus 1e-16 |r| |dv| from the lazy positions (|r| <= 2000
+#: in the largest boxes), so ~1e-13; 1e-10 stays well above it while an
+#: approach slower than 1e-10 can only build an overlap of 1e-10 per unit time.
+APPROACH_TOLERANCE = 1.0e-10
+#: Uniform random numbers drawn per refill of the kernel's buffer.
+RANDOM_BLOCK = 1 << 14
+#: Capacity of the flight buffer (flushed to the sampler when full).
+FLIGHT_BUFFER = 1 << 16
+
+JIT_ENABLED = not numba.config.DISABLE_JIT
+
+_FLOAT_STATE = ("rx", "ry", "vx", "vy", "tloc", "last_coll", "coll_t", "cross_t", "key",
+                "fl_t0", "fl_x0", "fl_y0")
+_INT_STATE = ("count", "partner", "pcount", "cross_dir", "tree", "cx", "cy", "head", "nxt", "prv")
+_FLIGHT_BUFFERS = ("buf_x", "buf_len", "buf_t")
+_KERNEL_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "last_coll", "coll_t", "partner",
+                 "pcount", "cross_t", "cross_dir", "key", "tree", "cx", "cy", "head", "nxt",
+                 "prv", "fl_t0", "fl_x0", "fl_y0", "buf_x", "buf_len", "buf_t", "urand", "acc",
+                 "cnt", "prm", "iprm")
+
+_INIT_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "coll_t", "partner", "pcount", "cross_t",
+               "cross_dir", "key", "tree", "cx", "cy", "head", "nxt", "prv", "prm", "iprm")
+
+
+def cell_grid(extent: float) -> tuple[int, float]:
+    """Cells along one side: as many as fit with width >= 1 d (times 1 + 1e-9 for round-off).
+
+    Returns (number of cells, cell width [length]).
+    """
+    n = max(1, int(math.floor(extent / (1.0 + 1e-9))))
+    return n, extent / n
+
+
+class Simulation:
+    """Disks, cells, event queue and counters of one run.
+
+    Parameters
+    ----------
+    scene : Scene
+    positions, velocities : ndarray, shape (N, 2)
+        State at time ``time`` [length], [length/time].
+    time : float [time]
+    rng : numpy.random.Generator, optional
+        The engine's stream (wall re-emission); default the scene seed's STREAM_ENGINE.
+    debug_overlaps : bool
+        Check every event for overlaps (O(N) per event); the largest is :attr:`max_overlap`.
+    """
+
+    def __init__(self, scene: Scene, positions: np.ndarray, velocities: np.ndarray,
+                 time: float = 0.0, rng: np.random.Generator | None = None,
+                 debug_overlaps: bool = False):
+        s = scene.system
+        n = s.n_particles
+        if positions.shape != (n, 2) or velocities.shape != (n, 2):
+            raise ValueError(f"positions and velocities must have shape ({n}, 2)")
+        self.scene = scene
+        self.n = n
+        self.rng = rng if rng is not None else rng_streams(scene.run.seed)[STREAM_ENGINE]
+        nx, cell_x = cell_grid(s.length)
+        ny, cell_y = cell_grid(s.width)
+        self.grid = (nx, ny)
+        m = 1
+        while m < n:
+            m *= 2
+        st: dict[str, np.ndarray] = {}
+        for name in _FLOAT_STATE:
+            st[name] = np.zeros(n + 1 if name == "key" else n)
+        for name in _INT_STATE:
+            size = {"tree": 2 * m, "head": nx * ny}.get(name, n)
+            st[name] = np.zeros(size, dtype=np.int64)
+        st["rx"][:] = positions[:, 0]
+        st["ry"][:] = positions[:, 1]
+        st["vx"][:] = velocities[:, 0]
+        st["vy"][:] = velocities[:, 1]
+        st["tloc"][:] = time
+        st["last_coll"][:] = -math.inf
+        st["fl_t0"][:] = -1.0  # no flight open before a disk's first collision
+        st["buf_x"] = np.zeros(FLIGHT_BUFFER)
+        st["buf_len"] = np.zeros(FLIGHT_BUFFER)
+        st["buf_t"] = np.zeros(FLIGHT_BUFFER)
+        st["urand"] = self._draw(RANDOM_BLOCK)
+        prm = np.zeros(core.N_PRM)
+        prm[core.P_LENGTH], prm[core.P_WIDTH] = s.length, s.width
+        prm[core.P_CELL_X], prm[core.P_CELL_Y] = cell_x, cell_y
+        prm[core.P_RESTITUTION] = s.restitution
+        prm[core.P_TC] = scene.reference.tc
+        prm[core.P_TOL] = APPROACH_TOLERANCE * math.sqrt(scene.heated_wall.temperature)
+        prm[core.P_TWALL] = scene.heated_wall.temperature
+        prm[core.P_ACCOMMODATION] = scene.heated_wall.accommodation
+        prm[core.P_FLIGHTS_FROM] = scene.run.equilibration_time
+        prm[core.P_WD_WINDOW] = scene.reference.watchdog_window
+        iprm = np.zeros(core.N_IPRM, dtype=np.int64)
+        iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY] = n, m, nx, ny
+        iprm[core.I_WALL_KIND] = HEATED_WALL_KINDS.index(scene.heated_wall.kind)
+        iprm[core.I_FLIGHTS] = int(scene.measure.mean_free_path)
+        iprm[core.I_WD_EVENTS] = scene.reference.watchdog_events
+        iprm[core.I_DEBUG] = int(debug_overlaps)
+        acc = np.zeros(core.N_ACC)
+        acc[core.A_TIME] = time
+        acc[core.A_WD_T0] = time
+        st.update(acc=acc, cnt=np.zeros(core.N_CNT, dtype=np.int64), prm=prm, iprm=iprm)
+        self._state = self._containers(st)
+        core.initialise(*[self._state[k] for k in _INIT_ORDER], float(time))
+
+    # ----- containers ---------------------------------------------------------
+    @staticmethod
+    def _containers(st: dict) -> dict:
+        """numpy arrays when compiled; Python lists in the interpreter (same values)."""
+        if JIT_ENABLED:
+            return st
+        return {k: v.tolist() for k, v in st.items()}
+
+    def _array(self, name: str) -> np.ndarray:
+        v = self._state[name]
+        return v if isinstance(v, np.ndarray) else np.asarray(v)
+
+    def _draw(self, k: int) -> np.ndarray:
+        """k uniforms in (0, 1] from the engine's stream."""
+        return 1.0 - self.rng.random(k)
+
+    # ----- kernel -------------------------------------------------------------
+    def advance(self, t_stop: float, max_events: int) -> int:
+        """Run the kernel; refill randoms itself; return DONE, MAX_EVENTS, WATCHDOG or FLUSH_FLIGHTS."""
+        st = self._state
+        args = [st[k] for k in _KERNEL_ORDER]
+        while True:
+            with np.errstate(all="ignore"):
+                code = core.advance(*args, float(t_stop), int(max_events))
+            if code != core.NEED_RANDOM:
+                return code
+            self._refill()
+            args[_KERNEL_ORDER.index("urand")] = st["urand"]
+
+    def _refill(self) -> None:
+        """Keep the unread uniforms, append fresh ones: the stream is read in order, whatever the chunking."""
+        st = self._state
+        used = int(st["cnt"][core.C_RNG])
+        rest = np.asarray(st["urand"][used:], dtype=float)
+        fresh = np.concatenate([rest, self._draw(RANDOM_BLOCK)])
+        st["urand"] = fresh if JIT_ENABLED else fresh.tolist()
+        st["cnt"][core.C_RNG] = 0
+
+    def take_flights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Completed flights since the last call: start x [length], length [length], end time [time]."""
+        st = self._state
+        k = int(st["cnt"][core.C_FLIGHTS])
+        out = tuple(np.array(st[name][:k], dtype=float) for name in ("buf_x", "buf_len", "buf_t"))
+        st["cnt"][core.C_FLIGHTS] = 0
+        return out
+
+    # ----- observation --------------------------------------------------------
+    @property
+    def debug_overlaps(self) -> bool:
+        """Whether every event is checked for overlaps."""
+        return bool(self._state["iprm"][core.I_DEBUG])
+
+    @property
+    def time(self) -> float:
+        """Time of the last processed event [time]."""
+        return float(self._state["acc"][core.A_TIME])
+
+    def positions_at(self, t: float) -> np.ndarray:
+        """All disk centres at time t (no later than the next event) [length], shape (N, 2)."""
+        tl = self._array("tloc")
+        out = np.empty((self.n, 2))
+        out[:, 0] = self._array("rx") + self._array("vx") * (t - tl)
+        out[:, 1] = self._array("ry") + self._array("vy") * (t - tl)
+        return out
+
+    def velocities(self) -> np.ndarray:
+        """[length/time], shape (N, 2)."""
+        return np.column_stack([self._array("vx"), self._array("vy")])
+
+    def kinetic_energy(self) -> float:
+        """sum v^2 / 2 [energy]."""
+        vx, vy = self._array("vx"), self._array("vy")
+        return 0.5 * float(np.dot(vx, vx) + np.dot(vy, vy))
+
+    def counters(self) -> dict:
+        """Cumulative counters since t = 0."""
+        a, c = self._array("acc"), self._array("cnt")
+        return {"events": int(c[core.C_EVENTS]), "collisions": int(c[core.C_COLLISIONS]),
+                "tc_collisions": int(c[core.C_TC]), "heated_wall_hits": int(c[core.C_HEATED_HITS]),
+                "far_wall_hits": int(c[core.C_FAR_HITS]), "side_wall_hits": int(c[core.C_SIDE_HITS]),
+                "stale_events": int(c[core.C_STALE]), "cell_crossings": int(c[core.C_CROSSINGS]),
+                "watchdog_streak": int(c[core.C_WD_STREAK]),
+                "energy_injected": float(a[core.A_INJECTED]), "energy_dissipated": float(a[core.A_DISSIPATED]),
+                "momentum_far_wall": float(a[core.A_MOM_FAR]), "momentum_side_walls": float(a[core.A_MOM_SIDE]),
+                "momentum_heated_wall": float(a[core.A_MOM_HEATED]),
+                "max_overlap": float(a[core.A_MAX_OVERLAP])}
+
+    # ----- checkpoint ---------------------------------------------------------
+    def snapshot(self) -> dict:
+        """Everything needed to continue exactly (numpy arrays and the generator state)."""
+        # flights are flushed before a checkpoint, so the flight buffers are saved empty
+        arrays = {k: np.array(self._state[k]) for k in self._state if k not in _FLIGHT_BUFFERS}
+        return {"arrays": arrays,
+                "rng_state": self.rng.bit_generator.state, "grid": self.grid}
+
+    @classmethod
+    def restore(cls, scene: Scene, snap: dict) -> "Simulation":
+        self = cls.__new__(cls)
+        self.scene = scene
+        self.n = scene.system.n_particles
+        self.grid = tuple(snap["grid"])
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = snap["rng_state"]
+        st = {k: np.array(v) for k, v in snap["arrays"].items()}
+        if int(st["cnt"][core.C_FLIGHTS]) != 0:
+            raise ValueError("snapshot taken with unflushed flights")
+        for k in _FLIGHT_BUFFERS:
+            st[k] = np.zeros(FLIGHT_BUFFER)
+        for k in ("prm", "acc", "urand") + _FLIGHT_BUFFERS + _FLOAT_STATE:
+            st[k] = st[k].astype(float)
+        for k in ("cnt", "iprm") + _INT_STATE:
+            st[k] = st[k].astype(np.int64)
+        self._state = self._containers(st)
+        return self
