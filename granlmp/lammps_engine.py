@@ -1,0 +1,592 @@
+"""The LAMMPS engine: a Scene run as a soft-sphere LAMMPS simulation.
+
+The physics lives in one plain input, ``inputs/lammps/heated_box.in``; this
+module renders its ``-var`` values from the scene, writes the shared initial
+state (:func:`granlmp.placement.initial_state`) as a data file, drives the run
+in sample intervals through the LAMMPS Python module, extracts frames
+in-process at every sample time into the engine-agnostic
+:class:`analysis.observables.SceneSampler`, and writes the run directory.
+
+Serial runs happen in this process.  ``n_procs > 1`` starts
+``mpiexec -n K python -m granlmp.lammps_engine --worker OUT`` (the mpich
+wheel's mpiexec); every rank drives the same LAMMPS instance, rank 0 samples
+and writes.
+
+Time step (see docs/lammps_engine.md): the undamped binary contact time at
+reduced mass 1/2, hooke ``t_c = pi / sqrt(2 k)``, hertz
+``t_c = 2.9432 (5 / (4 k_eff))^(2/5) v^(-1/5)`` with ``k_eff = k / 2`` (pair
+granular hertz: F = k a delta, a = sqrt(delta / 4)) at the relative speed
+``v = 6 sqrt(T_w)``, divided by ``lammps.steps_per_contact`` and lowered so that
+a sample interval is a whole number of steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from granlmp.placement import STREAM_ENGINE, initial_state, rng_streams
+from granlmp.rundir import RunDir, TimeseriesWriter
+from granlmp.scene import Scene
+
+INPUT_FILE = Path(__file__).resolve().parent.parent / "inputs" / "lammps" / "heated_box.in"
+#: Relative speed, in units of sqrt(T_w), at which the hertz contact time and the
+#: predicted overlap are evaluated: 6 standard deviations of one component of
+#: the relative velocity (variance 2 T_w) is 8.5 sqrt(T_w); 6 covers all but
+#: ~1e-4 of collisions at T = T_w (the gas is colder than T_w away from the wall).
+CONTACT_SPEED = 6.0
+#: Fewer time steps per contact than this is refused (velocity Verlet is
+#: unstable above omega dt = 2, i.e. below pi/2 steps; the restitution error
+#: grows as 1/steps, see docs/lammps_engine.md).
+MIN_STEPS_PER_CONTACT = 5.0
+#: Largest overlap allowed, as a fraction of d.
+MAX_OVERLAP = 0.10
+LOG_NAME = "lammps.log"
+RESTART_NAME = "lammps.restart"
+DATA_NAME = "initial.data"
+PREFIX = "lammps"
+
+
+class RunError(RuntimeError):
+    """A LAMMPS run that cannot go on; ``str(err)`` names the cause and the scene key to change."""
+
+
+# ----------------------------------------------------------------------------- time step
+def contact_time(model: str, stiffness: float, relative_speed: float) -> float:
+    """Undamped binary contact time [time] of two unit-mass disks (reduced mass 1/2).
+
+    hooke: ``pi / sqrt(2 k)`` (independent of speed).  hertz (pair granular:
+    F = k a delta, a = sqrt(R delta), R = 1/4): F = k_eff delta^(3/2) with
+    k_eff = k/2, ``t_c = 2.9432 (5 / (4 k_eff))^(2/5) v^(-1/5)`` (Hertz's result
+    for reduced mass 1/2 at approach speed v).
+    """
+    if model == "hooke":
+        return math.pi / math.sqrt(2.0 * stiffness)
+    k_eff = 0.5 * stiffness
+    return 2.9432 * (5.0 / (4.0 * k_eff)) ** 0.4 * relative_speed ** (-0.2)
+
+
+def predicted_max_overlap(model: str, stiffness: float, relative_speed: float) -> float:
+    """Largest overlap [length] of an undamped head-on contact at ``relative_speed``.
+
+    hooke: ``v / sqrt(2 k)``; hertz: ``(5 v^2 / (8 k_eff))^(2/5)`` with
+    k_eff = k/2 (energy balance mu v^2/2 = (2/5) k_eff delta^(5/2), mu = 1/2).
+    """
+    if model == "hooke":
+        return relative_speed / math.sqrt(2.0 * stiffness)
+    k_eff = 0.5 * stiffness
+    return (5.0 * 0.5 * relative_speed ** 2 / (4.0 * k_eff)) ** 0.4
+
+
+@dataclass(frozen=True)
+class TimeStep:
+    """dt [time], the contact time t_c [time] it came from, and steps per sample interval."""
+
+    dt: float
+    contact_time: float
+    steps_per_sample: int
+    predicted_overlap: float
+
+
+def time_step(scene: Scene) -> TimeStep:
+    """dt = t_c / steps_per_contact, lowered to divide the sample interval; checked.
+
+    Raises
+    ------
+    RunError
+        when steps_per_contact is below MIN_STEPS_PER_CONTACT or the predicted
+        overlap at the contact speed exceeds MAX_OVERLAP d.
+    """
+    lc = scene.lammps
+    speed = CONTACT_SPEED * math.sqrt(scene.heated_wall.temperature)
+    tc = contact_time(lc.normal_model, lc.stiffness, speed)
+    if lc.steps_per_contact < MIN_STEPS_PER_CONTACT:
+        raise RunError(f"time step t_c/{lc.steps_per_contact:g} = {tc / lc.steps_per_contact:.3g} is too large "
+                       f"for the contact time t_c = {tc:.3g} of {lc.normal_model} at stiffness {lc.stiffness:g} "
+                       f"(velocity Verlet needs dt < 0.64 t_c and restitution errors grow as 1/steps); "
+                       f"set lammps.steps_per_contact >= {MIN_STEPS_PER_CONTACT:g}")
+    overlap = predicted_max_overlap(lc.normal_model, lc.stiffness, speed)
+    if overlap > MAX_OVERLAP:
+        need = _stiffness_for_overlap(lc.normal_model, speed, MAX_OVERLAP)
+        raise RunError(f"stiffness {lc.stiffness:g} is too soft: a contact at relative speed {speed:.3g} "
+                       f"overlaps {overlap:.3g} d, above {MAX_OVERLAP:g} d; raise lammps.stiffness to >= {need:.3g}")
+    ratio = scene.run.equilibration_time / scene.run.sample_interval
+    if abs(ratio - round(ratio)) > 1e-6:
+        raise RunError(f"run.equilibration_time = {scene.run.equilibration_time:g} is not a whole number of "
+                       f"run.sample_interval = {scene.run.sample_interval:g}; the LAMMPS engine samples on "
+                       "whole intervals: change run.equilibration_time")
+    dt0 = tc / lc.steps_per_contact
+    n = int(math.ceil(scene.run.sample_interval / dt0 - 1e-9))
+    return TimeStep(scene.run.sample_interval / n, tc, n, overlap)
+
+
+def _stiffness_for_overlap(model: str, speed: float, overlap: float) -> float:
+    if model == "hooke":
+        return (speed / overlap) ** 2 / 2.0
+    return 2.0 * 5.0 * 0.5 * speed ** 2 / (4.0 * overlap ** 2.5)
+
+
+# ----------------------------------------------------------------------------- inputs
+def engine_seed(scene: Scene) -> int:
+    """The positive LAMMPS integer seed (heated wall) derived from the scene seed."""
+    rng = rng_streams(scene.run.seed)[STREAM_ENGINE]
+    return int(rng.integers(1, 900_000_000))
+
+
+def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str = "initial.data",
+                    restart_in: str = "heated_box.restart",
+                    drive: str = "engine", dump_every: int = 0, mfp: int = 1) -> dict[str, str]:
+    """The ``-var`` values of heated_box.in for a scene (all as strings)."""
+    ts = time_step(scene)
+    s, hw, run, lc = scene.system, scene.heated_wall, scene.run, scene.lammps
+    return {
+        "N": str(s.n_particles), "L": repr(s.length), "W": repr(s.width), "r": repr(s.restitution),
+        "model": lc.normal_model, "kn": repr(lc.stiffness), "spc": repr(lc.steps_per_contact),
+        "dt": repr(ts.dt), "vcontact": repr(CONTACT_SPEED), "Tw": repr(hw.temperature),
+        "wall": hw.kind, "accom": repr(hw.accommodation), "T0": repr(s.initial_temperature),
+        "seed": str(engine_seed(scene)), "skin": repr(lc.skin), "start": start, "data": data,
+        "restart_in": restart_in, "teq": repr(run.equilibration_time), "tsamp": repr(run.sampling_time),
+        "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "mfp": str(mfp),
+        "dump_every": str(dump_every), "out": prefix, "drive": drive,
+    }
+
+
+def command_line(variables: dict[str, str]) -> list[str]:
+    """``-var NAME VALUE`` arguments for lmp or the Python module."""
+    args = []
+    for k, v in variables.items():
+        args += ["-var", k, v]
+    return args
+
+
+def write_data_file(path, scene: Scene) -> None:
+    """The shared initial state (placement.initial_state) as a LAMMPS data file (atom_style sphere)."""
+    pos, vel = initial_state(scene)
+    s = scene.system
+    lines = ["LAMMPS data file: granlmp initial state, scene " + scene.name, "",
+             f"{s.n_particles} atoms", "1 atom types", "",
+             f"0.0 {s.length!r} xlo xhi", f"0.0 {s.width!r} ylo yhi", "-0.5 0.5 zlo zhi", "",
+             "Atoms # sphere", ""]
+    density = 1.0 / (math.pi / 4.0)  # mass 1 for diameter 1 (2D: mass = density * area)
+    lines += [f"{i + 1} 1 1.0 {density!r} {float(p[0])!r} {float(p[1])!r} 0.0" for i, p in enumerate(pos)]
+    lines += ["", "Velocities", ""]
+    lines += [f"{i + 1} {float(v[0])!r} {float(v[1])!r} 0.0 0.0 0.0 0.0" for i, v in enumerate(vel)]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+# ----------------------------------------------------------------------------- the run
+class _Progress:
+    def __init__(self, total_time: float, quiet: bool, start_time: float):
+        self.total, self.quiet, self.t0 = total_time, quiet, start_time
+        self.wall0 = time.monotonic()
+        self.last = 0.0
+
+    def update(self, t: float, force: bool = False) -> None:
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < 2.0:
+            return
+        self.last = now
+        elapsed = now - self.wall0
+        rate = (t - self.t0) / elapsed if elapsed > 0 else float("nan")
+        left = (self.total - t) / rate if rate > 0 else float("nan")
+        print(f"lammps: t = {t:.1f} / {self.total:.1f}  {rate:.2f} time units/s  ~{left:.0f} s left",
+              file=sys.stderr, flush=True)
+
+
+def _gather(lmp, name: str, n: int) -> np.ndarray:
+    data = lmp.gather_atoms(name, 1, 3)
+    return np.ctypeslib.as_array(data).reshape(n, 3).astype(float)
+
+
+def _extract_fix_vector(lmp, fix: str, n: int) -> np.ndarray:
+    lammps = sys.modules["lammps"]
+    return np.array([lmp.extract_fix(fix, lammps.LMP_STYLE_GLOBAL, lammps.LMP_TYPE_VECTOR, i)
+                     for i in range(n)])
+
+
+class _FlightFile:
+    """Reads the blocks fix ave/time (mode vector) appends to PREFIX.flights, as they come.
+
+    (The library's extract_fix reports one row for this fix, so the file, which
+    fix ave/time flushes after every output, is read instead.)
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.offset = 0
+
+    def next_block(self, step: int, bins: int) -> np.ndarray:
+        with open(self.path) as fh:
+            fh.seek(self.offset)
+            while True:
+                line = fh.readline()
+                if not line:
+                    raise RunError(f"{self.path}: no flight tally for step {step}; the LAMMPS output is incomplete")
+                if line.startswith("#") or not line.strip():
+                    continue
+                head = line.split()
+                rows = [fh.readline().split() for _ in range(int(head[1]))]
+                if int(head[0]) == step:
+                    self.offset = fh.tell()
+                    out = np.zeros((2, bins))
+                    for row in rows:
+                        out[:, int(row[0]) - 1] = float(row[1]), float(row[2])
+                    return out
+
+
+@dataclass
+class _State:
+    """What a resumed run needs besides the LAMMPS restart (pickled to checkpoint.pkl)."""
+
+    sampler: object
+    time: float
+    ke0: float
+    collisions: float = 0.0
+    injected: float = 0.0
+    hits: float = 0.0
+    impulse_far: float = 0.0
+    impulse_side: float = 0.0
+    window: dict = None  # the same tallies over the sampling window
+    max_overlap: float = 0.0
+    ke_window_start: float = float("nan")
+    wall_time: float = 0.0
+    atom_steps: float = 0.0
+    loop_time: float = 0.0
+
+
+def _stop_requested(flag_path: Path, got_signal: list) -> int:
+    return int(bool(got_signal) or flag_path.exists())
+
+
+def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
+    """Drive LAMMPS (on every rank when under mpiexec); rank 0 samples and writes."""
+    from analysis.frames import Frame
+    from analysis.observables import SceneSampler
+    lammps_mod = _load()
+    rd = RunDir(out_dir)
+    ts = time_step(scene)
+    nint = ts.steps_per_sample
+    restart = out_dir / RESTART_NAME
+    stop_file = out_dir / ".stop"
+    lc_args = ["-screen", "none", "-nocite", "-log", str(out_dir / LOG_NAME)]
+    state: _State | None = None
+    if resume:
+        if not restart.exists() or not rd.checkpoint_file.exists():
+            raise RunError(f"{out_dir}: no {RESTART_NAME} and checkpoint.pkl to resume from; run without --resume")
+        with open(rd.checkpoint_file, "rb") as fh:
+            state = pickle.load(fh)
+        lc_args[-1] = str(out_dir / f"lammps.resume{int(time.time())}.log")
+    variables = input_variables(scene, str(out_dir / PREFIX),
+                                start="restart" if resume else "data", data=str(out_dir / DATA_NAME),
+                                restart_in=str(restart),
+                                dump_every=_dump_every(scene), mfp=1)
+    try:
+        lmp = lammps_mod.lammps(cmdargs=lc_args + command_line(variables))
+    except Exception as err:  # LAMMPS raises plain Exceptions
+        raise RunError(f"LAMMPS could not start: {err}") from None
+    rank = lmp.extract_setting("world_rank")
+    writer = None
+    got_signal: list = []
+    handlers = {}
+    if rank == 0:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handlers[sig] = signal.signal(sig, lambda s, f: got_signal.append(s))
+    status = "interrupted"
+    error: RunError | None = None
+    n = scene.system.n_particles
+    length, width = scene.system.length, scene.system.width
+    t_eq, t_end = scene.run.equilibration_time, scene.total_time
+    try:
+        try:
+            lmp.file(str(INPUT_FILE))
+            lmp.command("variable stopflag equal 0")
+            lmp.command("variable stopme atom v_stopflag")
+            lmp.command("compute stopred all reduce max v_stopme")
+            lmp.command(f"thermo_style custom step time atoms v_kinetic v_overlap c_stopred")
+            lmp.command(f"thermo {nint}")
+            lmp.command("thermo_modify norm no lost error")
+        except Exception as err:
+            raise RunError(f"LAMMPS rejected the input: {_lammps_message(err)}") from None
+        step0 = int(lmp.get_thermo("step"))
+        if state is None:
+            vel = _gather(lmp, "v", n)
+            ke0 = 0.5 * float((vel[:, :2] ** 2).sum())
+            state = _State(sampler=SceneSampler.for_scene(scene) if rank == 0 else None, time=0.0, ke0=ke0,
+                           window={"collisions": 0.0, "injected": 0.0, "hits": 0.0, "far": 0.0, "side": 0.0},
+                           ke_window_start=ke0 if t_eq == 0 else float("nan"))
+        if rank == 0:
+            writer = TimeseriesWriter(rd.timeseries_file, resume_after=state.time if resume else None)
+            if not resume:
+                writer.write(0.0, state.ke0 / n, state.ke0, 0, 0.0, 0.0)
+        progress = _Progress(t_end, quiet or rank != 0, state.time)
+        checkpoint_every = max(1, int(round(scene.run.sampling_time / scene.run.blocks / scene.run.sample_interval)))
+        k = int(round(state.time / scene.run.sample_interval))
+        k0 = k
+        flight_file = _FlightFile(Path(variables["out"] + ".flights"))
+        k_end = int(round(t_end / scene.run.sample_interval))
+        first = True
+        wall_start = time.monotonic()
+        while k < k_end:
+            flag = _stop_requested(stop_file, got_signal) if rank == 0 else 0
+            lmp.command(f"variable stopflag equal {flag}")
+            loop0 = time.perf_counter()
+            try:
+                lmp.command(f"run {nint} pre {'yes' if first else 'no'} post no")
+            except Exception as err:
+                raise RunError(_classify(err)) from None
+            state.loop_time += time.perf_counter() - loop0
+            state.atom_steps += float(nint) * n
+            first = False
+            lmp.command("set group all z 0.0")
+            k += 1
+            t = k * scene.run.sample_interval
+            state.time = t
+            natoms = int(lmp.get_natoms())
+            if natoms != n:
+                raise RunError(f"{n - natoms} atoms lost at t = {t:g}; lower the time step "
+                               "(raise lammps.steps_per_contact) or raise lammps.stiffness")
+            overlap = max(0.0, float(lmp.extract_variable("overlap")))
+            state.max_overlap = max(state.max_overlap, overlap)
+            walls = _extract_fix_vector(lmp, "wallacc", 4)
+            collisions = float(lmp.extract_fix("onsetacc", lammps_mod.LMP_STYLE_GLOBAL,
+                                               lammps_mod.LMP_TYPE_SCALAR, 0, 0))
+            if scene.measure.mean_free_path and t > t_eq + 1e-9:
+                bins = scene.measure.bins
+                flights = flight_file.next_block(step0 + k * nint - k0 * nint, bins) if rank == 0 else None
+            pos = _gather(lmp, "x", n)
+            vel = _gather(lmp, "v", n)
+            stop_all = float(lmp.extract_compute("stopred", lammps_mod.LMP_STYLE_GLOBAL,
+                                                 lammps_mod.LMP_TYPE_SCALAR)) > 0.5
+            if rank == 0:
+                state.collisions += collisions
+                state.injected += walls[0]
+                state.hits += walls[1]
+                state.impulse_far += walls[2]
+                state.impulse_side += walls[3]
+                ke = 0.5 * float((vel[:, :2] ** 2).sum())
+                if abs(t - t_eq) < 1e-9 * max(1.0, t_eq):
+                    state.ke_window_start = ke
+                if t > t_eq + 1e-9:
+                    w = state.window
+                    w["collisions"] += collisions
+                    w["injected"] += walls[0]
+                    w["hits"] += walls[1]
+                    w["far"] += walls[2]
+                    w["side"] += walls[3]
+                    frame = Frame(time=t, length=length, width=width, positions=pos[:, :2].copy(),
+                                  velocities=vel[:, :2].copy())
+                    state.sampler.sample(frame)
+                    if scene.measure.mean_free_path:
+                        state.sampler.flights.acc.add(t, np.stack([np.rint(flights[0]), flights[1]]))
+                writer.write(t, ke / n, ke, int(round(state.collisions)), state.injected,
+                             state.injected - (ke - state.ke0))
+                progress.update(t)
+            if overlap > MAX_OVERLAP:
+                raise RunError(f"overlap {overlap:.3g} d at t = {t:g} exceeds {MAX_OVERLAP:g} d; "
+                               "raise lammps.stiffness")
+            if stop_all:
+                break
+            if k % checkpoint_every == 0 or k == k_end:
+                _checkpoint(lmp, rank, rd, state, restart)
+        else:
+            status = "complete"
+        state.wall_time += time.monotonic() - wall_start
+        _checkpoint(lmp, rank, rd, state, restart)
+    except RunError as err:
+        error = err
+    finally:
+        for sig, h in handlers.items():
+            signal.signal(sig, h)
+        if writer is not None:
+            writer.close()
+    try:
+        version = lmp.version()
+    except Exception:
+        version = None
+    summary = None
+    if rank == 0 and state is not None and state.sampler is not None:
+        summary = _finish(scene, rd, state, status, version, ts)
+    try:
+        lmp.close()
+    except Exception:
+        pass
+    if error is not None:
+        raise error
+    return summary
+
+
+def _dump_every(scene: Scene) -> int:
+    ti = scene.measure.trajectory_interval
+    if ti <= 0:
+        return 0
+    return max(1, int(round(ti / scene.run.sample_interval)))
+
+
+def _checkpoint(lmp, rank: int, rd: RunDir, state: _State, restart: Path) -> None:
+    tmp = restart.with_name(restart.name + ".tmp")
+    lmp.command(f"write_restart {tmp}")
+    if rank == 0:
+        os.replace(tmp, restart)
+        blob = pickle.dumps(state)
+        ck = rd.checkpoint_file
+        ck_tmp = ck.with_name(ck.name + ".tmp")
+        ck_tmp.write_bytes(blob)
+        os.replace(ck_tmp, ck)
+
+
+def _finish(scene: Scene, rd: RunDir, state: _State, status: str, version, ts: TimeStep) -> dict:
+    """profiles.csv, velocity_hist.npz and summary.json (last) from what was measured."""
+    w = state.window
+    sampling_done = max(0.0, state.time - scene.run.equilibration_time)
+    if state.sampler.profiles.acc.n_blocks:
+        rd.write_profiles(state.sampler.profile_columns())
+        hist = state.sampler.histogram_arrays()
+        if hist is not None:
+            rd.write_histograms(hist)
+    ke_now = _last_ke(rd)
+    dissipated = (w["injected"] - (ke_now - state.ke_window_start)) if sampling_done > 0 else 0.0
+    summary = {
+        "engine": "lammps", "engine_version": version, "seed": scene.run.seed, "status": status,
+        "wall_time_s": state.wall_time, "simulated_time": state.time, "sampling_time": sampling_done,
+        "n_particles": scene.system.n_particles, "collisions_sampled": int(round(w["collisions"])),
+        "wall_hits_sampled": int(round(w["hits"])), "energy_injected": w["injected"],
+        "energy_dissipated": dissipated,
+        "pressure_far_wall": w["far"] / (sampling_done * scene.system.width) if sampling_done > 0 else None,
+        "pressure_side_walls": (w["side"] / (sampling_done * 2.0 * scene.system.length)
+                                if sampling_done > 0 else None),
+        "steps": int(round(state.time / ts.dt)), "timestep": ts.dt, "contact_time": ts.contact_time,
+        "steps_per_sample": ts.steps_per_sample,
+        "atom_steps_per_second": state.atom_steps / state.loop_time if state.loop_time > 0 else None,
+        "max_overlap": state.max_overlap, "atoms_lost": 0,
+    }
+    rd.write_summary(summary)
+    return summary
+
+
+def _last_ke(rd: RunDir) -> float:
+    ts = rd.read_timeseries()
+    return float(ts["kinetic_energy"][-1])
+
+
+def _lammps_message(err: Exception) -> str:
+    text = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
+    for ln in text:
+        if "ERROR" in ln:
+            return ln
+    return text[0] if text else type(err).__name__
+
+
+def _classify(err: Exception) -> str:
+    msg = _lammps_message(err)
+    if "Lost atoms" in msg:
+        return (f"LAMMPS lost atoms ({msg}); lower the time step (raise lammps.steps_per_contact) "
+                "or raise lammps.stiffness")
+    return f"LAMMPS error: {msg}; check the lammps table of the scene"
+
+
+def _load():
+    from granlmp.lammps_loader import load_lammps
+    return load_lammps()
+
+
+# ----------------------------------------------------------------------------- entry points
+def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = False, n_procs: int = 1) -> dict:
+    """Run a scene with LAMMPS and write the run directory; return the summary.
+
+    Parameters
+    ----------
+    scene : Scene
+        Ignored with ``resume=True`` (scene.toml of out_dir is read instead).
+    out_dir : path
+    resume : bool
+        Continue from ``lammps.restart`` and ``checkpoint.pkl`` of out_dir.
+    quiet : bool
+        No progress on stderr.
+    n_procs : int
+        MPI ranks; > 1 runs under the mpich wheel's ``mpiexec -n n_procs``.
+
+    Raises
+    ------
+    RunError
+        lost atoms, a LAMMPS error, a time step too large for the stiffness, an
+        overlap above 10% of d; the partial output is marked interrupted.
+    """
+    out = Path(out_dir)
+    rd = RunDir(out).create()
+    if resume:
+        scene = rd.read_scene()
+    time_step(scene)  # refuse bad settings before writing anything else
+    if not resume:
+        rd.write_scene(scene)
+        write_data_file(out / DATA_NAME, scene)
+        for stale in (out / ".stop", rd.summary_file):
+            stale.unlink(missing_ok=True)
+    if n_procs <= 1:
+        return _run(scene, out, resume, quiet)
+    return _run_mpi(out, resume, quiet, n_procs)
+
+
+def _run_mpi(out: Path, resume: bool, quiet: bool, n_procs: int) -> dict:
+    from granlmp.lammps_loader import mpiexec_path
+    cmd = [mpiexec_path(), "-n", str(n_procs), sys.executable, "-m", "granlmp.lammps_engine",
+           "--worker", str(out)] + (["--resume"] if resume else []) + (["--quiet"] if quiet else [])
+    stop = out / ".stop"
+    stop.unlink(missing_ok=True)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    old = {s: signal.signal(s, lambda *_: stop.touch()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        _, err = proc.communicate()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    lines = [ln for ln in (err or "").splitlines() if ln.strip()]
+    if not quiet:
+        for ln in lines:
+            if ln.startswith("lammps: t ="):
+                print(ln, file=sys.stderr)
+    for ln in lines:
+        if ln.startswith("RunError: "):
+            raise RunError(ln[len("RunError: "):])
+    if proc.returncode != 0:
+        raise RunError(f"mpiexec -n {n_procs} failed (exit {proc.returncode}): "
+                       f"{lines[-1] if lines else 'no message'}")
+    return RunDir(out).read_summary()
+
+
+def _worker(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m granlmp.lammps_engine")
+    ap.add_argument("--worker", required=True)
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    out = Path(args.worker)
+    scene = RunDir(out).read_scene()
+    try:
+        _run(scene, out, args.resume, args.quiet)
+    except RunError as err:
+        print(f"RunError: {err}", file=sys.stderr, flush=True)
+        return 1
+    return 0
+
+
+def bench_main(argv=None) -> int:
+    """The benchmark of issue 4 (see benchmarks/bench_lammps.py)."""
+    from granlmp.lammps_bench import main
+    return main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(_worker())
