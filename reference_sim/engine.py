@@ -15,6 +15,7 @@ differences from their values at the start of the sampling window.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import pickle
@@ -331,9 +332,14 @@ def write_dump_frame(fh, frame: Frame) -> int:
             f"ITEM: NUMBER OF ATOMS\n{n}\n"
             f"ITEM: BOX BOUNDS ff ff pp\n0 {frame.length!r}\n0 {frame.width!r}\n-0.5 0.5\n"
             "ITEM: ATOMS id type x y z vx vy vz\n")
-    table = np.column_stack([np.arange(1, n + 1), np.ones(n), frame.positions[:, 0], frame.positions[:, 1],
-                             np.zeros(n), frame.velocities[:, 0], frame.velocities[:, 1], np.zeros(n)])
-    lines = [f"{int(r[0])} 1 {r[2]!r} {r[3]!r} 0 {r[5]!r} {r[6]!r} 0" for r in table]
+    buf = io.StringIO()
+    buf.write(head)
+    table = np.column_stack([frame.positions, frame.velocities])
+    np.savetxt(buf, table, fmt="%.17g")
+    rows = buf.getvalue().split("\n")
+    body = rows[-n - 1:-1]  # the n table rows
+    lines = [f"{k + 1} 1 {x} {y} 0 {vx} {vy} 0" for k, (x, y, vx, vy) in
+             enumerate(row.split(" ") for row in body)]
     data = (head + "\n".join(lines) + "\n").encode()
     fh.write(data)
     fh.flush()

@@ -1,0 +1,151 @@
+"""reference_sim, tier 1: collisions, walls and the heated wall against closed forms.
+
+These drive :class:`reference_sim.simulation.Simulation` directly with hand-made
+states (two disks, one disk), so each number below follows from the model.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from granlmp.scene import scene_from_dict
+from reference_sim.simulation import Simulation
+
+
+def tiny_scene(n, length=10.0, width=10.0, restitution=1.0, kind="specular", **heated):
+    return scene_from_dict({
+        "name": "mechanics",
+        "system": {"n_particles": n, "length": length, "width": width, "restitution": restitution},
+        "heated_wall": {"kind": kind, **heated},
+        "run": {"equilibration_time": 0.0, "sampling_time": 10.0, "sample_interval": 1.0, "blocks": 2},
+        "measure": {"mean_free_path": False},
+        "reference": {"tc": 0.0},
+    })
+
+
+def two_disks(restitution, pos, vel):
+    scene = tiny_scene(2, restitution=restitution)
+    return Simulation(scene, np.array(pos, float), np.array(vel, float))
+
+
+@pytest.mark.parametrize("restitution", [1.0, 0.8, 0.0])
+def test_head_on_collision(restitution):
+    # Disks at x = 3 and 6 closing at speed 2 touch (distance 1) at t = 1; the paper's
+    # matrix gives v1' = ((1-r) v1 + (1+r) v2)/2 = -r, v2' = +r, and loses (1/4)(1-r^2) 2^2.
+    sim = two_disks(restitution, [[3.0, 5.0], [6.0, 5.0]], [[1.0, 0.0], [-1.0, 0.0]])
+    assert sim.advance(1.5, 10_000) == 0
+    c = sim.counters()
+    assert c["collisions"] == 1
+    v = sim.velocities()
+    np.testing.assert_allclose(v, [[-restitution, 0.0], [restitution, 0.0]], atol=1e-14)
+    np.testing.assert_allclose(sim.positions_at(1.5), [[4.0 - 0.5 * restitution, 5.0],
+                                                       [5.0 + 0.5 * restitution, 5.0]], atol=1e-13)
+    assert c["energy_dissipated"] == pytest.approx(1.0 - restitution ** 2, abs=1e-14)
+    assert sim.kinetic_energy() == pytest.approx(restitution ** 2, abs=1e-14)
+
+
+def test_oblique_collision():
+    # Closed form: contact time from |dr + dv t| = 1, normal n at contact, tangential
+    # components unchanged, normal ones through the paper's matrix; momentum conserved.
+    r = 0.7
+    p1, p2 = np.array([2.0, 4.0]), np.array([6.0, 4.6])
+    v1, v2 = np.array([1.3, 0.2]), np.array([-0.9, -0.1])
+    sim = two_disks(r, [p1, p2], [v1, v2])
+    dr, dv = p1 - p2, v1 - v2
+    b, a, c = dr @ dv, dv @ dv, dr @ dr - 1.0
+    t_contact = (-b - math.sqrt(b * b - a * c)) / a
+    n = (dr + dv * t_contact)
+    n /= np.linalg.norm(n)
+    v1n, v2n = v1 @ n, v2 @ n
+    m = 0.5 * np.array([[1 - r, 1 + r], [1 + r, 1 - r]])
+    v1n_new, v2n_new = m @ [v1n, v2n]
+    v1_new = v1 + (v1n_new - v1n) * n
+    v2_new = v2 + (v2n_new - v2n) * n
+    t_end = t_contact + 0.3  # before either disk reaches a wall
+    assert sim.advance(t_end, 10_000) == 0
+    assert sim.counters()["collisions"] == 1
+    np.testing.assert_allclose(sim.velocities(), [v1_new, v2_new], atol=1e-13)
+    np.testing.assert_allclose(sim.positions_at(t_end),
+                               [p1 + v1 * t_contact + v1_new * 0.3, p2 + v2 * t_contact + v2_new * 0.3],
+                               atol=1e-12)
+    np.testing.assert_allclose(sim.velocities().sum(axis=0), v1 + v2, atol=1e-14)
+    assert sim.counters()["energy_dissipated"] == pytest.approx(0.25 * (1 - r * r) * (v1n - v2n) ** 2, rel=1e-12)
+
+
+def test_miss_and_receding_pairs_do_not_collide():
+    sim = two_disks(0.5, [[3.0, 3.0], [6.0, 4.2]], [[1.0, 0.0], [-1.0, 0.0]])  # offset 1.2 > 1: miss
+    sim.advance(2.5, 10_000)
+    sim2 = two_disks(0.5, [[3.0, 5.0], [4.0, 5.0]], [[-0.1, 0.0], [0.1, 0.0]])  # touching, receding
+    sim2.advance(1.0, 10_000)
+    assert sim.counters()["collisions"] == 0 and sim2.counters()["collisions"] == 0
+
+
+def test_disk_bouncing_between_walls():
+    # One disk along x between the specular walls: its centre moves on a triangle wave
+    # between 1/2 and L - 1/2, and every far-wall hit transfers momentum 2|v_x|.
+    length, speed = 7.0, 1.7
+    sim = Simulation(tiny_scene(1, length=length), np.array([[2.0, 5.0]]), np.array([[speed, 0.0]]))
+    t_end = 40.0
+    sim.advance(t_end, 100_000)
+    span = length - 1.0
+    s = (2.0 - 0.5 + speed * t_end) % (2 * span)
+    x_expected = 0.5 + (s if s <= span else 2 * span - s)
+    assert sim.positions_at(t_end)[0, 0] == pytest.approx(x_expected, abs=1e-11)
+    hits_far = math.floor((2.0 - 0.5 + speed * t_end - span) / (2 * span)) + 1
+    c = sim.counters()
+    assert c["far_wall_hits"] == hits_far
+    assert c["momentum_far_wall"] == pytest.approx(2 * speed * hits_far, rel=1e-12)
+    assert abs(sim.velocities()[0, 0]) == pytest.approx(speed, rel=1e-15)
+
+
+def emitted_velocities(kind, n_emissions, temperature=1.0, **heated):
+    """(incoming |v_x|, emitted v_x, emitted v_y) of n_emissions heated-wall events of one disk."""
+    sim = Simulation(tiny_scene(1, length=2.0, width=2.0, kind=kind, temperature=temperature, **heated),
+                     np.array([[1.0, 1.0]]), np.array([[-1.0, 0.3]]))
+    out = np.empty((n_emissions, 3))
+    k, hits = 0, 0
+    t = 0.0
+    while k < n_emissions:
+        v_before = sim.velocities()[0]
+        t += 1e6
+        sim.advance(t, 1)  # exactly one event
+        c = sim.counters()["heated_wall_hits"]
+        if c != hits:
+            hits = c
+            out[k] = (abs(v_before[0]), *sim.velocities()[0])
+            k += 1
+        t = sim.time
+    return out
+
+
+def test_thermal_wall_emits_the_flux_maxwellian():
+    # v_x: P(v_x) = (v_x/T_w) exp(-v_x^2/2T_w), CDF 1 - exp(-v^2/2T_w); v_y ~ N(0, T_w).
+    # Kolmogorov-Smirnov p-values; with the fixed seed they are fixed numbers, the
+    # threshold 1e-3 rejects a wrong distribution (e.g. T_w off by 5%: p ~ 1e-10 at n = 20000).
+    tw = 2.0
+    n = 20_000
+    _, vx, vy = emitted_velocities("thermal", n, temperature=tw).T
+    assert (vx > 0).all()
+    assert stats.kstest(vx, lambda v: 1.0 - np.exp(-v * v / (2 * tw))).pvalue > 1e-3
+    assert stats.kstest(vy, stats.norm(scale=math.sqrt(tw)).cdf).pvalue > 1e-3
+    # mean emitted energy: <v_x^2>/2 + <v_y^2>/2 = T_w + T_w/2 = 1.5 T_w; 4 standard errors
+    energy = 0.5 * (vx ** 2 + vy ** 2)
+    assert abs(energy.mean() - 1.5 * tw) < 4 * energy.std(ddof=1) / math.sqrt(n)
+
+
+def test_maxwell_wall_accommodation():
+    # With probability a the disk is re-emitted thermally, else reflected (|v_x| kept).
+    # Reflections are recognised by |v_x| unchanged; binomial error sqrt(a(1-a)/n), 4 sigma.
+    a, n = 0.3, 4000
+    vin, vx, _ = emitted_velocities("maxwell", n, accommodation=a).T
+    specular = np.isclose(vx, vin, rtol=1e-13)
+    thermal_fraction = 1.0 - specular.mean()
+    assert abs(thermal_fraction - a) < 4 * math.sqrt(a * (1 - a) / n)
+
+
+def test_specular_heated_wall_reflects():
+    vin, vx, vy = emitted_velocities("specular", 50).T
+    np.testing.assert_allclose(vx, vin, rtol=1e-14)
+    np.testing.assert_allclose(np.abs(vy), 0.3, rtol=1e-14)
