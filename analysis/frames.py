@@ -46,11 +46,20 @@ def frames_from_lammps_dump(path, length: float, width: float, timestep: float,
                             origin: tuple[float, float] = (0.0, 0.0)) -> Iterator[Frame]:
     """Stream frames from a LAMMPS text dump (``dump custom ... id type x y z vx vy vz``).
 
-    MDAnalysis shifts coordinates so that the box's lower corner is the origin
-    and reports ``ts.time`` as the step number times its own default time step,
-    so the caller gives the dump's true lower corner (``origin``, the box
-    corner the dump was written with) and the LAMMPS ``timestep``.  Atoms are
-    sorted by id, so frames of one dump line up atom by atom.
+    Read with ``MDAnalysis.Universe(path, format="LAMMPSDUMP")``, one frame at
+    a time.  Two MDAnalysis behaviours are undone here (checked against
+    MDAnalysis 2.11 in tests/test_lammps_dump.py):
+
+    * it subtracts the box's lower corner from every coordinate (a box
+      ``-2 10`` in x puts an atom at x = 4.25 at 6.25) and does not expose the
+      corner, so the corner is read from the dump's own ``ITEM: BOX BOUNDS``
+      header and added back; the box must not change between frames (fixed
+      boundaries, as granlmp writes), which is checked;
+    * ``ts.time`` is the step times its own ``dt``; the time is taken as the
+      step (``ts.data["step"]``) times ``timestep`` instead.
+
+    Coordinates and velocities come as float32 (relative precision 6e-8).
+    Atoms are sorted by id, so frames of one dump line up atom by atom.
 
     Parameters
     ----------
@@ -61,29 +70,35 @@ def frames_from_lammps_dump(path, length: float, width: float, timestep: float,
     timestep : float [time]
         dt of the run, to turn steps into time.
     origin : (float, float) [length]
-        Lower corner of the box in the dump's coordinates.
+        The scene's x = 0, y = 0 in the dump's coordinates (0, 0 for granlmp runs).
     """
     import MDAnalysis as mda  # imported here: MDAnalysis is slow to import
+    import warnings
 
-    universe = mda.Universe(str(path), format="LAMMPSDUMP", dt=timestep)
+    lower, dims = _dump_box(path)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Guessed all Masses")
+        universe = mda.Universe(str(path), format="LAMMPSDUMP", dt=timestep)
     order = np.argsort(universe.atoms.ids)
+    shift = np.asarray(lower, dtype=float) - np.asarray(origin, dtype=float)
     for ts in universe.trajectory:
-        pos = universe.atoms.positions[order, :2].astype(float)
-        # MDAnalysis subtracts the lower box corner; restore the scene's frame
-        lower = np.asarray(_dump_lower_corner(universe, ts), dtype=float)
-        pos = pos + lower - np.asarray(origin, dtype=float)
+        if not np.allclose(ts.dimensions[:2], dims, rtol=1e-6):
+            raise ValueError(f"{path}: the box changes at step {ts.data.get('step')}; "
+                             "frames_from_lammps_dump needs a fixed box")
+        if not ts.has_velocities:
+            raise ValueError(f"{path}: the dump has no velocities; write it with vx vy vz")
+        pos = universe.atoms.positions[order, :2].astype(float) + shift
         vel = universe.atoms.velocities[order, :2].astype(float)
-        yield Frame(time=float(ts.data.get("step", ts.frame) * timestep) if "step" in ts.data
-                    else float(ts.time), length=length, width=width,
+        yield Frame(time=float(ts.data["step"]) * timestep, length=length, width=width,
                     positions=pos, velocities=vel)
 
 
-def _dump_lower_corner(universe, ts) -> tuple[float, float]:
-    """The lower box corner MDAnalysis removed from this frame (zero if it kept it)."""
-    reader = universe.trajectory
-    lo = getattr(reader, "_lower_corner", None)
-    if lo is None:
-        lo = ts.data.get("lower_corner")
-    if lo is None:
-        return (0.0, 0.0)
-    return (float(lo[0]), float(lo[1]))
+def _dump_box(path) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Lower corner (x, y) and extent (x, y) of the first frame's ``ITEM: BOX BOUNDS``."""
+    with open(path) as fh:
+        for line in fh:
+            if line.startswith("ITEM: BOX BOUNDS"):
+                xlo, xhi = map(float, fh.readline().split()[:2])
+                ylo, yhi = map(float, fh.readline().split()[:2])
+                return (xlo, ylo), (xhi - xlo, yhi - ylo)
+    raise ValueError(f"{path}: not a LAMMPS dump (no ITEM: BOX BOUNDS)")

@@ -1,0 +1,201 @@
+"""The LAMMPS engine against analytic limits, itself, bare lmp and MPI (real LAMMPS, no mocks)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from granlmp.lammps_engine import (INPUT_FILE, RunError, command_line, contact_time, input_variables,
+                                   run_scene, time_step, write_data_file)
+from granlmp.rundir import RunDir
+from granlmp.scene import scene_from_dict
+
+
+def small_scene(**tables):
+    base = {"name": "small", "system": {"n_particles": 200, "length": 40.0, "width": 20.0, "restitution": 0.95},
+            "run": {"seed": 3, "equilibration_time": 5.0, "sampling_time": 10.0, "sample_interval": 1.0,
+                    "blocks": 5},
+            "measure": {"bins": 8, "velocity_bins": 20}}
+    for table, values in tables.items():
+        base.setdefault(table, {}).update(values)
+    return scene_from_dict(base)
+
+
+def head_on(restitution, steps_per_contact, phase, model="hooke", stiffness=1e5, speed=1.0):
+    """Outgoing/incoming relative speed of a head-on two-disk collision in LAMMPS.
+
+    ``phase`` in [0, 1) shifts the contact onset within a time step.
+    """
+    from granlmp.lammps_loader import load_lammps
+    lammps = load_lammps()
+    dt = contact_time(model, stiffness, 2 * speed) / steps_per_contact
+    gap = 1.0 + 2 * speed * dt * phase
+    lmp = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    try:
+        lmp.commands_string(f"""
+units lj
+dimension 2
+atom_style sphere
+atom_modify map array
+boundary f f p
+region box block 0 20 0 10 -0.5 0.5
+create_box 1 box
+create_atoms 1 single {10 - 0.5 * gap - 5 * speed * dt} 5 0 units box
+create_atoms 1 single {10 + 0.5 * gap + 5 * speed * dt} 5 0 units box
+set type 1 diameter 1.0
+set type 1 mass 1.0
+velocity all set 0 0 0
+set atom 1 vx {speed}
+set atom 2 vx {-speed}
+pair_style granular
+pair_coeff * * {model} {stiffness} {restitution} damping coeff_restitution tangential linear_nohistory 0 0
+comm_modify vel yes
+fix 1 all nve
+fix 2 all enforce2d
+timestep {dt}
+run {int(4 * steps_per_contact) + 20}
+""")
+        lmp.command("variable v1 equal vx[1]")
+        lmp.command("variable v2 equal vx[2]")
+        return (lmp.extract_variable("v2") - lmp.extract_variable("v1")) / (2 * speed)
+    finally:
+        lmp.close()
+
+
+def test_head_on_restitution_default_steps():
+    """Effective restitution at the default 15 steps per contact is within 1.5% of (1 - r).
+
+    The error depends on where in a time step the contact starts (measured
+    -6.3% ... +6.7% of (1 - r) at r = 0.99, relative speed 2); averaged over 16 uniform phases,
+    which is what a gas samples, it must be below 1.5%.  Deterministic, so the
+    tolerance is the issue's requirement itself.
+    """
+    r = 0.99
+    scene = small_scene()
+    e = np.array([head_on(r, scene.lammps.steps_per_contact, (k + 0.5) / 16) for k in range(16)])
+    rel = (e - r) / (1 - r)
+    assert abs(rel.mean()) < 0.015, rel
+    assert np.abs(rel).max() < 0.08, rel
+
+
+def test_hertz_contact_time_formula():
+    """hertz: the contact time formula used for dt gives the measured restitution within 2% of (1-r)."""
+    r = 0.95
+    e = np.array([head_on(r, 15, (k + 0.5) / 8, model="hertz", speed=3.0) for k in range(8)])
+    assert abs(((e - r) / (1 - r)).mean()) < 0.02
+
+
+def test_refuses_too_soft_stiffness():
+    scene = small_scene(lammps={"stiffness": 500.0})
+    with pytest.raises(RunError, match="lammps.stiffness"):
+        time_step(scene)
+
+
+def test_refuses_time_step_above_contact_time():
+    scene = small_scene(lammps={"steps_per_contact": 1.5})
+    with pytest.raises(RunError, match="lammps.steps_per_contact"):
+        time_step(scene)
+    with pytest.raises(RunError):
+        run_scene(scene, "/tmp/never-written", quiet=True)
+
+
+def test_engine_run_directory_and_balances(tmp_path):
+    """A short run writes the whole run directory; the wall tallies are physical.
+
+    Energy: dissipated = injected - Delta KE is bookkeeping, so checked is what
+    is not: dissipation is positive for r < 1, and the far-wall pressure agrees
+    with the kinetic estimate rho_wall <v_x^2> only roughly (factor 2; the
+    test is against sign or unit errors, 10 time units are too short for more).
+    """
+    scene = small_scene()
+    summary = run_scene(scene, tmp_path, quiet=True)
+    rd = RunDir(tmp_path)
+    assert summary["status"] == "complete"
+    for name in ("scene.toml", "summary.json", "profiles.csv", "velocity_hist.npz", "timeseries.csv",
+                 "lammps.log", "lammps.restart"):
+        assert (tmp_path / name).exists(), name
+    assert summary["max_overlap"] < 0.05 and summary["atoms_lost"] == 0
+    assert summary["collisions_sampled"] > 100 and summary["wall_hits_sampled"] > 0
+    assert summary["energy_dissipated"] > 0
+    ts = rd.read_timeseries()
+    assert len(ts["time"]) == 16 and ts["time"][-1] == pytest.approx(15.0)
+    prof = rd.read_profiles()
+    total = np.nansum(prof["density_ratio"]) * 2 / math.sqrt(3) * (40.0 / 8) * 20.0
+    assert total == pytest.approx(200, rel=1e-9)
+    assert np.all(prof["mean_free_path"][np.isfinite(prof["mean_free_path"])] > 0)
+    p_kin = prof["density_ratio"][-1] * 2 / math.sqrt(3) * prof["temperature_x"][-1]
+    assert 0.3 * p_kin < summary["pressure_far_wall"] < 3 * p_kin
+
+
+def test_elastic_equilibrium_uniform():
+    """r = 1, specular walls everywhere: energy is conserved and the density stays uniform.
+
+    With every wall elastic T stays at its initial value: KE drift < 5e-3 (measured
+    2.0e-3 over 15 time units: fix wall/reflect conserves energy only to O(dt)
+    per reflection, the LAMMPS docs say, and the soft contacts store elastic
+    energy at any instant); density per bin
+    within 5 block errors of the mean (5 sigma: 8 bins, no false alarms).
+    """
+    scene = small_scene(system={"restitution": 1.0}, heated_wall={"kind": "specular"})
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        run_scene(scene, d, quiet=True)
+        rd = RunDir(d)
+        ts = rd.read_timeseries()
+        prof = rd.read_profiles()
+    ke = ts["kinetic_energy"]
+    assert np.max(np.abs(ke - ke[0])) / ke[0] < 5e-3
+    inner = prof["reachable_fraction"] == 1.0
+    rho = prof["density_ratio"][inner]
+    err = prof["density_ratio_err"][inner]
+    assert np.all(np.abs(rho - rho.mean()) < 5 * err + 1e-12)
+
+
+def test_resume_continues(tmp_path):
+    scene = small_scene()
+    run_scene(scene, tmp_path, quiet=True)
+    summary = run_scene(scene, tmp_path, resume=True, quiet=True)
+    assert summary["status"] == "complete"
+
+
+def test_bare_lmp_matches_engine(tmp_path):
+    """The input run by the bundled lmp and by the engine give the same profiles for the same seed.
+
+    Same data file, same -var values; the trajectories separate only through
+    floating-point order (neighbor rebuilds at different steps), so the
+    density profiles agree within 4 combined block errors.
+    """
+    scene = small_scene()
+    eng = tmp_path / "engine"
+    run_scene(scene, eng, quiet=True)
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    write_data_file(bare / "initial.data", scene)
+    variables = input_variables(scene, str(bare / "lammps"), start="data", data=str(bare / "initial.data"),
+                                drive="lmp")
+    lmp = __import__("shutil").which("lmp") or str(__import__("pathlib").Path(sys.executable).parent / "lmp")
+    subprocess.run([lmp, "-in", str(INPUT_FILE), "-log", str(bare / "lammps.log"), "-screen", "none"]
+                   + command_line(variables), check=True)
+    rows = [ln.split() for ln in (bare / "lammps.profile").read_text().splitlines()
+            if ln.strip() and not ln.startswith("#")]
+    block = [list(map(float, r)) for r in rows[1:1 + int(rows[0][1])]]
+    density_lmp = np.array([b[3] for b in block])  # density/number, per unit area
+    prof = RunDir(eng).read_profiles()
+    rho_engine = prof["density_ratio"] * 2 / math.sqrt(3)
+    err = prof["density_ratio_err"] * 2 / math.sqrt(3)
+    assert np.all(np.abs(density_lmp - rho_engine) < 4 * math.sqrt(2) * err + 1e-9)
+
+
+def test_two_ranks_agree_with_one(tmp_path):
+    """mpiexec -n 2 completes and its profiles agree with 1 rank within 4 combined block errors."""
+    scene = small_scene()
+    one = run_scene(scene, tmp_path / "one", quiet=True)
+    two = run_scene(scene, tmp_path / "two", quiet=True, n_procs=2)
+    assert two["status"] == "complete" and two["n_particles"] == 200
+    p1, p2 = RunDir(tmp_path / "one").read_profiles(), RunDir(tmp_path / "two").read_profiles()
+    for col in ("density_ratio", "temperature"):
+        tol = 4 * np.hypot(p1[f"{col}_err"], p2[f"{col}_err"])
+        assert np.all(np.abs(p1[col] - p2[col]) < tol + 1e-9), col
