@@ -54,9 +54,10 @@ N_PRM = 11
 I_N, I_TREE, I_NX, I_NY, I_WALL_KIND, I_FLIGHTS, I_WD_EVENTS, I_DEBUG = range(8)
 N_IPRM = 8
 # float accumulators ``acc`` (cumulative since t = 0)
+# (the _MID momenta count only hits on the middle half of a wall, away from the corners)
 A_INJECTED, A_DISSIPATED, A_MOM_FAR, A_MOM_SIDE, A_MOM_HEATED, A_MAX_OVERLAP, A_WD_T0, \
-    A_TIME = range(8)
-N_ACC = 8
+    A_TIME, A_MOM_FAR_MID, A_MOM_SIDE_MID = range(10)
+N_ACC = 10
 # int counters ``cnt`` (cumulative since t = 0)
 C_EVENTS, C_COLLISIONS, C_TC, C_HEATED_HITS, C_FAR_HITS, C_SIDE_HITS, C_FLIGHTS, C_RNG, \
     C_WD_STREAK, C_STALE, C_CROSSINGS = range(11)
@@ -446,16 +447,15 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
             elif wall == WALL_FAR:
                 rx[i] = prm[P_LENGTH] - 0.5
                 acc[A_MOM_FAR] += 2.0 * abs(vx[i])
+                if abs(ry[i] - 0.5 * prm[P_WIDTH]) < 0.25 * prm[P_WIDTH]:
+                    acc[A_MOM_FAR_MID] += 2.0 * abs(vx[i])
                 vx[i] = -vx[i]
                 cnt[C_FAR_HITS] += 1
-            elif wall == WALL_BOTTOM:
-                ry[i] = 0.5
-                acc[A_MOM_SIDE] += 2.0 * abs(vy[i])
-                vy[i] = -vy[i]
-                cnt[C_SIDE_HITS] += 1
             else:
-                ry[i] = prm[P_WIDTH] - 0.5
+                ry[i] = 0.5 if wall == WALL_BOTTOM else prm[P_WIDTH] - 0.5
                 acc[A_MOM_SIDE] += 2.0 * abs(vy[i])
+                if abs(rx[i] - 0.5 * prm[P_LENGTH]) < 0.25 * prm[P_LENGTH]:
+                    acc[A_MOM_SIDE_MID] += 2.0 * abs(vy[i])
                 vy[i] = -vy[i]
                 cnt[C_SIDE_HITS] += 1
             count[i] += 1

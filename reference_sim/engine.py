@@ -258,6 +258,11 @@ class _Run:
         p_far = window("momentum_far_wall") / (width * sampling) if sampling > 0 else math.nan
         p_side = window("momentum_side_walls") / (2.0 * length * sampling) if sampling > 0 else math.nan
         p_heated = window("momentum_heated_wall") / (width * sampling) if sampling > 0 else math.nan
+        # the same on the middle half of each wall, away from the corners: there the
+        # normal stress on a wall is the bulk pressure (the whole-wall averages carry
+        # corrections of order d/W from the layers next to the perpendicular walls)
+        p_far_mid = window("momentum_far_wall_mid") / (0.5 * width * sampling) if sampling > 0 else math.nan
+        p_side_mid = window("momentum_side_walls_mid") / (length * sampling) if sampling > 0 else math.nan
         out = {
             "engine": ENGINE_NAME,
             "engine_version": f"{ENGINE_VERSION} (numba {numba.__version__}, "
@@ -276,6 +281,8 @@ class _Run:
             "pressure_far_wall": p_far,
             "pressure_side_walls": p_side,
             "pressure_heated_wall": p_heated,
+            "pressure_far_wall_mid": p_far_mid,
+            "pressure_side_walls_mid": p_side_mid,
             "collisions_per_second": c["collisions"] / wall_time if wall_time > 0 else math.nan,
             "events_per_second": c["events"] / wall_time if wall_time > 0 else math.nan,
             "tc": scene.reference.tc,

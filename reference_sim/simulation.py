@@ -215,6 +215,8 @@ class Simulation:
                 "energy_injected": float(a[core.A_INJECTED]), "energy_dissipated": float(a[core.A_DISSIPATED]),
                 "momentum_far_wall": float(a[core.A_MOM_FAR]), "momentum_side_walls": float(a[core.A_MOM_SIDE]),
                 "momentum_heated_wall": float(a[core.A_MOM_HEATED]),
+                "momentum_far_wall_mid": float(a[core.A_MOM_FAR_MID]),
+                "momentum_side_walls_mid": float(a[core.A_MOM_SIDE_MID]),
                 "max_overlap": float(a[core.A_MAX_OVERLAP])}
 
     # ----- checkpoint ---------------------------------------------------------
