@@ -146,7 +146,7 @@ def engine_seed(scene: Scene) -> int:
 
 def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str = "initial.data",
                     restart_in: str = "heated_box.restart",
-                    drive: str = "engine", dump_every: int = 0, mfp: int = 1) -> dict[str, str]:
+                    drive: str = "engine", dump_every: int = 0, events: int = 1) -> dict[str, str]:
     """The ``-var`` values of heated_box.in for a scene (all as strings)."""
     ts = time_step(scene)
     s, hw, run, lc = scene.system, scene.heated_wall, scene.run, scene.lammps
@@ -157,7 +157,7 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
         "wall": hw.kind, "accom": repr(hw.accommodation), "T0": repr(s.initial_temperature),
         "seed": str(engine_seed(scene)), "skin": repr(lc.skin), "start": start, "data": data,
         "restart_in": restart_in, "teq": repr(run.equilibration_time), "tsamp": repr(run.sampling_time),
-        "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "mfp": str(mfp),
+        "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "events": str(events),
         "dump_every": str(dump_every), "out": prefix, "drive": drive,
     }
 
@@ -211,40 +211,109 @@ def _gather(lmp, name: str, n: int) -> np.ndarray:
     return np.ctypeslib.as_array(data).reshape(n, 3).astype(float)
 
 
-def _extract_fix_vector(lmp, fix: str, n: int) -> np.ndarray:
-    lammps = sys.modules["lammps"]
-    return np.array([lmp.extract_fix(fix, lammps.LMP_STYLE_GLOBAL, lammps.LMP_TYPE_VECTOR, i)
-                     for i in range(n)])
+def _read_events(path: Path, ncols: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of a LAMMPS dump with thresh (most steps empty): (steps (M,), values (M, ncols))."""
+    text = path.read_text() if path.exists() else ""
+    steps, rows = [], []
+    for chunk in text.split("ITEM: TIMESTEP\n")[1:]:
+        lines = chunk.split("\n")
+        count = int(lines[2])
+        if count == 0:
+            continue
+        body = np.array(" ".join(lines[8:8 + count]).split(), dtype=float).reshape(count, ncols)
+        steps.append(np.full(count, int(lines[0])))
+        rows.append(body)
+    if not rows:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, ncols))
+    return np.concatenate(steps), np.concatenate(rows)
 
 
-class _FlightFile:
-    """Reads the blocks fix ave/time (mode vector) appends to PREFIX.flights, as they come.
+#: |B - A| above this is a wall reflection (A = B to rounding, ~1e-16 |v|, otherwise).
+HIT_TOLERANCE = 1.0e-9
 
-    (The library's extract_fix reports one row for this fix, so the file, which
-    fix ave/time flushes after every output, is read instead.)
+
+@dataclass
+class WallTally:
+    """Exact wall transfers of one stretch of steps, from the walls event dump.
+
+    Attributes: energy_injected [energy], heated_hits, impulse_far and
+    impulse_side [momentum] (summed over the events).
     """
 
-    def __init__(self, path: Path):
-        self.path = path
-        self.offset = 0
+    energy_injected: float
+    heated_hits: int
+    impulse_far: float
+    impulse_side: float
 
-    def next_block(self, step: int, bins: int) -> np.ndarray:
-        with open(self.path) as fh:
-            fh.seek(self.offset)
-            while True:
-                line = fh.readline()
-                if not line:
-                    raise RunError(f"{self.path}: no flight tally for step {step}; the LAMMPS output is incomplete")
-                if line.startswith("#") or not line.strip():
-                    continue
-                head = line.split()
-                rows = [fh.readline().split() for _ in range(int(head[1]))]
-                if int(head[0]) == step:
-                    self.offset = fh.tell()
-                    out = np.zeros((2, bins))
-                    for row in rows:
-                        out[:, int(row[0]) - 1] = float(row[1]), float(row[2])
-                    return out
+
+def wall_tally(values: np.ndarray, half_dt: float, length: float) -> WallTally:
+    """Energy and momentum the walls gave to the disks, from the walls event rows.
+
+    Rows are ``id x y vx vy fx fy vx_prev vy_prev fx_prev fy_prev``; the
+    half-step velocities are A = v_prev + f_prev dt/2 (before the step's drift
+    and wall) and B = v - f dt/2 (after), and B - A is the wall's kick, exactly.
+    Heated wall (x < L/2, B_x != A_x): energy 1/2 (B^2 - A^2) and hits.  Far
+    wall (x > L/2): momentum A_x - B_x.  Side walls: |B_y - A_y|, except for
+    disks the heated wall re-emitted in the same step (the stochastic wall also
+    draws v_y).
+    """
+    if len(values) == 0:
+        return WallTally(0.0, 0, 0.0, 0.0)
+    x = values[:, 1]
+    ax = values[:, 7] + values[:, 9] * half_dt
+    ay = values[:, 8] + values[:, 10] * half_dt
+    bx = values[:, 3] - values[:, 5] * half_dt
+    by = values[:, 4] - values[:, 6] * half_dt
+    xhit = np.abs(bx - ax) > HIT_TOLERANCE
+    heated = xhit & (x < 0.5 * length)
+    far = xhit & (x >= 0.5 * length)
+    side = (np.abs(by - ay) > HIT_TOLERANCE) & ~heated
+    energy = 0.5 * ((bx ** 2 + by ** 2 - ax ** 2 - ay ** 2)[heated]).sum()
+    return WallTally(float(energy), int(heated.sum()), float((ax - bx)[far].sum()),
+                     float(np.abs(by - ay)[side].sum()))
+
+
+class FlightTracker:
+    """Free flights from event positions, the reference engine's definition at step resolution.
+
+    A flight of a disk runs from one event (contact onset or wall reflection)
+    to its next; its length is the displacement between the two event
+    positions, its start the x of the first.  State (last event position per
+    disk) carries over between calls, so flights spanning sample intervals are
+    complete.
+
+    Parameters
+    ----------
+    n : int
+        Number of disks (ids 1..n).
+    """
+
+    def __init__(self, n: int):
+        self.last = np.zeros((n + 1, 2))
+        self.started = np.zeros(n + 1, dtype=bool)
+
+    def update(self, steps: np.ndarray, ids: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Add events; return (start_x, length) of the flights they complete."""
+        if len(ids) == 0:
+            return np.zeros(0), np.zeros(0)
+        ids = ids.astype(np.int64)
+        order = np.lexsort((steps, ids))
+        ids, steps, xy = ids[order], steps[order], xy[order]
+        keep = np.ones(len(ids), dtype=bool)  # a wall hit and an onset in one step: one event
+        keep[1:] = (ids[1:] != ids[:-1]) | (steps[1:] != steps[:-1])
+        ids, xy = ids[keep], xy[keep]
+        first = np.ones(len(ids), dtype=bool)
+        first[1:] = ids[1:] != ids[:-1]
+        prev = np.empty_like(xy)
+        prev[1:] = xy[:-1]
+        prev[first] = self.last[ids[first]]
+        valid = ~first | self.started[ids]
+        lengths = np.hypot(*(xy - prev).T)
+        last_of = np.ones(len(ids), dtype=bool)
+        last_of[:-1] = ids[1:] != ids[:-1]
+        self.last[ids[last_of]] = xy[last_of]
+        self.started[ids] = True
+        return prev[valid, 0], lengths[valid]
 
 
 @dataclass
@@ -265,6 +334,7 @@ class _State:
     wall_time: float = 0.0
     atom_steps: float = 0.0
     loop_time: float = 0.0
+    flights: FlightTracker = None
 
 
 def _stop_requested(flag_path: Path, got_signal: list) -> int:
@@ -292,7 +362,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
     variables = input_variables(scene, str(out_dir / PREFIX),
                                 start="restart" if resume else "data", data=str(out_dir / DATA_NAME),
                                 restart_in=str(restart),
-                                dump_every=_dump_every(scene), mfp=1)
+                                dump_every=_dump_every(scene), events=1)
     try:
         lmp = lammps_mod.lammps(cmdargs=lc_args + command_line(variables))
     except Exception as err:  # LAMMPS raises plain Exceptions
@@ -320,7 +390,6 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             lmp.command("thermo_modify norm no lost error")
         except Exception as err:
             raise RunError(f"LAMMPS rejected the input: {_lammps_message(err)}") from None
-        step0 = int(lmp.get_thermo("step"))
         if state is None:
             vel = _gather(lmp, "v", n)
             ke0 = 0.5 * float((vel[:, :2] ** 2).sum())
@@ -334,8 +403,11 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
         progress = _Progress(t_end, quiet or rank != 0, state.time)
         checkpoint_every = max(1, int(round(scene.run.sampling_time / scene.run.blocks / scene.run.sample_interval)))
         k = int(round(state.time / scene.run.sample_interval))
-        k0 = k
-        flight_file = _FlightFile(Path(variables["out"] + ".flights"))
+        walls_file = Path(variables["out"] + ".walls.events")
+        contacts_file = Path(variables["out"] + ".contacts.events")
+        half_dt = 0.5 * ts.dt
+        if state.flights is None:
+            state.flights = FlightTracker(n)
         k_end = int(round(t_end / scene.run.sample_interval))
         first = True
         wall_start = time.monotonic()
@@ -344,7 +416,11 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             lmp.command(f"variable stopflag equal {flag}")
             loop0 = time.perf_counter()
             try:
-                lmp.command(f"run {nint} pre {'yes' if first else 'no'} post no")
+                if not first:  # one interval per event file; a new dump needs a setup
+                    for cmd in ("undump walls", "undump contacts", "${open_walls}", "${modify_walls}",
+                                "${open_contacts}", "${modify_contacts}"):
+                        lmp.command(cmd)
+                lmp.command(f"run {nint} post no")
             except Exception as err:
                 raise RunError(_classify(err)) from None
             state.loop_time += time.perf_counter() - loop0
@@ -360,17 +436,19 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                                "(raise lammps.steps_per_contact) or raise lammps.stiffness")
             overlap = max(0.0, float(lmp.extract_variable("overlap")))
             state.max_overlap = max(state.max_overlap, overlap)
-            walls = _extract_fix_vector(lmp, "wallacc", 4)
-            collisions = float(lmp.extract_fix("onsetacc", lammps_mod.LMP_STYLE_GLOBAL,
-                                               lammps_mod.LMP_TYPE_SCALAR, 0, 0))
-            if scene.measure.mean_free_path and t > t_eq + 1e-9:
-                bins = scene.measure.bins
-                flights = flight_file.next_block(step0 + k * nint - k0 * nint, bins) if rank == 0 else None
             pos = _gather(lmp, "x", n)
             vel = _gather(lmp, "v", n)
             stop_all = float(lmp.extract_compute("stopred", lammps_mod.LMP_STYLE_GLOBAL,
                                                  lammps_mod.LMP_TYPE_SCALAR)) > 0.5
             if rank == 0:
+                wsteps, wrows = _read_events(walls_file, 11)
+                csteps, crows = _read_events(contacts_file, 3)
+                tally = wall_tally(wrows, half_dt, length)
+                walls = (tally.energy_injected, tally.heated_hits, tally.impulse_far, tally.impulse_side)
+                collisions = 0.5 * len(crows)
+                start_x, flight_len = state.flights.update(np.concatenate([wsteps, csteps]),
+                                                           np.concatenate([wrows[:, 0], crows[:, 0]]),
+                                                           np.concatenate([wrows[:, 1:3], crows[:, 1:3]]))
                 state.collisions += collisions
                 state.injected += walls[0]
                 state.hits += walls[1]
@@ -389,8 +467,8 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                     frame = Frame(time=t, length=length, width=width, positions=pos[:, :2].copy(),
                                   velocities=vel[:, :2].copy())
                     state.sampler.sample(frame)
-                    if scene.measure.mean_free_path:
-                        state.sampler.flights.acc.add(t, np.stack([np.rint(flights[0]), flights[1]]))
+                    # flights that ended in this interval, in the block of its middle
+                    state.sampler.add_flights(start_x, flight_len, t - 0.5 * scene.run.sample_interval)
                 writer.write(t, ke / n, ke, int(round(state.collisions)), state.injected,
                              state.injected - (ke - state.ke0))
                 progress.update(t)
@@ -582,10 +660,71 @@ def _worker(argv=None) -> int:
     return 0
 
 
+def _bench_scene(n: int, sim_time: float) -> Scene:
+    from granlmp.scene import scene_from_dict
+    side = math.sqrt(n * math.pi / 4.0 / 0.3)
+    return scene_from_dict({"name": f"bench{n}", "system": {"n_particles": n, "length": side, "width": side,
+                                                            "restitution": 0.99},
+                            "run": {"equilibration_time": 0.0, "sampling_time": sim_time, "blocks": 2}})
+
+
+def _bare_rate(scene: Scene, workdir: Path, n_procs: int) -> float:
+    """Atom-steps/s of the sampling run of heated_box.in under the bundled lmp (from its log)."""
+    import re
+    from granlmp.lammps_loader import mpiexec_path
+    workdir.mkdir(parents=True, exist_ok=True)
+    write_data_file(workdir / DATA_NAME, scene)
+    variables = input_variables(scene, str(workdir / PREFIX), start="data", data=str(workdir / DATA_NAME),
+                                drive="lmp")
+    lmp = str(Path(sys.executable).parent / "lmp")
+    cmd = ([mpiexec_path(), "-n", str(n_procs)] if n_procs > 1 else []) + \
+        [lmp, "-in", str(INPUT_FILE), "-log", str(workdir / LOG_NAME), "-screen", "none"] + command_line(variables)
+    subprocess.run(cmd, check=True)
+    rates = re.findall(r"([0-9.]+) Matom-step/s", (workdir / LOG_NAME).read_text())
+    return float(rates[-1]) * 1e6
+
+
 def bench_main(argv=None) -> int:
-    """The benchmark of issue 4 (see benchmarks/bench_lammps.py)."""
-    from granlmp.lammps_bench import main
-    return main(argv)
+    """The benchmark of issue 4: bare lmp vs the engine, atom-steps per second, 1 and 2 ranks.
+
+    N = 1000 at area fraction 0.3, r = 0.99, default lammps settings (full
+    engine: profiles, histograms, wall and flight tallies), and N = 10^4.
+    Prints a table and writes benchmarks/results/lammps.json.
+    """
+    import tempfile
+    ap = argparse.ArgumentParser(prog="granlmp bench lammps")
+    ap.add_argument("--time", type=float, default=6.0, help="simulated time per N = 1000 case")
+    ap.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+                                         / "lammps.json"))
+    args = ap.parse_args(argv)
+    results = {"lammps_version": None, "cases": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for n, sim_time in ((1000, args.time), (10000, max(2.0, args.time / 4.0))):
+            scene = _bench_scene(n, sim_time)
+            for ranks in (1, 2):
+                bare = _bare_rate(scene, Path(tmp) / f"bare{n}_{ranks}", ranks)
+                summary = run_scene(scene, Path(tmp) / f"eng{n}_{ranks}", quiet=True, n_procs=ranks)
+                engine = summary["atom_steps_per_second"]
+                wall = summary["steps"] * n / summary["wall_time_s"]
+                results["lammps_version"] = summary["engine_version"]
+                case = {"n_particles": n, "ranks": ranks, "simulated_time": sim_time,
+                        "bare_lmp_atom_steps_per_s": bare, "engine_atom_steps_per_s": engine,
+                        "engine_wall_atom_steps_per_s": wall,
+                        "engine_overhead": bare / wall - 1.0}
+                results["cases"].append(case)
+                print(f"N={n:6d} ranks={ranks}  bare lmp {bare / 1e6:7.3f} M  engine {wall / 1e6:7.3f} M "
+                      f"atom-steps/s  overhead {100 * case['engine_overhead']:+.1f}%", flush=True)
+    by = {(c["n_particles"], c["ranks"]): c for c in results["cases"]}
+    results["speedup_2_ranks_n10000_engine"] = (by[(10000, 2)]["engine_wall_atom_steps_per_s"]
+                                                / by[(10000, 1)]["engine_wall_atom_steps_per_s"])
+    results["speedup_2_ranks_n10000_bare"] = (by[(10000, 2)]["bare_lmp_atom_steps_per_s"]
+                                              / by[(10000, 1)]["bare_lmp_atom_steps_per_s"])
+    print(f"N=10000 speed-up 2 ranks / 1 rank: engine {results['speedup_2_ranks_n10000_engine']:.2f}x, "
+          f"bare {results['speedup_2_ranks_n10000_bare']:.2f}x")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    return 0
 
 
 if __name__ == "__main__":
