@@ -14,8 +14,8 @@ and writes.
 
 Time step (see docs/lammps_engine.md): the undamped binary contact time at
 reduced mass 1/2, hooke ``t_c = pi / sqrt(2 k)``, hertz
-``t_c = 2.9432 (5 / (4 k_eff))^(2/5) v^(-1/5)`` with ``k_eff = k / 2`` (pair
-granular hertz: F = k a delta, a = sqrt(delta / 4)) at the relative speed
+``t_c = 2.9432 (1.25 / k)^(2/5) v^(-1/5)`` (pair granular hertz: F = k a delta,
+a = sqrt(delta / 4)) at the relative speed
 ``v = 6 sqrt(T_w)``, divided by ``lammps.steps_per_contact`` and lowered so that
 a sample interval is a whole number of steps.
 """
@@ -68,13 +68,14 @@ def contact_time(model: str, stiffness: float, relative_speed: float) -> float:
 
     hooke: ``pi / sqrt(2 k)`` (independent of speed).  hertz (pair granular:
     F = k a delta, a = sqrt(R delta), R = 1/4): F = k_eff delta^(3/2) with
-    k_eff = k/2, ``t_c = 2.9432 (5 / (4 k_eff))^(2/5) v^(-1/5)`` (Hertz's result
-    for reduced mass 1/2 at approach speed v).
+    k_eff = k/2; Hertz's result is ``t_c = 2.9432 delta_max / v`` with
+    ``delta_max = (5 mu v^2 / (4 k_eff))^(2/5)``, mu = 1/2, i.e.
+    ``t_c = 2.9432 (1.25 / k)^(2/5) v^(-1/5)`` (checked against a numerical
+    integration of mu delta'' = -k_eff delta^(3/2) to 1e-4).
     """
     if model == "hooke":
         return math.pi / math.sqrt(2.0 * stiffness)
-    k_eff = 0.5 * stiffness
-    return 2.9432 * (5.0 / (4.0 * k_eff)) ** 0.4 * relative_speed ** (-0.2)
+    return 2.9432 * predicted_max_overlap(model, stiffness, relative_speed) / relative_speed
 
 
 def predicted_max_overlap(model: str, stiffness: float, relative_speed: float) -> float:
@@ -668,14 +669,18 @@ def _bench_scene(n: int, sim_time: float) -> Scene:
                             "run": {"equilibration_time": 0.0, "sampling_time": sim_time, "blocks": 2}})
 
 
-def _bare_rate(scene: Scene, workdir: Path, n_procs: int) -> float:
-    """Atom-steps/s of the sampling run of heated_box.in under the bundled lmp (from its log)."""
+def _bare_rate(scene: Scene, workdir: Path, n_procs: int, events: int) -> float:
+    """Atom-steps/s of the sampling run of heated_box.in under the bundled lmp (from its log).
+
+    events = 1: the same event dumps the engine reads (the same measurement);
+    events = 0: the physics and the fix ave/chunk profiles only.
+    """
     import re
     from granlmp.lammps_loader import mpiexec_path
     workdir.mkdir(parents=True, exist_ok=True)
     write_data_file(workdir / DATA_NAME, scene)
     variables = input_variables(scene, str(workdir / PREFIX), start="data", data=str(workdir / DATA_NAME),
-                                drive="lmp")
+                                drive="lmp", events=events)
     lmp = str(Path(sys.executable).parent / "lmp")
     cmd = ([mpiexec_path(), "-n", str(n_procs)] if n_procs > 1 else []) + \
         [lmp, "-in", str(INPUT_FILE), "-log", str(workdir / LOG_NAME), "-screen", "none"] + command_line(variables)
@@ -702,25 +707,31 @@ def bench_main(argv=None) -> int:
         for n, sim_time in ((1000, args.time), (10000, max(2.0, args.time / 4.0))):
             scene = _bench_scene(n, sim_time)
             for ranks in (1, 2):
-                bare = _bare_rate(scene, Path(tmp) / f"bare{n}_{ranks}", ranks)
+                physics = _bare_rate(scene, Path(tmp) / f"phys{n}_{ranks}", ranks, events=0)
+                bare = _bare_rate(scene, Path(tmp) / f"bare{n}_{ranks}", ranks, events=1)
                 summary = run_scene(scene, Path(tmp) / f"eng{n}_{ranks}", quiet=True, n_procs=ranks)
                 engine = summary["atom_steps_per_second"]
                 wall = summary["steps"] * n / summary["wall_time_s"]
                 results["lammps_version"] = summary["engine_version"]
                 case = {"n_particles": n, "ranks": ranks, "simulated_time": sim_time,
-                        "bare_lmp_atom_steps_per_s": bare, "engine_atom_steps_per_s": engine,
+                        "bare_lmp_physics_atom_steps_per_s": physics,
+                        "bare_lmp_atom_steps_per_s": bare, "engine_loop_atom_steps_per_s": engine,
                         "engine_wall_atom_steps_per_s": wall,
-                        "engine_overhead": bare / wall - 1.0}
+                        "engine_overhead": bare / wall - 1.0,
+                        "measurement_cost": physics / bare - 1.0}
                 results["cases"].append(case)
-                print(f"N={n:6d} ranks={ranks}  bare lmp {bare / 1e6:7.3f} M  engine {wall / 1e6:7.3f} M "
-                      f"atom-steps/s  overhead {100 * case['engine_overhead']:+.1f}%", flush=True)
+                print(f"N={n:6d} ranks={ranks}  bare lmp physics only {physics / 1e6:7.3f} M, with event dumps "
+                      f"{bare / 1e6:7.3f} M, engine {wall / 1e6:7.3f} M atom-steps/s; engine overhead "
+                      f"{100 * case['engine_overhead']:+.1f}%", flush=True)
     by = {(c["n_particles"], c["ranks"]): c for c in results["cases"]}
     results["speedup_2_ranks_n10000_engine"] = (by[(10000, 2)]["engine_wall_atom_steps_per_s"]
                                                 / by[(10000, 1)]["engine_wall_atom_steps_per_s"])
-    results["speedup_2_ranks_n10000_bare"] = (by[(10000, 2)]["bare_lmp_atom_steps_per_s"]
-                                              / by[(10000, 1)]["bare_lmp_atom_steps_per_s"])
+    results["speedup_2_ranks_n10000_bare"] = (by[(10000, 2)]["bare_lmp_physics_atom_steps_per_s"]
+                                              / by[(10000, 1)]["bare_lmp_physics_atom_steps_per_s"])
+    load = os.getloadavg()
+    results["load_average_at_end"] = load
     print(f"N=10000 speed-up 2 ranks / 1 rank: engine {results['speedup_2_ranks_n10000_engine']:.2f}x, "
-          f"bare {results['speedup_2_ranks_n10000_bare']:.2f}x")
+          f"bare physics {results['speedup_2_ranks_n10000_bare']:.2f}x (load average {load[0]:.2f})")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")

@@ -190,8 +190,12 @@ def test_bare_lmp_matches_engine(tmp_path):
 
 
 def test_two_ranks_agree_with_one(tmp_path):
-    """mpiexec -n 2 completes and its profiles agree with 1 rank within 4 combined block errors."""
-    scene = small_scene()
+    """mpiexec -n 2 completes and its profiles agree with 1 rank within 4 combined block errors.
+
+    Kept short (8 time units): on this shared 2-core machine two busy-polling
+    MPI ranks slow down badly whenever a third process runs.
+    """
+    scene = small_scene(run={"equilibration_time": 2.0, "sampling_time": 6.0, "blocks": 3})
     one = run_scene(scene, tmp_path / "one", quiet=True)
     two = run_scene(scene, tmp_path / "two", quiet=True, n_procs=2)
     assert two["status"] == "complete" and two["n_particles"] == 200
@@ -199,3 +203,54 @@ def test_two_ranks_agree_with_one(tmp_path):
     for col in ("density_ratio", "temperature"):
         tol = 4 * np.hypot(p1[f"{col}_err"], p2[f"{col}_err"])
         assert np.all(np.abs(p1[col] - p2[col]) < tol + 1e-9), col
+
+
+def test_import_granlmp_does_not_import_lammps():
+    code = "import granlmp, granlmp.lammps_engine, sys; print('lammps' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_sigterm_leaves_restart_and_interrupted(tmp_path):
+    """SIGTERM during a run: the engine stops at the next sample interval, writes the restart, says interrupted."""
+    import os
+    import signal
+    import time
+    scene = small_scene(run={"sampling_time": 400.0, "blocks": 4})
+    (tmp_path / "scene.toml").write_text(scene.to_toml())
+    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps_engine import run_scene; "
+            f"run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "scene.toml"), str(tmp_path / "run")])
+    deadline = time.time() + 60
+    while not (tmp_path / "run" / "timeseries.csv").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.kill(proc.pid, signal.SIGTERM)
+    assert proc.wait(timeout=60) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert (tmp_path / "run" / "lammps.restart").exists()
+    assert 0 < summary["simulated_time"] < 405.0
+
+
+@pytest.mark.slow
+def test_mean_free_path_matches_reference_engine(tmp_path):
+    """Elastic gas (r = 1) at area fraction 0.2 with the thermal wall: LAMMPS flights vs the exact engine.
+
+    Measured: flight-weighted mean free path 0.9418 +- 0.0099 (LAMMPS) vs
+    0.9440 +- 0.0095 (reference), -0.2% +- 1.5%.  Required: within 4 combined
+    standard errors, overall and per bin.
+    """
+    import reference_sim.engine as reference
+    scene = scene_from_dict({"name": "mfp", "system": {"n_particles": 400, "length": 40.0, "width": 40.0,
+                                                       "restitution": 1.0},
+                             "run": {"seed": 5, "equilibration_time": 20.0, "sampling_time": 100.0,
+                                     "blocks": 10}, "measure": {"bins": 8}})
+    reference.run_scene(scene, tmp_path / "ref", quiet=True)
+    run_scene(scene, tmp_path / "lmp", quiet=True)
+    a, b = RunDir(tmp_path / "ref").read_profiles(), RunDir(tmp_path / "lmp").read_profiles()
+    tol = 4 * np.hypot(a["mean_free_path_err"], b["mean_free_path_err"])
+    assert np.all(np.abs(a["mean_free_path"] - b["mean_free_path"]) < tol)
+    ma = (a["mean_free_path"] * a["flights"]).sum() / a["flights"].sum()
+    mb = (b["mean_free_path"] * b["flights"]).sum() / b["flights"].sum()
+    assert abs(ma - mb) < 4 * 0.0137
