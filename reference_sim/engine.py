@@ -105,6 +105,7 @@ class _Run:
             self.last_stop_time = -math.inf
             self.window_start: dict | None = None
             self.wall_time_before = 0.0
+            self.kernel_seconds = 0.0
             self.traj_offset = 0
             self.status_reason = None
         self.times, self.flags = stop_schedule(self.scene)
@@ -138,6 +139,7 @@ class _Run:
         self.last_stop_time = ck["last_stop_time"]
         self.window_start = ck["window_start"]
         self.wall_time_before = ck["wall_time_s"]
+        self.kernel_seconds = ck["kernel_seconds"]
         self.traj_offset = ck["trajectory_offset"]
         self.status_reason = None
 
@@ -145,6 +147,7 @@ class _Run:
         ck = {"version": CHECKPOINT_VERSION, "simulation": self.sim.snapshot(), "sampler": self.sampler,
               "stop_index": self.stop_index, "last_stop_time": self.last_stop_time,
               "window_start": self.window_start, "wall_time_s": wall_time,
+              "kernel_seconds": self.kernel_seconds,
               "trajectory_offset": self.traj_offset}
         path = self.rd.checkpoint_file
         tmp = path.with_name(f".{path.name}.tmp")
@@ -199,6 +202,7 @@ class _Run:
                 t_call = _time.perf_counter()
                 code = sim.advance(t_stop, chunk)
                 spent = _time.perf_counter() - t_call
+                self.kernel_seconds += spent
                 if code == core.FLUSH_FLIGHTS:
                     self.flush_flights()
                     continue
@@ -285,6 +289,10 @@ class _Run:
             "pressure_side_walls_mid": p_side_mid,
             "collisions_per_second": c["collisions"] / wall_time if wall_time > 0 else math.nan,
             "events_per_second": c["events"] / wall_time if wall_time > 0 else math.nan,
+            # the same over the time spent in the event loop only (no sampling, no output)
+            "kernel_seconds": self.kernel_seconds,
+            "kernel_collisions_per_second": (c["collisions"] / self.kernel_seconds
+                                             if self.kernel_seconds > 0 else math.nan),
             "tc": scene.reference.tc,
             "tc_collisions": c["tc_collisions"],
             "tc_collisions_sampled": window("tc_collisions"),

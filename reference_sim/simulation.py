@@ -90,6 +90,13 @@ class Simulation:
         m = 1
         while m < n:
             m *= 2
+        # Disks are stored in the order of their starting cells (row-major), so that
+        # neighbours in space are neighbours in memory: at N = 1e5 a random order leaves
+        # every pair search to miss the cache.  ``order[k]`` is the disk stored at k.
+        gx = np.minimum((positions[:, 0] / cell_x).astype(np.int64), nx - 1)
+        gy = np.minimum((positions[:, 1] / cell_y).astype(np.int64), ny - 1)
+        self.order = np.lexsort((gy, gx))
+        positions, velocities = positions[self.order], velocities[self.order]
         st: dict[str, np.ndarray] = {}
         for name in _FLOAT_STATE:
             st[name] = np.zeros(n + 1 if name == "key" else n)
@@ -188,16 +195,22 @@ class Simulation:
         return float(self._state["acc"][core.A_TIME])
 
     def positions_at(self, t: float) -> np.ndarray:
-        """All disk centres at time t (no later than the next event) [length], shape (N, 2)."""
+        """All disk centres at time t (no later than the next event) [length], shape (N, 2).
+
+        In the order of the initial state (disk k of ``initial_state`` is row k).
+        """
         tl = self._array("tloc")
         out = np.empty((self.n, 2))
-        out[:, 0] = self._array("rx") + self._array("vx") * (t - tl)
-        out[:, 1] = self._array("ry") + self._array("vy") * (t - tl)
+        out[self.order, 0] = self._array("rx") + self._array("vx") * (t - tl)
+        out[self.order, 1] = self._array("ry") + self._array("vy") * (t - tl)
         return out
 
     def velocities(self) -> np.ndarray:
-        """[length/time], shape (N, 2)."""
-        return np.column_stack([self._array("vx"), self._array("vy")])
+        """[length/time], shape (N, 2), in the order of the initial state."""
+        out = np.empty((self.n, 2))
+        out[self.order, 0] = self._array("vx")
+        out[self.order, 1] = self._array("vy")
+        return out
 
     def kinetic_energy(self) -> float:
         """sum v^2 / 2 [energy]."""
@@ -225,7 +238,7 @@ class Simulation:
         # flights are flushed before a checkpoint, so the flight buffers are saved empty
         arrays = {k: np.array(self._state[k]) for k in self._state if k not in _FLIGHT_BUFFERS}
         return {"arrays": arrays,
-                "rng_state": self.rng.bit_generator.state, "grid": self.grid}
+                "rng_state": self.rng.bit_generator.state, "grid": self.grid, "order": self.order}
 
     @classmethod
     def restore(cls, scene: Scene, snap: dict) -> "Simulation":
@@ -233,6 +246,7 @@ class Simulation:
         self.scene = scene
         self.n = scene.system.n_particles
         self.grid = tuple(snap["grid"])
+        self.order = np.asarray(snap["order"], dtype=np.int64)
         self.rng = np.random.default_rng()
         self.rng.bit_generator.state = snap["rng_state"]
         st = {k: np.array(v) for k, v in snap["arrays"].items()}

@@ -1,0 +1,12 @@
+"""Benchmark of the event-driven reference engine (see reference_sim/bench.py).
+
+    python benchmarks/bench_reference.py [--sizes 1000 10000 100000] [--out FILE.json]
+    python benchmarks/bench_reference.py --tc-scan      # the measurement behind the default tc
+"""
+
+import sys
+
+from reference_sim.bench import main
+
+if __name__ == "__main__":
+    sys.exit(main())
