@@ -18,7 +18,13 @@ from granlmp.rundir import RunDir
 from granlmp.scene import SceneError, load_scene
 
 
-def main(dump, scene_path, out_dir) -> dict:
+def main(dump, scene_path, out_dir) -> int:
+    """``granlmp analyse``: write profiles.csv and velocity_hist.npz of ``dump`` into ``out_dir``; returns 0."""
+    analyse_dump(dump, scene_path, out_dir)
+    return 0
+
+
+def analyse_dump(dump, scene_path, out_dir) -> dict:
     """Analyse ``dump`` with the scene at ``scene_path``; write into ``out_dir``; return the profile columns.
 
     The time step is the LAMMPS engine's for the scene

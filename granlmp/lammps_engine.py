@@ -27,6 +27,7 @@ import json
 import math
 import os
 import pickle
+import re
 import signal
 import subprocess
 import sys
@@ -331,6 +332,7 @@ class _State:
     impulse_side: float = 0.0
     window: dict = None  # the same tallies over the sampling window
     max_overlap: float = 0.0
+    atoms_lost: int = 0
     ke_window_start: float = float("nan")
     wall_time: float = 0.0
     atom_steps: float = 0.0
@@ -423,6 +425,9 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                         lmp.command(cmd)
                 lmp.command(f"run {nint} post no")
             except Exception as err:
+                lost = re.search(r"original (\d+) current (\d+)", str(err))
+                if lost:
+                    state.atoms_lost = int(lost.group(1)) - int(lost.group(2))
                 raise RunError(_classify(err)) from None
             state.loop_time += time.perf_counter() - loop0
             state.atom_steps += float(nint) * n
@@ -433,6 +438,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             state.time = t
             natoms = int(lmp.get_natoms())
             if natoms != n:
+                state.atoms_lost = n - natoms
                 raise RunError(f"{n - natoms} atoms lost at t = {t:g}; lower the time step "
                                "(raise lammps.steps_per_contact) or raise lammps.stiffness")
             overlap = max(0.0, float(lmp.extract_variable("overlap")))
@@ -549,7 +555,7 @@ def _finish(scene: Scene, rd: RunDir, state: _State, status: str, version, ts: T
         "steps": int(round(state.time / ts.dt)), "timestep": ts.dt, "contact_time": ts.contact_time,
         "steps_per_sample": ts.steps_per_sample,
         "atom_steps_per_second": state.atom_steps / state.loop_time if state.loop_time > 0 else None,
-        "max_overlap": state.max_overlap, "atoms_lost": 0,
+        "max_overlap": state.max_overlap, "atoms_lost": state.atoms_lost,
     }
     rd.write_summary(summary)
     return summary
@@ -577,8 +583,11 @@ def _classify(err: Exception) -> str:
 
 
 def _load():
-    from granlmp.lammps_loader import load_lammps
-    return load_lammps()
+    from granlmp.lammps_loader import LammpsUnavailable, load_lammps
+    try:
+        return load_lammps()
+    except LammpsUnavailable as err:
+        raise RunError(str(err)) from None
 
 
 # ----------------------------------------------------------------------------- entry points

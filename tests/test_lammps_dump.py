@@ -3,7 +3,7 @@
 import numpy as np
 
 from analysis.frames import frames_from_lammps_dump
-from granlmp.analyse import main as analyse
+from granlmp.analyse import analyse_dump, main
 from granlmp.lammps_engine import run_scene, time_step
 from granlmp.rundir import RunDir
 from granlmp.scene import scene_from_dict
@@ -32,7 +32,9 @@ def test_analyse_reproduces_engine_profiles(tmp_path):
     frames = list(frames_from_lammps_dump(dump, 30.0, 15.0, time_step(scene).dt))
     assert len(frames) == 9 and frames[-1].time == 8.0
     assert np.all(frames[-1].positions[:, 0] >= 0.5 - 1e-5)
-    cols = analyse(dump, tmp_path / "run" / "scene.toml", tmp_path / "analysed")
+    cols = analyse_dump(dump, tmp_path / "run" / "scene.toml", tmp_path / "analysed")
+    assert main(dump, tmp_path / "run" / "scene.toml", tmp_path / "cli") == 0
+    assert (tmp_path / "cli" / "profiles.csv").exists()
     engine = RunDir(tmp_path / "run").read_profiles()
     for name in ("density_ratio", "temperature", "temperature_plus", "mean_speed"):
         np.testing.assert_allclose(cols[name], engine[name], rtol=1e-5, err_msg=name)

@@ -231,6 +231,37 @@ def test_sigterm_leaves_restart_and_interrupted(tmp_path):
     assert summary["status"] == "interrupted"
     assert (tmp_path / "run" / "lammps.restart").exists()
     assert 0 < summary["simulated_time"] < 405.0
+    rows_before = len(RunDir(tmp_path / "run").read_timeseries()["time"])
+    assert rows_before == round(summary["simulated_time"]) + 1
+
+
+def test_resume_after_interruption_completes(tmp_path):
+    """An interrupted run resumed gives one timeseries row per interval and the full sampling window."""
+    scene2 = small_scene(run={"sampling_time": 20.0})
+    out = tmp_path / "second"
+    (out).mkdir()
+    import os
+    import signal
+    import time
+    (out / "scene.toml").write_text(scene2.to_toml())
+    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps_engine import run_scene; "
+            "run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out / "scene.toml"), str(out)])
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if (out / "timeseries.csv").exists() and len((out / "timeseries.csv").read_text().splitlines()) > 8:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGTERM)
+    proc.wait(timeout=60)
+    first = json.loads((out / "summary.json").read_text())
+    resumed = run_scene(scene2, out, resume=True, quiet=True)
+    assert resumed["status"] == "complete" and resumed["simulated_time"] == 25.0
+    ts = RunDir(out).read_timeseries()
+    np.testing.assert_allclose(ts["time"], np.arange(26.0))
+    assert np.all(np.diff(ts["collisions"]) >= 0)
+    assert resumed["sampling_time"] == 20.0
+    assert first["status"] == "interrupted" and first["simulated_time"] < 25.0
 
 
 @pytest.mark.slow
