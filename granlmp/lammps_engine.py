@@ -214,10 +214,15 @@ def _gather(lmp, name: str, n: int) -> np.ndarray:
 
 
 def _read_events(path: Path, ncols: int) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of a LAMMPS dump with thresh (most steps empty): (steps (M,), values (M, ncols))."""
+    """Rows of a LAMMPS event dump (most steps empty): (steps (M,), values (M, ncols)).
+
+    The first snapshot of a file is the one the dump writes at the setup of its
+    run, at the step that ended the previous file (or at the start); it is
+    skipped, so that an event at an interval boundary is counted once.
+    """
     text = path.read_text() if path.exists() else ""
     steps, rows = [], []
-    for chunk in text.split("ITEM: TIMESTEP\n")[1:]:
+    for chunk in text.split("ITEM: TIMESTEP\n")[2:]:
         lines = chunk.split("\n")
         count = int(lines[2])
         if count == 0:
