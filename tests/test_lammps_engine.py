@@ -164,9 +164,10 @@ def test_resume_continues(tmp_path):
 def test_bare_lmp_matches_engine(tmp_path):
     """The input run by the bundled lmp and by the engine give the same profiles for the same seed.
 
-    Same data file, same -var values; the trajectories separate only through
-    floating-point order (neighbor rebuilds at different steps), so the
-    density profiles agree within 4 combined block errors.
+    Same data file and -var values give the same trajectory, so the input's own
+    fix ave/chunk output (samples at the same times; with norm none its columns
+    are sums, so their ratios are the sampler's ratio of sums) must equal the
+    engine's profiles to the 6 digits fix ave/chunk prints.
     """
     scene = small_scene()
     eng = tmp_path / "engine"
@@ -175,18 +176,22 @@ def test_bare_lmp_matches_engine(tmp_path):
     bare.mkdir()
     write_data_file(bare / "initial.data", scene)
     variables = input_variables(scene, str(bare / "lammps"), start="data", data=str(bare / "initial.data"),
-                                drive="lmp")
+                                drive="lmp", events=0)
     lmp = __import__("shutil").which("lmp") or str(__import__("pathlib").Path(sys.executable).parent / "lmp")
     subprocess.run([lmp, "-in", str(INPUT_FILE), "-log", str(bare / "lammps.log"), "-screen", "none"]
                    + command_line(variables), check=True)
     rows = [ln.split() for ln in (bare / "lammps.profile").read_text().splitlines()
             if ln.strip() and not ln.startswith("#")]
-    block = [list(map(float, r)) for r in rows[1:1 + int(rows[0][1])]]
-    density_lmp = np.array([b[3] for b in block])  # density/number, per unit area
+    # samples at k = 1..n only (a sample at k = 0 would change every ratio below)
+    assert int(rows[0][2]) == scene.n_samples * scene.system.n_particles
+    block = np.array([list(map(float, r)) for r in rows[1:1 + int(rows[0][1])]])
     prof = RunDir(eng).read_profiles()
-    rho_engine = prof["density_ratio"] * 2 / math.sqrt(3)
-    err = prof["density_ratio_err"] * 2 / math.sqrt(3)
-    assert np.all(np.abs(density_lmp - rho_engine) < 4 * math.sqrt(2) * err + 1e-9)
+    rho_c = 2 / math.sqrt(3)
+    np.testing.assert_allclose(block[:, 3], prof["density_ratio"] * rho_c, rtol=2e-5)
+    np.testing.assert_allclose(block[:, 4] / block[:, 2], prof["temperature_x"], rtol=2e-5)
+    np.testing.assert_allclose(block[:, 5] / block[:, 2], prof["temperature_y"], rtol=2e-5)
+    np.testing.assert_allclose(0.5 * block[:, 7] / block[:, 6], prof["temperature_plus"], rtol=5e-5)
+    np.testing.assert_allclose(0.5 * block[:, 9] / block[:, 8], prof["temperature_minus"], rtol=5e-5)
 
 
 def test_two_ranks_agree_with_one(tmp_path):
@@ -285,3 +290,33 @@ def test_mean_free_path_matches_reference_engine(tmp_path):
     ma = (a["mean_free_path"] * a["flights"]).sum() / a["flights"].sum()
     mb = (b["mean_free_path"] * b["flights"]).sum() / b["flights"].sum()
     assert abs(ma - mb) < 4 * 0.0137
+
+
+def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
+    """The engine's per-interval event files give the same tallies as one continuous bare-lmp dump.
+
+    Same data file and -var values give the same trajectory (measured: identical to the last
+    digit), so energy, hits, impulses and collisions over the sampling window must agree to
+    rounding: this checks that no event is lost or counted twice at interval boundaries.
+    """
+    from granlmp.lammps_engine import _read_events, wall_tally
+    scene = small_scene()
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    write_data_file(bare / "initial.data", scene)
+    variables = input_variables(scene, str(bare / "lammps"), start="data", data=str(bare / "initial.data"),
+                                drive="lmp", events=1)
+    lmp = str(__import__("pathlib").Path(sys.executable).parent / "lmp")
+    subprocess.run([lmp, "-in", str(INPUT_FILE), "-log", str(bare / "log"), "-screen", "none"]
+                   + command_line(variables), check=True)
+    ts = time_step(scene)
+    start = round(scene.run.equilibration_time / scene.run.sample_interval) * ts.steps_per_sample
+    steps, rows = _read_events(bare / "lammps.walls.events", 11)
+    tally = wall_tally(rows[steps > start], 0.5 * ts.dt, scene.system.length)
+    csteps, crows = _read_events(bare / "lammps.contacts.events", 3)
+    summary = run_scene(scene, tmp_path / "engine", quiet=True)
+    assert summary["energy_injected"] == pytest.approx(tally.energy_injected, rel=1e-9)
+    assert summary["wall_hits_sampled"] == tally.heated_hits
+    assert summary["pressure_far_wall"] * 10.0 * 20.0 == pytest.approx(tally.impulse_far, rel=1e-9)
+    assert summary["pressure_side_walls"] * 10.0 * 80.0 == pytest.approx(tally.impulse_side, rel=1e-9)
+    assert summary["collisions_sampled"] == len(crows[csteps > start]) // 2
