@@ -61,18 +61,21 @@ def _run_collisions(sim, target: int) -> dict:
     start = sim.counters()
     t = sim.time
     # advance in slices of simulated time sized from the current collision rate
-    wall = 0.0
+    wall = cpu = 0.0
     while sim.counters()["collisions"] - start["collisions"] < target:
         t += 1.0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         while sim.advance(t, 10 ** 12) == core.FLUSH_FLIGHTS:
             sim.take_flights()
         wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
     end = sim.counters()
     coll = end["collisions"] - start["collisions"]
     events = end["events"] - start["events"]
+    # per CPU second as well: on a shared machine the wall-clock rate also measures the load
     return {"collisions": coll, "events": events, "wall_s": wall, "collisions_per_s": coll / wall,
-            "events_per_s": events / wall, "simulated_time": sim.time,
+            "events_per_s": events / wall, "cpu_s": cpu, "collisions_per_cpu_s": coll / cpu,
+            "events_per_cpu_s": events / cpu, "simulated_time": sim.time,
             "cell_crossings_per_collision": (end["cell_crossings"] - start["cell_crossings"]) / coll,
             "stale_per_collision": (end["stale_events"] - start["stale_events"]) / coll}
 
@@ -105,12 +108,14 @@ def measure_interpreted(n: int, state: dict, seconds: float) -> dict:
             f"sim = Simulation(bench_scene({n}), s['positions'], s['velocities'], float(s['time']))\n"
             "_run_collisions(sim, 2000)\n"
             "t0 = time.perf_counter(); total = None\n"
-            "res = {'collisions': 0, 'events': 0, 'wall_s': 0.0}\n"
+            "res = {'collisions': 0, 'events': 0, 'wall_s': 0.0, 'cpu_s': 0.0}\n"
             f"while time.perf_counter() - t0 < {seconds}:\n"
             "    r = _run_collisions(sim, 5000)\n"
             "    for k in res: res[k] += r[k]\n"
             "res['collisions_per_s'] = res['collisions'] / res['wall_s']\n"
             "res['events_per_s'] = res['events'] / res['wall_s']\n"
+            "res['collisions_per_cpu_s'] = res['collisions'] / res['cpu_s']\n"
+            "res['events_per_cpu_s'] = res['events'] / res['cpu_s']\n"
             "print(json.dumps(res))\n")
         env = dict(os.environ, NUMBA_DISABLE_JIT="1")
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
@@ -156,9 +161,12 @@ def benchmark(args) -> dict:
     report["scaling"] = scaling
     sizes = [str(n) for n in args.sizes]
     if len(sizes) > 1:
-        first, last = scaling[sizes[0]]["collisions_per_s"], scaling[sizes[-1]]["collisions_per_s"]
-        report["scaling_drop"] = 1.0 - last / first
-        print(f"drop in collisions/s from N={sizes[0]} to N={sizes[-1]}: {100 * report['scaling_drop']:.1f}%")
+        for unit in ("s", "cpu_s"):
+            first = scaling[sizes[0]][f"collisions_per_{unit}"]
+            last = scaling[sizes[-1]][f"collisions_per_{unit}"]
+            report["scaling_drop" + ("" if unit == "s" else "_cpu")] = 1.0 - last / first
+        print(f"drop in collisions/s from N={sizes[0]} to N={sizes[-1]}: {100 * report['scaling_drop']:.1f}% "
+              f"(per CPU second: {100 * report['scaling_drop_cpu']:.1f}%)")
     report["machine_after"] = machine()
     return report
 
@@ -269,7 +277,8 @@ def collapse_scan(args) -> dict:
 # ----- output ------------------------------------------------------------------------
 def _print(title: str, r: dict) -> None:
     print(f"{title}: {r['collisions_per_s']:,.0f} collisions/s, {r['events_per_s']:,.0f} events/s "
-          f"({r['collisions']:,} collisions in {r['wall_s']:.2f} s)", flush=True)
+          f"(per CPU second: {r['collisions_per_cpu_s']:,.0f} and {r['events_per_cpu_s']:,.0f}; "
+          f"{r['collisions']:,} collisions in {r['wall_s']:.2f} s)", flush=True)
 
 
 def markdown(report: dict) -> str:
@@ -299,16 +308,18 @@ def markdown(report: dict) -> str:
             else:
                 lines.append(f"| {label} | no: {row['error'][:60]} | | | |")
         return "\n".join(lines) + "\n"
-    lines += ["| case | collisions/s | events/s | collisions measured |", "| --- | --- | --- | --- |"]
-    for key, title in (("steady_n1000_compiled", "N=1000 steady, compiled"),
-                       ("steady_n1000_interpreted", "N=1000 steady, interpreted")):
-        if key in report:
-            r = report[key]
-            lines.append(f"| {title} | {r['collisions_per_s']:,.0f} | {r['events_per_s']:,.0f} | {r['collisions']:,} |")
-    for n, r in report.get("scaling", {}).items():
-        lines.append(f"| N={n}, compiled | {r['collisions_per_s']:,.0f} | {r['events_per_s']:,.0f} | {r['collisions']:,} |")
+    lines += ["| case | collisions/s | events/s | collisions / CPU s | events / CPU s | collisions measured |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    cases = [(report[k], t) for k, t in (("steady_n1000_compiled", "N=1000 steady, compiled"),
+                                         ("steady_n1000_interpreted", "N=1000 steady, interpreted"))
+             if k in report]
+    cases += [(r, f"N={n} after 20 collisions/disk, compiled") for n, r in report.get("scaling", {}).items()]
+    for r, title in cases:
+        lines.append(f"| {title} | {r['collisions_per_s']:,.0f} | {r['events_per_s']:,.0f} | "
+                     f"{r['collisions_per_cpu_s']:,.0f} | {r['events_per_cpu_s']:,.0f} | {r['collisions']:,} |")
     if "scaling_drop" in report:
-        lines += ["", f"Drop in collisions/s over the sizes: {100 * report['scaling_drop']:.1f}%."]
+        lines += ["", f"Drop in collisions/s over the sizes: {100 * report['scaling_drop']:.1f}% "
+                      f"(per CPU second {100 * report['scaling_drop_cpu']:.1f}%)."]
     return "\n".join(lines) + "\n"
 
 
