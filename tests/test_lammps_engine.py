@@ -81,8 +81,8 @@ def test_head_on_restitution_default_steps():
     assert np.abs(rel).max() < 0.08, rel
 
 
-def test_hertz_contact_time_formula():
-    """hertz: the contact time formula used for dt gives the measured restitution within 2% of (1-r)."""
+def test_hertz_restitution_default_steps():
+    """hertz at 15 steps per contact (dt from the contact time at v_rel = 6): mean restitution error < 2% of (1-r)."""
     r = 0.95
     e = np.array([head_on(r, 15, (k + 0.5) / 8, model="hertz", speed=3.0) for k in range(8)])
     assert abs(((e - r) / (1 - r)).mean()) < 0.02
@@ -320,3 +320,35 @@ def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
     assert summary["pressure_far_wall"] * 10.0 * 20.0 == pytest.approx(tally.impulse_far, rel=1e-9)
     assert summary["pressure_side_walls"] * 10.0 * 80.0 == pytest.approx(tally.impulse_side, rel=1e-9)
     assert summary["collisions_sampled"] == len(crows[csteps > start]) // 2
+
+
+@pytest.mark.parametrize("model", ["hooke", "hertz"])
+def test_contact_time_and_overlap_against_integration(model):
+    """t_c and delta_max of the undamped contact, mu delta'' = -F(delta), mu = 1/2, to 1e-3."""
+    from scipy.integrate import solve_ivp
+    from granlmp.lammps_engine import predicted_max_overlap
+    k, v = 1e5, 2.0
+    force = (lambda d: k * d) if model == "hooke" else (lambda d: 0.5 * k * d ** 1.5)
+    def rhs(t, y):
+        return [y[1], -force(max(y[0], 0.0)) / 0.5]
+    def out(t, y):
+        return y[0]
+    out.terminal, out.direction = True, -1
+    sol = solve_ivp(rhs, [0, 1], [1e-12, v], events=out, rtol=1e-10, atol=1e-14, max_step=1e-5)
+    assert sol.t_events[0][0] == pytest.approx(contact_time(model, k, v), rel=1e-3)
+    assert sol.y[0].max() == pytest.approx(predicted_max_overlap(model, k, v), rel=1e-3)
+
+
+@pytest.mark.parametrize("model", ["hooke", "hertz"])
+def test_input_computes_the_engines_time_step(tmp_path, model):
+    """Bare lmp with -var dt 0 computes dt from kn and spc itself: it must equal the engine's dt."""
+    scene = small_scene(lammps={"normal_model": model})
+    variables = input_variables(scene, str(tmp_path / "x"), start="random", drive="engine", events=0)
+    variables["dt"] = "0"
+    log = tmp_path / "log"
+    lmp = str(__import__("pathlib").Path(sys.executable).parent / "lmp")
+    subprocess.run([lmp, "-in", str(INPUT_FILE), "-log", str(log), "-screen", "none"] + command_line(variables),
+                   check=True)
+    import re
+    dt = float(re.findall(r"^timestep\s+(\S+)", log.read_text(), re.M)[-1])
+    assert dt == pytest.approx(time_step(scene).dt, rel=1e-9)
