@@ -379,9 +379,8 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
     writer = None
     got_signal: list = []
     handlers = {}
-    if rank == 0:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            handlers[sig] = signal.signal(sig, lambda s, f: got_signal.append(s))
+    for sig in (signal.SIGINT, signal.SIGTERM):  # every rank: mpiexec forwards signals to all
+        handlers[sig] = signal.signal(sig, lambda s, f: got_signal.append(s))
     status = "interrupted"
     error: RunError | None = None
     n = scene.system.n_particles
@@ -420,7 +419,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
         first = True
         wall_start = time.monotonic()
         while k < k_end:
-            flag = _stop_requested(stop_file, got_signal) if rank == 0 else 0
+            flag = _stop_requested(stop_file, got_signal)  # any rank's request stops all (reduce max)
             lmp.command(f"variable stopflag equal {flag}")
             loop0 = time.perf_counter()
             try:
@@ -622,11 +621,11 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
     if resume:
         scene = rd.read_scene()
     time_step(scene)  # refuse bad settings before writing anything else
+    (out / ".stop").unlink(missing_ok=True)  # left by an interrupted MPI run
     if not resume:
         rd.write_scene(scene)
         write_data_file(out / DATA_NAME, scene)
-        for stale in (out / ".stop", rd.summary_file):
-            stale.unlink(missing_ok=True)
+        rd.summary_file.unlink(missing_ok=True)
     if n_procs <= 1:
         return _run(scene, out, resume, quiet)
     return _run_mpi(out, resume, quiet, n_procs)
@@ -638,18 +637,21 @@ def _run_mpi(out: Path, resume: bool, quiet: bool, n_procs: int) -> dict:
            "--worker", str(out)] + (["--resume"] if resume else []) + (["--quiet"] if quiet else [])
     stop = out / ".stop"
     stop.unlink(missing_ok=True)
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, bufsize=1)
     old = {s: signal.signal(s, lambda *_: stop.touch()) for s in (signal.SIGINT, signal.SIGTERM)}
+    lines = []
     try:
-        _, err = proc.communicate()
+        for ln in proc.stderr:  # progress lines pass through as they come
+            ln = ln.rstrip("\n")
+            if not ln.strip():
+                continue
+            lines.append(ln)
+            if ln.startswith("lammps: t =") and not quiet:
+                print(ln, file=sys.stderr, flush=True)
+        proc.wait()
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    lines = [ln for ln in (err or "").splitlines() if ln.strip()]
-    if not quiet:
-        for ln in lines:
-            if ln.startswith("lammps: t ="):
-                print(ln, file=sys.stderr)
     for ln in lines:
         if ln.startswith("RunError: "):
             raise RunError(ln[len("RunError: "):])

@@ -352,3 +352,25 @@ def test_input_computes_the_engines_time_step(tmp_path, model):
     import re
     dt = float(re.findall(r"^timestep\s+(\S+)", log.read_text(), re.M)[-1])
     assert dt == pytest.approx(time_step(scene).dt, rel=1e-9)
+
+
+def test_two_ranks_interrupted(tmp_path):
+    """SIGTERM to an MPI run (n_procs = 2): both ranks stop at the same interval, restart written, interrupted."""
+    import os
+    import signal
+    import time
+    scene = small_scene(run={"equilibration_time": 2.0, "sampling_time": 200.0, "blocks": 4})
+    (tmp_path / "scene.toml").write_text(scene.to_toml())
+    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps_engine import run_scene; "
+            "run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True, n_procs=2)")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "scene.toml"), str(tmp_path / "run")])
+    deadline = time.time() + 120
+    ts = tmp_path / "run" / "timeseries.csv"
+    while time.time() < deadline and not (ts.exists() and len(ts.read_text().splitlines()) > 3):
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGTERM)
+    assert proc.wait(timeout=120) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and (tmp_path / "run" / "lammps.restart").exists()
+    assert RunDir(tmp_path / "run").read_scene() == scene
+    assert len(ts.read_text().splitlines()) == round(summary["simulated_time"]) + 2  # header, t = 0
