@@ -19,7 +19,8 @@ Algorithm (see docs/reference_engine.md)
   when it reaches the top with a stale counter.  After a crossing only the
   newly adjacent strip of three cells is searched.
 * Event queue: a complete binary tournament tree over the disks, keyed by
-  ``min(collision time, crossing time)``; O(log N) per update.
+  ``min(collision time, crossing time)``, each node holding its winner and the
+  winner's key; O(log N) per update.
 * Collisions: the paper's matrix, the normal relative velocity reversed and
   multiplied by r, the energy (1/4)(1 - r^2) g_n^2 counted as dissipated.
   TC model (Luding & McNamara, Granular Matter 1, 113 (1998)): a disk-disk
@@ -103,27 +104,44 @@ def pair_time(x, y, ux, uy, xj, yj, uxj, uyj, tol):
 
 @jit
 def tree_update(tree, key, m, i):
-    """Replay the matches of leaf i up to the root of the tournament tree."""
+    """Replay the matches of leaf i (whose key ``key[m + i]`` changed) up to the root.
+
+    Node k holds the winner ``tree[k]`` of its two children and the winner's key
+    ``key[k]``, so a match reads one cache line (the two children are adjacent)
+    instead of the keys of two disks anywhere in memory.
+    """
     node = (m + i) >> 1
     while node >= 1:
-        a = tree[2 * node]
-        b = tree[2 * node + 1]
-        w = a if key[a] <= key[b] else b
+        left = 2 * node
+        if key[left] <= key[left + 1]:
+            w = tree[left]
+            kw = key[left]
+        else:
+            w = tree[left + 1]
+            kw = key[left + 1]
         if w == tree[node] and w != i:
-            return  # this match, and so every one above it, is unchanged
+            return  # same winner with the same key: every match above is unchanged
         tree[node] = w
+        key[node] = kw
         node >>= 1
 
 
 @jit
 def tree_build(tree, key, n, m):
-    """Fill the tournament tree: leaves m..m+n-1 hold disks, the rest the sentinel n."""
+    """Fill the tournament tree: leaves m..m+n-1 hold disks with keys key[m + i];
+    the rest hold the sentinel n with key inf."""
     for i in range(m):
         tree[m + i] = i if i < n else n
+        if i >= n:
+            key[m + i] = math.inf
     for node in range(m - 1, 0, -1):
-        a = tree[2 * node]
-        b = tree[2 * node + 1]
-        tree[node] = a if key[a] <= key[b] else b
+        left = 2 * node
+        if key[left] <= key[left + 1]:
+            tree[node] = tree[left]
+            key[node] = key[left]
+        else:
+            tree[node] = tree[left + 1]
+            key[node] = key[left + 1]
 
 
 @jit
@@ -318,7 +336,7 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
     done = 0
     while done < max_events:
         i = tree[1]
-        t = key[i]
+        t = key[1]
         if t > t_stop:
             return DONE
         if cnt[C_RNG] + RANDOMS_PER_EVENT > n_urand:
@@ -373,7 +391,7 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
                 if who >= 0:
                     pcount[i] = count[who]
             predict_crossing(i, t, rx, ry, vx, vy, cross_t, cross_dir, cx, cy, prm, iprm)
-            key[i] = min(coll_t[i], cross_t[i])
+            key[m + i] = min(coll_t[i], cross_t[i])
             tree_update(tree, key, m, i)
             if debug:
                 check_overlaps(i, t, rx, ry, vx, vy, tloc, acc, prm, iprm)
@@ -383,7 +401,7 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
                 cnt[C_STALE] += 1
                 predict(i, t, rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t,
                         cross_dir, cx, cy, head, nxt, prm, iprm)
-                key[i] = min(coll_t[i], cross_t[i])
+                key[m + i] = min(coll_t[i], cross_t[i])
                 tree_update(tree, key, m, i)
                 continue
             # ---- disk-disk collision (the paper's matrix) ----------------------
@@ -418,9 +436,9 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
                     cross_dir, cx, cy, head, nxt, prm, iprm)
             predict(p, t, rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t,
                     cross_dir, cx, cy, head, nxt, prm, iprm)
-            key[i] = min(coll_t[i], cross_t[i])
+            key[m + i] = min(coll_t[i], cross_t[i])
             tree_update(tree, key, m, i)
-            key[p] = min(coll_t[p], cross_t[p])
+            key[m + p] = min(coll_t[p], cross_t[p])
             tree_update(tree, key, m, p)
             if debug:
                 check_overlaps(i, t, rx, ry, vx, vy, tloc, acc, prm, iprm)
@@ -462,7 +480,7 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
             end_flight(i, t, rx, ry, fl_t0, fl_x0, fl_y0, buf_x, buf_len, buf_t, cnt, prm, iprm)
             predict(i, t, rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t,
                     cross_dir, cx, cy, head, nxt, prm, iprm)
-            key[i] = min(coll_t[i], cross_t[i])
+            key[m + i] = min(coll_t[i], cross_t[i])
             tree_update(tree, key, m, i)
             if debug:
                 check_overlaps(i, t, rx, ry, vx, vy, tloc, acc, prm, iprm)
@@ -474,6 +492,7 @@ def initialise(rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t, cr
                key, tree, cx, cy, head, nxt, prv, prm, iprm, t):
     """Cells, first predictions and the tournament tree for disks whose clocks are all t."""
     n = iprm[I_N]
+    m = iprm[I_TREE]
     nx = iprm[I_NX]
     ny = iprm[I_NY]
     for c in range(nx * ny):
@@ -487,6 +506,5 @@ def initialise(rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t, cr
     for i in range(n):
         predict(i, t, rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t, cross_dir,
                 cx, cy, head, nxt, prm, iprm)
-        key[i] = min(coll_t[i], cross_t[i])
-    key[n] = math.inf
-    tree_build(tree, key, n, iprm[I_TREE])
+        key[m + i] = min(coll_t[i], cross_t[i])
+    tree_build(tree, key, n, m)

@@ -46,6 +46,27 @@ _INIT_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "coll_t", "partner", "pc
                "cross_dir", "key", "tree", "cx", "cy", "head", "nxt", "prv", "prm", "iprm")
 
 
+def _one_block(st: dict) -> dict:
+    """The same arrays as views of one allocation (all are 8-byte types).
+
+    One block of tens of MB is eligible for transparent huge pages, so the random
+    accesses of the event loop at large N miss the TLB less.
+    """
+    names = [k for k in st if k != "urand"]  # urand is replaced at every refill
+    total = sum(st[k].size for k in names)
+    block = np.empty(total, dtype=np.float64)
+    out, start = dict(st), 0
+    for k in names:
+        a = st[k]
+        view = block[start:start + a.size]
+        if a.dtype == np.int64:
+            view = view.view(np.int64)
+        view[:] = a
+        out[k] = view
+        start += a.size
+    return out
+
+
 def cell_grid(extent: float) -> tuple[int, float]:
     """Cells along one side: as many as fit with width >= 1 d, i.e. floor(extent).
 
@@ -99,7 +120,7 @@ class Simulation:
         positions, velocities = positions[self.order], velocities[self.order]
         st: dict[str, np.ndarray] = {}
         for name in _FLOAT_STATE:
-            st[name] = np.zeros(n + 1 if name == "key" else n)
+            st[name] = np.zeros(2 * m if name == "key" else n)  # key: the tree's nodes
         for name in _INT_STATE:
             size = {"tree": 2 * m, "head": nx * ny}.get(name, n)
             st[name] = np.zeros(size, dtype=np.int64)
@@ -134,7 +155,7 @@ class Simulation:
         acc[core.A_TIME] = time
         acc[core.A_WD_T0] = time
         st.update(acc=acc, cnt=np.zeros(core.N_CNT, dtype=np.int64), prm=prm, iprm=iprm)
-        self._state = self._containers(st)
+        self._state = self._containers(_one_block(st))
         core.initialise(*[self._state[k] for k in _INIT_ORDER], float(time))
 
     # ----- containers ---------------------------------------------------------
@@ -258,5 +279,5 @@ class Simulation:
             st[k] = st[k].astype(float)
         for k in ("cnt", "iprm") + _INT_STATE:
             st[k] = st[k].astype(np.int64)
-        self._state = self._containers(st)
+        self._state = self._containers(_one_block(st))
         return self
