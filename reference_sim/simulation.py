@@ -67,16 +67,29 @@ def _one_block(st: dict) -> dict:
     return out
 
 
-def cell_grid(extent: float) -> tuple[int, float]:
-    """Cells along one side: as many as fit with width >= 1 d, i.e. floor(extent).
+#: Target mean number of disks per cell: cells are max(1, sqrt(CELL_OCCUPANCY / n))
+#: wide at mean number density n, at most MAX_CELL_WIDTH.  Measured optimum: at area
+#: fraction 0.3, width 1 (1.48 M collisions/s; 1.5 d: 1.06 M, 2 d: 0.93 M); in the
+#: paper's dilute box (1500 disks, 1330 x 88, area fraction 0.01, r = 0.95, steady
+#: state) width 6 (0.51 M per CPU s; 1 d: 0.16 M, 3 d: 0.34 M, 10 d: 0.40 M), where
+#: width-1 cells cost ~55 crossings per collision.  Both are ~0.4 disks per cell.
+CELL_OCCUPANCY = 0.4
+MAX_CELL_WIDTH = 8.0
 
-    Width exactly 1 (for an integer extent) is the best measured choice: wider
-    cells cut crossings but search more pairs (cells of 1.3, 1.6, 2.0 d ran 4%,
-    13%, 20% slower at area fraction 0.3).
+
+def cell_width(number_density: float) -> float:
+    """Target cell width [length] for a mean number density [1/length^2]."""
+    if number_density <= 0:
+        return MAX_CELL_WIDTH
+    return max(1.0, min(MAX_CELL_WIDTH, math.sqrt(CELL_OCCUPANCY / number_density)))
+
+
+def cell_grid(extent: float, width: float = 1.0) -> tuple[int, float]:
+    """Cells along one side: as many as fit with width >= ``width`` (>= 1 d), i.e. floor(extent / width).
 
     Returns (number of cells, cell width [length]).
     """
-    n = max(1, int(math.floor(extent)))
+    n = max(1, int(math.floor(extent / max(width, 1.0))))
     return n, extent / n
 
 
@@ -105,8 +118,9 @@ class Simulation:
         self.scene = scene
         self.n = n
         self.rng = rng if rng is not None else rng_streams(scene.run.seed)[STREAM_ENGINE]
-        nx, cell_x = cell_grid(s.length)
-        ny, cell_y = cell_grid(s.width)
+        target = cell_width(n / (s.length * s.width))
+        nx, cell_x = cell_grid(s.length, target)
+        ny, cell_y = cell_grid(s.width, target)
         self.grid = (nx, ny)
         m = 1
         while m < n:

@@ -14,7 +14,7 @@ import pytest
 from granlmp.placement import initial_state
 from granlmp.scene import scene_from_dict
 from reference_sim import core
-from reference_sim.simulation import Simulation, cell_grid
+from reference_sim.simulation import Simulation, cell_grid, cell_width
 
 
 def make(n, length, width, restitution, kind="thermal", tc=0.0, seed=3, placement="auto"):
@@ -137,12 +137,16 @@ def test_event_queue_matches_all_pairs_search():
 
 
 def test_cells_fit_awkward_boxes():
-    # cells at least one diameter wide, as many as fit
-    for extent in (1.5, 2.0, 3.0, 88.0, 1330.0, 2000.0):
-        n, w = cell_grid(extent)
-        assert w >= 1.0
-        assert n * w == pytest.approx(extent)
-        assert n == 1 or extent / (n + 1) < 1.0  # one more cell would be narrower than d
+    # cells at least one diameter (and the target width) wide, as many as fit
+    for target in (1.0, cell_width(0.38), cell_width(0.0128), cell_width(0.0)):
+        assert target >= 1.0
+        for extent in (1.5, 2.0, 3.0, 88.0, 1330.0, 2000.0):
+            n, w = cell_grid(extent, target)
+            assert w >= 1.0 and (w >= target or n == 1)
+            assert n * w == pytest.approx(extent)
+            assert n == 1 or extent / (n + 1) < target  # one more cell would be too narrow
+    assert cell_width(0.38) == pytest.approx(1.026, abs=1e-3)  # area fraction 0.3: ~1 d
+    assert cell_width(0.0128) == pytest.approx(5.59, abs=1e-2)  # area fraction 0.01
 
 
 def test_kernel_returns_leave_the_trajectory_unchanged():
