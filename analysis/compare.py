@@ -5,18 +5,24 @@ Cross-check criterion
 For a quantity q and bin i, the two runs give q_a ± s_a and q_b ± s_b, each error from
 n_blocks block means.  The difference in units of the combined error,
 t_i = (q_a - q_b) / sqrt(s_a^2 + s_b^2), follows Student's t with the Welch-Satterthwaite
-degrees of freedom nu_i (errors estimated from few blocks have heavy tails).  Each t_i is
-mapped to the normal deviate with the same tail probability, z_i = Phi^-1(F_t(t_i; nu_i)), and
-chi2 = sum_i z_i^2 over the bins where both runs have data is compared with the chi-square
-distribution with that many degrees of freedom.  A quantity passes when the p-value is
-above ``alpha`` (default 1e-3: with five quantities compared, a correct pair of engines fails
-by chance less than 0.5% of the time).  Neighbouring bins are treated as independent; for the
-density at fixed N the bins are weakly anticorrelated, which makes the test slightly
-conservative.
+degrees of freedom nu_i (errors estimated from few blocks have heavy tails); each t_i is
+mapped to the normal deviate z_i with the same tail probability.
+
+The bins of one profile are *not* independent: a slow global fluctuation of the gas (its
+temperature wanders on the time scale of heat diffusion across the box) moves all bins
+together.  So the verdict uses a test that is valid under any correlation between bins:
+Bonferroni's, which fails a quantity when max_i |z_i| exceeds the normal deviate of
+``alpha / (2 n_bins)``.  With the default alpha = 1e-3 per quantity and five quantities, a
+correct pair of engines fails by chance less than 0.5% of the time, whatever the
+correlations.  The chi-square sum of z_i^2 is reported beside it as a description (it would
+be the right test for independent bins, and is too liberal here).  Uniform shifts of a whole
+profile, which the bin-wise test sees only weakly, are tested on scalars with honest block
+errors: the mean temperature and the heated-wall power (:func:`compare_scalar`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,8 +46,13 @@ class QuantityComparison:
     alpha: float
 
     @property
+    def threshold(self) -> float:
+        """Bonferroni bound on max |z| at family-wise level alpha over the compared bins."""
+        return float(stats.norm.isf(self.alpha / (2 * max(self.dof, 1))))
+
+    @property
     def passed(self) -> bool:
-        return self.dof > 0 and self.p_value > self.alpha
+        return self.dof > 0 and self.max_abs_deviation < self.threshold
 
     @property
     def max_abs_deviation(self) -> float:
@@ -55,28 +66,86 @@ class QuantityComparison:
 
 
 @dataclass
-class CrossCheck:
-    comparisons: dict[str, QuantityComparison] = field(default_factory=dict)
+class ScalarComparison:
+    """Two estimates of one number, each with a block error from n blocks."""
+
+    name: str
+    a: float
+    a_err: float
+    b: float
+    b_err: float
+    n_blocks_a: int
+    n_blocks_b: int
+    alpha: float = 1e-3
+
+    @property
+    def deviation(self) -> float:
+        t = (self.a - self.b) / math.hypot(self.a_err, self.b_err)
+        va, vb = self.a_err ** 2, self.b_err ** 2
+        nu = (va + vb) ** 2 / (va ** 2 / max(self.n_blocks_a - 1, 1) + vb ** 2 / max(self.n_blocks_b - 1, 1))
+        return float(np.sign(t) * stats.norm.isf(max(stats.t.sf(abs(t), nu), 1e-300)))
+
+    @property
+    def relative_difference(self) -> float:
+        return (self.a - self.b) / self.b
+
+    @property
+    def threshold(self) -> float:
+        return float(stats.norm.isf(self.alpha / 2))
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.comparisons.values())
+        return abs(self.deviation) < self.threshold
+
+
+def compare_scalar(name: str, a: tuple[float, float], b: tuple[float, float], n_blocks_a: int,
+                   n_blocks_b: int, alpha: float = 1e-3) -> ScalarComparison:
+    """Compare (value, error) pairs; the test is two-sided at level alpha (Welch t)."""
+    return ScalarComparison(name, a[0], a[1], b[0], b[1], n_blocks_a, n_blocks_b, alpha)
+
+
+def timeseries_mean(timeseries: dict, column: str, t_start: float, n_blocks: int) -> tuple[float, float]:
+    """Mean of a ``timeseries.csv`` column over t > t_start and its block standard error."""
+    t = np.asarray(timeseries["time"], float)
+    v = np.asarray(timeseries[column], float)[t > t_start + 1e-9]
+    blocks = np.array_split(v, n_blocks)
+    means = np.array([b.mean() for b in blocks])
+    return float(v.mean()), float(means.std(ddof=1) / math.sqrt(n_blocks))
+
+
+@dataclass
+class CrossCheck:
+    comparisons: dict[str, QuantityComparison] = field(default_factory=dict)
+    scalars: dict[str, ScalarComparison] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.comparisons.values()) and \
+            all(c.passed for c in self.scalars.values())
 
     def table(self) -> str:
         """A markdown table, one row per quantity."""
-        rows = ["| quantity | bins | chi2 | p-value | max abs z | mean abs rel. diff. | verdict |",
+        rows = ["| quantity | bins | max abs z | bound | chi2 (independent bins) | mean abs rel. diff. | verdict |",
                 "| --- | --- | --- | --- | --- | --- | --- |"]
         for c in self.comparisons.values():
-            rows.append(f"| {c.quantity} | {c.dof} | {c.chi2:.1f} | {c.p_value:.3g} | "
-                        f"{c.max_abs_deviation:.2f} | {c.mean_abs_relative_difference:.2%} | "
+            rows.append(f"| {c.quantity} | {c.dof} | {c.max_abs_deviation:.2f} | {c.threshold:.2f} | "
+                        f"{c.chi2:.1f} | {c.mean_abs_relative_difference:.2%} | "
                         f"{'pass' if c.passed else 'FAIL'} |")
+        for sc in self.scalars.values():
+            rows.append(f"| {sc.name} (scalar) | 1 | {abs(sc.deviation):.2f} | {sc.threshold:.2f} | | "
+                        f"{abs(sc.relative_difference):.2%} | {'pass' if sc.passed else 'FAIL'} |")
         return "\n".join(rows)
 
     def to_dict(self) -> dict:
-        return {q: {"chi2": c.chi2, "dof": c.dof, "p_value": c.p_value, "passed": c.passed,
-                    "max_abs_deviation": c.max_abs_deviation,
-                    "mean_abs_relative_difference": c.mean_abs_relative_difference}
-                for q, c in self.comparisons.items()} | {"passed": self.passed}
+        out = {q: {"chi2": c.chi2, "dof": c.dof, "p_value_independent_bins": c.p_value,
+                   "passed": c.passed, "max_abs_deviation": c.max_abs_deviation,
+                   "bound": c.threshold,
+                   "mean_abs_relative_difference": c.mean_abs_relative_difference}
+               for q, c in self.comparisons.items()}
+        out.update({name: {"a": c.a, "a_err": c.a_err, "b": c.b, "b_err": c.b_err,
+                           "deviation": c.deviation, "passed": c.passed}
+                    for name, c in self.scalars.items()})
+        return out | {"passed": self.passed}
 
 
 def compare_quantity(a: dict, b: dict, quantity: str, n_blocks_a: int, n_blocks_b: int,
@@ -133,6 +202,8 @@ class EnergyBalance:
     imbalance_err: float
     bookkeeping_error: float
     n_blocks: int
+    injected_rate_err: float = float("nan")
+    dissipated_rate_err: float = float("nan")
 
     @property
     def deviation(self) -> float:
@@ -161,7 +232,9 @@ def energy_balance(timeseries: dict, t_start: float, n_blocks: int = 10) -> Ener
     injected = (inj[-1] - inj[0]) / span
     dissipated = (dis[-1] - dis[0]) / span
     bookkeeping = ((inj[-1] - inj[0]) - (dis[-1] - dis[0]) - (ke[-1] - ke[0]))
+    root_n = np.sqrt(n_blocks)
     return EnergyBalance(injected, dissipated, injected - dissipated,
-                         float(diff.std(ddof=1) / np.sqrt(n_blocks)),
+                         float(diff.std(ddof=1) / root_n),
                          bookkeeping / (inj[-1] - inj[0]) if inj[-1] > inj[0] else float("nan"),
-                         n_blocks)
+                         n_blocks, float(block_inj.std(ddof=1) / root_n),
+                         float(block_dis.std(ddof=1) / root_n))

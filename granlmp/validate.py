@@ -52,15 +52,21 @@ def momentum_balance(profiles: dict, summary: dict) -> dict:
             "relative_difference_far_wall": (mean - far) / far if far else float("nan")}
 
 
-def theory_curves(scene, profiles: dict, gamma: float, alpha: float) -> dict | None:
-    """The paper's density equation for this scene: {column: (x, y)}, or None if unsolvable."""
+def theory_curves(scene, pressure: float | None, gamma: float, alpha: float) -> dict | None:
+    """The paper's density equation for this scene: {column: (x, y)}, or None if unsolvable.
+
+    The temperature follows from the equation of state (eq. pressgen) at the measured
+    far-wall pressure.
+    """
     from analysis import hydro
     s = scene.system
-    sol = hydro.solve_density(n_particles=s.n_particles, width=s.width, length=s.length,
-                              restitution=s.restitution, gamma=gamma, alpha=alpha)
+    sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, gamma, alpha, grid=401)
     if not sol.success:
         return None
-    return {"density_ratio": (sol.x, sol.density_ratio)}
+    curves = {"density_ratio": (sol.x, sol.density_ratio)}
+    if pressure and pressure > 0:
+        curves["temperature"] = (sol.x, sol.temperature(pressure=pressure))
+    return curves
 
 
 def main(args) -> int:
@@ -90,7 +96,8 @@ def main(args) -> int:
     from analysis.plots import plot_deviation, profile_figure
     theory = None
     try:
-        theory = theory_curves(scene, profiles["reference"], PAPER_GAMMA, PAPER_ALPHA)
+        theory = theory_curves(scene, summaries["reference"].get("pressure_far_wall"),
+                               PAPER_GAMMA, PAPER_ALPHA)
     except ImportError:
         pass
     quantities = ["density_ratio", "temperature", "temperature_plus", "temperature_minus"]

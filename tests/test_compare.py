@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from analysis.compare import compare_quantity, cross_check, energy_balance
+from analysis.compare import compare_quantity, compare_scalar, cross_check, energy_balance
 
 
 def synthetic_profiles(rng, shift=0.0, bins=30, blocks=20, sigma=0.05):
@@ -17,24 +17,53 @@ def synthetic_profiles(rng, shift=0.0, bins=30, blocks=20, sigma=0.05):
     return out
 
 
-def test_false_alarm_rate_is_near_alpha():
-    # 400 pairs of statistically identical runs: with alpha = 0.01 per quantity, the
-    # fraction failing should be ~0.01; its binomial sd over 400*5 trials is 0.0022
+def test_false_alarm_rate_is_at_most_alpha():
+    # 400 pairs of statistically identical runs, independent bins: Bonferroni's family-wise
+    # rate is just below alpha = 0.01 per quantity; binomial sd over 2000 trials is 0.0022
     rng = np.random.default_rng(7)
     fails = trials = 0
     for _ in range(400):
         cc = cross_check(synthetic_profiles(rng), synthetic_profiles(rng), 20, 20, alpha=0.01)
         fails += sum(not c.passed for c in cc.comparisons.values())
         trials += len(cc.comparisons)
-    assert abs(fails / trials - 0.01) < 4 * np.sqrt(0.01 * 0.99 / trials)
+    assert fails / trials < 0.01 + 3 * np.sqrt(0.01 * 0.99 / trials)
+    assert fails / trials > 0.002
+
+
+def test_correlated_bins_do_not_raise_false_alarms():
+    # a global fluctuation shared by all bins of a block (sd 0.05) on top of bin noise:
+    # chi2 over bins would reject far too often, the Bonferroni max-|z| test stays below alpha
+    rng = np.random.default_rng(10)
+
+    def correlated():
+        x = np.arange(30) + 0.5
+        out = {"x": x}
+        blocks = 1 + x / 30 + rng.normal(0, 0.05, (20, 1)) + rng.normal(0, 0.01, (20, 30))
+        out["temperature"] = blocks.mean(axis=0)
+        out["temperature_err"] = blocks.std(axis=0, ddof=1) / np.sqrt(20)
+        return out
+
+    results = [compare_quantity(correlated(), correlated(), "temperature", 20, 20, alpha=0.01)
+               for _ in range(300)]
+    bonferroni_rate = np.mean([not c.passed for c in results])
+    chi2_rate = np.mean([c.p_value < 0.01 for c in results])
+    assert bonferroni_rate < 0.01 + 3 * np.sqrt(0.01 / 300)
+    assert chi2_rate > 0.1  # ten times alpha: why the chi-square is only descriptive here
 
 
 def test_a_shift_of_a_few_errors_is_caught():
     rng = np.random.default_rng(8)
-    # per-bin error ~0.05/sqrt(20)=0.011 per run; a shift of 0.03 is ~2 combined sigma in every bin
-    a, b = synthetic_profiles(rng), synthetic_profiles(rng, shift=0.03)
+    # per-bin error ~0.05/sqrt(20) = 0.011 per run, combined 0.016; a shift of 0.08 is 5 combined
+    # sigma in every bin, well above the Bonferroni bound 4.15 for 30 bins at alpha = 1e-3
+    a, b = synthetic_profiles(rng), synthetic_profiles(rng, shift=0.08)
     c = compare_quantity(a, b, "temperature", 20, 20)
-    assert not c.passed and c.p_value < 1e-6
+    assert not c.passed and c.max_abs_deviation > c.threshold
+
+
+def test_scalar_comparison():
+    ok = compare_scalar("T", (1.00, 0.01), (1.02, 0.01), 10, 10)
+    bad = compare_scalar("T", (1.00, 0.01), (1.10, 0.01), 10, 10)
+    assert ok.passed and not bad.passed and abs(ok.deviation) < 2
 
 
 def test_energy_balance_of_a_steady_and_a_heating_run():
