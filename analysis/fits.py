@@ -32,8 +32,8 @@ from scipy.optimize import least_squares
 from analysis import hydro
 
 
-class FitError(ValueError):
-    """A fit that cannot be made (too few points, bad weights); one line."""
+class FitError(hydro.HydroError):
+    """A fit that cannot be made (too few points, bad weights); one line (the CLI exits 2)."""
 
 
 @dataclass
