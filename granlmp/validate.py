@@ -52,6 +52,26 @@ def momentum_balance(profiles: dict, summary: dict) -> dict:
             "relative_difference_far_wall": (mean - far) / far if far else float("nan")}
 
 
+def cross_check_runs(dir_a, dir_b, alpha: float = 1e-3):
+    """Cross-check two run directories of one scene: profiles bin by bin, plus the mean
+    temperature and the heated-wall power as scalars with block errors."""
+    from analysis.compare import compare_scalar, timeseries_mean
+    ra, rb = RunDir(dir_a), RunDir(dir_b)
+    sa, sb = ra.read_scene(), rb.read_scene()
+    na, nb = sa.run.blocks, sb.run.blocks
+    cc = cross_check(ra.read_profiles(), rb.read_profiles(), na, nb, alpha=alpha)
+    ta, tb = ra.read_timeseries(), rb.read_timeseries()
+    t0a, t0b = sa.run.equilibration_time, sb.run.equilibration_time
+    cc.scalars["mean_temperature"] = compare_scalar(
+        "mean_temperature", timeseries_mean(ta, "temperature", t0a, na),
+        timeseries_mean(tb, "temperature", t0b, nb), na, nb, alpha)
+    ea, eb = energy_balance(ta, t0a, na), energy_balance(tb, t0b, nb)
+    cc.scalars["heated_wall_power"] = compare_scalar(
+        "heated_wall_power", (ea.injected_rate, ea.injected_rate_err),
+        (eb.injected_rate, eb.injected_rate_err), na, nb, alpha)
+    return cc
+
+
 def theory_curves(scene, pressure: float | None, gamma: float, alpha: float) -> dict | None:
     """The paper's density equation for this scene: {column: (x, y)}, or None if unsolvable.
 
@@ -84,9 +104,9 @@ def main(args) -> int:
         log(f"granlmp validate: the {', '.join(missing)} run failed; see its run directory")
         return 1
     profiles = {k: RunDir(out / k).read_profiles() for k in summaries}
-    cc = cross_check(profiles["reference"], profiles["lammps"], scene.run.blocks, scene.run.blocks)
-    balances = {k: energy_balance(RunDir(out / k).read_timeseries(), scene.run.equilibration_time)
-                for k in summaries}
+    cc = cross_check_runs(out / "reference", out / "lammps")
+    balances = {k: energy_balance(RunDir(out / k).read_timeseries(), scene.run.equilibration_time,
+                                  scene.run.blocks) for k in summaries}
     momentum = {k: momentum_balance(profiles[k], summaries[k]) for k in summaries}
     energy_ok = all(abs(b.deviation) < 4 for b in balances.values())
     verdict = cc.passed and energy_ok
