@@ -8,8 +8,10 @@
   compiled kernels, and of the same kernels in the interpreter
   (``NUMBA_DISABLE_JIT=1``, a subprocess started from the same steady state).
 * Scaling: N = 1e3, 1e4, 1e5 at the same area fraction, each measured after 20
-  collisions per disk, so that the cost per collision is compared at equal
-  density and temperature history.
+  collisions per disk (the r = 0.99 heated gas: at N = 1e3 the measurement spans
+  thousands of time units, at 1e5 tens, so the gas states differ), and the same
+  for an elastic gas with specular walls, whose equilibrium state is the same at
+  every N: there only the algorithm's cost per collision differs.
 
 ``--tc-scan`` instead measures the effect of the TC time on a dense (area
 fraction 0.73, rho/rho_c = 0.8, the paper's dense limit) r = 0.9 gas: profiles
@@ -42,12 +44,14 @@ from granlmp.scene import Scene, scene_from_dict
 DEFAULT_OUT = Path("benchmarks/results/reference.json")
 
 
-def bench_scene(n: int, area_fraction: float = 0.3, restitution: float = 0.99, **reference) -> Scene:
+def bench_scene(n: int, area_fraction: float = 0.3, restitution: float = 0.99, kind: str = "thermal",
+                **reference) -> Scene:
     """A square box of n disks at the area fraction, thermal wall, flights recorded."""
     side = math.sqrt(n * math.pi / 4 / area_fraction)
     return scene_from_dict({
         "name": f"bench-n{n}",
         "system": {"n_particles": n, "length": side, "width": side, "restitution": restitution},
+        "heated_wall": {"kind": kind},
         "run": {"equilibration_time": 0.0, "sampling_time": 2.0, "sample_interval": 1.0, "blocks": 2},
         "measure": {"mean_free_path": True},
         "reference": reference,
@@ -124,11 +128,15 @@ def measure_interpreted(n: int, state: dict, seconds: float) -> dict:
 
 
 def measure_fresh(n: int, collisions_per_disk: float = 30.0, warmup_per_disk: float = 20.0,
-                  min_collisions: int = 3_000_000) -> dict:
-    """Compiled rates at N = n after ``warmup_per_disk`` collisions per disk."""
+                  min_collisions: int = 3_000_000, elastic: bool = False) -> dict:
+    """Compiled rates at N = n after ``warmup_per_disk`` collisions per disk.
+
+    ``elastic``: r = 1 and all walls specular, an equilibrium gas whose state is the
+    same at every N and every time, so that only the algorithm's cost differs.
+    """
     from reference_sim.simulation import Simulation
 
-    scene = bench_scene(n)
+    scene = bench_scene(n, restitution=1.0, kind="specular") if elastic else bench_scene(n)
     t0 = time.perf_counter()
     sim = Simulation(scene, *initial_state(scene))
     setup = time.perf_counter() - t0
@@ -159,14 +167,20 @@ def benchmark(args) -> dict:
         scaling[str(n)] = measure_fresh(n)
         _print(f"compiled, N={n}, after 20 collisions per disk", scaling[str(n)])
     report["scaling"] = scaling
+    elastic = {}
+    for n in args.sizes:
+        elastic[str(n)] = measure_fresh(n, elastic=True)
+        _print(f"compiled, N={n}, elastic equilibrium (r = 1, specular walls)", elastic[str(n)])
+    report["scaling_elastic"] = elastic
     sizes = [str(n) for n in args.sizes]
     if len(sizes) > 1:
-        for unit in ("s", "cpu_s"):
-            first = scaling[sizes[0]][f"collisions_per_{unit}"]
-            last = scaling[sizes[-1]][f"collisions_per_{unit}"]
-            report["scaling_drop" + ("" if unit == "s" else "_cpu")] = 1.0 - last / first
-        print(f"drop in collisions/s from N={sizes[0]} to N={sizes[-1]}: {100 * report['scaling_drop']:.1f}% "
-              f"(per CPU second: {100 * report['scaling_drop_cpu']:.1f}%)")
+        for key, table in (("scaling_drop", scaling), ("scaling_drop_elastic", elastic)):
+            for unit in ("s", "cpu_s"):
+                first = table[sizes[0]][f"collisions_per_{unit}"]
+                last = table[sizes[-1]][f"collisions_per_{unit}"]
+                report[key + ("" if unit == "s" else "_cpu")] = 1.0 - last / first
+            print(f"{key}: drop in collisions/s from N={sizes[0]} to N={sizes[-1]}: "
+                  f"{100 * report[key]:.1f}% (per CPU second: {100 * report[key + '_cpu']:.1f}%)")
     report["machine_after"] = machine()
     return report
 
@@ -314,12 +328,15 @@ def markdown(report: dict) -> str:
                                          ("steady_n1000_interpreted", "N=1000 steady, interpreted"))
              if k in report]
     cases += [(r, f"N={n} after 20 collisions/disk, compiled") for n, r in report.get("scaling", {}).items()]
+    cases += [(r, f"N={n} elastic equilibrium, compiled") for n, r in report.get("scaling_elastic", {}).items()]
     for r, title in cases:
         lines.append(f"| {title} | {r['collisions_per_s']:,.0f} | {r['events_per_s']:,.0f} | "
                      f"{r['collisions_per_cpu_s']:,.0f} | {r['events_per_cpu_s']:,.0f} | {r['collisions']:,} |")
     if "scaling_drop" in report:
         lines += ["", f"Drop in collisions/s over the sizes: {100 * report['scaling_drop']:.1f}% "
-                      f"(per CPU second {100 * report['scaling_drop_cpu']:.1f}%)."]
+                      f"(per CPU second {100 * report['scaling_drop_cpu']:.1f}%); elastic equilibrium: "
+                      f"{100 * report['scaling_drop_elastic']:.1f}% "
+                      f"(per CPU second {100 * report['scaling_drop_elastic_cpu']:.1f}%)."]
     return "\n".join(lines) + "\n"
 
 
