@@ -1,0 +1,142 @@
+"""Streaming observables on synthetic frames with known answers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from analysis.frames import Frame
+from analysis.observables import (RHO_CLOSE, FlightObservable, NotComputedError, ProfileObservable,
+                                  VelocityHistogramObservable, pressure_pressgen, ratio_and_error)
+
+L, W = 20.0, 10.0
+
+
+def _frames(n_frames, n=400, seed=0, temperature=lambda x: np.ones_like(x), vx_sampler=None, t0=0.0):
+    """Independent frames: uniform centres in [0.5, L - 0.5] x [0.5, W - 0.5], Gaussian velocities."""
+    rng = np.random.default_rng(seed)
+    for k in range(n_frames):
+        pos = np.column_stack([rng.uniform(0.5, L - 0.5, n), rng.uniform(0.5, W - 0.5, n)])
+        sd = np.sqrt(temperature(pos[:, 0]))
+        vel = rng.standard_normal((n, 2)) * sd[:, None]
+        if vx_sampler is not None:
+            vel[:, 0] = vx_sampler(rng, n)
+        yield Frame(time=t0 + k, length=L, width=W, positions=pos, velocities=vel)
+
+
+def _profile(frames, bins=10, block_time=10.0, tag=0):
+    obs = ProfileObservable(L, W, bins, block_time, 0.0, tag)
+    for f in frames:
+        obs.update(f)
+    return obs
+
+
+def test_reading_before_update_is_an_error():
+    with pytest.raises(NotComputedError):
+        ProfileObservable(L, W, 10, 1.0).results()
+
+
+def test_uniform_gas():
+    """Uniform gas at T = 1: density N/(L_eff W) in inner bins, T = 1, T_plus = T_minus, <|v|> = sqrt(pi/2),
+    all within 4 standard errors (200 frames x 400 disks, 20 blocks); wall bins carry the reachable fraction."""
+    res = _profile(_frames(200)).results()
+    inner = slice(1, -1)
+    rho_expected = 400 / ((L - 1.0) * W)
+    for name, expected in (("density_ratio", rho_expected / RHO_CLOSE), ("temperature", 1.0),
+                           ("temperature_x", 1.0), ("temperature_plus", 1.0), ("temperature_minus", 1.0),
+                           ("mean_speed", math.sqrt(math.pi / 2)), ("drift_x", 0.0)):
+        dev = (res[name][inner] - expected) / res[f"{name}_err"][inner]
+        assert np.all(np.abs(dev) < 4), name
+    # bins of width 2 touching the walls: centres reach 1.5 of 2
+    np.testing.assert_allclose(res["reachable_fraction"][[0, -1]], 0.75)
+    np.testing.assert_allclose(res["reachable_fraction"][inner], 1.0)
+    # the paper's normalisation: sum over bins of rho * dx * W = N
+    rho = res["density_ratio"] * RHO_CLOSE
+    assert np.sum(rho * (L / 10) * W) == pytest.approx(400.0, rel=1e-12)
+    np.testing.assert_allclose(res["pressure_eos"], pressure_pressgen(rho, res["temperature"]))
+
+
+def test_linear_temperature_profile():
+    """T(x) = 0.5 + x/L per component: the profile follows the bin average within 4 sigma."""
+    res = _profile(_frames(200, temperature=lambda x: 0.5 + x / L)).results()
+    # bin average of a linear function of uniform centres = value at the centre of the reachable part
+    edges = np.linspace(0, L, 11)
+    lo, hi = np.clip(edges[:-1], 0.5, L - 0.5), np.clip(edges[1:], 0.5, L - 0.5)
+    expected = 0.5 + 0.5 * (lo + hi) / L
+    dev = (res["temperature"] - expected) / res["temperature_err"]
+    assert np.all(np.abs(dev) < 4)
+
+
+def test_known_skewed_distribution():
+    """v_x = Exp(1) - 1 (mean 0, variance 1, skewness 2): moments of the slab histograms within 4 sigma."""
+    obs = VelocityHistogramObservable(L, [L / 2], 10.0, 8.0, 64, 10.0)
+    for f in _frames(200, vx_sampler=lambda rng, n: rng.exponential(1.0, n) - 1.0):
+        obs.update(f)
+    res = obs.results()
+    for name, expected in (("mean_vx", 0.0), ("mean_vx2", 1.0), ("mean_vx3", 2.0)):
+        assert abs(res[name][0] - expected) < 4 * res[f"{name}_err"][0], name
+    edges, p = res["v_edges"], res["p_vx"][0]
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    exact = np.where(centres > -1, np.exp(-(centres + 1)), 0.0)
+    inside = (centres > -0.5) & (centres < 3)
+    dev = (p[inside] - exact[inside]) / res["p_vx_err"][0][inside]
+    # the density at a bin centre differs from the bin average by ~ dv^2 f''/24 ~ 1e-3: below errors
+    assert np.all(np.abs(dev) < 5)
+    # normalisation: sum(P dv) + overflow = 1
+    assert np.sum(p * np.diff(edges)) <= 1.0 + 1e-12
+
+
+def test_merge_of_two_halves_equals_whole():
+    frames = list(_frames(100, seed=3))
+    whole = _profile(frames).results()
+    first, second = _profile(frames[:55]), _profile(frames[55:])  # the split falls inside a block
+    merged = first.merge(second).results()
+    for key, value in whole.items():
+        np.testing.assert_allclose(merged[key], value, rtol=1e-12, atol=1e-15, err_msg=key)
+    # flights too
+    fa, fb, fw = (FlightObservable(L, 10, 10.0) for _ in range(3))
+    rng = np.random.default_rng(4)
+    starts, lengths = rng.uniform(0, L, 1000), rng.exponential(2.0, 1000)
+    for i in range(0, 1000, 10):
+        target = fa if i < 500 else fb
+        target.update_flights(starts[i:i + 10], lengths[i:i + 10], i / 10.0)
+        fw.update_flights(starts[i:i + 10], lengths[i:i + 10], i / 10.0)
+    merged_flights = fa.merge(fb).results()
+    for key, value in fw.results().items():
+        np.testing.assert_allclose(merged_flights[key], value, rtol=1e-12, err_msg=key)
+
+
+def test_merge_of_two_seeds_stacks_blocks():
+    a = _profile(_frames(50, seed=1), tag=1)
+    b = _profile(_frames(50, seed=2), tag=2)
+    merged = a.merge(b)
+    assert merged.acc.n_blocks == 10
+    assert merged.n_frames == 100
+
+
+def test_block_errors_match_scatter_of_seeds():
+    """Correlated samples (each frame repeated 5 times, i.e. a correlation time of 5 samples):
+    the block error of one run matches the scatter of 24 independent seeds within a factor 1.5;
+    the naive per-sample error would be sqrt(5) too small."""
+    values, errors = [], []
+    for seed in range(24):
+        frames = []
+        for f in _frames(40, n=100, seed=100 + seed):
+            for rep in range(5):
+                frames.append(Frame(time=f.time * 5 + rep, length=L, width=W, positions=f.positions,
+                                    velocities=f.velocities))
+        res = _profile(frames, bins=2, block_time=20.0).results()
+        values.append(res["temperature"][0])
+        errors.append(res["temperature_err"][0])
+    scatter = np.std(values, ddof=1)
+    mean_err = np.mean(errors)
+    assert 1 / 1.5 < mean_err / scatter < 1.5
+
+
+def test_ratio_and_error_unequal_blocks():
+    """R = sum A / sum B exactly; the delta-method error vanishes when A is proportional to B."""
+    b = np.array([1.0, 2.0, 3.0, 4.0])
+    value, err = ratio_and_error(2.5 * b, b)
+    assert value == pytest.approx(2.5) and err == pytest.approx(0.0, abs=1e-15)
+    value, err = ratio_and_error(np.array([1.0]), np.array([2.0]))
+    assert value == 0.5 and np.isnan(err)
