@@ -122,17 +122,23 @@ def emitted_velocities(kind, n_emissions, temperature=1.0, **heated):
 
 def test_thermal_wall_emits_the_flux_maxwellian():
     # v_x: P(v_x) = (v_x/T_w) exp(-v_x^2/2T_w), CDF 1 - exp(-v^2/2T_w); v_y ~ N(0, T_w).
-    # Kolmogorov-Smirnov p-values; with the fixed seed they are fixed numbers, the
-    # threshold 1e-3 rejects a wrong distribution (e.g. T_w off by 5%: p ~ 1e-10 at n = 20000).
+    # Kolmogorov-Smirnov p-values; with the fixed seed they are fixed numbers.  At
+    # n = 20000 the threshold 1e-3 rejects a v_x law with T_w off by 5% (p ~ 3e-6) or
+    # a wrong shape; the KS test on v_y is weak against a scale error (5% in the
+    # variance: p ~ 0.5), which the second moments below catch at the 4% level.
     tw = 2.0
     n = 20_000
     _, vx, vy = emitted_velocities("thermal", n, temperature=tw).T
     assert (vx > 0).all()
     assert stats.kstest(vx, lambda v: 1.0 - np.exp(-v * v / (2 * tw))).pvalue > 1e-3
     assert stats.kstest(vy, stats.norm(scale=math.sqrt(tw)).cdf).pvalue > 1e-3
-    # mean emitted energy: <v_x^2>/2 + <v_y^2>/2 = T_w + T_w/2 = 1.5 T_w; 4 standard errors
+    # mean emitted energy: <v_x^2>/2 + <v_y^2>/2 = T_w + T_w/2 = 1.5 T_w; 4 standard
+    # errors (sigma_E = 1.22 T_w, so 4 sigma / sqrt(n) = 2.3% of the mean)
     energy = 0.5 * (vx ** 2 + vy ** 2)
     assert abs(energy.mean() - 1.5 * tw) < 4 * energy.std(ddof=1) / math.sqrt(n)
+    # the two components separately: <v_x^2> = 2 T_w (flux Maxwellian), <v_y^2> = T_w
+    for v2, expected in ((vx ** 2, 2 * tw), (vy ** 2, tw)):
+        assert abs(v2.mean() - expected) < 4 * v2.std(ddof=1) / math.sqrt(n)
 
 
 def test_maxwell_wall_accommodation():
@@ -149,3 +155,31 @@ def test_specular_heated_wall_reflects():
     vin, vx, vy = emitted_velocities("specular", 50).T
     np.testing.assert_allclose(vx, vin, rtol=1e-14)
     np.testing.assert_allclose(np.abs(vy), 0.3, rtol=1e-14)
+
+
+def test_totally_inelastic_pair_does_not_recollide_at_zero_time():
+    # r = 0: after the collision the pair moves together with zero normal relative
+    # velocity (b ~ 1e-16 from round-off); the approach tolerance keeps it from
+    # re-colliding at zero time.  Path: collide at t = 2/1.5, drift at 0.25 to the far
+    # wall, disk 2 bounces, meets disk 1 again (r = 0: both stop).  Exactly 2 collisions.
+    sim = two_disks(0.0, [[2.0, 5.0], [4.0, 5.0]], [[1.0, 0.0], [-0.5, 0.0]])
+    from reference_sim import core
+
+    assert sim.advance(200.0, 100_000) == core.DONE
+    c = sim.counters()
+    assert c["collisions"] == 2 and c["far_wall_hits"] == 1
+    np.testing.assert_allclose(sim.velocities(), 0.0, atol=1e-15)
+    assert c["events"] < 100
+
+
+def test_overlapping_pair_from_round_off():
+    # A pair found overlapping (here by 1e-9) collides at once if it approaches, and
+    # is left to separate if it does not.
+    approaching = two_disks(1.0, [[4.0, 5.0], [5.0 - 1e-9, 5.0]], [[0.1, 0.0], [-0.1, 0.0]])
+    approaching.advance(1.0, 1000)
+    assert approaching.counters()["collisions"] == 1
+    np.testing.assert_allclose(approaching.velocities(), [[-0.1, 0.0], [0.1, 0.0]], atol=1e-15)
+    receding = two_disks(1.0, [[4.0, 5.0], [5.0 - 1e-9, 5.0]], [[-0.1, 0.0], [0.1, 0.0]])
+    receding.advance(1.0, 1000)
+    assert receding.counters()["collisions"] == 0
+    assert np.diff(receding.positions_at(1.0)[:, 0])[0] == pytest.approx(1.2 - 1e-9, abs=1e-12)
