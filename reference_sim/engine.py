@@ -393,6 +393,8 @@ def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool
     result as an uninterrupted run.
     """
     out_dir = Path(out_dir)
+    if scene is None and not resume:
+        raise ValueError("run_scene needs a scene unless resume=True")
     if resume and not (out_dir / "checkpoint.pkl").exists():
         raise RunError(f"cannot resume: no checkpoint.pkl in {out_dir}")
     run = _Run(scene, out_dir, resume=resume, quiet=quiet, debug_overlaps=debug_overlaps)
