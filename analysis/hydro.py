@@ -177,7 +177,12 @@ def derivative_step(eps, log_variables: bool):
 
 
 def _five_point(fn, x, h):
-    return (fn(x - 2 * h) - 8 * fn(x - h) + 8 * fn(x + h) - fn(x + 2 * h)) / (12 * h)
+    """(f(x-2h) - 8 f(x-h) + 8 f(x+h) - f(x+2h)) / 12h, with one call of the elementwise ``fn``."""
+    x = np.asarray(x, dtype=float)
+    h = np.broadcast_to(np.asarray(h, dtype=float), x.shape)
+    offsets = np.array([-2.0, -1.0, 1.0, 2.0]).reshape((4,) + (1,) * x.ndim)
+    v = fn(x[None, ...] + offsets * h[None, ...])
+    return (v[0] - 8 * v[1] + 8 * v[2] - v[3]) / (12 * h)
 
 
 class Closure:
@@ -215,7 +220,9 @@ class Closure:
             e = np.exp(sv)
             return np.log(self.flux_coefficients(e)[0] * e)
 
-        hprime = _five_point(log_a_eps, s, 1e-2)
+        # step 2e-3 in ln(z - 1): resolves features of width ~0.05 (Luding's merging
+        # function, m0 = 0.0111 in phi) to ~1e-7; rounding noise ~1e-12/2e-3
+        hprime = _five_point(log_a_eps, s, 2e-3)
         return rate, hprime
 
 
@@ -586,7 +593,8 @@ def _residual(cl: Closure, state, x, length):
     h = 1e-6 * max(length, 1.0)
 
     def flux(xx):
-        return state(np.clip(xx, 0.0, length))[1]
+        xx = np.asarray(xx, dtype=float)
+        return state(np.clip(xx.ravel(), 0.0, length))[1].reshape(xx.shape)
 
     xin = np.clip(x, 2 * h, length - 2 * h)
     dflux = _five_point(flux, xin, h)

@@ -226,3 +226,12 @@ def test_other_eos_close_to_pressgen():
     b = solve(600, 20.0, 60.0, 0.99, eos="tonks")
     assert b.success and abs(b.normalisation_error) < 1e-8
     np.testing.assert_allclose(b.density_ratio, a.density_ratio, rtol=0.05)
+
+
+def test_luding_eos_profile():
+    """The accurate global EOS (Luding 2001) in the paper's closure: a finite, normalised profile
+    within 10% of eq. pressgen's at mean density 0.72 rho_c (the EOSs differ by up to ~15% in Z near phi ~ 0.7)."""
+    a = solve(1000, 20.0, 60.0, 0.99)
+    b = solve(1000, 20.0, 60.0, 0.99, eos="luding")
+    assert b.success and abs(b.normalisation_error) < 1e-8 and b.max_residual < 1e-4
+    np.testing.assert_allclose(b.density_ratio, a.density_ratio, rtol=0.1)
