@@ -4,6 +4,7 @@ These drive :class:`reference_sim.simulation.Simulation` directly with hand-made
 states (two disks, one disk), so each number below follows from the model.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -183,3 +184,35 @@ def test_overlapping_pair_from_round_off():
     receding.advance(1.0, 1000)
     assert receding.counters()["collisions"] == 0
     assert np.diff(receding.positions_at(1.0)[:, 0])[0] == pytest.approx(1.2 - 1e-9, abs=1e-12)
+
+
+def test_free_flights_between_walls_and_disks():
+    # A flight runs from one collision of a disk (with a disk or a wall) to its next:
+    # a disk bouncing along x between the walls flies L - 1 between hits, starting at
+    # x = 1/2 or L - 1/2; the open flight from t = 0 (no collision yet) is not counted.
+    length, speed = 7.0, 1.7
+    scene = scene_from_dict({
+        "name": "flights",
+        "system": {"n_particles": 1, "length": length, "width": 10.0, "restitution": 1.0},
+        "heated_wall": {"kind": "specular"},
+        "run": {"equilibration_time": 0.0, "sampling_time": 10.0, "sample_interval": 1.0, "blocks": 2},
+        "measure": {"mean_free_path": True},
+    })
+    sim = Simulation(scene, np.array([[2.0, 5.0]]), np.array([[speed, 0.0]]))
+    sim.advance(30.0, 10_000)
+    start_x, lengths, end_t = sim.take_flights()
+    hits = sim.counters()["far_wall_hits"] + sim.counters()["heated_wall_hits"]
+    assert len(lengths) == hits - 1
+    np.testing.assert_allclose(lengths, length - 1.0, rtol=1e-13)
+    np.testing.assert_allclose(np.sort(np.unique(np.round(start_x, 9))), [0.5, length - 0.5])
+    np.testing.assert_allclose(np.diff(end_t), (length - 1.0) / speed, rtol=1e-12)
+    # two disks: the head-on collision at t = 1 ends both flights opened at their wall hits
+    scene2 = scene.replace(system=dataclasses.replace(scene.system, n_particles=2, length=10.0))
+    sim2 = Simulation(scene2, np.array([[3.0, 5.0], [6.0, 5.0]]), np.array([[-1.0, 0.0], [1.0, 0.0]]))
+    sim2.advance(8.0, 10_000)
+    start_x, lengths, end_t = sim2.take_flights()
+    # walls at t = 2.5 (x = 0.5) and t = 3.5 (x = 9.5), then they meet at x = 5 and 6 at t = 7
+    np.testing.assert_allclose(end_t, [7.0, 7.0], atol=1e-12)
+    order = np.argsort(start_x)
+    np.testing.assert_allclose(start_x[order], [0.5, 9.5], atol=1e-12)
+    np.testing.assert_allclose(lengths[order], [4.5, 3.5], atol=1e-12)
