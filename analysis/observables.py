@@ -5,7 +5,7 @@ needs (counts, sums of v^2, ...), so memory is bounded by blocks x bins
 however long the run, and error bars come from the scatter between blocks
 (correlated samples inside a block do not shrink them).
 
-Blocks are keyed by ``(tag, index)``: ``index = floor((t - t_start) / block_time)``
+Blocks are keyed by ``(tag, index)``: ``index = ceil((t - t_start) / block_time) - 1``
 and ``tag`` names the run (its seed).  :meth:`merge` adds sums of equal keys and
 keeps the others, so one rule serves all three cases: two segments of a
 resumed run (same tag: a block split by the interruption is joined), two MPI
@@ -93,7 +93,12 @@ class BlockAccumulator:
         self.blocks: dict[tuple, np.ndarray] = {}
 
     def block_key(self, time: float) -> tuple:
-        index = int(math.floor((time - self.t_start) / self.block_time + 1e-9))
+        """Block b holds times in (t_start + b block_time, t_start + (b+1) block_time].
+
+        Samples are taken at t_start + k dt, k = 1..n, and flights are counted at their end
+        time, so the closed upper end puts the last sample in the last block.
+        """
+        index = int(math.ceil((time - self.t_start) / self.block_time - 1e-9)) - 1
         return (self.tag, max(index, 0))
 
     def add(self, time: float, sums: np.ndarray) -> None:
