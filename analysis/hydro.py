@@ -30,7 +30,10 @@ rtol 1e-11) together with m' = -1/z, so m(0) = int_0^L dx/z; s_L is found by a
 bracketing root find (brentq) on the normalisation rho_c W m(0) = N.  N(s_L)
 falls monotonically from rho_c W L (s_L -> -oo, close packing) to 0, and
 z_L <= N-averaged z, which gives the bracket.  At r = 1 the solution is
-uniform (R = 0, p = 0) and is returned without integration.
+uniform (R = 0, p = 0) and is returned without integration.  Closures whose T
+stays finite at close packing (Henderson's EOS, the Enskog closure with
+Henderson's contact value) have A finite and R ~ 1/(z - 1) there; they are
+integrated in the linear state (z - 1, A z') instead, with z(L) - 1 >= 1e-8.
 
 An independent method, :func:`solve_quadrature`, uses the first integral of the
 autonomous equation, (A z')^2 / 2 = int_{z_L}^{z} A B dz, and plain quadrature.
