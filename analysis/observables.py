@@ -98,8 +98,12 @@ class BlockAccumulator:
         Samples are taken at t_start + k dt, k = 1..n, and flights are counted at their end
         time, so the closed upper end puts the last sample in the last block.
         """
-        index = int(math.ceil((time - self.t_start) / self.block_time - 1e-9)) - 1
-        return (self.tag, max(index, 0))
+        return (self.tag, int(self.block_indices(np.array([time]))[0]))
+
+    def block_indices(self, times: np.ndarray) -> np.ndarray:
+        """Block index of each time (see :meth:`block_key`)."""
+        index = np.ceil((np.asarray(times, float) - self.t_start) / self.block_time - 1e-9) - 1
+        return np.maximum(index, 0).astype(np.int64)
 
     def add(self, time: float, sums: np.ndarray) -> None:
         """Add ``sums`` (shape ``(len(names),) + shape``) to the block of ``time``."""
@@ -296,21 +300,30 @@ class FlightObservable:
         self.edges = bin_edges(self.length, self.bins)
         self.acc = BlockAccumulator(self.QUANTITIES, (self.bins,), block_time, t_start, tag)
 
-    def update_flights(self, start_x: np.ndarray, lengths: np.ndarray, time: float) -> None:
-        """Add flights that ended in the block of ``time``.
+    def update_flights(self, start_x: np.ndarray, lengths: np.ndarray, time) -> None:
+        """Add completed flights, each counted in the block of its end time.
 
         Parameters
         ----------
         start_x : ndarray, shape (F,) [length]
         lengths : ndarray, shape (F,) [length]
-        time : float [time]
+        time : float or ndarray, shape (F,) [time]
+            End time of all flights, or of each.
         """
+        start_x, lengths = np.asarray(start_x, dtype=float), np.asarray(lengths, dtype=float)
         if len(start_x) == 0:
             return
-        idx = _bin_index(np.asarray(start_x), self.length, self.bins)
-        sums = np.stack([np.bincount(idx, minlength=self.bins).astype(float),
-                         np.bincount(idx, np.asarray(lengths, dtype=float), minlength=self.bins)])
-        self.acc.add(time, sums)
+        if np.ndim(time) == 0:
+            groups = [(float(time), slice(None))]
+        else:
+            time = np.asarray(time, dtype=float)
+            keys = self.acc.block_indices(time)
+            groups = [(float(time[keys == k][0]), keys == k) for k in np.unique(keys)]
+        for t, sel in groups:
+            idx = _bin_index(start_x[sel], self.length, self.bins)
+            sums = np.stack([np.bincount(idx, minlength=self.bins).astype(float),
+                             np.bincount(idx, lengths[sel], minlength=self.bins)])
+            self.acc.add(t, sums)
 
     def merge(self, other: "FlightObservable") -> "FlightObservable":
         self.acc.merge(other.acc)
@@ -436,7 +449,7 @@ class SceneSampler:
         if self.histograms is not None:
             self.histograms.update(frame)
 
-    def add_flights(self, start_x: np.ndarray, lengths: np.ndarray, time: float) -> None:
+    def add_flights(self, start_x: np.ndarray, lengths: np.ndarray, time) -> None:
         if self.flights is not None:
             self.flights.update_flights(start_x, lengths, time)
 
@@ -449,6 +462,15 @@ class SceneSampler:
             self.stress = CollisionalStressObservable(p.length, p.width, p.bins, p.acc.block_time,
                                                       p.acc.t_start, p.acc.tag)
         self.stress.update(x_a, x_b, transfer, time)
+
+    def add_collisional_stress_bins(self, sums: np.ndarray, time: float) -> None:
+        """Collisional transfer binned by the engine over the interval ending at ``time``."""
+        if self.stress is None:
+            from analysis.stress import CollisionalStressObservable
+            p = self.profiles
+            self.stress = CollisionalStressObservable(p.length, p.width, p.bins, p.acc.block_time,
+                                                      p.acc.t_start, p.acc.tag)
+        self.stress.update_binned(sums, time)
 
     def merge(self, other: "SceneSampler") -> "SceneSampler":
         self.profiles.merge(other.profiles)

@@ -68,6 +68,13 @@ class CollisionalStressObservable:
         sums = (np.asarray(transfer, float)[:, None] * overlap).sum(axis=0)
         self.acc.add(time, sums[None, :])
 
+    def update_binned(self, sums: np.ndarray, time: float) -> None:
+        """Add transfer already binned by the engine: sum of J |n_x| overlap per bin, shape (bins,)."""
+        sums = np.asarray(sums, float)
+        if sums.shape != (self.bins,):
+            raise ValueError(f"binned transfer has shape {sums.shape}, expected ({self.bins},)")
+        self.acc.add(time, sums[None, :])
+
     def merge(self, other: "CollisionalStressObservable") -> "CollisionalStressObservable":
         self.acc.merge(other.acc)
         return self

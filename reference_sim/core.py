@@ -49,8 +49,8 @@ jit = numba.njit(cache=True, _nrt=False)
 # ----- indices into the parameter and counter arrays -------------------------
 # float parameters ``prm``
 P_LENGTH, P_WIDTH, P_CELL_X, P_CELL_Y, P_RESTITUTION, P_TC, P_TOL, P_TWALL, \
-    P_ACCOMMODATION, P_FLIGHTS_FROM, P_WD_WINDOW = range(11)
-N_PRM = 11
+    P_ACCOMMODATION, P_FLIGHTS_FROM, P_WD_WINDOW, P_STRESS_BIN = range(12)
+N_PRM = 12
 # int parameters ``iprm``
 I_N, I_TREE, I_NX, I_NY, I_WALL_KIND, I_FLIGHTS, I_WD_EVENTS, I_DEBUG = range(8)
 N_IPRM = 8
@@ -284,6 +284,27 @@ def end_flight(i, t, rx, ry, fl_t0, fl_x0, fl_y0, buf_x, buf_len, buf_t, cnt, pr
 
 
 @jit
+def add_stress(xa, xb, transfer, stress, bin_width):
+    """Collisional momentum transfer J |n_x| across the planes between two centres, per bin.
+
+    Bin k gets transfer * overlap([xa, xb], bin k) (see analysis.stress).
+    """
+    lo = min(xa, xb)
+    hi = max(xa, xb)
+    nb = len(stress)
+    k = int(lo / bin_width)
+    while k < nb:
+        left = k * bin_width
+        right = left + bin_width
+        if left >= hi:
+            break
+        overlap = min(hi, right) - max(lo, left)
+        if overlap > 0.0:
+            stress[k] += transfer * overlap
+        k += 1
+
+
+@jit
 def emit_thermal(i, vx, vy, urand, cnt, temperature):
     """Re-emit disk i from the heated wall: P(v_x) = (v_x/T_w) exp(-v_x^2/2T_w), v_y ~ N(0, T_w)."""
     k = cnt[C_RNG]
@@ -314,7 +335,7 @@ def check_overlaps(k, t, rx, ry, vx, vy, tloc, acc, prm, iprm):
 @jit
 def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cross_t, cross_dir,
             key, tree, cx, cy, head, nxt, prv, fl_t0, fl_x0, fl_y0, buf_x, buf_len, buf_t,
-            urand, acc, cnt, prm, iprm, t_stop, max_events):
+            stress, urand, acc, cnt, prm, iprm, t_stop, max_events):
     """Process events in time order up to ``t_stop`` [time] or ``max_events``.
 
     Returns a code: DONE (the next event is later than t_stop), MAX_EVENTS,
@@ -425,6 +446,8 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
                 vx[p] += q * ex
                 vy[p] += q * ey
                 acc[A_DISSIPATED] += 0.25 * (1.0 - r_eff * r_eff) * g * g
+                if t >= prm[P_FLIGHTS_FROM]:
+                    add_stress(rx[i], rx[p], abs(q * ex), stress, prm[P_STRESS_BIN])
             last_coll[i] = t
             last_coll[p] = t
             count[i] += 1

@@ -162,12 +162,7 @@ class _Run:
         start_x, lengths, end_t = self.sim.take_flights()
         if len(start_x) == 0:
             return
-        run = self.scene.run
-        block_time = run.sampling_time / run.blocks
-        block = np.floor((end_t - run.equilibration_time) / block_time + 1e-9).astype(np.int64)
-        for b in np.unique(block):
-            sel = block == b
-            self.sampler.add_flights(start_x[sel], lengths[sel], float(end_t[sel][0]))
+        self.sampler.add_flights(start_x, lengths, end_t)  # each flight in its end time's block
 
     def at_stop(self, t: float, flags: int) -> None:
         sim = self.sim
@@ -184,6 +179,7 @@ class _Run:
                           positions=sim.positions_at(t), velocities=sim.velocities())
             if flags & 2:
                 self.sampler.sample(frame)
+                self.sampler.add_collisional_stress_bins(sim.take_stress(), t)
             if flags & 4:
                 self.traj_offset += write_dump_frame(self.traj, frame)
 

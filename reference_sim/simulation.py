@@ -39,7 +39,7 @@ _INT_STATE = ("count", "partner", "pcount", "cross_dir", "tree", "cx", "cy", "he
 _FLIGHT_BUFFERS = ("buf_x", "buf_len", "buf_t")
 _KERNEL_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "last_coll", "coll_t", "partner",
                  "pcount", "cross_t", "cross_dir", "key", "tree", "cx", "cy", "head", "nxt",
-                 "prv", "fl_t0", "fl_x0", "fl_y0", "buf_x", "buf_len", "buf_t", "urand", "acc",
+                 "prv", "fl_t0", "fl_x0", "fl_y0", "buf_x", "buf_len", "buf_t", "stress", "urand", "acc",
                  "cnt", "prm", "iprm")
 
 _INIT_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "coll_t", "partner", "pcount", "cross_t",
@@ -148,6 +148,8 @@ class Simulation:
         st["buf_x"] = np.zeros(FLIGHT_BUFFER)
         st["buf_len"] = np.zeros(FLIGHT_BUFFER)
         st["buf_t"] = np.zeros(FLIGHT_BUFFER)
+        # collisional momentum transfer per profile bin since the last take_stress()
+        st["stress"] = np.zeros(scene.measure.bins)
         st["urand"] = self._draw(RANDOM_BLOCK)
         prm = np.zeros(core.N_PRM)
         prm[core.P_LENGTH], prm[core.P_WIDTH] = s.length, s.width
@@ -159,6 +161,7 @@ class Simulation:
         prm[core.P_ACCOMMODATION] = scene.heated_wall.accommodation
         prm[core.P_FLIGHTS_FROM] = scene.run.equilibration_time
         prm[core.P_WD_WINDOW] = scene.reference.watchdog_window
+        prm[core.P_STRESS_BIN] = s.length / scene.measure.bins
         iprm = np.zeros(core.N_IPRM, dtype=np.int64)
         iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY] = n, m, nx, ny
         iprm[core.I_WALL_KIND] = HEATED_WALL_KINDS.index(scene.heated_wall.kind)
@@ -216,6 +219,14 @@ class Simulation:
         k = int(st["cnt"][core.C_FLIGHTS])
         out = tuple(np.array(st[name][:k], dtype=float) for name in ("buf_x", "buf_len", "buf_t"))
         st["cnt"][core.C_FLIGHTS] = 0
+        return out
+
+    def take_stress(self) -> np.ndarray:
+        """Collisional transfer per bin since the last call (J |n_x| times overlap) [momentum length]."""
+        st = self._state
+        out = np.array(st["stress"], dtype=float)
+        for k in range(len(out)):
+            st["stress"][k] = 0.0
         return out
 
     # ----- observation --------------------------------------------------------
@@ -289,7 +300,9 @@ class Simulation:
             raise ValueError("snapshot taken with unflushed flights")
         for k in _FLIGHT_BUFFERS:
             st[k] = np.zeros(FLIGHT_BUFFER)
-        for k in ("prm", "acc", "urand") + _FLIGHT_BUFFERS + _FLOAT_STATE:
+        if "stress" not in st:  # checkpoints written before the stress profile existed
+            st["stress"] = np.zeros(scene.measure.bins)
+        for k in ("prm", "acc", "urand", "stress") + _FLIGHT_BUFFERS + _FLOAT_STATE:
             st[k] = st[k].astype(float)
         for k in ("cnt", "iprm") + _INT_STATE:
             st[k] = st[k].astype(np.int64)
