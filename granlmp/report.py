@@ -41,3 +41,389 @@ def write_runs_report(rundirs: list[Path], out: Path) -> None:
             "| run | engine | status | N | simulated time | wall time [s] | collisions sampled |",
             "| --- | --- | --- | --- | --- | --- | --- |", *rows, "", "![profiles](profiles.png)", ""]
     (out / "report.md").write_text("\n".join(text))
+
+
+# ----------------------------------------------------------------------------- reproduction
+PAPER = {"dense_prefactor": 1.06, "gamma": 2.26, "dilute_prefactor": 0.542, "alpha_dilute": 1.67,
+         "gamma_joint": 2.26, "alpha_joint": 1.15, "temperature_drop": 0.15}
+
+
+def _sigma(value, err, ref):
+    """'n.n sigma' distance of value +- err from ref."""
+    if not (err and np.isfinite(err) and err > 0):
+        return "no error"
+    return f"{abs(value - ref) / err:.1f} σ"
+
+
+class _Report:
+    """Collects markdown lines, figures and results."""
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.lines: list[str] = []
+        self.results: dict = {}
+        self.plt = _plt()
+
+    def add(self, *lines):
+        self.lines.extend(lines)
+
+    def figure(self, fig, name: str, caption: str):
+        fig.tight_layout()
+        fig.savefig(self.out / name, dpi=110)
+        self.plt.close(fig)
+        self.add(f"![{caption}]({name})", "", f"*{caption}*", "")
+
+
+def _profiles(out: Path, key: str) -> dict:
+    return RunDir(out / "runs" / key).read_profiles()
+
+
+def _scene(out: Path, key: str):
+    return RunDir(out / "runs" / key).read_scene()
+
+
+def _section_decay(rep: _Report, out: Path, tasks, summaries, group: str):
+    from analysis import fits
+    dense = group == "fig2"
+    keys = [t.key for t in tasks if t.extra.get("group") == group and t.key in summaries]
+    rows, r_vals, lam, lam_err, alt = [], [], [], [], []
+    for key in keys:
+        scene = _scene(out, key)
+        prof = _profiles(out, key)
+        L, r = scene.system.length, scene.system.restitution
+        forms = ("cosh2", "exp") if dense else ("implicit", "linear")
+        try:
+            fitted = [(fits.fit_dense_decay_length(prof, L, form=f) if dense
+                       else fits.fit_dilute_decay_length(prof, L, form=f)) for f in forms]
+        except Exception as err:  # a failed single fit is reported, not fatal
+            rows.append(f"| {r:g} | fit failed: {err} | | | |")
+            continue
+        fit, other = fitted
+        value, err = fit.values["decay_length"], fit.errors["decay_length"]
+        r_vals.append(r)
+        lam.append(value)
+        lam_err.append(err)
+        alt.append(other.values["decay_length"])
+        rows.append(f"| {r:g} | {value:.3f} ± {err:.3f} | {value * np.sqrt(1 - r * r):.3f} | "
+                    f"{fit.reduced_chi2:.2f} | {other.values['decay_length']:.3f} ± "
+                    f"{other.errors['decay_length']:.3f} ({other.reduced_chi2:.1f}) |")
+    name = "xi" if dense else "eta"
+    paper_c = PAPER["dense_prefactor"] if dense else PAPER["dilute_prefactor"]
+    title = ("Fig. 2: the dense decay length xi (rho/rho_c ~ 0.8)" if dense else
+             "Fig. 3: the dilute decay length eta (rho/rho_c ~ 0.1)")
+    rep.add(f"## {title}", "")
+    if dense:
+        rep.add("Each run's temperature profile is fitted with the dense-limit solution "
+                "T(L) cosh^2((L - x)/2 xi), the exact solution of the dense limit of eq. zgen "
+                "with dT/dx = 0 at x = L (bins within d/2 of a wall excluded), then "
+                "xi (1 - r^2)^(1/2) = c over the sweep, gamma = 2 c^2. Beside it, the paper's "
+                "pure exponential T(0) exp(-x/xi) (eq. hdtemp) over the whole box, which "
+                "ignores the far wall and the dilute layer at the heated wall.", "")
+        alt_name = "exp fit (chi2/dof)"
+    else:
+        rep.add("Each run's z = rho_c/rho is fitted with the paper's implicit dilute solution "
+                "(parameters eta and z_L, the whole box but the wall bins), as the paper did, "
+                "then eta (1 - r^2)^(1/2) = c' over the sweep, and "
+                "alpha = c' (64 / 3 gamma)^(1/2). Beside it, the near-wall line z0 - x/eta "
+                "over x <= L/4.", "")
+        alt_name = "linear fit (chi2/dof)"
+    rep.add(f"| r | {name} [d] | {name} (1-r^2)^(1/2) | chi2/dof | {alt_name} |",
+            "| --- | --- | --- | --- | --- |", *rows, "")
+    result = {"restitution": r_vals, name: lam, f"{name}_err": lam_err, f"{name}_other_form": alt}
+    if len(r_vals) >= 2:
+        pre = fits.fit_prefactor(r_vals, lam, lam_err)
+        c, c_err = pre.values["prefactor"], pre.errors["prefactor"]
+        result.update(prefactor=c, prefactor_err=c_err, prefactor_chi2=pre.chi2, prefactor_dof=pre.dof)
+        if dense:
+            gamma, gamma_err = fits.gamma_from_dense_prefactor(c, c_err)
+            result.update(gamma=gamma, gamma_err=gamma_err)
+            rep.add(f"**c = {c:.3f} ± {c_err:.3f}** (paper 1.06, {_sigma(c, c_err, 1.06)}); "
+                    f"**gamma = {gamma:.2f} ± {gamma_err:.2f}** (paper 2.26, {_sigma(gamma, gamma_err, 2.26)}); "
+                    f"chi2/dof of the prefactor fit {pre.chi2:.1f}/{pre.dof}.", "")
+        else:
+            g = rep.results.get("fig2", {}).get("gamma", PAPER["gamma"])
+            g_err = rep.results.get("fig2", {}).get("gamma_err", 0.0)
+            alpha, alpha_err = fits.alpha_from_dilute_prefactor(c, g, c_err, g_err)
+            alpha_p, alpha_p_err = fits.alpha_from_dilute_prefactor(c, PAPER["gamma"], c_err, 0.0)
+            result.update(alpha=alpha, alpha_err=alpha_err, gamma_used=g,
+                          alpha_with_paper_gamma=alpha_p, alpha_with_paper_gamma_err=alpha_p_err)
+            rep.add(f"**c' = {c:.3f} ± {c_err:.3f}** (paper 0.542, {_sigma(c, c_err, 0.542)}); "
+                    f"**alpha = {alpha:.2f} ± {alpha_err:.2f}** with our gamma = {g:.2f} "
+                    f"(paper 1.67, {_sigma(alpha, alpha_err, 1.67)}); alpha = {alpha_p:.2f} ± "
+                    f"{alpha_p_err:.2f} with the paper's gamma = 2.26; chi2/dof {pre.chi2:.1f}/{pre.dof}.", "")
+        fig, ax = rep.plt.subplots(figsize=(5, 3.6))
+        u = 1 - np.asarray(r_vals) ** 2
+        ax.errorbar(u, lam, yerr=lam_err, fmt="D", label="event-driven simulations")
+        grid = np.geomspace(u.min() * 0.8, u.max() * 1.2, 50)
+        ax.plot(grid, c / np.sqrt(grid), "k-", label=f"fit {c:.3f} (1-r²)^-1/2")
+        ax.plot(grid, paper_c / np.sqrt(grid), "k--", label=f"paper {paper_c} (1-r²)^-1/2")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(r"$1 - r^2$")
+        ax.set_ylabel(rf"$\{name}$ [$d$]")
+        ax.legend(fontsize=8)
+        rep.figure(fig, f"{group}_decay_length.png", f"{title}: decay length against 1 - r^2")
+    else:
+        rep.add("Too few successful runs for the prefactor fit.", "")
+    rep.results[group] = result
+
+
+def _section_joint(rep: _Report, out: Path, tasks, summaries):
+    from analysis import fits
+    keys = [t.key for t in tasks if t.extra.get("group") in ("mixed",) and t.key in summaries]
+    if "fig4_reference" in summaries:
+        keys.insert(0, "fig4_reference")
+    rep.add("## The joint fit of (gamma, alpha) to the mixed-density runs", "",
+            "Weighted least squares of the full density equation (eq. zgen with bcnorm, bin "
+            "averages of the solution) to the density profiles of the mixed-density runs of the "
+            f"exact engine ({', '.join(keys)}), bins within d/2 of a wall excluded; errors "
+            "from the Jacobian, scaled by sqrt(chi2/dof) when that exceeds 1.", "")
+    runs = [fits.RunProfile.from_rundir(out / "runs" / k) for k in keys]
+    result = {"runs": keys}
+    rows = []
+    for eos, label in (("pressgen", "the paper's (eq. pressgen)"), ("luding", "Luding's accurate hard-disk EOS")):
+        try:
+            fit = fits.fit_constants(runs, eos=eos)
+        except Exception as err:
+            rows.append(f"| {label} | fit failed: {err} | | |")
+            continue
+        g, ge = fit.values["gamma"], fit.errors["gamma"]
+        a, ae = fit.values["alpha"], fit.errors["alpha"]
+        result[eos] = {"gamma": g, "gamma_err": ge, "alpha": a, "alpha_err": ae, "chi2": fit.chi2,
+                       "dof": fit.dof}
+        rows.append(f"| {label} | {g:.2f} ± {ge:.2f} ({_sigma(g, ge, 2.26)} from 2.26) | "
+                    f"{a:.2f} ± {ae:.2f} ({_sigma(a, ae, 1.15)} from 1.15) | {fit.chi2:.0f} / {fit.dof} |")
+    rep.add("| equation of state | gamma | alpha | chi2 / dof |", "| --- | --- | --- | --- |", *rows, "",
+            "The paper's values: gamma = 2.26, alpha = 1.15. The two rows show how much of the "
+            "equation of state the fitted constants absorb.", "")
+    rep.results["joint_fit"] = result
+
+
+def _section_fig4(rep: _Report, out: Path, summaries):
+    from analysis import hydro
+    from analysis.plots import plot_profile
+    keys = [k for k in ("fig4_reference", "fig4_lammps") if k in summaries]
+    rep.add("## Fig. 4: N = 1000, r = 0.99, both engines against the full equation", "")
+    if not keys:
+        rep.add("The Fig. 4 runs failed.", "")
+        return
+    scene = _scene(out, keys[0])
+    s = scene.system
+    joint = rep.results.get("joint_fit", {}).get("pressgen")
+    params = [("paper", PAPER["gamma_joint"], PAPER["alpha_joint"], "k-")]
+    if joint:
+        params.append(("fitted", joint["gamma"], joint["alpha"], "r--"))
+    fig, axes = rep.plt.subplots(3, 1, figsize=(6, 8.5), sharex=True)
+    result = {}
+    for key, fmt in zip(keys, ("o", "s")):
+        prof = _profiles(out, key)
+        label = "event-driven" if key.endswith("reference") else "LAMMPS"
+        plot_profile(prof, "density_ratio", ax=axes[0], label=label, fmt=fmt)
+        plot_profile(prof, "temperature", ax=axes[1], label=label, fmt=fmt)
+        edges = np.linspace(0, s.length, len(prof["x"]) + 1)
+        pressure = summaries[key]["pressure_far_wall"]
+        for name, g, a, style in params:
+            sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, g, a, grid=401)
+            if key == keys[0]:
+                axes[0].plot(sol.x, sol.density_ratio, style, label=f"eq. zgen, {name} γ={g:.2f}, α={a:.2f}")
+                axes[1].plot(sol.x, sol.temperature(pressure=pressure), style)
+            model = sol.bin_density_ratio(edges)
+            reach = prof["reachable_fraction"]
+            ok = reach >= 1
+            dev = (prof["density_ratio"] - model) / prof["density_ratio_err"]
+            axes[2].plot(prof["x"][ok], dev[ok], fmt + ("-" if name == "paper" else ":"), ms=3,
+                         label=f"{label} - theory ({name})")
+            result[f"{key}_{name}"] = {"chi2": float(np.nansum(dev[ok] ** 2)), "bins": int(ok.sum()),
+                                       "gamma": g, "alpha": a}
+    axes[2].axhspan(-2, 2, color="0.9", zorder=0)
+    axes[2].set_ylabel("residual [σ]")
+    axes[2].set_xlabel(r"$x$ [$d$]")
+    for ax in axes:
+        ax.legend(fontsize=7)
+    rep.figure(fig, "fig4_profiles.png", "Fig. 4: density and temperature profiles, N = 1000, r = 0.99; "
+               "temperature from eq. pressgen at the measured far-wall pressure; residuals in units of the error")
+    rows = [f"| {k} | γ = {v['gamma']:.2f}, α = {v['alpha']:.2f} | {v['chi2']:.0f} / {v['bins']} |"
+            for k, v in result.items()]
+    rep.add("| run, theory | constants | chi2 / bins (density) |", "| --- | --- | --- |", *rows, "")
+    rep.results["fig4"] = result
+
+
+def _section_far(rep: _Report, out: Path, summaries):
+    from analysis import scaling
+    from analysis.plots import plot_profile
+    rep.add("## Figs. 5-9: N = 1500, r = 0.95, area fraction 0.01, L = 1330", "")
+    if "fig5to9" not in summaries:
+        rep.add("The run failed.", "")
+        return
+    result = {}
+    prof = _profiles(out, "fig5to9")
+    scene = _scene(out, "fig5to9")
+    L = scene.system.length
+    fig, ax = rep.plt.subplots(figsize=(6, 3.6))
+    plot_profile(prof, "temperature_plus", ax=ax, label=r"$T_+$ ($v_x > 0$)", fmt="-")
+    plot_profile(prof, "temperature_minus", ax=ax, label=r"$T_-$ ($v_x < 0$)", fmt="--")
+    ax.set_ylabel("temperature")
+    ax.legend()
+    rep.figure(fig, "fig5_temperature_split.png", "Fig. 5: T_plus and T_minus")
+    gap = np.nanmean((prof["temperature_plus"] - prof["temperature_minus"])[1:-1])
+    result["mean_temperature_gap"] = float(gap)
+    rep.add(f"T_plus exceeds T_minus across the box: mean gap {gap:.3f} (the paper's Fig. 5).", "")
+
+    fig, ax = rep.plt.subplots(figsize=(6, 3.6))
+    plot_profile(prof, "mean_free_path", ax=ax, fmt="-")
+    rep.figure(fig, "fig6_mean_free_path.png", "Fig. 6: the mean free path against x, with its dip at the heated wall")
+    drop = scaling.temperature_drop_over_mean_free_path(prof)
+    result["temperature_drop"] = drop
+    rep.add(f"Relative temperature drop over one mean free path next to the heated wall: "
+            f"**{drop['drop']:.1%} ± {drop['drop_err']:.1%}** (x0 = {drop['x0']:.1f}, l = "
+            f"{drop['mean_free_path']:.1f} d; the paper: about 15%).", "")
+
+    hist = scaling.load_histograms(out / "runs" / "fig5to9" / "velocity_hist.npz")
+    centres = hist["centres"] / L
+    edges = hist["v_edges"]
+    mids = 0.5 * (edges[1:] + edges[:-1])
+    fig, ax = rep.plt.subplots(figsize=(6, 3.6))
+    skew = scaling.skewness_from_moments(hist["mean_vx"], hist["mean_vx2"], hist["mean_vx3"])
+    for k, c in enumerate(centres):
+        if any(abs(c - f) < 1e-6 for f in (0.2, 0.5, 0.8)):
+            ax.semilogy(mids, hist["p_vx"][k], label=f"x = {c:.1f} L, skewness {skew[k]:+.2f}")
+    ax.set_xlabel(r"$v_x$")
+    ax.set_ylabel(r"$P(v_x)$")
+    ax.legend(fontsize=8)
+    rep.figure(fig, "fig7_p_vx.png", "Fig. 7: P(v_x) at x = L/5, L/2, 4L/5")
+    result["skewness"] = {f"{c:.2f}L": float(s) for c, s in zip(centres, skew)}
+
+    u, phi, phi_err, g = scaling.scaled_distributions(hist, "vx")
+    sets = [(u[k], phi[k], phi_err[k], f"thermal, x = {c:.1f} L")
+            for k, c in enumerate(centres) if any(abs(c - f) < 1e-6 for f in (0.2, 0.5, 0.8))]
+    if "fig5to9_maxwell" in summaries:
+        hist2 = scaling.load_histograms(out / "runs" / "fig5to9_maxwell" / "velocity_hist.npz")
+        u2, phi2, err2, _ = scaling.scaled_distributions(hist2, "vx")
+        for k, c in enumerate(hist2["centres"] / L):
+            if any(abs(c - f) < 1e-6 for f in (0.7, 0.8)):
+                sets.append((u2[k], phi2[k], err2[k], f"maxwell wall, x = {c:.1f} L"))
+    fig, ax = rep.plt.subplots(figsize=(6, 3.6))
+    for uu, pp, _, label in sets:
+        ax.semilogy(uu, pp, label=label)
+    ax.set_xlabel(r"$v_x / g$")
+    ax.set_ylabel(r"$\phi$")
+    ax.set_xlim(-5, 6)
+    ax.legend(fontsize=8)
+    ok = [(uu[pp > 0], pp[pp > 0], ee[pp > 0]) for uu, pp, ee, _ in sets]
+    col = scaling.collapse_measure([a for a, _, _ in ok], [b for _, b, _ in ok], [c for _, _, c in ok])
+    result["collapse_vx"] = {k: v for k, v in col.items() if k in ("chi2", "dof", "chi2_per_dof", "max_l1")}
+    rep.figure(fig, "fig8_phi_collapse.png", "Fig. 8: phi(v_x/g) at three positions, and for a second forcing")
+    rep.add(f"Collapse measure of phi over {len(sets)} curves: chi2/dof = {col['chi2_per_dof']:.2f}, "
+            f"largest L1 distance from the mean curve {col['max_l1']:.3f} (0 for a perfect collapse, "
+            "2 for disjoint curves).", "")
+
+    uy, psi, psi_err, _ = scaling.scaled_distributions(hist, "vy")
+    fig, ax = rep.plt.subplots(figsize=(6, 3.6))
+    for k, c in enumerate(centres):
+        ax.semilogy(uy[k], psi[k], label=f"x = {c:.1f} L")
+    grid = np.linspace(-4, 4, 200)
+    ax.semilogy(grid, np.exp(-grid ** 2 / 2) / np.sqrt(2 * np.pi), "k:", label="Gaussian")
+    ax.set_xlabel(r"$v_y / g$")
+    ax.set_ylabel(r"$\psi$")
+    ax.set_xlim(-5, 5)
+    ax.legend(fontsize=8)
+    rep.figure(fig, "fig9_psi.png", "psi(v_y/g): symmetric, nearly Gaussian")
+
+    line = scaling.mean_square_velocity_line(prof, x_range=(0.05 * L, 0.95 * L))
+    fig, ax = rep.plt.subplots(figsize=(6, 3.6))
+    ax.plot(prof["x"], prof["mean_speed"], "--", label=r"$\langle |v| \rangle$")
+    ax.plot(prof["x"], 2 * prof["temperature"], "-", label=r"$\langle v^2 \rangle$")
+    ax.plot(prof["x"], line["a"] + line["b"] * prof["x"], "k:", label="straight line fit")
+    ax.set_xlabel(r"$x$ [$d$]")
+    ax.legend()
+    rep.figure(fig, "fig9_velocity_scale.png", "Fig. 9: <|v|> and <v^2> against x")
+    result["v2_line"] = line
+    rep.add(f"Straight line <v^2> = a + b x over 0.05 L <= x <= 0.95 L: a = {line['a']:.3f} ± "
+            f"{line['a_err']:.3f}, b = {line['b']:.2e} ± {line['b_err']:.1e}, chi2/dof = "
+            f"{line['chi2']:.0f}/{line['dof']}.", "")
+    rep.results["fig5to9"] = result
+
+
+def _section_eos(rep: _Report, out: Path, tasks, summaries):
+    from analysis import eos
+    rep.add("## The equation of state", "",
+            "Z = P/(rho T) measured in elastic (r = 1) runs: P is the far-wall pressure "
+            "(momentum transfer per unit length and time), rho the density of the central half of "
+            "the box (L/4 <= x <= 3L/4) per unit reachable width W - d (the side-wall layers "
+            "d/2 wide hold no centres), T its temperature.", "")
+    rows, result = [], {}
+    measured = {"reference": [], "lammps": []}
+    for t in tasks:
+        if t.extra.get("group") != "eos" or t.key not in summaries:
+            continue
+        prof = _profiles(out, t.key)
+        scene = _scene(out, t.key)
+        L, W = scene.system.length, scene.system.width
+        mid = (prof["x"] >= L / 4) & (prof["x"] <= 3 * L / 4)
+        rho = np.mean(prof["density_ratio"][mid]) * (2 / np.sqrt(3)) * W / (W - 1)
+        rho_err = np.sqrt(np.sum(prof["density_ratio_err"][mid] ** 2)) / mid.sum() * (2 / np.sqrt(3)) * W / (W - 1)
+        temp = np.mean(prof["temperature"][mid])
+        p = summaries[t.key]["pressure_far_wall"]
+        z = p / (rho * temp)
+        phi = rho * np.pi / 4
+        measured[t.engine].append((phi, z, z * rho_err / rho))
+        rows.append(f"| {t.engine} | {phi:.3f} | {z:.3f} | {eos.henderson_compressibility(phi):.3f} | "
+                    f"{eos.luding_compressibility(phi):.3f} | "
+                    f"{eos.pressgen_compressibility(phi * 4 / np.pi / (2 / np.sqrt(3))):.3f} |")
+        result[t.key] = {"area_fraction": phi, "Z": z}
+    fig, ax = rep.plt.subplots(figsize=(6, 4))
+    phis = np.linspace(0.01, 0.75, 200)
+    y = phis * 4 / np.pi / (2 / np.sqrt(3))
+    ax.plot(phis, eos.pressgen_compressibility(y), "k-", label="paper, eq. pressgen")
+    ax.plot(phis, eos.tonks_compressibility(y), "b--", label="Tonks series (as quoted)")
+    ax.plot(phis, eos.henderson_compressibility(phis), "g:", label="Henderson (1975)")
+    ax.plot(phis, eos.luding_compressibility(phis), "r-.", label="Luding (2001)")
+    for engine, fmt in (("reference", "o"), ("lammps", "s")):
+        if measured[engine]:
+            a = np.array(measured[engine])
+            ax.errorbar(a[:, 0], a[:, 1], yerr=a[:, 2], fmt=fmt, label=f"measured, {engine}")
+    ax.set_yscale("log")
+    ax.set_xlabel("area fraction")
+    ax.set_ylabel(r"$Z = P/(\rho T)$")
+    ax.legend(fontsize=8)
+    rep.figure(fig, "eos.png", "Equation of state of hard disks: theory and the two engines")
+    rep.add("| engine | area fraction | Z measured | Henderson | Luding | pressgen |",
+            "| --- | --- | --- | --- | --- | --- |", *rows, "")
+    rep.results["eos"] = result
+
+
+def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
+                              command_wall_time: float) -> None:
+    """report.md, results.json and the figures of ``granlmp reproduce``."""
+    import json
+    import platform
+
+    from granlmp.rundir import _clean
+    rep = _Report(out)
+    rep.add("# The paper reproduced: Grossman, Zhou & Ben-Naim, PRE 55, 4200 (1997)", "",
+            f"Made by `granlmp reproduce --out {out}{' --quick' if quick else ''} --jobs {jobs}`"
+            f" in {command_wall_time / 60:.1f} min of wall time on {platform.machine()} "
+            f"(Python {platform.python_version()}).", "")
+    for section in (lambda: _section_decay(rep, out, tasks, summaries, "fig2"),
+                    lambda: _section_decay(rep, out, tasks, summaries, "fig3"),
+                    lambda: _section_joint(rep, out, tasks, summaries),
+                    lambda: _section_fig4(rep, out, summaries),
+                    lambda: _section_far(rep, out, summaries),
+                    lambda: _section_eos(rep, out, tasks, summaries)):
+        section()
+    rep.add("## Runs", "", "| run | engine | status | wall time [s] | settings |", "| --- | --- | --- | --- | --- |")
+    for t in tasks:
+        s = summaries.get(t.key)
+        if s is None:
+            rep.add(f"| {t.key} | {t.engine} | FAILED | | |")
+            continue
+        if t.engine == "lammps":
+            lm = t.scene.lammps
+            settings = (f"{lm.normal_model}, k = {lm.stiffness:g}, {lm.steps_per_contact:g} steps/contact, "
+                        f"dt = {s.get('timestep', float('nan')):.3g}, LAMMPS {s.get('engine_version')}")
+        else:
+            settings = f"tc = {t.scene.reference.tc:g}, {s.get('engine_version')}"
+        rep.add(f"| {t.key} | {t.engine} | {s['status']} | {s['wall_time_s']:.1f} | {settings} |")
+    rep.add("")
+    (out / "report.md").write_text("\n".join(rep.lines))
+    (out / "results.json").write_text(json.dumps(_clean(rep.results), indent=2) + "\n")

@@ -42,9 +42,9 @@ def plan(out: Path, quick: bool) -> list[RunTask]:
 
     for r in (SWEEP_QUICK if quick else SWEEP_FULL):
         add(f"fig2_r{r}", SCENES_DIR / "fig2" / f"r{r}.toml", "reference",
-            _short(300.0, 1000.0) if quick else None, "fig2")
+            _short(200.0, 500.0) if quick else None, "fig2")
         add(f"fig3_r{r}", SCENES_DIR / "fig3" / f"r{r}.toml", "reference",
-            _short(600.0, 2400.0) if quick else None, "fig3")
+            _short(500.0, 2000.0) if quick else None, "fig3")
     fig4_quick = _short(150.0, 400.0)
     for engine in ("reference", "lammps"):
         add(f"fig4_{engine}", SCENES_DIR / "fig4.toml", engine, fig4_quick if quick else None, "fig4")
