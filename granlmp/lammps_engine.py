@@ -28,6 +28,7 @@ import math
 import os
 import pickle
 import re
+import shlex
 import signal
 import subprocess
 import sys
@@ -111,6 +112,13 @@ def time_step(scene: Scene) -> TimeStep:
         overlap at the contact speed exceeds MAX_OVERLAP d.
     """
     lc = scene.lammps
+    if scene.system.restitution <= 0.0:
+        # coeff_restitution damping takes ln(r): at r = 0 the first contact makes the
+        # positions NaN ("Non-numeric atom coords"); refuse before running (extremes matrix)
+        raise RunError("system.restitution = 0 is outside what LAMMPS's damping coeff_restitution takes "
+                       "(it uses ln r; the first contact goes NaN): use the reference engine (TC model) "
+                       "for r = 0, or set system.restitution >= 1e-6 (measured effective restitution "
+                       "~1e-5 at 15 steps per contact)")
     speed = CONTACT_SPEED * math.sqrt(scene.heated_wall.temperature)
     tc = contact_time(lc.normal_model, lc.stiffness, speed)
     if lc.steps_per_contact < MIN_STEPS_PER_CONTACT:
@@ -131,6 +139,69 @@ def time_step(scene: Scene) -> TimeStep:
     dt0 = tc / lc.steps_per_contact
     n = int(math.ceil(scene.run.sample_interval / dt0 - 1e-9))
     return TimeStep(scene.run.sample_interval / n, tc, n, overlap)
+
+
+def head_on_restitution(restitution: float, dt: float, phase: float, model: str = "hooke",
+                        stiffness: float = 1.0e5, speed: float = 1.0) -> float:
+    """Outgoing/incoming relative speed of one head-on two-disk collision in LAMMPS.
+
+    The same pair style as ``inputs/lammps/heated_box.in`` (granular, ``damping
+    coeff_restitution``, frictionless), time step ``dt`` [time], disks approaching at
+    ``+-speed`` [length/time]; ``phase`` in [0, 1) shifts the contact onset within a step.
+    """
+    from granlmp.lammps_loader import load_lammps
+    lammps = load_lammps()
+    gap = 1.0 + 2 * speed * dt * phase
+    steps = int(math.ceil(4 * contact_time(model, stiffness, 2 * speed) / dt)) + 20
+    lmp = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    try:
+        lmp.commands_string(f"""
+units lj
+dimension 2
+atom_style sphere
+atom_modify map array
+boundary f f p
+region box block 0 20 0 10 -0.5 0.5
+create_box 1 box
+create_atoms 1 single {10 - 0.5 * gap - 5 * speed * dt} 5 0 units box
+create_atoms 1 single {10 + 0.5 * gap + 5 * speed * dt} 5 0 units box
+set type 1 diameter 1.0
+set type 1 mass 1.0
+velocity all set 0 0 0
+set atom 1 vx {speed}
+set atom 2 vx {-speed}
+pair_style granular
+pair_coeff * * {model} {stiffness} {restitution} damping coeff_restitution tangential linear_nohistory 0 0
+comm_modify vel yes
+fix 1 all nve
+fix 2 all enforce2d
+timestep {dt}
+run {steps}
+""")
+        lmp.command("variable v1 equal vx[1]")
+        lmp.command("variable v2 equal vx[2]")
+        return (lmp.extract_variable("v2") - lmp.extract_variable("v1")) / (2 * speed)
+    finally:
+        lmp.close()
+
+
+def effective_restitution(scene: Scene, phases: int = 16, relative_speed: float | None = None) -> dict:
+    """Restitution LAMMPS gives at the scene's settings, averaged over the contact phase.
+
+    Head-on collisions (:func:`head_on_restitution`) at the engine's time step
+    (:func:`time_step`) and relative speed ``relative_speed`` (default 2 sqrt(T_w)),
+    one per contact phase (k + 1/2)/phases within a step: a gas samples the phase
+    uniformly, so the mean is the gas's effective restitution.  Returns ``mean``,
+    ``min``, ``max`` of e and ``relative_error`` = (mean e - r) / (1 - r) (NaN at r = 1).
+    """
+    ts = time_step(scene)
+    lc, r = scene.lammps, scene.system.restitution
+    v = relative_speed if relative_speed is not None else 2.0 * math.sqrt(scene.heated_wall.temperature)
+    e = [head_on_restitution(r, ts.dt, (k + 0.5) / phases, lc.normal_model, lc.stiffness, v / 2)
+         for k in range(phases)]
+    mean = sum(e) / len(e)
+    return {"mean": mean, "min": min(e), "max": max(e),
+            "relative_error": (mean - r) / (1 - r) if r < 1 else float("nan")}
 
 
 def _stiffness_for_overlap(model: str, speed: float, overlap: float) -> float:
@@ -376,6 +447,10 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
     except Exception as err:  # LAMMPS raises plain Exceptions
         raise RunError(f"LAMMPS could not start: {err}") from None
     rank = lmp.extract_setting("world_rank")
+    if rank == 0:  # the same physics as a bare lmp command, for users who run LAMMPS themselves
+        bare = command_line(dict(variables, drive="lmp"))
+        (out_dir / "lammps_command.txt").write_text(
+            "lmp -in " + shlex.quote(str(INPUT_FILE)) + " " + " ".join(shlex.quote(a) for a in bare) + "\n")
     writer = None
     got_signal: list = []
     handlers = {}
