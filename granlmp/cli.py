@@ -78,6 +78,8 @@ def cmd_run(args) -> int:
                          n_procs=args.np)
     if not args.quiet:
         print(f"{summary.get('status', '?')}: {out}")
+    if summary.get("steady_state_warning"):
+        print(f"granlmp run: warning: {summary['steady_state_warning']}", file=sys.stderr)
     return 0 if summary.get("status") == "complete" else 130
 
 
@@ -192,7 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("tradeoff", help="LAMMPS speed against accuracy, measured against the reference")
     p.add_argument("scene")
     p.add_argument("--out", required=True)
-    p.add_argument("--quick", action="store_true")
+    p.add_argument("--quick", action="store_true", help="two settings and one refusal: the machinery only")
+    p.add_argument("--runs", help="directory of the runs (default OUT/runs); complete runs are reused")
+    p.add_argument("--jobs", type=int, default=2, help="parallel runs (default 2)")
     p.set_defaults(func=cmd_tradeoff)
     return parser
 

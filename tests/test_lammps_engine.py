@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from granlmp.lammps_engine import (INPUT_FILE, RunError, command_line, contact_time, input_variables,
-                                   run_scene, time_step, write_data_file)
+from granlmp.lammps_engine import (INPUT_FILE, RunError, command_line, contact_time, head_on_restitution,
+                                   input_variables, run_scene, time_step, write_data_file)
 from granlmp.rundir import RunDir
 from granlmp.scene import scene_from_dict
 
@@ -27,42 +27,11 @@ def small_scene(**tables):
 def head_on(restitution, steps_per_contact, phase, model="hooke", stiffness=1e5, speed=1.0):
     """Outgoing/incoming relative speed of a head-on two-disk collision in LAMMPS.
 
-    ``phase`` in [0, 1) shifts the contact onset within a time step.
+    ``phase`` in [0, 1) shifts the contact onset within a time step
+    (:func:`granlmp.lammps_engine.head_on_restitution` at dt = t_c(2 speed) / steps).
     """
-    from granlmp.lammps_loader import load_lammps
-    lammps = load_lammps()
     dt = contact_time(model, stiffness, 2 * speed) / steps_per_contact
-    gap = 1.0 + 2 * speed * dt * phase
-    lmp = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
-    try:
-        lmp.commands_string(f"""
-units lj
-dimension 2
-atom_style sphere
-atom_modify map array
-boundary f f p
-region box block 0 20 0 10 -0.5 0.5
-create_box 1 box
-create_atoms 1 single {10 - 0.5 * gap - 5 * speed * dt} 5 0 units box
-create_atoms 1 single {10 + 0.5 * gap + 5 * speed * dt} 5 0 units box
-set type 1 diameter 1.0
-set type 1 mass 1.0
-velocity all set 0 0 0
-set atom 1 vx {speed}
-set atom 2 vx {-speed}
-pair_style granular
-pair_coeff * * {model} {stiffness} {restitution} damping coeff_restitution tangential linear_nohistory 0 0
-comm_modify vel yes
-fix 1 all nve
-fix 2 all enforce2d
-timestep {dt}
-run {int(4 * steps_per_contact) + 20}
-""")
-        lmp.command("variable v1 equal vx[1]")
-        lmp.command("variable v2 equal vx[2]")
-        return (lmp.extract_variable("v2") - lmp.extract_variable("v1")) / (2 * speed)
-    finally:
-        lmp.close()
+    return head_on_restitution(restitution, dt, phase, model, stiffness, speed)
 
 
 def test_head_on_restitution_default_steps():

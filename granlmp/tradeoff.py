@@ -1,0 +1,626 @@
+"""``granlmp tradeoff``: LAMMPS speed against accuracy, measured against the exact engine.
+
+One scene, run on the reference (event-driven, exact) engine and on a grid of LAMMPS
+settings (normal model, stiffness, steps per contact), every run with the same
+statistical effort: the same scene, equilibration, sampling time, sample interval and
+blocks.  For each LAMMPS run: wall time, atom-steps per second, the effective restitution
+(head-on collisions at that setting, averaged over the contact phase,
+:func:`granlmp.lammps_engine.effective_restitution`), the largest overlap, and the error
+of the density, temperature and mean-free-path profiles against the reference run.
+
+Errors, and how noise is separated from them
+--------------------------------------------
+For quantity q and bin i, with values a_i (LAMMPS) and b_i (reference) and block standard
+errors s_a, s_b (:func:`analysis.compare.compare_quantity`):
+
+- ``max_abs_z``: max_i |z_i|, z_i the difference in units of the combined error
+  sqrt(s_a^2 + s_b^2) (Welch t mapped to a normal deviate); ``z_bound`` is Bonferroni's
+  bound at family-wise level 1e-3, valid whatever the correlation between bins.
+- ``chi2_dof``: sum z_i^2 / bins (about 1 when the engines agree and bins are independent).
+- ``rel``: mean_i |a_i - b_i| / |b_i|, the plain relative error.  It contains the noise of
+  both runs, so the same statistic between two reference seeds (``noise floor``) is
+  reported beside it: a LAMMPS run cannot look better than that floor at this effort.
+- ``sys``: the noise-corrected systematic relative error,
+  sqrt(max(0, mean_i [(a_i - b_i)^2 - s_a^2 - s_b^2] / b_i^2)): the rms relative
+  difference with the expected noise variance subtracted.  Zero means "not resolved from
+  noise"; values much below the noise floor are not resolved either.
+
+The settings table ("for an error below 1% / 3% / 10%") picks, per quantity, the cheapest
+completed setting (by wall time) whose ``sys`` is below the threshold, and says where the
+threshold is below the noise floor (there the answer is limited by the statistics).
+
+Also measured: the reference engine's TC time against its effect on the profiles (runs at
+other ``reference.tc``, compared with the default one and with the seed floor); compiled
+against interpreted speed (a short run in a subprocess with ``NUMBA_DISABLE_JIT=1``); and
+the wall time each engine needs for a 1% density profile, from the measured error bars,
+which scale as 1/sqrt(sampling time).
+
+Outputs in ``--out``: ``tradeoff.csv`` (one row per run), ``tradeoff.png`` (error against
+wall time, Pareto front marked), ``tradeoff.md`` (tables), ``tradeoff.json`` (the numbers of
+the tables).  Runs go to ``--runs`` (default OUT/runs); complete runs are reused.
+
+``python -m granlmp.tradeoff readme DIR ...`` writes the summary README of several outputs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from analysis.compare import compare_quantity
+from granlmp.rundir import RunDir, _clean
+from granlmp.runner import RunTask, run_state, run_tasks
+from granlmp.scene import Scene, SceneError, load_scene
+
+QUANTITIES = ("density_ratio", "temperature", "mean_free_path")
+THRESHOLDS = (0.01, 0.03, 0.10)
+TARGET_DENSITY_ERROR = 0.01
+
+#: The full grid: (normal model, stiffness, steps per contact).  Not the full product
+#: (4 x 5 x 2 = 40 runs): each axis is covered through the default (hooke, 1e5, 15) —
+#: stiffness 1e3 ... 1e6 at 15 steps, steps 5 ... 50 at 1e5, for both models — plus the
+#: cheapest corner (hooke 1e4, 5 steps).  Soft settings the engine refuses (predicted
+#: overlap above 0.1 d) are rows with the engine's message.
+GRID_FULL = (
+    ("hooke", 1e3, 15), ("hooke", 1e4, 15), ("hooke", 1e5, 15), ("hooke", 1e6, 15),
+    ("hooke", 1e5, 5), ("hooke", 1e5, 10), ("hooke", 1e5, 30), ("hooke", 1e5, 50),
+    ("hooke", 1e4, 5),
+    ("hertz", 1e4, 15), ("hertz", 1e5, 15), ("hertz", 1e6, 15),
+    ("hertz", 1e5, 5), ("hertz", 1e5, 50),
+)
+#: --quick: two runnable settings and one refusal (the machinery, not the answer).
+GRID_QUICK = (("hooke", 1e5, 15), ("hertz", 1e5, 5), ("hooke", 1e3, 15))
+TC_FULL = (0.0, 1e-8, 1e-5, 1e-4)
+TC_QUICK = (1e-4,)
+#: extra reference seeds: the noise floor and the check of the block errors
+SEEDS_FULL = 2
+SEEDS_QUICK = 1
+#: simulated time of the compiled-against-interpreted runs, in sample intervals
+SPEED_RUN_SAMPLES = 40
+
+
+@dataclass(frozen=True)
+class Setting:
+    model: str
+    stiffness: float
+    steps: float
+
+    @property
+    def key(self) -> str:
+        return f"lammps_{self.model}_k{self.stiffness:.0e}_s{self.steps:g}".replace("+", "")
+
+    @property
+    def label(self) -> str:
+        return f"{self.model} k={self.stiffness:.0e} s={self.steps:g}".replace("+0", "").replace("+", "")
+
+    def overrides(self) -> dict:
+        return {"lammps.normal_model": self.model, "lammps.stiffness": float(self.stiffness),
+                "lammps.steps_per_contact": float(self.steps)}
+
+
+# ----------------------------------------------------------------------------- statistics
+def profile_errors(a: dict, b: dict, quantity: str, n_blocks_a: int, n_blocks_b: int) -> dict:
+    """Errors of profile ``a`` against reference ``b`` for one quantity (module docstring).
+
+    Returns ``max_abs_z``, ``z_bound``, ``chi2_dof``, ``rel`` (mean |rel. diff.|), ``sys``
+    (noise-corrected rms relative difference), ``noise_rel`` (rms of the combined relative
+    standard error) and ``bins``.
+    """
+    c = compare_quantity(a, b, quantity, n_blocks_a, n_blocks_b)
+    qa, sa = np.asarray(a[quantity], float), np.asarray(a[f"{quantity}_err"], float)
+    qb, sb = np.asarray(b[quantity], float), np.asarray(b[f"{quantity}_err"], float)
+    ok = np.isfinite(c.deviation) & (qb != 0)
+    if not ok.any():
+        return {"max_abs_z": math.nan, "z_bound": math.nan, "chi2_dof": math.nan, "rel": math.nan,
+                "sys": math.nan, "noise_rel": math.nan, "bins": 0}
+    excess = ((qa - qb) ** 2 - sa ** 2 - sb ** 2)[ok] / qb[ok] ** 2
+    noise = (sa ** 2 + sb ** 2)[ok] / qb[ok] ** 2
+    return {"max_abs_z": c.max_abs_deviation, "z_bound": c.threshold,
+            "chi2_dof": c.chi2 / c.dof if c.dof else math.nan,
+            "rel": c.mean_abs_relative_difference,
+            "sys": float(math.sqrt(max(0.0, excess.mean()))),
+            "noise_rel": float(math.sqrt(noise.mean())), "bins": int(ok.sum())}
+
+
+def mean_relative_error_bar(profiles: dict, quantity: str = "density_ratio") -> float:
+    """Mean over bins of err / |value| (bins with a finite, non-zero value)."""
+    q, e = np.asarray(profiles[quantity], float), np.asarray(profiles[f"{quantity}_err"], float)
+    ok = np.isfinite(q) & np.isfinite(e) & (q != 0)
+    return float(np.mean(e[ok] / np.abs(q[ok]))) if ok.any() else math.nan
+
+
+def wall_time_for_error(summary: dict, scene: Scene, profiles: dict, target: float,
+                        quantity: str = "density_ratio") -> float:
+    """Wall time [s] for a mean relative error bar ``target`` of ``quantity``.
+
+    Error bars scale as 1/sqrt(sampling time) (blocks longer than the correlation time),
+    so the sampling time needed is T_s (err / target)^2; the wall time scales with the
+    simulated time, equilibration included once:
+    wall (t_eq + T_needed) / (t_eq + T_s).
+    """
+    err = mean_relative_error_bar(profiles, quantity)
+    t_eq, t_s = scene.run.equilibration_time, scene.run.sampling_time
+    needed = t_s * (err / target) ** 2
+    return float(summary["wall_time_s"] * (t_eq + needed) / (t_eq + t_s))
+
+
+def pareto_front(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
+    """Indices of the points no other point beats in both cost and error, by cost."""
+    cost, error = np.asarray(cost, float), np.asarray(error, float)
+    ok = np.flatnonzero(np.isfinite(cost) & np.isfinite(error))
+    front, best = [], math.inf
+    for i in ok[np.lexsort((error[ok], cost[ok]))]:
+        if error[i] < best:
+            front.append(int(i))
+            best = error[i]
+    return np.array(front, dtype=int)
+
+
+# ----------------------------------------------------------------------------- plot
+def plot_tradeoff(rows: list[dict], quantity: str = "density_ratio", floor: float | None = None,
+                  ax=None):
+    """Relative error of ``quantity`` against wall time, one point per LAMMPS run.
+
+    The Pareto front (no cheaper run is more accurate) is drawn as a line; ``floor``, the
+    same error between two reference seeds, as a dashed horizontal line.  Returns the Axes.
+    """
+    import matplotlib
+    if ax is None:
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        _, ax = plt.subplots()
+    runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
+    cost = np.array([r["wall_time_s"] for r in runs], float)
+    err = np.array([r[f"{quantity}_rel"] for r in runs], float)
+    for model, marker in (("hooke", "o"), ("hertz", "s")):
+        sel = [i for i, r in enumerate(runs) if r["normal_model"] == model]
+        if sel:
+            ax.scatter(cost[sel], err[sel], marker=marker, label=model, zorder=3)
+    for i, r in enumerate(runs):
+        ax.annotate(f"{r['stiffness']:.0e}/{r['steps_per_contact']:g}".replace("+0", ""),
+                    (cost[i], err[i]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+    front = pareto_front(cost, err)
+    if front.size:
+        ax.plot(cost[front], err[front], "k-", lw=1, label="Pareto front", zorder=2)
+    ref = [r for r in rows if r["key"] == "reference"]
+    if ref:
+        ax.axvline(ref[0]["wall_time_s"], color="g", ls=":", label="reference engine wall time")
+    if floor is not None and math.isfinite(floor):
+        ax.axhline(floor, color="grey", ls="--", label="noise floor (two reference seeds)")
+    ax.set_xscale("log")
+    ax.set_xlabel("wall time [s]")
+    ax.set_ylabel(f"mean |relative error| of {quantity}")
+    ax.legend(fontsize=7)
+    return ax
+
+
+# ----------------------------------------------------------------------------- runs
+def _speed_scene(scene: Scene) -> Scene:
+    t = SPEED_RUN_SAMPLES * scene.run.sample_interval
+    return scene.with_overrides({"run.equilibration_time": 0.0, "run.sampling_time": t, "run.blocks": 2},
+                                source="tradeoff")
+
+
+def _speed_run(scene: Scene, out: Path, interpreted: bool) -> dict:
+    """A short reference run in its own process, compiled or with NUMBA_DISABLE_JIT=1."""
+    task = RunTask("speed", scene, "reference", out)
+    if run_state(task) == "complete":
+        summary = RunDir(out).read_summary()
+        if summary.get("compiled") == (not interpreted):
+            return summary
+    env = dict(os.environ)
+    if interpreted:
+        env["NUMBA_DISABLE_JIT"] = "1"
+    else:
+        env.pop("NUMBA_DISABLE_JIT", None)
+    scene_path = out.parent / f".{out.name}.scene.toml"
+    scene_path.parent.mkdir(parents=True, exist_ok=True)
+    scene_path.write_text(scene.to_toml())
+    proc = subprocess.run([sys.executable, "-m", "granlmp.cli", "run", str(scene_path), "--engine",
+                           "reference", "--out", str(out), "--quiet"], env=env, capture_output=True,
+                          text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"speed run failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")
+    return RunDir(out).read_summary()
+
+
+def _refusal(scene: Scene) -> str | None:
+    from granlmp.lammps_engine import RunError, time_step
+    try:
+        time_step(scene)
+    except RunError as err:
+        return str(err)
+    return None
+
+
+def _row(key: str, engine: str, scene: Scene, **extra) -> dict:
+    row = {"key": key, "engine": engine, "normal_model": "", "stiffness": math.nan,
+           "steps_per_contact": math.nan, "tc": math.nan, "seed": scene.run.seed, "status": "",
+           "message": "", "wall_time_s": math.nan, "atom_steps_per_second": math.nan,
+           "collisions_per_second": math.nan, "timestep": math.nan, "max_overlap": math.nan,
+           "restitution_effective": math.nan, "restitution_relative_error": math.nan,
+           "tc_collision_fraction": math.nan, "wall_for_1pct_density_s": math.nan}
+    for q in QUANTITIES:
+        for m in ("max_abs_z", "chi2_dof", "rel", "sys"):
+            row[f"{q}_{m}"] = math.nan
+    row.update(extra)
+    return row
+
+
+def _fill_errors(row: dict, profiles: dict, ref_profiles: dict, n_blocks: int) -> None:
+    for q in QUANTITIES:
+        e = profile_errors(profiles, ref_profiles, q, n_blocks, n_blocks)
+        for m in ("max_abs_z", "chi2_dof", "rel", "sys"):
+            row[f"{q}_{m}"] = e[m]
+        row[f"{q}_z_bound"] = e["z_bound"]
+
+
+def _fmt_pct(x) -> str:
+    return "" if x is None or not math.isfinite(x) else f"{100 * x:.2f}%"
+
+
+def _fmt(x, spec=".3g") -> str:
+    return "" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def main(args) -> int:
+    """The command: ``args.scene``, ``args.out``, ``args.quick`` (and ``runs``, ``jobs``)."""
+    scene = load_scene(args.scene)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs_dir = Path(getattr(args, "runs", None) or out / "runs")
+    jobs = int(getattr(args, "jobs", None) or 2)
+    quick = bool(args.quick)
+    grid = [Setting(*g) for g in (GRID_QUICK if quick else GRID_FULL)]
+    tcs = TC_QUICK if quick else TC_FULL
+    n_seeds = SEEDS_QUICK if quick else SEEDS_FULL
+    log = print if not getattr(args, "quiet", False) else (lambda *a, **k: None)
+    load_start = os.getloadavg()
+
+    failures: dict[str, str] = {}
+
+    def run_log(line: str) -> None:
+        log(line)
+        if " FAILED (exit " in line:
+            key = line.split("] ", 1)[1].split(" (", 1)[0]
+            failures[key] = line.split("): ", 1)[1] if "): " in line else line
+
+    # ---- tasks
+    tasks, scenes, rows_order = [], {}, []
+    scenes["reference"] = scene
+    tasks.append(RunTask("reference", scene, "reference", runs_dir / "reference"))
+    for k in range(1, n_seeds + 1):
+        key = f"reference_seed{k + 1}"
+        scenes[key] = scene.with_overrides({"run.seed": scene.run.seed + k}, source="tradeoff")
+        tasks.append(RunTask(key, scenes[key], "reference", runs_dir / key))
+    for tc in tcs:
+        key = f"reference_tc{tc:g}"
+        scenes[key] = scene.with_overrides({"reference.tc": float(tc)}, source="tradeoff")
+        tasks.append(RunTask(key, scenes[key], "reference", runs_dir / key))
+    refused = {}
+    for s in grid:
+        sc = scene.with_overrides(s.overrides(), source="tradeoff")
+        scenes[s.key] = sc
+        msg = _refusal(sc)
+        if msg:
+            refused[s.key] = msg
+        else:
+            tasks.append(RunTask(s.key, sc, "lammps", runs_dir / s.key))
+    started = time.monotonic()
+    # a short compiled run first, so that no measured run pays for numba's compilation
+    _speed_run(_speed_scene(scene), runs_dir / "speed_warmup", interpreted=False)
+    summaries = run_tasks(tasks, jobs=jobs, log=run_log)
+    if "reference" not in summaries:
+        raise SceneError("SCENE", f"the reference run failed: {failures.get('reference', '?')}", args.scene)
+    ref_rd = RunDir(runs_dir / "reference")
+    ref_prof = ref_rd.read_profiles()
+    nb = scene.run.blocks
+
+    # ---- reference rows, noise floor and block-error check
+    rows = []
+    ref_sum = summaries["reference"]
+    seed_keys = [f"reference_seed{k + 1}" for k in range(1, n_seeds + 1) if f"reference_seed{k + 1}" in summaries]
+    ref_row = _row("reference", "reference", scene, status=ref_sum["status"],
+                   wall_time_s=ref_sum["wall_time_s"], tc=scene.reference.tc,
+                   collisions_per_second=ref_sum.get("collisions_per_second", math.nan),
+                   tc_collision_fraction=ref_sum.get("tc_collisions_sampled", 0) /
+                   max(ref_sum.get("collisions_sampled", 0), 1),
+                   wall_for_1pct_density_s=wall_time_for_error(ref_sum, scene, ref_prof, TARGET_DENSITY_ERROR))
+    rows.append(ref_row)
+    floor = {q: [] for q in QUANTITIES}
+    for key in seed_keys:
+        s = summaries[key]
+        prof = RunDir(runs_dir / key).read_profiles()
+        row = _row(key, "reference", scenes[key], status=s["status"], wall_time_s=s["wall_time_s"],
+                   tc=scene.reference.tc, collisions_per_second=s.get("collisions_per_second", math.nan))
+        _fill_errors(row, prof, ref_prof, nb)
+        rows.append(row)
+        for q in QUANTITIES:
+            floor[q].append(row[f"{q}_rel"])
+    noise_floor = {q: float(np.mean(v)) if v else math.nan for q, v in floor.items()}
+    # block errors against the scatter of seeds: rms of z over all pairs of seeds and bins
+    seed_profiles = [ref_prof] + [RunDir(runs_dir / k).read_profiles() for k in seed_keys]
+    scatter = {}
+    for q in QUANTITIES:
+        zs = []
+        for i in range(len(seed_profiles)):
+            for j in range(i + 1, len(seed_profiles)):
+                c = compare_quantity(seed_profiles[i], seed_profiles[j], q, nb, nb)
+                zs.extend(c.deviation[np.isfinite(c.deviation)].tolist())
+        scatter[q] = {"rms_z": float(np.sqrt(np.mean(np.square(zs)))) if zs else math.nan, "n": len(zs)}
+
+    # ---- TC scan
+    for tc in tcs:
+        key = f"reference_tc{tc:g}"
+        if key in summaries:
+            s = summaries[key]
+            row = _row(key, "reference", scenes[key], status=s["status"], wall_time_s=s["wall_time_s"], tc=tc,
+                       collisions_per_second=s.get("collisions_per_second", math.nan),
+                       tc_collision_fraction=s.get("tc_collisions_sampled", 0) / max(s.get("collisions_sampled", 0), 1))
+            _fill_errors(row, RunDir(runs_dir / key).read_profiles(), ref_prof, nb)
+        else:
+            row = _row(key, "reference", scenes[key], status="failed", tc=tc, message=failures.get(key, "failed"))
+        rows.append(row)
+
+    # ---- LAMMPS grid
+    from granlmp.lammps_engine import effective_restitution
+    for s in grid:
+        sc = scenes[s.key]
+        base = dict(normal_model=s.model, stiffness=float(s.stiffness), steps_per_contact=float(s.steps))
+        if s.key in refused:
+            rows.append(_row(s.key, "lammps", sc, status="refused", message=refused[s.key], **base))
+            continue
+        if s.key not in summaries:
+            rows.append(_row(s.key, "lammps", sc, status="failed", message=failures.get(s.key, "failed"), **base))
+            continue
+        sm = summaries[s.key]
+        prof = RunDir(runs_dir / s.key).read_profiles()
+        eff = effective_restitution(sc)
+        row = _row(s.key, "lammps", sc, status=sm["status"], wall_time_s=sm["wall_time_s"],
+                   atom_steps_per_second=sm.get("atom_steps_per_second", math.nan),
+                   timestep=sm.get("timestep", math.nan), max_overlap=sm.get("max_overlap", math.nan),
+                   restitution_effective=eff["mean"], restitution_relative_error=eff["relative_error"],
+                   wall_for_1pct_density_s=wall_time_for_error(sm, sc, prof, TARGET_DENSITY_ERROR), **base)
+        _fill_errors(row, prof, ref_prof, nb)
+        rows.append(row)
+
+    # ---- compiled against interpreted
+    short = _speed_scene(scene)
+    speed = {}
+    for name, interp in (("compiled", False), ("interpreted", True)):
+        sm = _speed_run(short, runs_dir / f"speed_{name}", interp)
+        speed[name] = {"wall_time_s": sm["wall_time_s"], "simulated_time": sm["simulated_time"],
+                       "kernel_seconds": sm.get("kernel_seconds"), "collisions": sm.get("collisions"),
+                       "events": sm.get("events"),
+                       "kernel_collisions_per_second": sm.get("kernel_collisions_per_second"),
+                       "kernel_events_per_second": (sm["events"] / sm["kernel_seconds"]
+                                                    if sm.get("kernel_seconds") else math.nan),
+                       "compiled": sm.get("compiled")}
+
+    load_end = os.getloadavg()
+    result = _tables(scene, rows, noise_floor, scatter, speed, quick, args, load_start, load_end,
+                     time.monotonic() - started)
+    _write_csv(out / "tradeoff.csv", rows)
+    (out / "tradeoff.json").write_text(json.dumps(_clean(result["json"]), indent=2) + "\n")
+    (out / "tradeoff.md").write_text(result["md"])
+    _write_plot(out / "tradeoff.png", rows, noise_floor)
+    log(f"wrote {out}/tradeoff.csv, tradeoff.md, tradeoff.png, tradeoff.json")
+    return 0
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    keys = list(rows[0])
+    for r in rows[1:]:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(keys)
+        for r in rows:
+            cells = []
+            for k in keys:
+                v = r.get(k, "")
+                if isinstance(v, float):
+                    cells.append(repr(v) if math.isfinite(v) else "")
+                else:
+                    cells.append(str(v))
+            w.writerow(cells)
+
+
+def _write_plot(path: Path, rows: list[dict], floor: dict) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(QUANTITIES), figsize=(5 * len(QUANTITIES), 4))
+    for ax, q in zip(axes, QUANTITIES):
+        plot_tradeoff(rows, q, floor.get(q), ax=ax)
+        ax.set_title(q)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:
+    ok = [r for r in runs if all(math.isfinite(r[f"{q}_sys"]) and r[f"{q}_sys"] < threshold for q in quantities)]
+    return min(ok, key=lambda r: r["wall_time_s"]) if ok else None
+
+
+def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_end, elapsed) -> dict:
+    runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
+    ref = rows[0]
+    lines = [f"# Speed against accuracy: {scene.name}", "",
+             f"Made by `granlmp tradeoff {args.scene} --out {args.out}"
+             f"{' --quick' if quick else ''}` (module `granlmp.tradeoff`; do not edit by hand).", "",
+             f"Scene: {scene.description or scene.name}. N = {scene.system.n_particles}, "
+             f"{scene.system.length:g} x {scene.system.width:g}, rho/rho_c = {scene.density_ratio:.3f}, "
+             f"area fraction {scene.area_fraction:.4f}, r = {scene.system.restitution:g}; every run: "
+             f"equilibration {scene.run.equilibration_time:g}, sampling {scene.run.sampling_time:g} "
+             f"(sample every {scene.run.sample_interval:g}, {scene.run.blocks} blocks), {scene.measure.bins} bins.",
+             f"Machine: 2 cores shared with other jobs, load average {load_start[0]:.1f} at the start and "
+             f"{load_end[0]:.1f} at the end ({elapsed / 60:.1f} min for what was not already run); "
+             "wall times are therefore indicative to a factor ~1.5, atom-steps/s too.", ""]
+    # reference and noise
+    lines += ["## Reference engine and the noise floor", "",
+              f"Reference run (tc = {scene.reference.tc:g}): wall time {ref['wall_time_s']:.2f} s, "
+              f"{ref['collisions_per_second']:.3g} collisions/s.", "",
+              "The noise floor is the error between reference runs that differ only in the seed, at the "
+              "same effort: no engine can look better than it in this measurement.", "",
+              "| quantity | noise floor: mean abs rel. diff., two reference seeds | rms z between seeds (block errors honest: ~1) |",
+              "| --- | --- | --- |"]
+    for q in QUANTITIES:
+        lines.append(f"| {q} | {_fmt_pct(floor[q])} | {_fmt(scatter[q]['rms_z'], '.2f')} ({scatter[q]['n']} bin pairs) |")
+    lines += ["", "rms z is the root mean square of the difference of two seeds in units of their combined "
+              "block error, over all pairs of seeds and bins; near 1 means the block errors match the "
+              "seed-to-seed scatter (bins are correlated, so with few pairs it scatters by ~20-30%).", ""]
+    # grid table
+    lines += ["## LAMMPS grid", "",
+              "rel = mean |relative difference| over bins against the reference run; sys = noise-corrected "
+              "rms relative difference (0: not resolved from noise); max|z| against the Bonferroni bound "
+              f"{_fmt(runs[0]['density_ratio_z_bound'] if runs else math.nan, '.2f')}. e_eff: effective "
+              "restitution, head-on at relative speed 2 sqrt(T_w) at the run's time step, averaged over 16 "
+              "contact phases; (e_eff - r)/(1 - r) beside it.", "",
+              "| setting | status | wall [s] | Matom-steps/s | dt | max overlap [d] | (e_eff-r)/(1-r) | "
+              "density rel / sys / max abs z | temperature rel / sys / max abs z | mean free path rel / sys / max abs z |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        if r["engine"] != "lammps":
+            continue
+        label = Setting(r["normal_model"], r["stiffness"], r["steps_per_contact"]).label
+        if r["status"] != "complete":
+            lines.append(f"| {label} | {r['status']}: {r['message']} | | | | | | | | |")
+            continue
+        cells = [f"{_fmt_pct(r[f'{q}_rel'])} / {_fmt_pct(r[f'{q}_sys'])} / {_fmt(r[f'{q}_max_abs_z'], '.1f')}"
+                 for q in QUANTITIES]
+        lines.append(f"| {label} | complete | {r['wall_time_s']:.1f} | {r['atom_steps_per_second'] / 1e6:.2f} | "
+                     f"{r['timestep']:.3g} | {r['max_overlap']:.3g} | {_fmt_pct(r['restitution_relative_error'])} | "
+                     + " | ".join(cells) + " |")
+    lines.append("")
+    # settings table
+    cols = [("density", ("density_ratio",)), ("temperature", ("temperature",)),
+            ("mean free path", ("mean_free_path",)), ("all three", QUANTITIES)]
+    table = {}
+    lines += ["## Settings for a required accuracy", "",
+              "Cheapest completed setting (by wall time) whose noise-corrected systematic error `sys` is below "
+              "the threshold, with its wall time. Where the threshold is below the noise floor, the "
+              "measurement cannot certify it at this effort: the entry is marked *(floor X%)* and means "
+              "\"no systematic error was resolved\", not \"the error is below the threshold\".", "",
+              "| error below | " + " | ".join(c for c, _ in cols) + " |", "| --- |" + " --- |" * len(cols)]
+    for th in THRESHOLDS:
+        cells = []
+        for name, qs in cols:
+            best = _cheapest(runs, qs, th)
+            fl = max(floor[q] for q in qs)
+            note = f" *(floor {_fmt_pct(fl)})*" if math.isfinite(fl) and fl > th else ""
+            if best is None:
+                cells.append("none in the grid" + note)
+                table[f"{name}@{th:g}"] = None
+            else:
+                label = Setting(best["normal_model"], best["stiffness"], best["steps_per_contact"]).label
+                cells.append(f"{label}, {best['wall_time_s']:.1f} s{note}")
+                table[f"{name}@{th:g}"] = {"setting": label, "key": best["key"], "wall_time_s": best["wall_time_s"],
+                                           "unresolved": bool(note)}
+        lines.append(f"| {th:.0%} | " + " | ".join(cells) + " |")
+    lines.append("")
+    # 1% density profile
+    best1 = _cheapest(runs, ("density_ratio",), TARGET_DENSITY_ERROR)
+    default_key = Setting("hooke", 1e5, 15).key
+    default = next((r for r in runs if r["key"] == default_key), None)
+    lines += ["## Wall time for a 1% density profile", "",
+              "From each run's own error bars: the mean relative error bar of the density over bins, "
+              "scaled as 1/sqrt(sampling time) to 1%, equilibration counted once, wall time proportional "
+              "to simulated time.", "",
+              "| engine | setting | mean density error bar in this run | wall time for 1% |", "| --- | --- | --- | --- |"]
+    ref_err = mean_relative_error_bar(RunDir(Path(getattr(args, 'runs', None) or Path(args.out) / 'runs') / 'reference').read_profiles())
+    lines.append(f"| reference | tc = {scene.reference.tc:g} | {_fmt_pct(ref_err)} | {ref['wall_for_1pct_density_s']:.3g} s |")
+    for lab, r in (("cheapest within 1% (density)", best1), ("default", default)):
+        if r is not None:
+            label = Setting(r["normal_model"], r["stiffness"], r["steps_per_contact"]).label
+            lines.append(f"| LAMMPS, {lab} | {label} | | {r['wall_for_1pct_density_s']:.3g} s |")
+    lines.append("")
+    # TC scan
+    lines += ["## Reference engine: the TC time", "",
+              f"Runs at other `reference.tc`, same seed, compared with the default tc = {scene.reference.tc:g}; "
+              "the chaos of the dynamics makes them independent samples, so their errors are to be read "
+              "against the noise floor above.", "",
+              "| tc | status | wall [s] | TC collisions / collisions | density rel / max abs z | "
+              "temperature rel / max abs z | mean free path rel / max abs z |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines.append(f"| {scene.reference.tc:g} (default) | {ref['status']} | {ref['wall_time_s']:.2f} | "
+                 f"{ref['tc_collision_fraction']:.2e} | | | |")
+    tc_json = []
+    for r in rows:
+        if r["key"].startswith("reference_tc"):
+            if r["status"] != "complete":
+                lines.append(f"| {r['tc']:g} | {r['status']}: {r['message']} | | | | | |")
+            else:
+                lines.append(f"| {r['tc']:g} | complete | {r['wall_time_s']:.2f} | {r['tc_collision_fraction']:.2e} | "
+                             + " | ".join(f"{_fmt_pct(r[f'{q}_rel'])} / {_fmt(r[f'{q}_max_abs_z'], '.1f')}"
+                                          for q in QUANTITIES) + " |")
+            tc_json.append({k: r[k] for k in ("tc", "status", "message", "wall_time_s", "tc_collision_fraction")}
+                           | {f"{q}_rel": r[f"{q}_rel"] for q in QUANTITIES}
+                           | {f"{q}_max_abs_z": r[f"{q}_max_abs_z"] for q in QUANTITIES})
+    lines.append("")
+    # speed
+    c, i = speed["compiled"], speed["interpreted"]
+    ratio = (c["kernel_events_per_second"] / i["kernel_events_per_second"]
+             if i["kernel_events_per_second"] else math.nan)
+    lines += ["## Reference engine: compiled against interpreted", "",
+              f"The same short run ({SPEED_RUN_SAMPLES} sample intervals from the start, no equilibration), each in "
+              "its own process; interpreted = `NUMBA_DISABLE_JIT=1` (same code in the Python interpreter).", "",
+              "| mode | wall [s] | events in the kernel | kernel events/s | kernel collisions/s |", "| --- | --- | --- | --- | --- |"]
+    for name in ("compiled", "interpreted"):
+        s = speed[name]
+        lines.append(f"| {name} | {s['wall_time_s']:.2f} | {s['events']} | {_fmt(s['kernel_events_per_second'])} | "
+                     f"{_fmt(s['kernel_collisions_per_second'])} |")
+    lines += ["", f"Compiled is {ratio:.0f}x faster in the event loop.", ""]
+    js = {"scene": scene.name, "density_ratio": scene.density_ratio, "n_particles": scene.system.n_particles,
+          "quick": quick, "noise_floor": floor, "block_error_check_rms_z": scatter,
+          "reference": {"wall_time_s": ref["wall_time_s"], "wall_for_1pct_density_s": ref["wall_for_1pct_density_s"],
+                        "mean_density_error_bar": ref_err, "collisions_per_second": ref["collisions_per_second"]},
+          "settings_table": table,
+          "cheapest_within_1pct_density": None if best1 is None else
+          {"key": best1["key"], "setting": Setting(best1["normal_model"], best1["stiffness"],
+                                                   best1["steps_per_contact"]).label,
+           "wall_time_s": best1["wall_time_s"], "wall_for_1pct_density_s": best1["wall_for_1pct_density_s"],
+           "density_sys": best1["density_ratio_sys"], "density_rel": best1["density_ratio_rel"]},
+          "default": None if default is None else {k: default[k] for k in default},
+          "tc_scan": tc_json, "speed": speed, "speed_ratio_kernel_events": ratio,
+          "load_average": [load_start[0], load_end[0]]}
+    return {"md": "\n".join(lines) + "\n", "json": js}
+
+
+# ----------------------------------------------------------------------------- README of several outputs
+def readme(dirs: list[str]) -> str:
+    """The summary README of several ``granlmp tradeoff`` outputs (from their tradeoff.json)."""
+    lines = ["# Speed against accuracy: LAMMPS settings measured against the exact engine", "",
+             "Made by `python -m granlmp.tradeoff readme " + " ".join(dirs) + "` from the outputs of "
+             "`granlmp tradeoff` in each directory (see each `tradeoff.md` for the command and the full tables).", "",
+             "| scene | rho/rho_c | N | reference wall [s] | reference wall for 1% density [s] | cheapest LAMMPS "
+             "within 1% (density, noise-corrected) | its wall [s] | its wall for 1% density [s] | noise floor "
+             "density / temperature / mfp |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for d in dirs:
+        js = json.loads((Path(d) / "tradeoff.json").read_text())
+        b = js["cheapest_within_1pct_density"] or {}
+        fl = js["noise_floor"]
+        lines.append(f"| [{js['scene']}]({Path(d).name}/tradeoff.md) | {js['density_ratio']:.3f} | {js['n_particles']} | "
+                     f"{js['reference']['wall_time_s']:.2f} | {js['reference']['wall_for_1pct_density_s']:.3g} | "
+                     f"{b.get('setting', 'none')} | {_fmt(b.get('wall_time_s'), '.1f')} | "
+                     f"{_fmt(b.get('wall_for_1pct_density_s'), '.3g')} | "
+                     f"{_fmt_pct(fl['density_ratio'])} / {_fmt_pct(fl['temperature'])} / {_fmt_pct(fl['mean_free_path'])} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    if len(sys.argv) >= 2 and sys.argv[1] == "readme":
+        sys.stdout.write(readme(sys.argv[2:]))
+    else:
+        print("usage: python -m granlmp.tradeoff readme DIR ...  (the command is `granlmp tradeoff`)",
+              file=sys.stderr)
+        sys.exit(2)

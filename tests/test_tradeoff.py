@@ -1,0 +1,95 @@
+"""The tradeoff machinery on a tiny scene and grid (``granlmp tradeoff --quick``), and its statistics."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from granlmp.tradeoff import pareto_front, profile_errors, wall_time_for_error
+
+TINY = """name = "tiny_tradeoff"
+[system]
+n_particles = 40
+length = 10.0
+width = 6.0
+restitution = 0.9
+[run]
+seed = 3
+equilibration_time = 2.0
+sampling_time = 6.0
+sample_interval = 0.5
+blocks = 4
+[measure]
+bins = 4
+velocity_histograms = false
+"""
+
+
+def test_profile_errors_noise_correction():
+    """Two profiles equal up to noise of the size of their error bars: sys ~ 0, rel ~ noise.
+
+    Synthetic: b exact, a = b + noise of standard deviation s in each of 400 bins, errors s.
+    E[(a-b)^2] = s^2 while the subtracted noise variance is s_a^2 + s_b^2 = 2 s^2 (both
+    errors given as s), so the excess is negative and sys is clipped to 0; with a true 5%
+    shift added, sys recovers it to a few tenths of a percent.
+    """
+    rng = np.random.default_rng(1)
+    x = np.arange(400.0)
+    b = np.full(400, 2.0)
+    s = np.full(400, 0.02)  # 1% relative
+    a = b + rng.normal(0, 0.02, 400)
+    prof = lambda v, e: {"x": x, "q": v, "q_err": e}
+    e0 = profile_errors(prof(a, s), prof(b, s), "q", 20, 20)
+    assert e0["sys"] == 0.0
+    assert e0["rel"] == pytest.approx(0.01 * math.sqrt(2 / math.pi), rel=0.15)
+    e1 = profile_errors(prof(a * 1.05, s), prof(b, s / 1e3), "q", 20, 20)
+    assert e1["sys"] == pytest.approx(0.05, abs=0.005)
+    assert e1["max_abs_z"] > e1["z_bound"]
+
+
+def test_pareto_front_and_wall_time_scaling():
+    cost = np.array([1.0, 2.0, 3.0, 4.0, np.nan])
+    err = np.array([0.5, 0.6, 0.1, 0.1, 0.0])
+    assert pareto_front(cost, err).tolist() == [0, 2]
+
+    class S:
+        class run:
+            equilibration_time = 0.0
+            sampling_time = 100.0
+    # a 2% error bar needs 4x the sampling time for 1%
+    prof = {"density_ratio": np.array([1.0, 2.0]), "density_ratio_err": np.array([0.02, 0.04])}
+    assert wall_time_for_error({"wall_time_s": 10.0}, S, prof, 0.01) == pytest.approx(40.0)
+
+
+def test_tradeoff_command_quick(tmp_path):
+    """`granlmp tradeoff --quick` end to end: csv, md, png and json, a refused row, no NaN text."""
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(TINY)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "granlmp.cli", "tradeoff", str(scene), "--out", str(out),
+                           "--quick"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for name in ("tradeoff.csv", "tradeoff.md", "tradeoff.png", "tradeoff.json"):
+        assert (out / name).exists(), name
+    with open(out / "tradeoff.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    by_key = {r["key"]: r for r in rows}
+    assert by_key["lammps_hooke_k1e03_s15"]["status"] == "refused"
+    assert "lammps.stiffness" in by_key["lammps_hooke_k1e03_s15"]["message"]
+    ran = by_key["lammps_hooke_k1e05_s15"]
+    assert ran["status"] == "complete"
+    assert float(ran["wall_time_s"]) > 0 and float(ran["atom_steps_per_second"]) > 0
+    # effective restitution at the default: within 1.5% of (1 - r) (tests/test_lammps_engine.py)
+    assert abs(float(ran["restitution_relative_error"])) < 0.015
+    for q in ("density_ratio", "temperature", "mean_free_path"):
+        assert float(ran[f"{q}_rel"]) >= 0 and float(ran[f"{q}_sys"]) >= 0
+    assert "reference_seed2" in by_key and "reference_tc0.0001" in by_key
+    text = (out / "tradeoff.csv").read_text() + (out / "tradeoff.md").read_text()
+    assert "nan" not in text.lower().replace("mean_free_path", "")
+    js = json.loads((out / "tradeoff.json").read_text())
+    assert js["speed"]["interpreted"]["compiled"] is False and js["speed"]["compiled"]["compiled"] is True
+    assert "| 1% |" in (out / "tradeoff.md").read_text()
