@@ -91,10 +91,27 @@ class RunDir:
         return load_scene(self.scene_file)
 
     def write_summary(self, summary: dict) -> None:
+        """summary.json, with the steady-state verdict of the sampling window added
+        (:mod:`analysis.steady`) when the run has a timeseries."""
         missing = [k for k in SUMMARY_KEYS if k not in summary]
         if missing:
             raise ValueError(f"summary lacks keys {missing}")
+        summary = dict(summary, **self.steady_state_fields())
         _atomic_write(self.summary_file, json.dumps(_clean(summary), indent=2) + "\n")
+
+    def steady_state_fields(self) -> dict:
+        """``steady_state`` (steady / transient / undetermined), its numbers and a warning."""
+        if not (self.timeseries_file.exists() and self.scene_file.exists()):
+            return {}
+        from analysis.steady import steady_state
+        scene = self.read_scene()
+        blocks = max(4, scene.run.blocks - scene.run.blocks % 2)
+        try:
+            report = steady_state(self.read_timeseries(), scene.run.equilibration_time, n_blocks=blocks)
+        except (ValueError, IndexError, np.linalg.LinAlgError) as err:
+            return {"steady_state": "undetermined", "steady_state_warning": f"steady state undetermined: {err}"}
+        return {"steady_state": report.verdict, "steady_state_numbers": report.numbers,
+                "steady_state_warning": report.warning}
 
     def read_summary(self) -> dict:
         return json.loads(self.summary_file.read_text())
