@@ -79,3 +79,21 @@ def test_pressure_is_the_same_on_the_walls_and_between_engines(demo_runs):
         mb = momentum_balance(RunDir(out / engine).read_profiles(), s)
         if mb["available"]:
             assert mb["p_value"] > 1e-3 and abs(mb["relative_difference_far_wall"]) < 0.03, mb
+
+
+def test_validate_reports_on_the_same_runs(demo_runs):
+    """`granlmp validate` (the main job) reuses the finished runs and writes its report."""
+    import argparse
+    import json
+
+    from granlmp import validate
+    out, _, _ = demo_runs
+    args = argparse.Namespace(scene=str(DEFAULT_SCENE), out=str(out), np=1, quiet=True)
+    assert validate.main(args) == 0
+    text = (out / "report.md").read_text()
+    assert "the engines agree" in text and "Momentum balance" in text
+    for png in ("profiles.png", "deviations.png"):
+        assert (out / png).stat().st_size > 1000
+    results = json.loads((out / "validate.json").read_text())
+    assert results["verdict"] == "pass"
+    assert results["momentum_balance"]["reference"]["available"]
