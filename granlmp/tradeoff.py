@@ -10,16 +10,21 @@ of the density, temperature and mean-free-path profiles against the reference ru
 
 Errors, and how noise is separated from them
 --------------------------------------------
-For quantity q and bin i, with values a_i (LAMMPS) and b_i (reference) and block standard
-errors s_a, s_b (:func:`analysis.compare.compare_quantity`):
+The reference engine is cheap, so the reference profile is the mean of K reference runs
+that differ only in the seed (:class:`Ensemble`); the standard deviation sigma_i over them
+is the noise of one run at this effort, bin by bin.  Block errors are not used for the
+comparison: in a dense, cold gas the blocks can be shorter than the correlation time, and
+the check of the block errors against the seed scatter is reported instead.  For
+quantity q and bin i, a LAMMPS run a_i against the reference mean b_i:
 
-- ``max_abs_z``: max_i |z_i|, z_i the difference in units of the combined error
-  sqrt(s_a^2 + s_b^2) (Welch t mapped to a normal deviate); ``z_bound`` is Bonferroni's
-  bound at family-wise level 1e-3, valid whatever the correlation between bins.
+- ``max_abs_z``: max_i |z_i|, z_i = (a_i - b_i) / sqrt(sigma_i^2 + sigma_i^2 / K) (Welch t
+  with K - 1 degrees of freedom mapped to a normal deviate,
+  :func:`analysis.compare.compare_quantity`); ``z_bound`` is Bonferroni's bound at
+  family-wise level 1e-3, valid whatever the correlation between bins.
 - ``chi2_dof``: sum z_i^2 / bins (about 1 when the engines agree and bins are independent).
 - ``rel``: mean_i |a_i - b_i| / |b_i|, the plain relative error.  It contains the noise of
-  both runs, so the same statistic between two reference seeds (``noise floor``) is
-  reported beside it: a LAMMPS run cannot look better than that floor at this effort.
+  the run, so the same statistic of one reference seed against the mean of the others
+  (``noise floor``) is reported beside it: a LAMMPS run cannot look better than that floor.
 - ``sys``: the noise-corrected systematic relative error,
   sqrt(max(0, mean_i [(a_i - b_i)^2 - s_a^2 - s_b^2] / b_i^2)): the rms relative
   difference with the expected noise variance subtracted.  Zero means "not resolved from
@@ -82,8 +87,8 @@ GRID_QUICK = (("hooke", 1e5, 15), ("hertz", 1e5, 5), ("hooke", 1e3, 15))
 TC_FULL = (0.0, 1e-8, 1e-5, 1e-4)
 TC_QUICK = (1e-4,)
 #: extra reference seeds: the noise floor and the check of the block errors
-SEEDS_FULL = 2
-SEEDS_QUICK = 1
+SEEDS_FULL = 7
+SEEDS_QUICK = 2
 #: simulated time of the compiled-against-interpreted runs, in sample intervals
 SPEED_RUN_SAMPLES = 40
 
@@ -131,26 +136,72 @@ def profile_errors(a: dict, b: dict, quantity: str, n_blocks_a: int, n_blocks_b:
             "noise_rel": float(math.sqrt(noise.mean())), "bins": int(ok.sum())}
 
 
-def mean_relative_error_bar(profiles: dict, quantity: str = "density_ratio") -> float:
-    """Mean over bins of err / |value| (bins with a finite, non-zero value)."""
-    q, e = np.asarray(profiles[quantity], float), np.asarray(profiles[f"{quantity}_err"], float)
-    ok = np.isfinite(q) & np.isfinite(e) & (q != 0)
-    return float(np.mean(e[ok] / np.abs(q[ok]))) if ok.any() else math.nan
-
-
-def wall_time_for_error(summary: dict, scene: Scene, profiles: dict, target: float,
-                        quantity: str = "density_ratio") -> float:
-    """Wall time [s] for a mean relative error bar ``target`` of ``quantity``.
+def wall_time_for_error(summary: dict, scene: Scene, relative_error: float, target: float) -> float:
+    """Wall time [s] for a mean relative error bar ``target``, from one measured at this effort.
 
     Error bars scale as 1/sqrt(sampling time) (blocks longer than the correlation time),
-    so the sampling time needed is T_s (err / target)^2; the wall time scales with the
-    simulated time, equilibration included once:
+    so the sampling time needed is T_s (relative_error / target)^2; the wall time scales
+    with the simulated time, equilibration included once:
     wall (t_eq + T_needed) / (t_eq + T_s).
     """
-    err = mean_relative_error_bar(profiles, quantity)
     t_eq, t_s = scene.run.equilibration_time, scene.run.sampling_time
-    needed = t_s * (err / target) ** 2
+    needed = t_s * (relative_error / target) ** 2
     return float(summary["wall_time_s"] * (t_eq + needed) / (t_eq + t_s))
+
+
+class Ensemble:
+    """K reference runs of one scene that differ only in the seed.
+
+    The reference profile of a quantity is their mean; the standard deviation over the K
+    runs (ddof = 1) is the noise sigma_i of *one* run at this effort, bin by bin.  It is
+    used instead of the block errors because in a dense, cold gas the blocks can be
+    shorter than the correlation time (see :meth:`block_error_check`); it is assumed to
+    hold for a LAMMPS run of the same scene too (same physics, same effort).
+    """
+
+    def __init__(self, profiles: list[dict]):
+        if len(profiles) < 3:
+            raise ValueError("an ensemble needs at least 3 seeds (2 to compare leave-one-out)")
+        self.profiles = profiles
+        self.k = len(profiles)
+
+    def _stack(self, quantity: str, leave_out: int | None = None) -> np.ndarray:
+        return np.array([p[quantity] for i, p in enumerate(self.profiles) if i != leave_out], float)
+
+    def sigma(self, quantity: str) -> np.ndarray:
+        return self._stack(quantity).std(axis=0, ddof=1)
+
+    def mean_relative_sigma(self, quantity: str) -> float:
+        """Mean over bins of sigma_i / |mean_i|: the relative error bar of one run."""
+        m, sg = self._stack(quantity).mean(axis=0), self.sigma(quantity)
+        ok = np.isfinite(m) & np.isfinite(sg) & (m != 0)
+        return float(np.mean(sg[ok] / np.abs(m[ok]))) if ok.any() else math.nan
+
+    def errors(self, profiles: dict, quantity: str, leave_out: int | None = None) -> dict:
+        """:func:`profile_errors` of one run against the ensemble mean (without run ``leave_out``).
+
+        One run's error is sigma_i, the mean's sigma_i / sqrt(K'), K' the seeds in the mean;
+        degrees of freedom K - 1 for both (Welch).
+        """
+        stack = self._stack(quantity, leave_out)
+        sg = self.sigma(quantity)
+        x = np.asarray(self.profiles[0]["x"], float)
+        a = {"x": x, quantity: np.asarray(profiles[quantity], float), f"{quantity}_err": sg}
+        b = {"x": x, quantity: stack.mean(axis=0), f"{quantity}_err": sg / math.sqrt(len(stack))}
+        return profile_errors(a, b, quantity, self.k, self.k)
+
+    def block_error_check(self, quantity: str, n_blocks: int) -> dict:
+        """Seed scatter against block errors: rms over bins of sigma_i / mean block error_i.
+
+        About 1 when blocks are longer than the correlation time; above 1 when block errors
+        underestimate the noise.
+        """
+        errs = np.array([p[f"{quantity}_err"] for p in self.profiles], float).mean(axis=0)
+        sg = self.sigma(quantity)
+        ok = np.isfinite(errs) & np.isfinite(sg) & (errs > 0)
+        ratio = sg[ok] / errs[ok]
+        return {"rms_ratio": float(np.sqrt(np.mean(ratio ** 2))) if ok.any() else math.nan,
+                "seeds": self.k, "bins": int(ok.sum())}
 
 
 def pareto_front(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
@@ -256,9 +307,9 @@ def _row(key: str, engine: str, scene: Scene, **extra) -> dict:
     return row
 
 
-def _fill_errors(row: dict, profiles: dict, ref_profiles: dict, n_blocks: int) -> None:
+def _fill_errors(row: dict, profiles: dict, ens: "Ensemble", leave_out: int | None = None) -> None:
     for q in QUANTITIES:
-        e = profile_errors(profiles, ref_profiles, q, n_blocks, n_blocks)
+        e = ens.errors(profiles, q, leave_out)
         for m in ("max_abs_z", "chi2_dof", "rel", "sys"):
             row[f"{q}_{m}"] = e[m]
         row[f"{q}_z_bound"] = e["z_bound"]
@@ -321,42 +372,39 @@ def main(args) -> int:
     summaries = run_tasks(tasks, jobs=jobs, log=run_log)
     if "reference" not in summaries:
         raise SceneError("SCENE", f"the reference run failed: {failures.get('reference', '?')}", args.scene)
-    ref_rd = RunDir(runs_dir / "reference")
-    ref_prof = ref_rd.read_profiles()
     nb = scene.run.blocks
-
-    # ---- reference rows, noise floor and block-error check
+    # ---- the reference ensemble: K seeds, their mean is the reference profile, their
+    # scatter the noise of one run at this effort (module docstring)
     rows = []
+    seed_keys = ["reference"] + [f"reference_seed{k + 1}" for k in range(1, n_seeds + 1)
+                                 if f"reference_seed{k + 1}" in summaries]
+    seed_profiles = [RunDir(runs_dir / k).read_profiles() for k in seed_keys]
+    ens = Ensemble(seed_profiles)
     ref_sum = summaries["reference"]
-    seed_keys = [f"reference_seed{k + 1}" for k in range(1, n_seeds + 1) if f"reference_seed{k + 1}" in summaries]
+    sigma_density = ens.mean_relative_sigma("density_ratio")
     ref_row = _row("reference", "reference", scene, status=ref_sum["status"],
                    wall_time_s=ref_sum["wall_time_s"], tc=scene.reference.tc,
                    collisions_per_second=ref_sum.get("collisions_per_second", math.nan),
                    tc_collision_fraction=ref_sum.get("tc_collisions_sampled", 0) /
                    max(ref_sum.get("collisions_sampled", 0), 1),
-                   wall_for_1pct_density_s=wall_time_for_error(ref_sum, scene, ref_prof, TARGET_DENSITY_ERROR))
+                   wall_for_1pct_density_s=wall_time_for_error(ref_sum, scene, sigma_density, TARGET_DENSITY_ERROR))
     rows.append(ref_row)
     floor = {q: [] for q in QUANTITIES}
-    for key in seed_keys:
+    for j, key in enumerate(seed_keys):
         s = summaries[key]
-        prof = RunDir(runs_dir / key).read_profiles()
         row = _row(key, "reference", scenes[key], status=s["status"], wall_time_s=s["wall_time_s"],
                    tc=scene.reference.tc, collisions_per_second=s.get("collisions_per_second", math.nan))
-        _fill_errors(row, prof, ref_prof, nb)
-        rows.append(row)
+        _fill_errors(row, seed_profiles[j], ens, leave_out=j)
+        if j:
+            rows.append(row)
+        else:  # the reference row itself carries its leave-one-out errors too
+            for k in row:
+                if k.endswith(("_rel", "_sys", "_max_abs_z", "_chi2_dof", "_z_bound")):
+                    ref_row[k] = row[k]
         for q in QUANTITIES:
             floor[q].append(row[f"{q}_rel"])
     noise_floor = {q: float(np.mean(v)) if v else math.nan for q, v in floor.items()}
-    # block errors against the scatter of seeds: rms of z over all pairs of seeds and bins
-    seed_profiles = [ref_prof] + [RunDir(runs_dir / k).read_profiles() for k in seed_keys]
-    scatter = {}
-    for q in QUANTITIES:
-        zs = []
-        for i in range(len(seed_profiles)):
-            for j in range(i + 1, len(seed_profiles)):
-                c = compare_quantity(seed_profiles[i], seed_profiles[j], q, nb, nb)
-                zs.extend(c.deviation[np.isfinite(c.deviation)].tolist())
-        scatter[q] = {"rms_z": float(np.sqrt(np.mean(np.square(zs)))) if zs else math.nan, "n": len(zs)}
+    scatter = {q: ens.block_error_check(q, nb) for q in QUANTITIES}
 
     # ---- TC scan
     for tc in tcs:
@@ -366,7 +414,7 @@ def main(args) -> int:
             row = _row(key, "reference", scenes[key], status=s["status"], wall_time_s=s["wall_time_s"], tc=tc,
                        collisions_per_second=s.get("collisions_per_second", math.nan),
                        tc_collision_fraction=s.get("tc_collisions_sampled", 0) / max(s.get("collisions_sampled", 0), 1))
-            _fill_errors(row, RunDir(runs_dir / key).read_profiles(), ref_prof, nb)
+            _fill_errors(row, RunDir(runs_dir / key).read_profiles(), ens)
         else:
             row = _row(key, "reference", scenes[key], status="failed", tc=tc, message=failures.get(key, "failed"))
         rows.append(row)
@@ -389,8 +437,8 @@ def main(args) -> int:
                    atom_steps_per_second=sm.get("atom_steps_per_second", math.nan),
                    timestep=sm.get("timestep", math.nan), max_overlap=sm.get("max_overlap", math.nan),
                    restitution_effective=eff["mean"], restitution_relative_error=eff["relative_error"],
-                   wall_for_1pct_density_s=wall_time_for_error(sm, sc, prof, TARGET_DENSITY_ERROR), **base)
-        _fill_errors(row, prof, ref_prof, nb)
+                   wall_for_1pct_density_s=wall_time_for_error(sm, sc, sigma_density, TARGET_DENSITY_ERROR), **base)
+        _fill_errors(row, prof, ens)
         rows.append(row)
 
     # ---- compiled against interpreted
@@ -408,7 +456,7 @@ def main(args) -> int:
 
     load_end = os.getloadavg()
     result = _tables(scene, rows, noise_floor, scatter, speed, quick, args, load_start, load_end,
-                     time.monotonic() - started)
+                     time.monotonic() - started, sigma_density, ens.k)
     _write_csv(out / "tradeoff.csv", rows)
     (out / "tradeoff.json").write_text(json.dumps(_clean(result["json"]), indent=2) + "\n")
     (out / "tradeoff.md").write_text(result["md"])
@@ -453,7 +501,8 @@ def _cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:
     return min(ok, key=lambda r: r["wall_time_s"]) if ok else None
 
 
-def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_end, elapsed) -> dict:
+def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_end, elapsed,
+            sigma_density, n_seeds) -> dict:
     runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
     ref = rows[0]
     lines = [f"# Speed against accuracy: {scene.name}", "",
@@ -468,22 +517,27 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
              f"{load_end[0]:.1f} at the end ({elapsed / 60:.1f} min for what was not already run); "
              "wall times are therefore indicative to a factor ~1.5, atom-steps/s too.", ""]
     # reference and noise
-    lines += ["## Reference engine and the noise floor", "",
-              f"Reference run (tc = {scene.reference.tc:g}): wall time {ref['wall_time_s']:.2f} s, "
-              f"{ref['collisions_per_second']:.3g} collisions/s.", "",
-              "The noise floor is the error between reference runs that differ only in the seed, at the "
-              "same effort: no engine can look better than it in this measurement.", "",
-              "| quantity | noise floor: mean abs rel. diff., two reference seeds | rms z between seeds (block errors honest: ~1) |",
+    lines += ["## Reference engine, the reference profile and the noise floor", "",
+              f"Reference run (tc = {scene.reference.tc:g}, seed {scene.run.seed}): wall time "
+              f"{ref['wall_time_s']:.2f} s, {ref['collisions_per_second']:.3g} collisions/s.", "",
+              f"The reference profile is the mean of {n_seeds} reference runs that differ only in the seed "
+              "(the reference engine is cheap); the standard deviation over them is the noise of one run "
+              "at this effort, used as the error of every single run (LAMMPS included) in the z and sys "
+              "columns below. The noise floor is what a single reference run scores against the mean of "
+              "the other seeds (leave one out), averaged over the seeds: a LAMMPS run cannot look "
+              "better than that here, and a LAMMPS error at the floor means no systematic error was resolved.", "",
+              "| quantity | noise floor: mean abs rel. diff., one seed against the others | seed scatter / block error (rms over bins; 1 = honest block errors) |",
               "| --- | --- | --- |"]
     for q in QUANTITIES:
-        lines.append(f"| {q} | {_fmt_pct(floor[q])} | {_fmt(scatter[q]['rms_z'], '.2f')} ({scatter[q]['n']} bin pairs) |")
-    lines += ["", "rms z is the root mean square of the difference of two seeds in units of their combined "
-              "block error, over all pairs of seeds and bins; near 1 means the block errors match the "
-              "seed-to-seed scatter (bins are correlated, so with few pairs it scatters by ~20-30%).", ""]
+        lines.append(f"| {q} | {_fmt_pct(floor[q])} | {_fmt(scatter[q]['rms_ratio'], '.2f')} |")
+    lines += ["", "Where the seed scatter exceeds the block errors (ratio well above 1, with "
+              f"{n_seeds} seeds the ratio itself is uncertain by ~{100 / math.sqrt(2 * (n_seeds - 1)):.0f}%), "
+              "the blocks are shorter than the gas's correlation time and block errors would overstate "
+              "every z; this is why the seed scatter is used.", ""]
     # grid table
     lines += ["## LAMMPS grid", "",
               "rel = mean |relative difference| over bins against the reference run; sys = noise-corrected "
-              "rms relative difference (0: not resolved from noise); max|z| against the Bonferroni bound "
+              "rms relative difference (0: not resolved from noise); max|z| (errors from the seed scatter) against the Bonferroni bound "
               f"{_fmt(runs[0]['density_ratio_z_bound'] if runs else math.nan, '.2f')}. e_eff: effective "
               "restitution, head-on at relative speed 2 sqrt(T_w) at the run's time step, averaged over 16 "
               "contact phases; (e_eff - r)/(1 - r) beside it.", "",
@@ -534,11 +588,12 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     default_key = Setting("hooke", 1e5, 15).key
     default = next((r for r in runs if r["key"] == default_key), None)
     lines += ["## Wall time for a 1% density profile", "",
-              "From each run's own error bars: the mean relative error bar of the density over bins, "
-              "scaled as 1/sqrt(sampling time) to 1%, equilibration counted once, wall time proportional "
-              "to simulated time.", "",
-              "| engine | setting | mean density error bar in this run | wall time for 1% |", "| --- | --- | --- | --- |"]
-    ref_err = mean_relative_error_bar(RunDir(Path(getattr(args, 'runs', None) or Path(args.out) / 'runs') / 'reference').read_profiles())
+              "The error bar of one run's density profile at this effort (seed scatter, mean over bins of "
+              "sigma / rho) scaled as 1/sqrt(sampling time) to 1%, equilibration counted once, each "
+              "engine's wall time proportional to simulated time; the same error bar is assumed for both "
+              "engines (same physics, same effort).", "",
+              "| engine | setting | mean density error bar, one run at this effort | wall time for 1% |", "| --- | --- | --- | --- |"]
+    ref_err = sigma_density
     lines.append(f"| reference | tc = {scene.reference.tc:g} | {_fmt_pct(ref_err)} | {ref['wall_for_1pct_density_s']:.3g} s |")
     for lab, r in (("cheapest within 1% (density)", best1), ("default", default)):
         if r is not None:
@@ -547,9 +602,11 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     lines.append("")
     # TC scan
     lines += ["## Reference engine: the TC time", "",
-              f"Runs at other `reference.tc`, same seed, compared with the default tc = {scene.reference.tc:g}; "
-              "the chaos of the dynamics makes them independent samples, so their errors are to be read "
-              "against the noise floor above.", "",
+              f"Runs at other `reference.tc` (same seed as the default tc = {scene.reference.tc:g} run), "
+              "compared with the reference profile (seed mean) like any single run: errors at the noise "
+              "floor mean no effect of tc resolved. With the same seed a run is identical to the default "
+              "one until the first collision the TC rule treats differently (with no TC collision at all, "
+              "identical throughout).", "",
               "| tc | status | wall [s] | TC collisions / collisions | density rel / max abs z | "
               "temperature rel / max abs z | mean free path rel / max abs z |", "| --- | --- | --- | --- | --- | --- | --- |"]
     lines.append(f"| {scene.reference.tc:g} (default) | {ref['status']} | {ref['wall_time_s']:.2f} | "
@@ -581,7 +638,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
                      f"{_fmt(s['kernel_collisions_per_second'])} |")
     lines += ["", f"Compiled is {ratio:.0f}x faster in the event loop.", ""]
     js = {"scene": scene.name, "density_ratio": scene.density_ratio, "n_particles": scene.system.n_particles,
-          "quick": quick, "noise_floor": floor, "block_error_check_rms_z": scatter,
+          "quick": quick, "noise_floor": floor, "block_error_check": scatter,
           "reference": {"wall_time_s": ref["wall_time_s"], "wall_for_1pct_density_s": ref["wall_for_1pct_density_s"],
                         "mean_density_error_bar": ref_err, "collisions_per_second": ref["collisions_per_second"]},
           "settings_table": table,

@@ -61,8 +61,21 @@ def test_pareto_front_and_wall_time_scaling():
             equilibration_time = 0.0
             sampling_time = 100.0
     # a 2% error bar needs 4x the sampling time for 1%
-    prof = {"density_ratio": np.array([1.0, 2.0]), "density_ratio_err": np.array([0.02, 0.04])}
-    assert wall_time_for_error({"wall_time_s": 10.0}, S, prof, 0.01) == pytest.approx(40.0)
+    assert wall_time_for_error({"wall_time_s": 10.0}, S, 0.02, 0.01) == pytest.approx(40.0)
+
+
+def test_ensemble_errors_leave_one_out():
+    """Seeds drawn with a known sigma: the ensemble recovers it, and a seed scores at the floor."""
+    from granlmp.tradeoff import Ensemble
+    rng = np.random.default_rng(2)
+    x = np.arange(50.0)
+    profs = [{"x": x, "q": 1.0 + rng.normal(0, 0.03, 50), "q_err": np.full(50, 0.01)} for _ in range(8)]
+    ens = Ensemble(profs)
+    assert ens.mean_relative_sigma("q") == pytest.approx(0.03, rel=0.15)
+    assert ens.block_error_check("q", 10)["rms_ratio"] == pytest.approx(3.0, rel=0.15)
+    e = ens.errors(profs[0], "q", leave_out=0)
+    assert e["rel"] == pytest.approx(0.03 * math.sqrt(1 + 1 / 7) * math.sqrt(2 / math.pi), rel=0.3)
+    assert e["max_abs_z"] < e["z_bound"]
 
 
 def test_tradeoff_command_quick(tmp_path):
