@@ -536,7 +536,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
               "every z; this is why the seed scatter is used.", ""]
     # grid table
     lines += ["## LAMMPS grid", "",
-              "rel = mean |relative difference| over bins against the reference run; sys = noise-corrected "
+              "rel = mean |relative difference| over bins against the reference profile (seed mean); sys = noise-corrected "
               "rms relative difference (0: not resolved from noise); max|z| (errors from the seed scatter) against the Bonferroni bound "
               f"{_fmt(runs[0]['density_ratio_z_bound'] if runs else math.nan, '.2f')}. e_eff: effective "
               "restitution, head-on at relative speed 2 sqrt(T_w) at the run's time step, averaged over 16 "
@@ -599,6 +599,12 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
         if r is not None:
             label = Setting(r["normal_model"], r["stiffness"], r["steps_per_contact"]).label
             lines.append(f"| LAMMPS, {lab} | {label} | | {r['wall_for_1pct_density_s']:.3g} s |")
+    ratio_d = scatter["density_ratio"]["rms_ratio"]
+    if math.isfinite(ratio_d) and ratio_d > 2:
+        lines += ["", f"Caveat: here the seed scatter is {ratio_d:.1f}x the block errors, so the correlation time "
+                  "of the density is not short against the sampling time; the error of a mean then falls "
+                  "more slowly than 1/sqrt(time) until the run is much longer than the correlation time, "
+                  "and these wall times are lower bounds (for both engines alike, so their ratio stands)."]
     lines.append("")
     # TC scan
     lines += ["## Reference engine: the TC time", "",
@@ -637,7 +643,9 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
         lines.append(f"| {name} | {s['wall_time_s']:.2f} | {s['events']} | {_fmt(s['kernel_events_per_second'])} | "
                      f"{_fmt(s['kernel_collisions_per_second'])} |")
     lines += ["", f"Compiled is {ratio:.0f}x faster in the event loop.", ""]
-    js = {"scene": scene.name, "density_ratio": scene.density_ratio, "n_particles": scene.system.n_particles,
+    command = (f"granlmp tradeoff {args.scene} --out {args.out}" + (" --quick" if quick else "")
+               + (f" --runs {args.runs}" if getattr(args, "runs", None) else ""))
+    js = {"scene": scene.name, "command": command, "density_ratio": scene.density_ratio, "n_particles": scene.system.n_particles,
           "quick": quick, "noise_floor": floor, "block_error_check": scatter,
           "reference": {"wall_time_s": ref["wall_time_s"], "wall_for_1pct_density_s": ref["wall_for_1pct_density_s"],
                         "mean_density_error_bar": ref_err, "collisions_per_second": ref["collisions_per_second"]},
@@ -658,19 +666,39 @@ def readme(dirs: list[str]) -> str:
     """The summary README of several ``granlmp tradeoff`` outputs (from their tradeoff.json)."""
     lines = ["# Speed against accuracy: LAMMPS settings measured against the exact engine", "",
              "Made by `python -m granlmp.tradeoff readme " + " ".join(dirs) + "` from the outputs of "
-             "`granlmp tradeoff` in each directory (see each `tradeoff.md` for the command and the full tables).", "",
+             "`granlmp tradeoff` (commands below; each `tradeoff.md` has the full tables, `tradeoff.csv` "
+             "one row per run, `tradeoff.png` error against wall time with the Pareto front).", "",
+             "Errors are against the mean of several reference seeds, with the noise of one run taken "
+             "from the seed scatter; `sys` is the noise-corrected systematic relative error, and the "
+             "noise floor (one reference seed against the others) is the smallest error this effort "
+             "can resolve. Wall times were measured on 2 shared cores (load average in each tradeoff.md).", "",
              "| scene | rho/rho_c | N | reference wall [s] | reference wall for 1% density [s] | cheapest LAMMPS "
-             "within 1% (density, noise-corrected) | its wall [s] | its wall for 1% density [s] | noise floor "
-             "density / temperature / mfp |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "with density sys < 1% | its wall [s] | LAMMPS default (hooke 1e5, 15) wall [s], density rel / sys | "
+             "LAMMPS default wall for 1% density [s] | noise floor density / temperature / mfp |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    choice = []
     for d in dirs:
         js = json.loads((Path(d) / "tradeoff.json").read_text())
         b = js["cheapest_within_1pct_density"] or {}
         fl = js["noise_floor"]
+        df = js.get("default") or {}
+        unresolved = fl["density_ratio"] > TARGET_DENSITY_ERROR
         lines.append(f"| [{js['scene']}]({Path(d).name}/tradeoff.md) | {js['density_ratio']:.3f} | {js['n_particles']} | "
                      f"{js['reference']['wall_time_s']:.2f} | {js['reference']['wall_for_1pct_density_s']:.3g} | "
-                     f"{b.get('setting', 'none')} | {_fmt(b.get('wall_time_s'), '.1f')} | "
-                     f"{_fmt(b.get('wall_for_1pct_density_s'), '.3g')} | "
+                     f"{b.get('setting', 'none')}{' (floor above 1%: not certified)' if unresolved and b else ''} | "
+                     f"{_fmt(b.get('wall_time_s'), '.1f')} | "
+                     f"{_fmt(df.get('wall_time_s'), '.1f')}, {_fmt_pct(df.get('density_ratio_rel'))} / "
+                     f"{_fmt_pct(df.get('density_ratio_sys'))} | {_fmt(df.get('wall_for_1pct_density_s'), '.3g')} | "
                      f"{_fmt_pct(fl['density_ratio'])} / {_fmt_pct(fl['temperature'])} / {_fmt_pct(fl['mean_free_path'])} |")
+        if df.get("wall_for_1pct_density_s"):
+            ratio = df["wall_for_1pct_density_s"] / js["reference"]["wall_for_1pct_density_s"]
+            choice.append(f"- {js['scene']} (rho/rho_c {js['density_ratio']:.3f}): for a 1% density profile the "
+                          f"reference engine needs {js['reference']['wall_for_1pct_density_s']:.3g} s, LAMMPS at its "
+                          f"default {df['wall_for_1pct_density_s']:.3g} s ({ratio:.0f}x longer)"
+                          + (f", at its cheapest setting with density sys < 1% "
+                             f"{b['wall_for_1pct_density_s']:.3g} s" if b else "") + ".")
+    lines += ["", "## Which engine", ""] + choice + ["", "## Commands", ""]
+    lines += [f"- `{json.loads((Path(d) / 'tradeoff.json').read_text()).get('command', '?')}`" for d in dirs]
     return "\n".join(lines) + "\n"
 
 

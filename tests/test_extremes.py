@@ -77,6 +77,7 @@ def _cell(row, value, n, length, width, r, run=FAST_RUN, bins=5, placement=None,
 LAMMPS_R0 = (3, r"system\.restitution = 0 .*coeff_restitution.*reference engine")
 LATTICE_FULL = (2, r"system\.n_particles: 997 disks \(area fraction 0\.870\) do not fit the lattice start.*"
                    r"allowed \[1, 986\]")
+LATTICE_ABOVE_CLOSE = (2, r"system\.n_particles: 1100 disks \(area fraction 0\.960\) do not fit the lattice start")
 RANDOM_FULL = (2, r"system\.n_particles: area fraction 0\.700 is above what a random start reaches")
 
 CELLS = {
@@ -94,6 +95,8 @@ CELLS = {
     "phi=0.85": _cell("area fraction", "0.85 (lattice)", 974, 30, 30, 0.9),
     "phi=0.87": _cell("area fraction", "0.87 (above the lattice start)", 997, 30, 30, 0.9,
                       expect={"reference": LATTICE_FULL, "lammps": LATTICE_FULL}),
+    "phi=0.96": _cell("area fraction", "0.96 (above close packing, 0.907)", 1100, 30, 30, 0.9,
+                      expect={"reference": LATTICE_ABOVE_CLOSE, "lammps": LATTICE_ABOVE_CLOSE}),
     "phi=0.7-random": _cell("area fraction", "0.7 with placement = random", 802, 30, 30, 0.9, placement="random",
                             expect={"reference": RANDOM_FULL, "lammps": RANDOM_FULL}),
     # number of disks, r = 0.9
@@ -300,7 +303,8 @@ def test_extreme_cell(cid, engine, tmp_path):
         assert re.search(pattern, err), err
         if out.exists():  # whatever a refused run left must not hold NaN either
             check_no_nan_files(out)
-        _record(cid, engine, outcome="refused", exit_code=proc.returncode, message=err)
+        _record(cid, engine, outcome="refused", exit_code=proc.returncode,
+                message=err.replace(str(scene_path), "SCENE.toml"))
         return
     assert scene is not None, "a cell expected to run has an invalid scene"
     proc, wall = _run_engine(scene_path, out, engine)
