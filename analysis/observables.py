@@ -411,6 +411,51 @@ class VelocityHistogramObservable:
         return out
 
 
+class BulkObservable:
+    """Density and temperature of the bulk: disks whose centres are at least ``margin`` from
+    every wall, away from the layering next to the walls (for the equation of state).
+
+    Parameters
+    ----------
+    length, width : float [length]
+    margin : float [length]
+    block_time, t_start, tag : as :class:`BlockAccumulator`.
+    """
+
+    QUANTITIES = ("frames", "count", "v2")
+
+    def __init__(self, length: float, width: float, margin: float, block_time: float,
+                 t_start: float = 0.0, tag=0):
+        self.length, self.width, self.margin = float(length), float(width), float(margin)
+        self.area = max(self.length - 2 * margin, 0.0) * max(self.width - 2 * margin, 0.0)
+        self.acc = BlockAccumulator(self.QUANTITIES, (1,), block_time, t_start, tag)
+
+    def update(self, frame: Frame) -> None:
+        x, y = frame.positions[:, 0], frame.positions[:, 1]
+        m = self.margin
+        inside = (x >= m) & (x <= self.length - m) & (y >= m) & (y <= self.width - m)
+        v = frame.velocities[inside]
+        self.acc.add(frame.time, np.array([[1.0], [float(inside.sum())], [float((v * v).sum())]]))
+
+    def merge(self, other: "BulkObservable") -> "BulkObservable":
+        self.acc.merge(other.acc)
+        return self
+
+    def results(self) -> dict[str, float]:
+        """``bulk_density`` [1/length^2] and ``bulk_temperature`` (<v^2>/2), with errors."""
+        if self.area <= 0:
+            return {}
+        s = self.acc.stacked()
+        rho, rho_err = ratio_and_error(s["count"], s["frames"] * self.area)
+        t, t_err = ratio_and_error(0.5 * s["v2"], s["count"])
+        return {"bulk_margin": self.margin, "bulk_density": float(rho[0]), "bulk_density_err": float(rho_err[0]),
+                "bulk_temperature": float(t[0]), "bulk_temperature_err": float(t_err[0])}
+
+
+#: Distance from the walls of the bulk region [d]: the density oscillates within ~3 d of a wall.
+BULK_MARGIN = 3.0
+
+
 @dataclass
 class SceneSampler:
     """The observables a scene asks for, behind one interface for both engines.
@@ -424,6 +469,7 @@ class SceneSampler:
     flights: FlightObservable | None
     histograms: VelocityHistogramObservable | None
     sample_interval: float = 1.0
+    bulk: BulkObservable | None = None
     #: collisional momentum transfer (:mod:`analysis.stress`), created by the first
     #: :meth:`add_collisional_transfer` of an engine that provides it
     stress: object = None
@@ -442,10 +488,13 @@ class SceneSampler:
             hist = VelocityHistogramObservable(sysc.length, [f * sysc.length for f in meas.histogram_positions],
                                                meas.histogram_width * sysc.length, v_max, meas.velocity_bins,
                                                block_time, t0, tag)
-        return cls(profiles, flights, hist, run.sample_interval)
+        bulk = BulkObservable(sysc.length, sysc.width, BULK_MARGIN, block_time, t0, tag)
+        return cls(profiles, flights, hist, run.sample_interval, bulk=bulk)
 
     def sample(self, frame: Frame) -> None:
         self.profiles.update(frame)
+        if self.bulk is not None:
+            self.bulk.update(frame)
         if self.histograms is not None:
             self.histograms.update(frame)
 
@@ -474,6 +523,8 @@ class SceneSampler:
 
     def merge(self, other: "SceneSampler") -> "SceneSampler":
         self.profiles.merge(other.profiles)
+        if self.bulk is not None and getattr(other, "bulk", None) is not None:
+            self.bulk.merge(other.bulk)
         if other.stress is not None:
             if self.stress is None:
                 self.stress = other.stress
@@ -498,6 +549,13 @@ class SceneSampler:
         if self.stress is not None:
             cols.update(self.stress.pressure_columns(self.profiles.acc, self.sample_interval))
         return cols
+
+    def scalars(self) -> dict[str, float]:
+        """Scalar results for summary.json (the bulk density and temperature)."""
+        bulk = getattr(self, "bulk", None)  # absent in checkpoints of older versions
+        if bulk is None or not bulk.acc.n_blocks:
+            return {}
+        return bulk.results()
 
     def histogram_arrays(self) -> dict[str, np.ndarray] | None:
         return None if self.histograms is None else self.histograms.results()

@@ -322,9 +322,10 @@ class WallTally:
     heated_hits: int
     impulse_far: float
     impulse_side: float
+    impulse_far_mid: float = 0.0  # far-wall hits on the middle half of the wall, W/4 <= y <= 3W/4
 
 
-def wall_tally(values: np.ndarray, half_dt: float, length: float) -> WallTally:
+def wall_tally(values: np.ndarray, half_dt: float, length: float, width: float = math.inf) -> WallTally:
     """Energy and momentum the walls gave to the disks, from the walls event rows.
 
     Rows are ``id x y vx vy fx fy vx_prev vy_prev fx_prev fy_prev``; the
@@ -336,7 +337,7 @@ def wall_tally(values: np.ndarray, half_dt: float, length: float) -> WallTally:
     draws v_y).
     """
     if len(values) == 0:
-        return WallTally(0.0, 0, 0.0, 0.0)
+        return WallTally(0.0, 0, 0.0, 0.0, 0.0)
     x = values[:, 1]
     ax = values[:, 7] + values[:, 9] * half_dt
     ay = values[:, 8] + values[:, 10] * half_dt
@@ -347,8 +348,9 @@ def wall_tally(values: np.ndarray, half_dt: float, length: float) -> WallTally:
     far = xhit & (x >= 0.5 * length)
     side = (np.abs(by - ay) > HIT_TOLERANCE) & ~heated
     energy = 0.5 * ((bx ** 2 + by ** 2 - ax ** 2 - ay ** 2)[heated]).sum()
+    far_mid = far & (np.abs(values[:, 2] - 0.5 * width) <= 0.25 * width)
     return WallTally(float(energy), int(heated.sum()), float((ax - bx)[far].sum()),
-                     float(np.abs(by - ay)[side].sum()))
+                     float(np.abs(by - ay)[side].sum()), float((ax - bx)[far_mid].sum()))
 
 
 class FlightTracker:
@@ -529,7 +531,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             if rank == 0:
                 wsteps, wrows = _read_events(walls_file, 11)
                 csteps, crows = _read_events(contacts_file, 3)
-                tally = wall_tally(wrows, half_dt, length)
+                tally = wall_tally(wrows, half_dt, length, width)
                 walls = (tally.energy_injected, tally.heated_hits, tally.impulse_far, tally.impulse_side)
                 collisions = 0.5 * len(crows)
                 start_x, flight_len = state.flights.update(np.concatenate([wsteps, csteps]),
@@ -550,6 +552,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                     w["hits"] += walls[1]
                     w["far"] += walls[2]
                     w["side"] += walls[3]
+                    w["far_mid"] = w.get("far_mid", 0.0) + tally.impulse_far_mid
                     frame = Frame(time=t, length=length, width=width, positions=pos[:, :2].copy(),
                                   velocities=vel[:, :2].copy())
                     state.sampler.sample(frame)
@@ -636,6 +639,9 @@ def _finish(scene: Scene, rd: RunDir, state: _State, status: str, version, ts: T
         "atom_steps_per_second": state.atom_steps / state.loop_time if state.loop_time > 0 else None,
         "max_overlap": state.max_overlap, "atoms_lost": state.atoms_lost,
     }
+    summary.update(state.sampler.scalars())
+    summary["pressure_far_wall_mid"] = (w.get("far_mid", float("nan")) / (sampling_done * 0.5 * scene.system.width)
+                                        if sampling_done > 0 else None)
     rd.write_summary(summary)
     return summary
 

@@ -86,7 +86,7 @@ def _section_decay(rep: _Report, out: Path, tasks, summaries, group: str):
     from analysis import fits
     dense = group == "fig2"
     keys = [t.key for t in tasks if t.extra.get("group") == group and t.key in summaries]
-    rows, r_vals, lam, lam_err, alt = [], [], [], [], []
+    rows, r_vals, lam, lam_err, alt, alt_err = [], [], [], [], [], []
     for key in keys:
         scene = _scene(out, key)
         prof = _profiles(out, key)
@@ -104,6 +104,7 @@ def _section_decay(rep: _Report, out: Path, tasks, summaries, group: str):
         lam.append(value)
         lam_err.append(err)
         alt.append(other.values["decay_length"])
+        alt_err.append(other.errors["decay_length"])
         rows.append(f"| {r:g} | {value:.3f} ± {err:.3f} | {value * np.sqrt(1 - r * r):.3f} | "
                     f"{fit.reduced_chi2:.2f} | {other.values['decay_length']:.3f} ± "
                     f"{other.errors['decay_length']:.3f} ({other.reduced_chi2:.1f}) |")
@@ -134,6 +135,9 @@ def _section_decay(rep: _Report, out: Path, tasks, summaries, group: str):
         pre = fits.fit_prefactor(r_vals, lam, lam_err)
         c, c_err = pre.values["prefactor"], pre.errors["prefactor"]
         result.update(prefactor=c, prefactor_err=c_err, prefactor_chi2=pre.chi2, prefactor_dof=pre.dof)
+        other_pre = fits.fit_prefactor(r_vals, alt, alt_err)
+        result.update(prefactor_other_form=other_pre.values["prefactor"],
+                      prefactor_other_form_err=other_pre.errors["prefactor"])
         if dense:
             gamma, gamma_err = fits.gamma_from_dense_prefactor(c, c_err)
             result.update(gamma=gamma, gamma_err=gamma_err)
@@ -178,24 +182,35 @@ def _section_joint(rep: _Report, out: Path, tasks, summaries):
             "averages of the solution) to the density profiles of the mixed-density runs of the "
             f"exact engine ({', '.join(keys)}), bins within d/2 of a wall excluded; errors "
             "from the Jacobian, scaled by sqrt(chi2/dof) when that exceeds 1.", "")
-    runs = [fits.RunProfile.from_rundir(out / "runs" / k) for k in keys]
+    runs = {k: fits.RunProfile.from_rundir(out / "runs" / k) for k in keys}
     result = {"runs": keys}
     rows = []
-    for eos, label in (("pressgen", "the paper's (eq. pressgen)"), ("luding", "Luding's accurate hard-disk EOS")):
+    # the accurate EOS makes every solve ~100x slower (finite-difference coefficients), so the
+    # comparison of equations of state is made on the Fig. 4 run alone, beside pressgen on it
+    cases = [("pressgen", "the paper's (eq. pressgen)", keys)]
+    if "fig4_reference" in runs:
+        cases += [("pressgen", "the paper's (eq. pressgen)", ["fig4_reference"]),
+                  ("luding", "Luding's accurate hard-disk EOS", ["fig4_reference"])]
+    for eos, label, subset in cases:
+        tag = eos if subset is keys else f"{eos}_fig4_only"
         try:
-            fit = fits.fit_constants(runs, eos=eos)
+            fit = fits.fit_constants([runs[k] for k in subset], eos=eos)
         except Exception as err:
-            rows.append(f"| {label} | fit failed: {err} | | |")
+            rows.append(f"| {label} | {', '.join(subset)} | fit failed: {err} | | |")
             continue
         g, ge = fit.values["gamma"], fit.errors["gamma"]
         a, ae = fit.values["alpha"], fit.errors["alpha"]
-        result[eos] = {"gamma": g, "gamma_err": ge, "alpha": a, "alpha_err": ae, "chi2": fit.chi2,
-                       "dof": fit.dof}
-        rows.append(f"| {label} | {g:.2f} ± {ge:.2f} ({_sigma(g, ge, 2.26)} from 2.26) | "
+        cov = fit.covariance
+        corr = float(cov[0, 1] / np.sqrt(cov[0, 0] * cov[1, 1])) if np.all(np.isfinite(cov)) else float("nan")
+        result[tag] = {"gamma": g, "gamma_err": ge, "alpha": a, "alpha_err": ae, "chi2": fit.chi2,
+                       "dof": fit.dof, "runs": subset, "correlation": corr}
+        rows.append(f"| {label} | {len(subset)} run(s) | {g:.2f} ± {ge:.2f} ({_sigma(g, ge, 2.26)} from 2.26) | "
                     f"{a:.2f} ± {ae:.2f} ({_sigma(a, ae, 1.15)} from 1.15) | {fit.chi2:.0f} / {fit.dof} |")
-    rep.add("| equation of state | gamma | alpha | chi2 / dof |", "| --- | --- | --- | --- |", *rows, "",
-            "The paper's values: gamma = 2.26, alpha = 1.15. The two rows show how much of the "
-            "equation of state the fitted constants absorb.", "")
+    rep.add("| equation of state | runs | gamma | alpha | chi2 / dof |", "| --- | --- | --- | --- | --- |",
+            *rows, "",
+            "The paper's values: gamma = 2.26, alpha = 1.15. The last two rows fit the Fig. 4 run "
+            "alone with the paper's and with an accurate equation of state: the difference is "
+            "how much of the equation of state the fitted constants absorb.", "")
     rep.results["joint_fit"] = result
 
 
@@ -347,30 +362,31 @@ def _section_far(rep: _Report, out: Path, summaries):
 def _section_eos(rep: _Report, out: Path, tasks, summaries):
     from analysis import eos
     rep.add("## The equation of state", "",
-            "Z = P/(rho T) measured in elastic (r = 1) runs: P is the far-wall pressure "
-            "(momentum transfer per unit length and time), rho the density of the central half of "
-            "the box (L/4 <= x <= 3L/4) per unit reachable width W - d (the side-wall layers "
-            "d/2 wide hold no centres), T its temperature.", "")
+            "Z = P/(rho T) measured in elastic (r = 1) runs of both engines: P is the pressure on "
+            "the middle half of the far wall (momentum transfer per unit length and time, away "
+            "from the corners), rho and T those of the bulk, the disks at least 3 d from every wall "
+            "(the density oscillates next to a wall). The error bar is that of the bulk density "
+            "(block errors); the pressure's is not measured.", "")
     rows, result = [], {}
     measured = {"reference": [], "lammps": []}
     for t in tasks:
         if t.extra.get("group") != "eos" or t.key not in summaries:
             continue
-        prof = _profiles(out, t.key)
-        scene = _scene(out, t.key)
-        L, W = scene.system.length, scene.system.width
-        mid = (prof["x"] >= L / 4) & (prof["x"] <= 3 * L / 4)
-        rho = np.mean(prof["density_ratio"][mid]) * (2 / np.sqrt(3)) * W / (W - 1)
-        rho_err = np.sqrt(np.sum(prof["density_ratio_err"][mid] ** 2)) / mid.sum() * (2 / np.sqrt(3)) * W / (W - 1)
-        temp = np.mean(prof["temperature"][mid])
-        p = summaries[t.key]["pressure_far_wall"]
+        s = summaries[t.key]
+        rho, rho_err, temp = s.get("bulk_density"), s.get("bulk_density_err"), s.get("bulk_temperature")
+        p = s.get("pressure_far_wall_mid")
+        if not (rho and temp and p):
+            rows.append(f"| {t.engine} | {t.key}: no bulk density or mid-wall pressure | | | | |")
+            continue
         z = p / (rho * temp)
         phi = rho * np.pi / 4
-        measured[t.engine].append((phi, z, z * rho_err / rho))
-        rows.append(f"| {t.engine} | {phi:.3f} | {z:.3f} | {eos.henderson_compressibility(phi):.3f} | "
-                    f"{eos.luding_compressibility(phi):.3f} | "
-                    f"{eos.pressgen_compressibility(phi * 4 / np.pi / (2 / np.sqrt(3))):.3f} |")
-        result[t.key] = {"area_fraction": phi, "Z": z}
+        z_err = z * rho_err / rho
+        measured[t.engine].append((phi, z, z_err))
+        z_h, z_l = float(eos.henderson_compressibility(phi)), float(eos.luding_compressibility(phi))
+        z_p = float(eos.pressgen_compressibility(rho / (2 / np.sqrt(3))))
+        rows.append(f"| {t.engine} | {phi:.3f} | {z:.3f} ± {z_err:.3f} | {z_h:.3f} | {z_l:.3f} | {z_p:.3f} |")
+        result[t.key] = {"area_fraction": phi, "Z": z, "Z_err": z_err, "henderson": z_h, "luding": z_l,
+                         "pressgen": z_p}
     fig, ax = rep.plt.subplots(figsize=(6, 4))
     phis = np.linspace(0.01, 0.75, 200)
     y = phis * 4 / np.pi / (2 / np.sqrt(3))
@@ -392,6 +408,56 @@ def _section_eos(rep: _Report, out: Path, tasks, summaries):
     rep.results["eos"] = result
 
 
+def _section_differences(rep: _Report) -> None:
+    """Where the project's numbers and the paper's differ, with what the data say about why."""
+    res = rep.results
+    lines = []
+    f2 = res.get("fig2", {})
+    if "prefactor" in f2:
+        c, ce = f2["prefactor"], f2["prefactor_err"]
+        co, coe = f2["prefactor_other_form"], f2["prefactor_other_form_err"]
+        if abs(c - 1.06) > 3 * ce:
+            lines.append(
+                f"- **Dense decay length.** c = {c:.3f} ± {ce:.3f} from the cosh^2 form, "
+                f"{co:.3f} ± {coe:.3f} from the paper's pure exponential; the paper's 1.06 lies "
+                f"{'between them' if min(c, co) < 1.06 < max(c, co) else 'outside both'}. The number depends "
+                "on the fitted form because a box at mean rho/rho_c = 0.8 is not in the dense limit "
+                "everywhere: next to the heated wall rho/rho_c is ~0.3 (see the profiles), where "
+                "T is not proportional to z - 1, and the exponential also ignores the far wall. "
+                f"The spread of xi (1-r^2)^(1/2) over r (chi2/dof = {f2['prefactor_chi2']:.0f}/"
+                f"{f2['prefactor_dof']}) shows the same finite-size bias.")
+    f3 = res.get("fig3", {})
+    if "prefactor" in f3:
+        c, ce = f3["prefactor"], f3["prefactor_err"]
+        verdict = "agrees with" if abs(c - 0.542) <= 3 * ce else "differs from"
+        lines.append(f"- **Dilute decay length.** c' = {c:.3f} ± {ce:.3f} {verdict} the paper's 0.542. "
+                     f"alpha follows from c' and gamma, so our smaller dense gamma moves alpha to "
+                     f"{f3.get('alpha', float('nan')):.2f} (with the paper's gamma: "
+                     f"{f3.get('alpha_with_paper_gamma', float('nan')):.2f}).")
+    joint = res.get("joint_fit", {}).get("pressgen")
+    if joint:
+        lines.append(
+            f"- **Joint fit.** gamma = {joint['gamma']:.2f} ± {joint['gamma_err']:.2f}, alpha = "
+            f"{joint['alpha']:.2f} ± {joint['alpha_err']:.2f} (paper 2.26, 1.15), correlation "
+            f"{joint['correlation']:+.2f}, chi2/dof = {joint['chi2']:.0f}/{joint['dof']}. "
+            "The two constants trade against each other along a valley of the chi-square, and no "
+            "pair describes all runs within their errors: the heuristic closure (eqs. pressgen, "
+            "lgen and its kappa) is not exact, and the fit weights the dense far-wall bins, whose "
+            "errors are smallest, most. The paper chose its values by eye from several runs; the "
+            "Fig. 4 table above gives the chi-square of both pairs on the same data.")
+    far = res.get("fig5to9", {}).get("temperature_drop")
+    if far:
+        lines.append(
+            f"- **Temperature drop over a mean free path at the heated wall.** "
+            f"{far['drop']:.1%} ± {far['drop_err']:.1%} against the paper's ~15%. The number depends "
+            f"on resolution: our first full bin is centred {far['x0']:.0f} d from the wall and the mean "
+            f"free path there is {far['mean_free_path']:.0f} d, so the Knudsen layer within a few d of "
+            "the wall, where the re-emitted and the returning disks have not mixed, is averaged over; "
+            "the paper does not say how it measured its 15%.")
+    if lines:
+        rep.add("## Where the results differ from the paper, and why", "", *lines, "")
+
+
 def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                               command_wall_time: float) -> None:
     """report.md, results.json and the figures of ``granlmp reproduce``."""
@@ -411,7 +477,13 @@ def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs:
                     lambda: _section_far(rep, out, summaries),
                     lambda: _section_eos(rep, out, tasks, summaries)):
         section()
-    rep.add("## Runs", "", "| run | engine | status | wall time [s] | settings |", "| --- | --- | --- | --- | --- |")
+    _section_differences(rep)
+    run_wall = sum(s.get("wall_time_s") or 0.0 for s in summaries.values())
+    rep.add("## Runs", "",
+            f"The runs' own wall times add up to {run_wall / 60:.1f} min (run {jobs} at a time); "
+            f"this invocation of the command took {command_wall_time / 60:.1f} min (finished runs are "
+            "reused, so a resumed reproduction takes only what was left).", "",
+            "| run | engine | status | wall time [s] | settings |", "| --- | --- | --- | --- | --- |")
     for t in tasks:
         s = summaries.get(t.key)
         if s is None:

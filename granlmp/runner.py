@@ -98,7 +98,7 @@ def run_tasks(tasks: list[RunTask], jobs: int = 2, log=print) -> dict[str, dict]
             if proc.returncode == 0:
                 summaries[task.key] = RunDir(task.out).read_summary()
                 log(f"[{i}/{len(todo)}] {task.key} ({task.engine}) done in {wall:.0f} s; "
-                    f"about {eta / 60:.1f} min left")
+                    f"{left} left, about {eta / 60:.1f} min at the mean pace so far")
             else:
                 last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
                 log(f"[{i}/{len(todo)}] {task.key} ({task.engine}) FAILED (exit {proc.returncode}): {last}")

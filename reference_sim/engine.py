@@ -328,6 +328,7 @@ class _Run:
                 self.rd.write_histograms(arrays)
         self.write_checkpoint(wall_time)
         summary = self.summary(status, wall_time)
+        summary.update(self.sampler.scalars())
         self.rd.write_summary(summary)
         return summary
 
