@@ -137,7 +137,7 @@ class MeasureConfig:
 class ReferenceConfig:
     """Knobs of the event-driven engine (reference_sim)."""
 
-    tc: float = _spec(1.0e-6, lo=0.0, doc="TC-model time: a collision within tc of a participant's previous one is elastic [time]")
+    tc: float = _spec(1.0e-6, lo=0.0, doc="TC-model time: a collision within tc of a participant's previous one is elastic [time]; default 1e-6 from docs/reference_engine.md and docs/tradeoff (1e-4 shifts dense T by ~20%)")
     watchdog_events: int = _spec(2_000_000, lo=1000,
                                  doc="stop when this many consecutive events advance time by less than watchdog_window")
     watchdog_window: float = _spec(1.0e-9, lo=0.0, lo_open=True, doc="see watchdog_events [time]")
@@ -147,9 +147,12 @@ class ReferenceConfig:
 class LammpsConfig:
     """Knobs of the soft-sphere LAMMPS engine."""
 
-    normal_model: str = _spec("hooke", choices=NORMAL_MODELS, doc="pair granular normal model")
-    stiffness: float = _spec(1.0e5, lo=0.0, lo_open=True, doc="normal stiffness k_n [energy/length^2]")
-    steps_per_contact: float = _spec(15.0, lo=1.0, doc="time steps per binary contact at the wall temperature; sets dt")
+    normal_model: str = _spec("hooke", choices=NORMAL_MODELS,
+                              doc="pair granular normal model; default hooke from docs/tradeoff (README: what the defaults rest on)")
+    stiffness: float = _spec(1.0e5, lo=0.0, lo_open=True,
+                             doc="normal stiffness k_n [energy/length^2]; default 1e5 from docs/tradeoff (1e4-1e6 agree with the reference within its noise floor; overlap ~0.005 d at 1e5)")
+    steps_per_contact: float = _spec(15.0, lo=1.0,
+                                     doc="time steps per binary contact at the wall temperature; sets dt; default 15 from docs/tradeoff (effective restitution within 0.4% of 1 - r; 5 steps: up to 2%)")
     skin: float = _spec(0.3, lo=0.0, lo_open=True, doc="neighbor skin [d]")
 
 

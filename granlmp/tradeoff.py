@@ -89,8 +89,10 @@ TC_QUICK = (1e-4,)
 #: extra reference seeds: the noise floor and the check of the block errors
 SEEDS_FULL = 7
 SEEDS_QUICK = 2
-#: simulated time of the compiled-against-interpreted runs, in sample intervals
+#: the compiled-against-interpreted runs: samples, and events aimed at (at most this time)
 SPEED_RUN_SAMPLES = 40
+SPEED_RUN_EVENTS = 200_000
+SPEED_RUN_MAX_TIME = 20_000.0
 
 
 @dataclass(frozen=True)
@@ -246,7 +248,7 @@ def plot_tradeoff(rows: list[dict], quantity: str = "density_ratio", floor: floa
     if ref:
         ax.axvline(ref[0]["wall_time_s"], color="g", ls=":", label="reference engine wall time")
     if floor is not None and math.isfinite(floor):
-        ax.axhline(floor, color="grey", ls="--", label="noise floor (two reference seeds)")
+        ax.axhline(floor, color="grey", ls="--", label="noise floor (one reference seed against the others)")
     ax.set_xscale("log")
     ax.set_xlabel("wall time [s]")
     ax.set_ylabel(f"mean |relative error| of {quantity}")
@@ -255,9 +257,17 @@ def plot_tradeoff(rows: list[dict], quantity: str = "density_ratio", floor: floa
 
 
 # ----------------------------------------------------------------------------- runs
-def _speed_scene(scene: Scene) -> Scene:
+def _speed_scene(scene: Scene, events_per_time: float | None = None) -> Scene:
+    """The short run of the speed comparison: from t = 0, about SPEED_RUN_EVENTS events.
+
+    ``events_per_time`` (from the reference run) sets its length; 40 samples only, so that
+    the sampling in Python does not dominate the interpreted run's wall time.
+    """
     t = SPEED_RUN_SAMPLES * scene.run.sample_interval
-    return scene.with_overrides({"run.equilibration_time": 0.0, "run.sampling_time": t, "run.blocks": 2},
+    if events_per_time:
+        t = min(max(t, SPEED_RUN_EVENTS / events_per_time), SPEED_RUN_MAX_TIME)
+    return scene.with_overrides({"run.equilibration_time": 0.0, "run.sampling_time": t,
+                                 "run.sample_interval": t / SPEED_RUN_SAMPLES, "run.blocks": 2},
                                 source="tradeoff")
 
 
@@ -442,7 +452,7 @@ def main(args) -> int:
         rows.append(row)
 
     # ---- compiled against interpreted
-    short = _speed_scene(scene)
+    short = _speed_scene(scene, ref_sum["events"] / ref_sum["simulated_time"])
     speed = {}
     for name, interp in (("compiled", False), ("interpreted", True)):
         sm = _speed_run(short, runs_dir / f"speed_{name}", interp)
@@ -556,7 +566,8 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
         lines.append(f"| {label} | complete | {r['wall_time_s']:.1f} | {r['atom_steps_per_second'] / 1e6:.2f} | "
                      f"{r['timestep']:.3g} | {r['max_overlap']:.3g} | {_fmt_pct(r['restitution_relative_error'])} | "
                      + " | ".join(cells) + " |")
-    lines.append("")
+    lines += ["", "`tradeoff.png`: rel against wall time, the Pareto front marked. Points at or below the "
+              "noise floor are ranked by noise, so the front there is not a ranking of the settings.", ""]
     # settings table
     cols = [("density", ("density_ratio",)), ("temperature", ("temperature",)),
             ("mean free path", ("mean_free_path",)), ("all three", QUANTITIES)]
@@ -635,8 +646,10 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     ratio = (c["kernel_events_per_second"] / i["kernel_events_per_second"]
              if i["kernel_events_per_second"] else math.nan)
     lines += ["## Reference engine: compiled against interpreted", "",
-              f"The same short run ({SPEED_RUN_SAMPLES} sample intervals from the start, no equilibration), each in "
-              "its own process; interpreted = `NUMBA_DISABLE_JIT=1` (same code in the Python interpreter).", "",
+              f"The same run from t = 0 (no equilibration, {speed['compiled']['simulated_time']:g} time units, about "
+              f"{SPEED_RUN_EVENTS:,} events, {SPEED_RUN_SAMPLES} samples), each in its own process; interpreted = "
+              "`NUMBA_DISABLE_JIT=1` (the same code in the Python interpreter). Wall time includes the start of "
+              "the run (imports, initial state, outputs).", "",
               "| mode | wall [s] | events in the kernel | kernel events/s | kernel collisions/s |", "| --- | --- | --- | --- | --- |"]
     for name in ("compiled", "interpreted"):
         s = speed[name]
@@ -656,6 +669,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
            "wall_time_s": best1["wall_time_s"], "wall_for_1pct_density_s": best1["wall_for_1pct_density_s"],
            "density_sys": best1["density_ratio_sys"], "density_rel": best1["density_ratio_rel"]},
           "default": None if default is None else {k: default[k] for k in default},
+          "cheapest_row": None if best1 is None else {k: best1[k] for k in best1},
           "tc_scan": tc_json, "speed": speed, "speed_ratio_kernel_events": ratio,
           "load_average": [load_start[0], load_end[0]]}
     return {"md": "\n".join(lines) + "\n", "json": js}
@@ -697,7 +711,34 @@ def readme(dirs: list[str]) -> str:
                           f"default {df['wall_for_1pct_density_s']:.3g} s ({ratio:.0f}x longer)"
                           + (f", at its cheapest setting with density sys < 1% "
                              f"{b['wall_for_1pct_density_s']:.3g} s" if b else "") + ".")
-    lines += ["", "## Which engine", ""] + choice + ["", "## Commands", ""]
+    lines += ["", "## Which engine", ""] + choice + [
+        "", "At the same statistical error the reference engine is the faster one in both scenes, by the "
+        "factors above (more in the dilute gas, where LAMMPS spends most of its steps on free flight). "
+        "LAMMPS is the choice where the event-driven engine does not go: beyond one machine (MPI), or "
+        "physics outside the hard-disk model. The 1%-profile wall times extrapolate each run's error bar "
+        "as 1/sqrt(sampling time); where the seed scatter is well above the block errors (dense scene) "
+        "they are lower bounds for both engines alike.", "",
+        "## What the scene defaults rest on", "",
+        "| scene | setting | (e_eff - r)/(1 - r) | max overlap [d] | density sys | temperature sys | mean free path sys | wall [s] |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for d in dirs:
+        js = json.loads((Path(d) / "tradeoff.json").read_text())
+        for label, r in (("default", js.get("default")), ("cheapest, density sys < 1%", js.get("cheapest_row"))):
+            if r:
+                lines.append(f"| {js['scene']} | {label}: {Setting(r['normal_model'], r['stiffness'], r['steps_per_contact']).label} | "
+                             f"{_fmt_pct(r['restitution_relative_error'])} | {_fmt(r['max_overlap'], '.3g')} | "
+                             f"{_fmt_pct(r['density_ratio_sys'])} | {_fmt_pct(r['temperature_sys'])} | "
+                             f"{_fmt_pct(r['mean_free_path_sys'])} | {_fmt(r['wall_time_s'], '.1f')} |")
+    lines += ["", "Rule: a default changes only for a setting measured to be more accurate, or as accurate and "
+              "cheaper where the measurement resolves the difference. No profile difference between grid "
+              "settings is resolved below the noise floors above, so the profile errors do not rank the "
+              "runnable settings; what does is the single-collision accuracy, measured without noise: the "
+              "default (hooke, k = 1e5, 15 steps per contact) keeps the effective restitution within a few "
+              "tenths of a percent of (1 - r) at overlaps ~0.005 d, where 5 steps per contact or hertz at "
+              "k = 1e5 give several times the error or the overlap (table). For tc see each tradeoff.md: "
+              "in the dense scene tc = 1e-4 shifts the temperature and mean free path by ~20%, 1e-5 and "
+              "below stay at the noise floor; in the dilute scene no TC collision happens at any tc.",
+              "", "## Commands", ""]
     lines += [f"- `{json.loads((Path(d) / 'tradeoff.json').read_text()).get('command', '?')}`" for d in dirs]
     return "\n".join(lines) + "\n"
 
