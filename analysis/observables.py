@@ -505,21 +505,20 @@ class SceneSampler:
     def add_collisional_transfer(self, x_a: np.ndarray, x_b: np.ndarray, transfer: np.ndarray,
                                  time: float) -> None:
         """Collisions of the sampling window: centres' x and J |n_x| (see :mod:`analysis.stress`)."""
-        if self.stress is None:
-            from analysis.stress import CollisionalStressObservable
-            p = self.profiles
-            self.stress = CollisionalStressObservable(p.length, p.width, p.bins, p.acc.block_time,
-                                                      p.acc.t_start, p.acc.tag)
-        self.stress.update(x_a, x_b, transfer, time)
+        self._stress().update(x_a, x_b, transfer, time)
 
     def add_collisional_stress_bins(self, sums: np.ndarray, time: float) -> None:
         """Collisional transfer binned by the engine over the interval ending at ``time``."""
+        self._stress().update_binned(sums, time)
+
+    def _stress(self):
+        """The stress observable, created on first use with the profiles' bins and blocks."""
         if self.stress is None:
             from analysis.stress import CollisionalStressObservable
             p = self.profiles
             self.stress = CollisionalStressObservable(p.length, p.width, p.bins, p.acc.block_time,
                                                       p.acc.t_start, p.acc.tag)
-        self.stress.update_binned(sums, time)
+        return self.stress
 
     def merge(self, other: "SceneSampler") -> "SceneSampler":
         self.profiles.merge(other.profiles)
