@@ -151,6 +151,11 @@ def wall_time_for_error(summary: dict, scene: Scene, relative_error: float, targ
     return float(summary["wall_time_s"] * (t_eq + needed) / (t_eq + t_s))
 
 
+def runs_for_error(relative_error: float, target: float) -> int:
+    """Independent runs whose mean has relative error bar ``target``: ceil((err / target)^2)."""
+    return max(1, int(math.ceil((relative_error / target) ** 2 - 1e-9))) if math.isfinite(relative_error) else 0
+
+
 class Ensemble:
     """K reference runs of one scene that differ only in the seed.
 
@@ -344,6 +349,10 @@ def main(args) -> int:
     grid = [Setting(*g) for g in (GRID_QUICK if quick else GRID_FULL)]
     tcs = TC_QUICK if quick else TC_FULL
     n_seeds = SEEDS_QUICK if quick else SEEDS_FULL
+    if getattr(args, "seeds", None):
+        if args.seeds < 3:
+            raise SceneError("--seeds", f"{args.seeds} is too few for the seed scatter; allowed >= 3")
+        n_seeds = args.seeds - 1
     log = print if not getattr(args, "quiet", False) else (lambda *a, **k: None)
     load_start = os.getloadavg()
 
@@ -379,6 +388,7 @@ def main(args) -> int:
     started = time.monotonic()
     # a short compiled run first, so that no measured run pays for numba's compilation
     _speed_run(_speed_scene(scene), runs_dir / "speed_warmup", interpreted=False)
+    n_new = sum(run_state(t) != "complete" for t in tasks)
     summaries = run_tasks(tasks, jobs=jobs, log=run_log)
     if "reference" not in summaries:
         raise SceneError("SCENE", f"the reference run failed: {failures.get('reference', '?')}", args.scene)
@@ -466,7 +476,7 @@ def main(args) -> int:
 
     load_end = os.getloadavg()
     result = _tables(scene, rows, noise_floor, scatter, speed, quick, args, load_start, load_end,
-                     time.monotonic() - started, sigma_density, ens.k)
+                     time.monotonic() - started, sigma_density, ens.k, (n_new, len(tasks)))
     _write_csv(out / "tradeoff.csv", rows)
     (out / "tradeoff.json").write_text(json.dumps(_clean(result["json"]), indent=2) + "\n")
     (out / "tradeoff.md").write_text(result["md"])
@@ -506,26 +516,32 @@ def _write_plot(path: Path, rows: list[dict], floor: dict) -> None:
     plt.close(fig)
 
 
+def _command(args, quick: bool) -> str:
+    return (f"granlmp tradeoff {args.scene} --out {args.out}" + (" --quick" if quick else "")
+            + (f" --runs {args.runs}" if getattr(args, "runs", None) else "")
+            + (f" --seeds {args.seeds}" if getattr(args, "seeds", None) else ""))
+
+
 def _cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:
     ok = [r for r in runs if all(math.isfinite(r[f"{q}_sys"]) and r[f"{q}_sys"] < threshold for q in quantities)]
     return min(ok, key=lambda r: r["wall_time_s"]) if ok else None
 
 
 def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_end, elapsed,
-            sigma_density, n_seeds) -> dict:
+            sigma_density, n_seeds, ran) -> dict:
     runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
     ref = rows[0]
     lines = [f"# Speed against accuracy: {scene.name}", "",
-             f"Made by `granlmp tradeoff {args.scene} --out {args.out}"
-             f"{' --quick' if quick else ''}` (module `granlmp.tradeoff`; do not edit by hand).", "",
+             f"Made by `{_command(args, quick)}` (module `granlmp.tradeoff`; do not edit by hand).", "",
              f"Scene: {scene.description or scene.name}. N = {scene.system.n_particles}, "
              f"{scene.system.length:g} x {scene.system.width:g}, rho/rho_c = {scene.density_ratio:.3f}, "
              f"area fraction {scene.area_fraction:.4f}, r = {scene.system.restitution:g}; every run: "
              f"equilibration {scene.run.equilibration_time:g}, sampling {scene.run.sampling_time:g} "
              f"(sample every {scene.run.sample_interval:g}, {scene.run.blocks} blocks), {scene.measure.bins} bins.",
-             f"Machine: 2 cores shared with other jobs, load average {load_start[0]:.1f} at the start and "
-             f"{load_end[0]:.1f} at the end ({elapsed / 60:.1f} min for what was not already run); "
-             "wall times are therefore indicative to a factor ~1.5, atom-steps/s too.", ""]
+             f"Machine: 2 cores shared with other jobs. Each run's wall time is the one measured when it ran; "
+             f"this invocation ran {ran[0]} of the {ran[1]} runs (the others were complete and reused) in "
+             f"{elapsed / 60:.1f} min, load average {load_start[0]:.1f} at its start and {load_end[0]:.1f} at its end; "
+             "with other jobs on the cores, wall times are indicative to a factor ~1.5, atom-steps/s too.", ""]
     # reference and noise
     lines += ["## Reference engine, the reference profile and the noise floor", "",
               f"Reference run (tc = {scene.reference.tc:g}, seed {scene.run.seed}): wall time "
@@ -598,24 +614,31 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     best1 = _cheapest(runs, ("density_ratio",), TARGET_DENSITY_ERROR)
     default_key = Setting("hooke", 1e5, 15).key
     default = next((r for r in runs if r["key"] == default_key), None)
+    runs_needed = runs_for_error(sigma_density, TARGET_DENSITY_ERROR)
     lines += ["## Wall time for a 1% density profile", "",
-              "The error bar of one run's density profile at this effort (seed scatter, mean over bins of "
-              "sigma / rho) scaled as 1/sqrt(sampling time) to 1%, equilibration counted once, each "
-              "engine's wall time proportional to simulated time; the same error bar is assumed for both "
-              "engines (same physics, same effort).", "",
-              "| engine | setting | mean density error bar, one run at this effort | wall time for 1% |", "| --- | --- | --- | --- |"]
-    ref_err = sigma_density
-    lines.append(f"| reference | tc = {scene.reference.tc:g} | {_fmt_pct(ref_err)} | {ref['wall_for_1pct_density_s']:.3g} s |")
+              "From the error bar of one run's density profile at this effort (seed scatter, mean over bins "
+              f"of sigma / rho: {_fmt_pct(sigma_density)}), assumed the same for both engines (same physics, "
+              "same effort), two ways: a longer run, the error bar scaled as 1/sqrt(sampling time), "
+              "equilibration counted once, wall time proportional to simulated time; or the mean of "
+              f"independent runs like this one, ceil((error bar / 1%)^2) = {runs_needed} runs, each with "
+              "its equilibration. The second holds whatever the correlation time; the first only once "
+              "runs are much longer than it.", "",
+              "| engine | setting | one run [s] | 1% by a longer run (1/sqrt(T)) | 1% by independent runs |",
+              "| --- | --- | --- | --- | --- |"]
+    lines.append(f"| reference | tc = {scene.reference.tc:g} | {ref['wall_time_s']:.3g} | "
+                 f"{ref['wall_for_1pct_density_s']:.3g} s | {runs_needed * ref['wall_time_s']:.3g} s |")
     for lab, r in (("cheapest within 1% (density)", best1), ("default", default)):
         if r is not None:
             label = Setting(r["normal_model"], r["stiffness"], r["steps_per_contact"]).label
-            lines.append(f"| LAMMPS, {lab} | {label} | | {r['wall_for_1pct_density_s']:.3g} s |")
+            lines.append(f"| LAMMPS, {lab} | {label} | {r['wall_time_s']:.3g} | {r['wall_for_1pct_density_s']:.3g} s | "
+                         f"{runs_needed * r['wall_time_s']:.3g} s |")
     ratio_d = scatter["density_ratio"]["rms_ratio"]
     if math.isfinite(ratio_d) and ratio_d > 2:
         lines += ["", f"Caveat: here the seed scatter is {ratio_d:.1f}x the block errors, so the correlation time "
                   "of the density is not short against the sampling time; the error of a mean then falls "
                   "more slowly than 1/sqrt(time) until the run is much longer than the correlation time, "
-                  "and these wall times are lower bounds (for both engines alike, so their ratio stands)."]
+                  "and the longer-run wall times are lower bounds (for both engines alike, so their ratio "
+                  "stands); the independent-runs column is the one to use."]
     lines.append("")
     # TC scan
     lines += ["## Reference engine: the TC time", "",
@@ -656,12 +679,12 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
         lines.append(f"| {name} | {s['wall_time_s']:.2f} | {s['events']} | {_fmt(s['kernel_events_per_second'])} | "
                      f"{_fmt(s['kernel_collisions_per_second'])} |")
     lines += ["", f"Compiled is {ratio:.0f}x faster in the event loop.", ""]
-    command = (f"granlmp tradeoff {args.scene} --out {args.out}" + (" --quick" if quick else "")
-               + (f" --runs {args.runs}" if getattr(args, "runs", None) else ""))
+    command = _command(args, quick)
     js = {"scene": scene.name, "command": command, "density_ratio": scene.density_ratio, "n_particles": scene.system.n_particles,
           "quick": quick, "noise_floor": floor, "block_error_check": scatter,
+          "sampling_time": scene.run.sampling_time, "runs_for_1pct_density": runs_needed,
           "reference": {"wall_time_s": ref["wall_time_s"], "wall_for_1pct_density_s": ref["wall_for_1pct_density_s"],
-                        "mean_density_error_bar": ref_err, "collisions_per_second": ref["collisions_per_second"]},
+                        "mean_density_error_bar": sigma_density, "collisions_per_second": ref["collisions_per_second"]},
           "settings_table": table,
           "cheapest_within_1pct_density": None if best1 is None else
           {"key": best1["key"], "setting": Setting(best1["normal_model"], best1["stiffness"],
@@ -686,38 +709,62 @@ def readme(dirs: list[str]) -> str:
              "from the seed scatter; `sys` is the noise-corrected systematic relative error, and the "
              "noise floor (one reference seed against the others) is the smallest error this effort "
              "can resolve. Wall times were measured on 2 shared cores (load average in each tradeoff.md).", "",
-             "| scene | rho/rho_c | N | reference wall [s] | reference wall for 1% density [s] | cheapest LAMMPS "
-             "with density sys < 1% | its wall [s] | LAMMPS default (hooke 1e5, 15) wall [s], density rel / sys | "
-             "LAMMPS default wall for 1% density [s] | noise floor density / temperature / mfp |",
+             "| scene | rho/rho_c | N | sampling time | one run's density error bar | reference: one run [s], 1% density [s] | "
+             "cheapest LAMMPS with density sys < 1% | its run [s], 1% density [s] | LAMMPS default (hooke 1e5, 15): run [s], "
+             "density rel / sys, 1% density [s] | noise floor density / temperature / mfp |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    choice = []
+    choice, loaded = [], []
     for d in dirs:
         js = json.loads((Path(d) / "tradeoff.json").read_text())
+        loaded.append(js)
         b = js["cheapest_within_1pct_density"] or {}
         fl = js["noise_floor"]
         df = js.get("default") or {}
+        k = js["runs_for_1pct_density"]
         unresolved = fl["density_ratio"] > TARGET_DENSITY_ERROR
+        ref = js["reference"]
         lines.append(f"| [{js['scene']}]({Path(d).name}/tradeoff.md) | {js['density_ratio']:.3f} | {js['n_particles']} | "
-                     f"{js['reference']['wall_time_s']:.2f} | {js['reference']['wall_for_1pct_density_s']:.3g} | "
+                     f"{js['sampling_time']:g} | {_fmt_pct(ref['mean_density_error_bar'])} | "
+                     f"{ref['wall_time_s']:.2f}, {k * ref['wall_time_s']:.3g} | "
                      f"{b.get('setting', 'none')}{' (floor above 1%: not certified)' if unresolved and b else ''} | "
-                     f"{_fmt(b.get('wall_time_s'), '.1f')} | "
+                     f"{_fmt(b.get('wall_time_s'), '.1f')}, {_fmt(k * b['wall_time_s'] if b else None, '.3g')} | "
                      f"{_fmt(df.get('wall_time_s'), '.1f')}, {_fmt_pct(df.get('density_ratio_rel'))} / "
-                     f"{_fmt_pct(df.get('density_ratio_sys'))} | {_fmt(df.get('wall_for_1pct_density_s'), '.3g')} | "
+                     f"{_fmt_pct(df.get('density_ratio_sys'))}, {_fmt(k * df['wall_time_s'] if df else None, '.3g')} | "
                      f"{_fmt_pct(fl['density_ratio'])} / {_fmt_pct(fl['temperature'])} / {_fmt_pct(fl['mean_free_path'])} |")
-        if df.get("wall_for_1pct_density_s"):
-            ratio = df["wall_for_1pct_density_s"] / js["reference"]["wall_for_1pct_density_s"]
-            choice.append(f"- {js['scene']} (rho/rho_c {js['density_ratio']:.3f}): for a 1% density profile the "
-                          f"reference engine needs {js['reference']['wall_for_1pct_density_s']:.3g} s, LAMMPS at its "
-                          f"default {df['wall_for_1pct_density_s']:.3g} s ({ratio:.0f}x longer)"
-                          + (f", at its cheapest setting with density sys < 1% "
-                             f"{b['wall_for_1pct_density_s']:.3g} s" if b else "") + ".")
+        if df:
+            ratio = df["wall_time_s"] / ref["wall_time_s"]
+            choice.append(f"- {js['scene']} (rho/rho_c {js['density_ratio']:.3f}, sampling {js['sampling_time']:g}): "
+                          f"for a 1% density profile, {k} independent runs: the reference engine "
+                          f"{k * ref['wall_time_s']:.3g} s, LAMMPS at its default {k * df['wall_time_s']:.3g} s "
+                          f"({ratio:.0f}x longer)"
+                          + (f", at its cheapest setting with no resolved density error ({b['setting']}) "
+                             f"{k * b['wall_time_s']:.3g} s" if b else "") + ".")
+    lines += ["", "1% density: the number of independent runs like the measured one whose mean has a 1% error "
+              "bar, ceil((error bar / 1%)^2), times the wall time of one run (each tradeoff.md also gives "
+              "the 1/sqrt(T) extrapolation of one longer run)."]
+    scaling = []
+    for i, a in enumerate(loaded):
+        for c in loaded[i + 1:]:
+            if (a["n_particles"] == c["n_particles"] and abs(a["density_ratio"] - c["density_ratio"]) < 1e-9
+                    and a["sampling_time"] != c["sampling_time"]):
+                ea, ec = a["reference"]["mean_density_error_bar"], c["reference"]["mean_density_error_bar"]
+                p = math.log(ec / ea) / math.log(c["sampling_time"] / a["sampling_time"])
+                scaling.append(f"- {a['scene']} and {c['scene']}: the density error bar of one run is "
+                               f"{_fmt_pct(ea)} at sampling time {a['sampling_time']:g} and {_fmt_pct(ec)} at "
+                               f"{c['sampling_time']:g}, so it scales as T^{p:.2f} (1/sqrt(T) would be T^-0.5): "
+                               + ("a longer run does not reduce it at these times, the seed-to-seed differences "
+                                  "are frozen in for longer than the runs; only independent runs average them out."
+                                  if p > -0.25 else "consistent with averaging over the correlation time."))
+    if scaling:
+        lines += ["", "## Does the noise fall as 1/sqrt(sampling time)?", ""] + scaling
     lines += ["", "## Which engine", ""] + choice + [
-        "", "At the same statistical error the reference engine is the faster one in both scenes, by the "
-        "factors above (more in the dilute gas, where LAMMPS spends most of its steps on free flight). "
+        "", "At the same statistical error the reference engine is the faster one in every scene here, by "
+        "the factors above (more in the dilute gas, where LAMMPS spends most of its steps on free flight). "
         "LAMMPS is the choice where the event-driven engine does not go: beyond one machine (MPI), or "
-        "physics outside the hard-disk model. The 1%-profile wall times extrapolate each run's error bar "
-        "as 1/sqrt(sampling time); where the seed scatter is well above the block errors (dense scene) "
-        "they are lower bounds for both engines alike.", "",
+        "physics outside the hard-disk model. The 1%-profile wall times count independent runs, which "
+        "holds whatever the correlation time. No LAMMPS setting is certified within 1% of the reference "
+        "here: one LAMMPS run carries the noise of one run (the floor); certifying 1% needs several "
+        "LAMMPS seeds per setting as well.", "",
         "## What the scene defaults rest on", "",
         "| scene | setting | (e_eff - r)/(1 - r) | max overlap [d] | density sys | temperature sys | mean free path sys | wall [s] |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |"]
