@@ -91,6 +91,9 @@ SEEDS_FULL = 7
 SEEDS_QUICK = 2
 #: the compiled-against-interpreted runs: samples, and events aimed at (at most this time)
 SPEED_RUN_SAMPLES = 40
+#: LAMMPS seeds beyond the first (``--lammps-seeds``) are scene seed + this + j, apart from
+#: the reference seeds
+LAMMPS_SEED_OFFSET = 1000
 SPEED_RUN_EVENTS = 200_000
 SPEED_RUN_MAX_TIME = 20_000.0
 
@@ -184,16 +187,17 @@ class Ensemble:
         ok = np.isfinite(m) & np.isfinite(sg) & (m != 0)
         return float(np.mean(sg[ok] / np.abs(m[ok]))) if ok.any() else math.nan
 
-    def errors(self, profiles: dict, quantity: str, leave_out: int | None = None) -> dict:
-        """:func:`profile_errors` of one run against the ensemble mean (without run ``leave_out``).
+    def errors(self, profiles: dict, quantity: str, leave_out: int | None = None, n_runs: int = 1) -> dict:
+        """:func:`profile_errors` of a profile against the ensemble mean (without run ``leave_out``).
 
-        One run's error is sigma_i, the mean's sigma_i / sqrt(K'), K' the seeds in the mean;
-        degrees of freedom K - 1 for both (Welch).
+        The profile is one run (``n_runs = 1``) or the mean of ``n_runs`` runs: its error is
+        sigma_i / sqrt(n_runs), the ensemble mean's sigma_i / sqrt(K'), K' the seeds in the
+        mean; degrees of freedom K - 1 for both (Welch).
         """
         stack = self._stack(quantity, leave_out)
         sg = self.sigma(quantity)
         x = np.asarray(self.profiles[0]["x"], float)
-        a = {"x": x, quantity: np.asarray(profiles[quantity], float), f"{quantity}_err": sg}
+        a = {"x": x, quantity: np.asarray(profiles[quantity], float), f"{quantity}_err": sg / math.sqrt(n_runs)}
         b = {"x": x, quantity: stack.mean(axis=0), f"{quantity}_err": sg / math.sqrt(len(stack))}
         return profile_errors(a, b, quantity, self.k, self.k)
 
@@ -314,7 +318,7 @@ def _row(key: str, engine: str, scene: Scene, **extra) -> dict:
            "message": "", "wall_time_s": math.nan, "atom_steps_per_second": math.nan,
            "collisions_per_second": math.nan, "timestep": math.nan, "max_overlap": math.nan,
            "restitution_effective": math.nan, "restitution_relative_error": math.nan,
-           "tc_collision_fraction": math.nan, "wall_for_1pct_density_s": math.nan}
+           "tc_collision_fraction": math.nan, "wall_for_1pct_density_s": math.nan, "lammps_seeds": 0}
     for q in QUANTITIES:
         for m in ("max_abs_z", "chi2_dof", "rel", "sys"):
             row[f"{q}_{m}"] = math.nan
@@ -322,9 +326,10 @@ def _row(key: str, engine: str, scene: Scene, **extra) -> dict:
     return row
 
 
-def _fill_errors(row: dict, profiles: dict, ens: "Ensemble", leave_out: int | None = None) -> None:
+def _fill_errors(row: dict, profiles: dict, ens: "Ensemble", leave_out: int | None = None,
+                 n_runs: int = 1) -> None:
     for q in QUANTITIES:
-        e = ens.errors(profiles, q, leave_out)
+        e = ens.errors(profiles, q, leave_out, n_runs)
         for m in ("max_abs_z", "chi2_dof", "rel", "sys"):
             row[f"{q}_{m}"] = e[m]
         row[f"{q}_z_bound"] = e["z_bound"]
@@ -349,6 +354,7 @@ def main(args) -> int:
     grid = [Setting(*g) for g in (GRID_QUICK if quick else GRID_FULL)]
     tcs = TC_QUICK if quick else TC_FULL
     n_seeds = SEEDS_QUICK if quick else SEEDS_FULL
+    lammps_seeds = int(getattr(args, "lammps_seeds", None) or 1)
     if getattr(args, "seeds", None):
         if args.seeds < 3:
             raise SceneError("--seeds", f"{args.seeds} is too few for the seed scatter; allowed >= 3")
@@ -385,6 +391,11 @@ def main(args) -> int:
             refused[s.key] = msg
         else:
             tasks.append(RunTask(s.key, sc, "lammps", runs_dir / s.key))
+            for j in range(1, lammps_seeds):
+                key = f"{s.key}_seed{j + 1}"
+                scenes[key] = sc.with_overrides({"run.seed": scene.run.seed + LAMMPS_SEED_OFFSET + j},
+                                                source="tradeoff")
+                tasks.append(RunTask(key, scenes[key], "lammps", runs_dir / key))
     started = time.monotonic()
     # a short compiled run first, so that no measured run pays for numba's compilation
     _speed_run(_speed_scene(scene), runs_dir / "speed_warmup", interpreted=False)
@@ -425,6 +436,11 @@ def main(args) -> int:
             floor[q].append(row[f"{q}_rel"])
     noise_floor = {q: float(np.mean(v)) if v else math.nan for q, v in floor.items()}
     scatter = {q: ens.block_error_check(q, nb) for q in QUANTITIES}
+    # what the LAMMPS rows can resolve: one run (the seed floor), or the mean of
+    # lammps_seeds runs, expected mean |noise| sqrt(2/pi) sigma sqrt(1/K_lammps + 1/K_ref)
+    resolvable = dict(noise_floor) if lammps_seeds == 1 else {
+        q: math.sqrt(2 / math.pi) * ens.mean_relative_sigma(q) * math.sqrt(1 / lammps_seeds + 1 / ens.k)
+        for q in QUANTITIES}
 
     # ---- TC scan
     for tc in tcs:
@@ -452,13 +468,18 @@ def main(args) -> int:
             continue
         sm = summaries[s.key]
         prof = RunDir(runs_dir / s.key).read_profiles()
+        extra = [f"{s.key}_seed{j + 1}" for j in range(1, lammps_seeds) if f"{s.key}_seed{j + 1}" in summaries]
+        if extra:  # the mean profile of the setting's seeds, compared as a mean of len(extra) + 1 runs
+            members = [prof] + [RunDir(runs_dir / k).read_profiles() for k in extra]
+            prof = {q: np.mean([m[q] for m in members], axis=0) for q in ("x",) + QUANTITIES}
         eff = effective_restitution(sc)
         row = _row(s.key, "lammps", sc, status=sm["status"], wall_time_s=sm["wall_time_s"],
+                   lammps_seeds=1 + len(extra),
                    atom_steps_per_second=sm.get("atom_steps_per_second", math.nan),
                    timestep=sm.get("timestep", math.nan), max_overlap=sm.get("max_overlap", math.nan),
                    restitution_effective=eff["mean"], restitution_relative_error=eff["relative_error"],
                    wall_for_1pct_density_s=wall_time_for_error(sm, sc, sigma_density, TARGET_DENSITY_ERROR), **base)
-        _fill_errors(row, prof, ens)
+        _fill_errors(row, prof, ens, n_runs=1 + len(extra))
         rows.append(row)
 
     # ---- compiled against interpreted
@@ -476,7 +497,8 @@ def main(args) -> int:
 
     load_end = os.getloadavg()
     result = _tables(scene, rows, noise_floor, scatter, speed, quick, args, load_start, load_end,
-                     time.monotonic() - started, sigma_density, ens.k, (n_new, len(tasks)))
+                     time.monotonic() - started, sigma_density, ens.k, (n_new, len(tasks)), resolvable,
+                     lammps_seeds)
     _write_csv(out / "tradeoff.csv", rows)
     (out / "tradeoff.json").write_text(json.dumps(_clean(result["json"]), indent=2) + "\n")
     (out / "tradeoff.md").write_text(result["md"])
@@ -519,7 +541,8 @@ def _write_plot(path: Path, rows: list[dict], floor: dict) -> None:
 def _command(args, quick: bool) -> str:
     return (f"granlmp tradeoff {args.scene} --out {args.out}" + (" --quick" if quick else "")
             + (f" --runs {args.runs}" if getattr(args, "runs", None) else "")
-            + (f" --seeds {args.seeds}" if getattr(args, "seeds", None) else ""))
+            + (f" --seeds {args.seeds}" if getattr(args, "seeds", None) else "")
+            + (f" --lammps-seeds {args.lammps_seeds}" if getattr(args, "lammps_seeds", None) else ""))
 
 
 def _cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:
@@ -528,7 +551,7 @@ def _cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:
 
 
 def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_end, elapsed,
-            sigma_density, n_seeds, ran) -> dict:
+            sigma_density, n_seeds, ran, resolvable, lammps_seeds) -> dict:
     runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
     ref = rows[0]
     lines = [f"# Speed against accuracy: {scene.name}", "",
@@ -588,6 +611,13 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     cols = [("density", ("density_ratio",)), ("temperature", ("temperature",)),
             ("mean free path", ("mean_free_path",)), ("all three", QUANTITIES)]
     table = {}
+    if lammps_seeds > 1:
+        lines += [f"Each LAMMPS row is the mean profile of {lammps_seeds} LAMMPS runs (seeds scene seed + "
+                  f"{LAMMPS_SEED_OFFSET} + j beside the scene's), its error sigma / sqrt({lammps_seeds}); wall time "
+                  "and overlap are those of one run. The noise such a mean shows against the reference mean, "
+                  "sqrt(2/pi) sigma sqrt(1/K_lammps + 1/K_ref): "
+                  + ", ".join(f"{q} {_fmt_pct(resolvable[q])}" for q in QUANTITIES)
+                  + " (the floor of the table below).", ""]
     lines += ["## Settings for a required accuracy", "",
               "Cheapest completed setting (by wall time) whose noise-corrected systematic error `sys` is below "
               "the threshold, with its wall time. Where the threshold is below the noise floor, the "
@@ -598,7 +628,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
         cells = []
         for name, qs in cols:
             best = _cheapest(runs, qs, th)
-            fl = max(floor[q] for q in qs)
+            fl = max(resolvable[q] for q in qs)
             note = f" *(floor {_fmt_pct(fl)})*" if math.isfinite(fl) and fl > th else ""
             if best is None:
                 cells.append("none in the grid" + note)
@@ -681,7 +711,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     lines += ["", f"Compiled is {ratio:.0f}x faster in the event loop.", ""]
     command = _command(args, quick)
     js = {"scene": scene.name, "command": command, "density_ratio": scene.density_ratio, "n_particles": scene.system.n_particles,
-          "quick": quick, "noise_floor": floor, "block_error_check": scatter,
+          "quick": quick, "noise_floor": floor, "lammps_seeds": lammps_seeds, "resolvable": resolvable, "block_error_check": scatter,
           "sampling_time": scene.run.sampling_time, "runs_for_1pct_density": runs_needed,
           "reference": {"wall_time_s": ref["wall_time_s"], "wall_for_1pct_density_s": ref["wall_for_1pct_density_s"],
                         "mean_density_error_bar": sigma_density, "collisions_per_second": ref["collisions_per_second"]},
@@ -721,7 +751,7 @@ def readme(dirs: list[str]) -> str:
         fl = js["noise_floor"]
         df = js.get("default") or {}
         k = js["runs_for_1pct_density"]
-        unresolved = fl["density_ratio"] > TARGET_DENSITY_ERROR
+        unresolved = js.get("resolvable", fl)["density_ratio"] > TARGET_DENSITY_ERROR
         ref = js["reference"]
         lines.append(f"| [{js['scene']}]({Path(d).name}/tradeoff.md) | {js['density_ratio']:.3f} | {js['n_particles']} | "
                      f"{js['sampling_time']:g} | {_fmt_pct(ref['mean_density_error_bar'])} | "
