@@ -76,6 +76,9 @@ def test_ensemble_errors_leave_one_out():
     e = ens.errors(profs[0], "q", leave_out=0)
     assert e["rel"] == pytest.approx(0.03 * math.sqrt(1 + 1 / 7) * math.sqrt(2 / math.pi), rel=0.3)
     assert e["max_abs_z"] < e["z_bound"]
+    # a mean of 4 runs shifted by 3 sigma/2 per bin: resolved as a mean (error sigma/2), not as one run
+    shifted = {"x": x, "q": np.mean([p["q"] for p in profs[:4]], axis=0) + 0.045}
+    assert ens.errors(shifted, "q", n_runs=4)["chi2_dof"] > 2 * ens.errors(shifted, "q", n_runs=1)["chi2_dof"]
 
 
 def test_tradeoff_command_quick(tmp_path):
