@@ -753,7 +753,9 @@ def readme(dirs: list[str]) -> str:
         k = js["runs_for_1pct_density"]
         unresolved = js.get("resolvable", fl)["density_ratio"] > TARGET_DENSITY_ERROR
         ref = js["reference"]
-        lines.append(f"| [{js['scene']}]({Path(d).name}/tradeoff.md) | {js['density_ratio']:.3f} | {js['n_particles']} | "
+        lines.append(f"| [{Path(d).name}]({Path(d).name}/tradeoff.md) ({js['scene']}"
+                     f"{', ' + str(js['lammps_seeds']) + ' LAMMPS seeds per setting' if js.get('lammps_seeds', 1) > 1 else ''}) | "
+                     f"{js['density_ratio']:.3f} | {js['n_particles']} | "
                      f"{js['sampling_time']:g} | {_fmt_pct(ref['mean_density_error_bar'])} | "
                      f"{ref['wall_time_s']:.2f}, {k * ref['wall_time_s']:.3g} | "
                      f"{b.get('setting', 'none')}{' (floor above 1%: not certified)' if unresolved and b else ''} | "
@@ -763,20 +765,36 @@ def readme(dirs: list[str]) -> str:
                      f"{_fmt_pct(fl['density_ratio'])} / {_fmt_pct(fl['temperature'])} / {_fmt_pct(fl['mean_free_path'])} |")
         if df:
             ratio = df["wall_time_s"] / ref["wall_time_s"]
-            choice.append(f"- {js['scene']} (rho/rho_c {js['density_ratio']:.3f}, sampling {js['sampling_time']:g}): "
+            choice.append(f"- {Path(d).name} (rho/rho_c {js['density_ratio']:.3f}, sampling {js['sampling_time']:g}): "
                           f"for a 1% density profile, {k} independent runs: the reference engine "
                           f"{k * ref['wall_time_s']:.3g} s, LAMMPS at its default {k * df['wall_time_s']:.3g} s "
                           f"({ratio:.0f}x longer)"
                           + (f", at its cheapest setting with no resolved density error ({b['setting']}) "
                              f"{k * b['wall_time_s']:.3g} s" if b else "") + ".")
+    certified = []
+    for d, js in zip(dirs, loaded):
+        res = js.get("resolvable", js["noise_floor"])
+        if js.get("lammps_seeds", 1) < 2:
+            continue
+        for label, r in (("default", js.get("default")), ("cheapest with density sys < 1%", js.get("cheapest_row"))):
+            if r:
+                name = Setting(r["normal_model"], r["stiffness"], r["steps_per_contact"]).label
+                verdict = ", ".join(f"{q} sys {_fmt_pct(r[f'{q}_sys'])} (resolvable {_fmt_pct(res[q])}, "
+                                    f"{'within' if r[f'{q}_sys'] <= max(res[q], TARGET_DENSITY_ERROR) else 'OUTSIDE'})"
+                                    for q in QUANTITIES)
+                certified.append(f"- {Path(d).name}, {label} {name} ({r['wall_time_s']:.1f} s a run): {verdict}")
+    if not certified:
+        certified = ["- no output here has several LAMMPS seeds per setting: no setting is certified at 1%"]
     lines += ["", "1% density: the number of independent runs like the measured one whose mean has a 1% error "
               "bar, ceil((error bar / 1%)^2), times the wall time of one run (each tradeoff.md also gives "
               "the 1/sqrt(T) extrapolation of one longer run)."]
-    scaling = []
+    scaling, seen = [], set()
     for i, a in enumerate(loaded):
         for c in loaded[i + 1:]:
+            pair = tuple(sorted((a["scene"], c["scene"])))
             if (a["n_particles"] == c["n_particles"] and abs(a["density_ratio"] - c["density_ratio"]) < 1e-9
-                    and a["sampling_time"] != c["sampling_time"]):
+                    and a["sampling_time"] != c["sampling_time"] and pair not in seen):
+                seen.add(pair)
                 ea, ec = a["reference"]["mean_density_error_bar"], c["reference"]["mean_density_error_bar"]
                 p = math.log(ec / ea) / math.log(c["sampling_time"] / a["sampling_time"])
                 scaling.append(f"- {a['scene']} and {c['scene']}: the density error bar of one run is "
@@ -792,9 +810,9 @@ def readme(dirs: list[str]) -> str:
         "the factors above (more in the dilute gas, where LAMMPS spends most of its steps on free flight). "
         "LAMMPS is the choice where the event-driven engine does not go: beyond one machine (MPI), or "
         "physics outside the hard-disk model. The 1%-profile wall times count independent runs, which "
-        "holds whatever the correlation time. No LAMMPS setting is certified within 1% of the reference "
-        "here: one LAMMPS run carries the noise of one run (the floor); certifying 1% needs several "
-        "LAMMPS seeds per setting as well.", "",
+        "holds whatever the correlation time. A single LAMMPS run carries the noise of one run (the floor), "
+        "so an error of 1% is resolved only where each setting is the mean of several LAMMPS seeds "
+        "(`--lammps-seeds`):", ""] + certified + ["",
         "## What the scene defaults rest on", "",
         "| scene | setting | (e_eff - r)/(1 - r) | max overlap [d] | density sys | temperature sys | mean free path sys | wall [s] |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -802,19 +820,38 @@ def readme(dirs: list[str]) -> str:
         js = json.loads((Path(d) / "tradeoff.json").read_text())
         for label, r in (("default", js.get("default")), ("cheapest, density sys < 1%", js.get("cheapest_row"))):
             if r:
-                lines.append(f"| {js['scene']} | {label}: {Setting(r['normal_model'], r['stiffness'], r['steps_per_contact']).label} | "
+                lines.append(f"| {Path(d).name} | {label}: {Setting(r['normal_model'], r['stiffness'], r['steps_per_contact']).label} | "
                              f"{_fmt_pct(r['restitution_relative_error'])} | {_fmt(r['max_overlap'], '.3g')} | "
                              f"{_fmt_pct(r['density_ratio_sys'])} | {_fmt_pct(r['temperature_sys'])} | "
                              f"{_fmt_pct(r['mean_free_path_sys'])} | {_fmt(r['wall_time_s'], '.1f')} |")
+    resolved = []
+    for d, js in zip(dirs, loaded):
+        res = js.get("resolvable", js["noise_floor"])
+        with open(Path(d) / "tradeoff.csv", newline="") as fh:
+            for r in csv.DictReader(fh):
+                if r["engine"] != "lammps" or r["status"] != "complete":
+                    continue
+                label = Setting(r["normal_model"], float(r["stiffness"]), float(r["steps_per_contact"])).label
+                for q in QUANTITIES:
+                    sys_q = float(r[f"{q}_sys"]) if r[f"{q}_sys"] else math.nan
+                    if math.isfinite(sys_q) and sys_q > 2 * res[q]:
+                        resolved.append(f"- {Path(d).name}{' (mean of ' + str(js.get('lammps_seeds')) + ' LAMMPS seeds)' if js.get('lammps_seeds', 1) > 1 else ''}: "
+                                        f"{label}: {q} sys {_fmt_pct(sys_q)}, twice its resolvable error "
+                                        f"{_fmt_pct(res[q])} or more")
+    lines += ["", "Errors resolved (noise-corrected sys above twice what the measurement resolves):", ""]
+    lines += resolved or ["- none"]
     lines += ["", "Rule: a default changes only for a setting measured to be more accurate, or as accurate and "
-              "cheaper where the measurement resolves the difference. No profile difference between grid "
-              "settings is resolved below the noise floors above, so the profile errors do not rank the "
-              "runnable settings; what does is the single-collision accuracy, measured without noise: the "
-              "default (hooke, k = 1e5, 15 steps per contact) keeps the effective restitution within a few "
-              "tenths of a percent of (1 - r) at overlaps ~0.005 d, where 5 steps per contact or hertz at "
-              "k = 1e5 give several times the error or the overlap (table). For tc see each tradeoff.md: "
-              "in the dense scene tc = 1e-4 shifts the temperature and mean free path by ~20%, 1e-5 and "
-              "below stay at the noise floor; in the dilute scene no TC collision happens at any tc.",
+              "cheaper where the measurement resolves the difference. The single-collision accuracy is "
+              "measured without noise (table above: e_eff and overlap); the profile errors only down to the "
+              "resolvable error of each measurement. The default (hooke, k = 1e5, 15 steps per contact) "
+              + ("shows no resolved profile error in any scene here"
+                 if not any("hooke k=1e5 s=15:" in line for line in resolved)
+                 else "shows the resolved errors listed above") + ", and keeps the effective restitution "
+              "within a few tenths of a percent of (1 - r) at overlaps ~0.005 d; cheaper settings are "
+              "adopted for no default unless they too show no resolved error where the resolution is best. "
+              "For tc see each tradeoff.md: in the dense scene tc = 1e-4 shifts the temperature and mean "
+              "free path by ~20%, 1e-5 and below stay at the noise floor; in the dilute scene no TC "
+              "collision happens at any tc.",
               "", "## Commands", ""]
     lines += [f"- `{json.loads((Path(d) / 'tradeoff.json').read_text()).get('command', '?')}`" for d in dirs]
     return "\n".join(lines) + "\n"
