@@ -352,6 +352,8 @@ def main(args) -> int:
     jobs = int(getattr(args, "jobs", None) or 2)
     quick = bool(args.quick)
     grid = [Setting(*g) for g in (GRID_QUICK if quick else GRID_FULL)]
+    if getattr(args, "settings", None):
+        grid = parse_settings(args.settings)
     tcs = TC_QUICK if quick else TC_FULL
     n_seeds = SEEDS_QUICK if quick else SEEDS_FULL
     lammps_seeds = int(getattr(args, "lammps_seeds", None) or 1)
@@ -538,11 +540,27 @@ def _write_plot(path: Path, rows: list[dict], floor: dict) -> None:
     plt.close(fig)
 
 
+def parse_settings(text: str) -> list[Setting]:
+    """``"hooke:1e5:15,hertz:1e5:5"`` -> settings (model:stiffness:steps per contact)."""
+    out = []
+    for item in text.split(","):
+        parts = item.strip().split(":")
+        try:
+            model, k, steps = parts[0], float(parts[1]), float(parts[2])
+        except (IndexError, ValueError):
+            raise SceneError("--settings", f"{item!r} is not model:stiffness:steps, e.g. hooke:1e5:15") from None
+        if model not in ("hooke", "hertz") or len(parts) != 3:
+            raise SceneError("--settings", f"{item!r}: model must be hooke or hertz (model:stiffness:steps)")
+        out.append(Setting(model, k, steps))
+    return out
+
+
 def _command(args, quick: bool) -> str:
     return (f"granlmp tradeoff {args.scene} --out {args.out}" + (" --quick" if quick else "")
             + (f" --runs {args.runs}" if getattr(args, "runs", None) else "")
             + (f" --seeds {args.seeds}" if getattr(args, "seeds", None) else "")
-            + (f" --lammps-seeds {args.lammps_seeds}" if getattr(args, "lammps_seeds", None) else ""))
+            + (f" --lammps-seeds {args.lammps_seeds}" if getattr(args, "lammps_seeds", None) else "")
+            + (f" --settings {args.settings}" if getattr(args, "settings", None) else ""))
 
 
 def _cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:

@@ -109,3 +109,14 @@ def test_tradeoff_command_quick(tmp_path):
     js = json.loads((out / "tradeoff.json").read_text())
     assert js["speed"]["interpreted"]["compiled"] is False and js["speed"]["compiled"]["compiled"] is True
     assert "| 1% |" in (out / "tradeoff.md").read_text()
+
+
+def test_parse_settings():
+    from granlmp.scene import SceneError
+    from granlmp.tradeoff import parse_settings
+    assert [s.key for s in parse_settings("hooke:1e5:15, hertz:1e6:5")] == [
+        "lammps_hooke_k1e05_s15", "lammps_hertz_k1e06_s5"]
+    with pytest.raises(SceneError, match="--settings"):
+        parse_settings("soft:1e5:15")
+    with pytest.raises(SceneError, match="model:stiffness:steps"):
+        parse_settings("hooke:1e5")
