@@ -794,13 +794,15 @@ def readme(dirs: list[str]) -> str:
         res = js.get("resolvable", js["noise_floor"])
         if js.get("lammps_seeds", 1) < 2:
             continue
-        for label, r in (("default", js.get("default")), ("cheapest with density sys < 1%", js.get("cheapest_row"))):
-            if r:
-                name = Setting(r["normal_model"], r["stiffness"], r["steps_per_contact"]).label
-                verdict = ", ".join(f"{q} sys {_fmt_pct(r[f'{q}_sys'])} (resolvable {_fmt_pct(res[q])}, "
-                                    f"{'within' if r[f'{q}_sys'] <= max(res[q], TARGET_DENSITY_ERROR) else 'OUTSIDE'})"
-                                    for q in QUANTITIES)
-                certified.append(f"- {Path(d).name}, {label} {name} ({r['wall_time_s']:.1f} s a run): {verdict}")
+        with open(Path(d) / "tradeoff.csv", newline="") as fh:
+            rows_d = [r for r in csv.DictReader(fh) if r["engine"] == "lammps" and r["status"] == "complete"]
+        for r in sorted(rows_d, key=lambda r: float(r["wall_time_s"])):
+            name = Setting(r["normal_model"], float(r["stiffness"]), float(r["steps_per_contact"])).label
+            verdict = ", ".join(f"{q} sys {_fmt_pct(float(r[f'{q}_sys']))} (resolvable {_fmt_pct(res[q])}, "
+                                f"{'within' if float(r[f'{q}_sys']) <= max(res[q], TARGET_DENSITY_ERROR) else 'OUTSIDE'})"
+                                for q in QUANTITIES)
+            certified.append(f"- {Path(d).name}: {name} ({float(r['wall_time_s']):.1f} s a run, e_eff - r = "
+                             f"{_fmt_pct(float(r['restitution_relative_error']))} of 1 - r): {verdict}")
     if not certified:
         certified = ["- no output here has several LAMMPS seeds per setting: no setting is certified at 1%"]
     lines += ["", "1% density: the number of independent runs like the measured one whose mean has a 1% error "
@@ -859,17 +861,21 @@ def readme(dirs: list[str]) -> str:
     lines += ["", "Errors resolved (noise-corrected sys above twice what the measurement resolves):", ""]
     lines += resolved or ["- none"]
     lines += ["", "Rule: a default changes only for a setting measured to be more accurate, or as accurate and "
-              "cheaper where the measurement resolves the difference. The single-collision accuracy is "
-              "measured without noise (table above: e_eff and overlap); the profile errors only down to the "
-              "resolvable error of each measurement. The default (hooke, k = 1e5, 15 steps per contact) "
-              + ("shows no resolved profile error in any scene here"
+              "cheaper where the measurement resolves the difference, and it must also meet the LAMMPS "
+              "engine's single-collision requirement (tests/test_lammps_engine.py: mean restitution error "
+              "below 1.5% of (1 - r) and every contact phase within 8% at r = 0.99). The default (hooke, "
+              "k = 1e5, 15 steps per contact) "
+              + ("shows no resolved profile error in any output here"
                  if not any("hooke k=1e5 s=15:" in line for line in resolved)
-                 else "shows the resolved errors listed above") + ", and keeps the effective restitution "
-              "within a few tenths of a percent of (1 - r) at overlaps ~0.005 d; cheaper settings are "
-              "adopted for no default unless they too show no resolved error where the resolution is best. "
-              "For tc see each tradeoff.md: in the dense scene tc = 1e-4 shifts the temperature and mean "
-              "free path by ~20%, 1e-5 and below stay at the noise floor; in the dilute scene no TC "
-              "collision happens at any tc.",
+                 else "shows the resolved errors listed above")
+              + " and meets the requirement (+0.36%, -6.3% .. +6.7% at r = 0.99, docs/lammps_engine.md). "
+              "Cheaper settings that pass the multi-seed check above (where listed: within the resolvable "
+              "errors in all three quantities) are the user's choice when speed matters; they are not the "
+              "default where their single collisions fail the requirement (10 steps: -20% .. +20% of "
+              "(1 - r) at r = 0.99; 5 steps: velocity Verlet near its limit), so the defaults stay "
+              "hooke, 1e5, 15. For tc see each tradeoff.md: in the dense scene tc = 1e-4 shifts the "
+              "temperature and mean free path by ~20%, 1e-5 and below stay at the noise floor; in the "
+              "dilute scene no TC collision happens at any tc.",
               "", "## Commands", ""]
     lines += [f"- `{json.loads((Path(d) / 'tradeoff.json').read_text()).get('command', '?')}`" for d in dirs]
     return "\n".join(lines) + "\n"
