@@ -65,7 +65,8 @@ def profile_figure(runs: dict[str, dict], quantities, theory: dict | None = None
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.4 * rows), squeeze=False)
     for ax, q in zip(axes.flat, quantities):
         for i, (label, prof) in enumerate(runs.items()):
-            plot_profile(prof, q, ax=ax, label=label, fmt="os^v"[i % 4])
+            if q in prof:  # a quantity one engine does not measure is left out of its series
+                plot_profile(prof, q, ax=ax, label=label, fmt="os^v"[i % 4])
         if theory and q in theory:
             tx, ty = theory[q]
             ax.plot(tx, ty, "k-", lw=1.2, label=theory_label)

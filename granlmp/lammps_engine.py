@@ -739,6 +739,9 @@ def _run_mpi(out: Path, resume: bool, quiet: bool, n_procs: int) -> dict:
     if proc.returncode != 0:
         raise RunError(f"mpiexec -n {n_procs} failed (exit {proc.returncode}): "
                        f"{lines[-1] if lines else 'no message'}")
+    if not RunDir(out).summary_file.exists():
+        tail = " | ".join(ln for ln in lines[-5:] if not ln.startswith("lammps: t ="))
+        raise RunError(f"mpiexec -n {n_procs} ended without a summary in {out}: {tail or 'no message'}")
     return RunDir(out).read_summary()
 
 
