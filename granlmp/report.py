@@ -172,6 +172,21 @@ def _section_decay(rep: _Report, out: Path, tasks, summaries, group: str):
     rep.results[group] = result
 
 
+#: Hard disks freeze (liquid-hexatic coexistence) from area fraction 0.700 (Bernard & Krauth,
+#: Phys. Rev. Lett. 107, 155704 (2011)), rho/rho_c = 0.772.  Bins denser than this are ordered,
+#: their block errors understate the scatter of a frozen structure, and the fluid closure does
+#: not apply: the fits leave them out.
+FREEZING_DENSITY_RATIO = 0.700 / (3.141592653589793 / (2 * 3 ** 0.5))
+
+
+def _fluid_bins(run):
+    """The run with its ordered bins (rho/rho_c >= FREEZING_DENSITY_RATIO) left out of fits."""
+    err = np.array(run.density_ratio_err, dtype=float)
+    err[~(np.asarray(run.density_ratio) < FREEZING_DENSITY_RATIO)] = np.nan
+    run.density_ratio_err = err
+    return run
+
+
 def _section_joint(rep: _Report, out: Path, tasks, summaries):
     from analysis import fits
     keys = [t.key for t in tasks if t.extra.get("group") in ("mixed",) and t.key in summaries]
@@ -180,9 +195,12 @@ def _section_joint(rep: _Report, out: Path, tasks, summaries):
     rep.add("## The joint fit of (gamma, alpha) to the mixed-density runs", "",
             "Weighted least squares of the full density equation (eq. zgen with bcnorm, bin "
             "averages of the solution) to the density profiles of the mixed-density runs of the "
-            f"exact engine ({', '.join(keys)}), bins within d/2 of a wall excluded; errors "
+            f"exact engine ({', '.join(keys)}), bins within d/2 of a wall excluded, and bins above "
+            f"the hard-disk freezing density (rho/rho_c >= {FREEZING_DENSITY_RATIO:.3f}, area fraction "
+            "0.700, Bernard & Krauth 2011) excluded: there the disks order, the block errors of a "
+            "frozen structure understate its scatter, and the fluid closure does not apply. Errors "
             "from the Jacobian, scaled by sqrt(chi2/dof) when that exceeds 1.", "")
-    runs = {k: fits.RunProfile.from_rundir(out / "runs" / k) for k in keys}
+    runs = {k: _fluid_bins(fits.RunProfile.from_rundir(out / "runs" / k)) for k in keys}
     result = {"runs": keys}
     rows = []
     # the accurate EOS makes every solve ~100x slower (finite-difference coefficients), so the
@@ -244,7 +262,7 @@ def _section_fig4(rep: _Report, out: Path, summaries):
                 axes[1].plot(sol.x, sol.temperature(pressure=pressure), style)
             model = sol.bin_density_ratio(edges)
             reach = prof["reachable_fraction"]
-            ok = reach >= 1
+            ok = (reach >= 1) & (prof["density_ratio"] < FREEZING_DENSITY_RATIO)
             dev = (prof["density_ratio"] - model) / prof["density_ratio_err"]
             axes[2].plot(prof["x"][ok], dev[ok], fmt + ("-" if name == "paper" else ":"), ms=3,
                          label=f"{label} - theory ({name})")
@@ -259,7 +277,7 @@ def _section_fig4(rep: _Report, out: Path, summaries):
                "temperature from eq. pressgen at the measured far-wall pressure; residuals in units of the error")
     rows = [f"| {k} | γ = {v['gamma']:.2f}, α = {v['alpha']:.2f} | {v['chi2']:.0f} / {v['bins']} |"
             for k, v in result.items()]
-    rep.add("| run, theory | constants | chi2 / bins (density) |", "| --- | --- | --- |", *rows, "")
+    rep.add("| run, theory | constants | chi2 / bins (density, fluid bins) |", "| --- | --- | --- |", *rows, "")
     rep.results["fig4"] = result
 
 
@@ -366,7 +384,11 @@ def _section_eos(rep: _Report, out: Path, tasks, summaries):
             "the middle half of the far wall (momentum transfer per unit length and time, away "
             "from the corners), rho and T those of the bulk, the disks at least 3 d from every wall "
             "(the density oscillates next to a wall). The error bar is that of the bulk density "
-            "(block errors); the pressure's is not measured.", "")
+            "(block errors) only: the wall pressure's own statistical error is not measured; "
+            "counting statistics of the wall hits put it at a few percent in the dilute runs "
+            "(about 400 hits per 1000 time units on the middle half of the wall at area fraction "
+            "0.05), falling to a fraction of a percent in the dense ones, so the dilute points "
+            "scatter by more than their bars.", "")
     rows, result = [], {}
     measured = {"reference": [], "lammps": []}
     for t in tasks:
@@ -458,6 +480,11 @@ def _section_differences(rep: _Report) -> None:
         rep.add("## Where the results differ from the paper, and why", "", *lines, "")
 
 
+def _lammps_version(summaries) -> str:
+    versions = {s.get("engine_version") for s in summaries.values() if s.get("engine") == "lammps"}
+    return ", ".join(str(v) for v in sorted(versions, key=str)) or "not used"
+
+
 def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                               command_wall_time: float) -> None:
     """report.md, results.json and the figures of ``granlmp reproduce``."""
@@ -467,9 +494,12 @@ def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs:
     from granlmp.rundir import _clean
     rep = _Report(out)
     rep.add("# The paper reproduced: Grossman, Zhou & Ben-Naim, PRE 55, 4200 (1997)", "",
-            f"Made by `granlmp reproduce --out {out}{' --quick' if quick else ''} --jobs {jobs}`"
-            f" in {command_wall_time / 60:.1f} min of wall time on {platform.machine()} "
-            f"(Python {platform.python_version()}).", "")
+            f"Made by `granlmp reproduce --out {out}{' --quick' if quick else ''} --jobs {jobs}` on "
+            f"{platform.machine()} with 2 cores (Python {platform.python_version()}, numba, LAMMPS "
+            f"{_lammps_version(summaries)}); the runs' wall times add up to "
+            f"{sum(s.get('wall_time_s') or 0.0 for s in summaries.values()) / 60:.1f} min, run {jobs} at a time "
+            "(see Runs). Which engine produced each curve is said in each figure and table; the "
+            "LAMMPS settings are in the Runs table.", "")
     for section in (lambda: _section_decay(rep, out, tasks, summaries, "fig2"),
                     lambda: _section_decay(rep, out, tasks, summaries, "fig3"),
                     lambda: _section_joint(rep, out, tasks, summaries),
