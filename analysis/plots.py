@@ -12,6 +12,7 @@ LABELS = {
     "temperature_minus": r"$T_-$",
     "mean_free_path": r"mean free path $l$ [$d$]",
     "mean_speed": r"$\langle |v| \rangle$",
+    "pressure_xx": r"$P_{xx}$ (kinetic + collisional)",
 }
 
 
