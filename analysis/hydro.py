@@ -47,6 +47,7 @@ heated wall's temperature.
 
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -188,7 +189,7 @@ def _five_point(fn, x, h):
     return (v[0] - 8 * v[1] + 8 * v[2] - v[3]) / (12 * h)
 
 
-class Closure:
+class Closure(abc.ABC):
     """The coefficients of d/dx[A(z) z'] = B(z) and the temperature T = (P/rho_c) f(z).
 
     Every function takes eps = z - 1 (shape (K,)), so that closures stay exact near
@@ -207,11 +208,13 @@ class Closure:
     #: linear state suits closures with finite A at close packing (finite T there).
     log_variables = False
 
+    @abc.abstractmethod
     def flux_coefficients(self, eps):
-        raise NotImplementedError
+        """(A(z), B(z)) of eq. zgen in conservative form, each shape (K,)."""
 
+    @abc.abstractmethod
     def temperature_factor(self, eps):
-        raise NotImplementedError
+        """f(z) in T = (P / rho_c) f(z), shape (K,)."""
 
     def log_coefficients(self, eps):
         eps = np.asarray(eps, dtype=float)
