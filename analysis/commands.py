@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -128,6 +129,11 @@ def fit_main(args) -> int:
                    gamma_err_unscaled=result.errors_unscaled["gamma"],
                    alpha_err_unscaled=result.errors_unscaled["alpha"],
                    covariance_unscaled=result.covariance.tolist())
+        if result.extra.get("at_bound"):
+            names = ", ".join(result.extra["at_bound"])
+            out["warning"] = (f"{names} at the bound of the search ([1e-3, 1e3]): these runs do not "
+                              "determine it; fit several runs with different densities together")
+            print(f"granlmp fit: warning: {out['warning']}", file=sys.stderr)
     else:
         out.update(gamma=None, gamma_err=None, alpha=None, alpha_err=None)
     for entry in per_run:

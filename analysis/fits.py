@@ -315,11 +315,16 @@ def fit_constants(runs, gamma0: float = hydro.GAMMA_PAPER, alpha0: float = hydro
         return FitResult({}, {}, {}, np.zeros((0, 0)), chi2, n_points, {"closure": closure, "points": n_points})
     if n_points <= 2:
         raise FitError(f"fit_constants: needs more than 2 bins with finite errors, got {n_points}")
-    res = least_squares(residuals, [gamma0, alpha0], bounds=([1e-3, 1e-3], [1e3, 1e3]), x_scale="jac",
+    lower, upper = 1e-3, 1e3
+    res = least_squares(residuals, [gamma0, alpha0], bounds=([lower, lower], [upper, upper]), x_scale="jac",
                         diff_step=1e-4, xtol=1e-8, ftol=1e-10)
+    # a constant pinned at a search bound is not determined by these data
+    at_bound = [name for name, v in zip(("gamma", "alpha"), res.x)
+                if v <= lower * (1 + 1e-6) or v >= upper * (1 - 1e-6)]
     out = _result_from_lsq(res, ("gamma", "alpha"), n_points,
                            extra={"closure": closure, "eos": eos, "walls": walls, "points": n_points,
-                                  "runs": [r.name for r in runs], "nfev": int(res.nfev)})
+                                  "runs": [r.name for r in runs], "nfev": int(res.nfev),
+                                  "at_bound": at_bound})
     return out
 
 
