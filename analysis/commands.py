@@ -10,12 +10,9 @@ the parameter and its allowed range); the CLI prints it and exits 2.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from analysis import fits, hydro
 
@@ -86,18 +83,6 @@ def solve_main(args) -> int:
     return 0 if sol.success else 1
 
 
-def _json_safe(value):
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
 
 def fit_main(args) -> int:
     """``granlmp fit RUNDIR ...``: fit (gamma, alpha) and write ``args.out`` (JSON).
@@ -140,5 +125,6 @@ def fit_main(args) -> int:
         for key in ("decay_length_dense", "decay_length_dense_err", "decay_length_dilute", "decay_length_dilute_err"):
             if key in entry and len(per_run) == 1:
                 out[key] = entry[key]
-    Path(args.out).write_text(json.dumps(_json_safe(out), indent=2) + "\n")
+    from granlmp.rundir import write_json
+    write_json(args.out, out)
     return 0

@@ -469,7 +469,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             lmp.command("variable stopflag equal 0")
             lmp.command("variable stopme atom v_stopflag")
             lmp.command("compute stopred all reduce max v_stopme")
-            lmp.command(f"thermo_style custom step time atoms v_kinetic v_overlap c_stopred")
+            lmp.command("thermo_style custom step time atoms v_kinetic v_overlap c_stopred")
             lmp.command(f"thermo {nint}")
             lmp.command("thermo_modify norm no lost error")
         except Exception as err:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granlmp.rundir import RunDir
+from granlmp.rundir import RunDir, write_json
 
 
 def _plt():
@@ -488,10 +488,8 @@ def _lammps_version(summaries) -> str:
 def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                               command_wall_time: float) -> None:
     """report.md, results.json and the figures of ``granlmp reproduce``."""
-    import json
     import platform
 
-    from granlmp.rundir import _clean
     rep = _Report(out)
     rep.add("# The paper reproduced: Grossman, Zhou & Ben-Naim, PRE 55, 4200 (1997)", "",
             f"Made by `granlmp reproduce --out {out}{' --quick' if quick else ''} --jobs {jobs}` on "
@@ -528,4 +526,4 @@ def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs:
         rep.add(f"| {t.key} | {t.engine} | {s['status']} | {s['wall_time_s']:.1f} | {settings} |")
     rep.add("")
     (out / "report.md").write_text("\n".join(rep.lines))
-    (out / "results.json").write_text(json.dumps(_clean(rep.results), indent=2) + "\n")
+    write_json(out / "results.json", rep.results)

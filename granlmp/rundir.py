@@ -56,6 +56,11 @@ def _clean(value):
     return value
 
 
+def write_json(path, data) -> None:
+    """JSON file written atomically, NaN and inf as null (every JSON output of the project)."""
+    _atomic_write(Path(path), json.dumps(_clean(data), indent=2) + "\n")
+
+
 def _cell(value) -> str:
     value = float(value)
     return repr(value) if math.isfinite(value) else ""
@@ -97,7 +102,7 @@ class RunDir:
         if missing:
             raise ValueError(f"summary lacks keys {missing}")
         summary = dict(summary, **self.steady_state_fields())
-        _atomic_write(self.summary_file, json.dumps(_clean(summary), indent=2) + "\n")
+        write_json(self.summary_file, summary)
 
     def steady_state_fields(self) -> dict:
         """``steady_state`` (steady / transient / undetermined), its numbers and a warning."""

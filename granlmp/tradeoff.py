@@ -62,7 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.compare import compare_quantity
-from granlmp.rundir import RunDir, _clean
+from granlmp.rundir import RunDir, write_json
 from granlmp.runner import RunTask, run_state, run_tasks
 from granlmp.scene import Scene, SceneError, load_scene
 
@@ -373,7 +373,7 @@ def main(args) -> int:
             failures[key] = line.split("): ", 1)[1] if "): " in line else line
 
     # ---- tasks
-    tasks, scenes, rows_order = [], {}, []
+    tasks, scenes = [], {}
     scenes["reference"] = scene
     tasks.append(RunTask("reference", scene, "reference", runs_dir / "reference"))
     for k in range(1, n_seeds + 1):
@@ -502,7 +502,7 @@ def main(args) -> int:
                      time.monotonic() - started, sigma_density, ens.k, (n_new, len(tasks)), resolvable,
                      lammps_seeds)
     _write_csv(out / "tradeoff.csv", rows)
-    (out / "tradeoff.json").write_text(json.dumps(_clean(result["json"]), indent=2) + "\n")
+    write_json(out / "tradeoff.json", result["json"])
     (out / "tradeoff.md").write_text(result["md"])
     _write_plot(out / "tradeoff.png", rows, noise_floor)
     log(f"wrote {out}/tradeoff.csv, tradeoff.md, tradeoff.png, tradeoff.json")

@@ -11,7 +11,6 @@ hold, 1 otherwise.
 
 from __future__ import annotations
 
-import json
 import math
 import platform
 import time
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.compare import cross_check, energy_balance
-from granlmp.rundir import RunDir, _clean
+from granlmp.rundir import RunDir, write_json
 from granlmp.runner import RunTask, run_tasks
 from granlmp.scene import load_scene
 
@@ -146,7 +145,7 @@ def main(args) -> int:
                                   for k, b in balances.items()},
                "momentum_balance": momentum,
                "summaries": summaries, "wall_time_s": time.monotonic() - t0}
-    (out / "validate.json").write_text(json.dumps(_clean(results), indent=2) + "\n")
+    write_json(out / "validate.json", results)
     (out / "report.md").write_text(_report(scene, args.scene, cc, balances, momentum, summaries,
                                            verdict, theory is not None))
     log(cc.table())
