@@ -23,7 +23,6 @@ a sample interval is a whole number of steps.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import pickle
@@ -39,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from granlmp.placement import STREAM_ENGINE, initial_state, rng_streams
-from granlmp.rundir import RunDir, TimeseriesWriter
+from granlmp.rundir import RunDir, TimeseriesWriter, write_json
 from granlmp.scene import Scene
 
 INPUT_FILE = Path(__file__).resolve().parent.parent / "inputs" / "lammps" / "heated_box.in"
@@ -284,6 +283,21 @@ def _gather(lmp, name: str, n: int) -> np.ndarray:
     return np.ctypeslib.as_array(data).reshape(n, 3).astype(float)
 
 
+def run_interval(lmp, steps: int, reopen: bool) -> None:
+    """One sample interval of the input's run with one pair of event files.
+
+    ``reopen``: open the event dumps anew (heated_box.in opens them for the
+    first interval).  They are closed at the end, so that the files are complete
+    when read (the dumps are not flushed every step).
+    """
+    if reopen:
+        for cmd in ("${open_walls}", "${modify_walls}", "${open_contacts}", "${modify_contacts}"):
+            lmp.command(cmd)
+    lmp.command(f"run {steps} post no")
+    lmp.command("undump walls")
+    lmp.command("undump contacts")
+
+
 def _read_events(path: Path, ncols: int) -> tuple[np.ndarray, np.ndarray]:
     """Rows of a LAMMPS event dump (most steps empty): (steps (M,), values (M, ncols)).
 
@@ -292,18 +306,19 @@ def _read_events(path: Path, ncols: int) -> tuple[np.ndarray, np.ndarray]:
     skipped, so that an event at an interval boundary is counted once.
     """
     text = path.read_text() if path.exists() else ""
-    steps, rows = [], []
+    steps, counts, bodies = [], [], []
     for chunk in text.split("ITEM: TIMESTEP\n")[2:]:
-        lines = chunk.split("\n")
-        count = int(lines[2])
-        if count == 0:
+        # step, ITEM: NUMBER OF ATOMS, count, ITEM: BOX BOUNDS, 3 bounds, ITEM: ATOMS, rows
+        head = chunk.split("\n", 4)
+        if head[2] == "0":
             continue
-        body = np.array(" ".join(lines[8:8 + count]).split(), dtype=float).reshape(count, ncols)
-        steps.append(np.full(count, int(lines[0])))
-        rows.append(body)
-    if not rows:
+        steps.append(head[0])
+        counts.append(head[2])
+        bodies.append(head[4].split("\n", 4)[4])
+    if not steps:
         return np.zeros(0, dtype=np.int64), np.zeros((0, ncols))
-    return np.concatenate(steps), np.concatenate(rows)
+    rows = np.fromstring(" ".join(bodies), sep=" ").reshape(-1, ncols)
+    return np.repeat(np.array(steps, dtype=np.int64), np.array(counts, dtype=np.int64)), rows
 
 
 #: |B - A| above this is a wall reflection (A = B to rounding, ~1e-16 |v|, otherwise).
@@ -500,15 +515,9 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             lmp.command(f"variable stopflag equal {flag}")
             loop0 = time.perf_counter()
             try:
-                if not first:  # one interval per event file; a new dump needs a setup
-                    for cmd in ("undump walls", "undump contacts", "${open_walls}", "${modify_walls}",
-                                "${open_contacts}", "${modify_contacts}"):
-                        lmp.command(cmd)
-                lmp.command(f"run {nint} post no")
+                run_interval(lmp, nint, reopen=not first)
             except Exception as err:
-                lost = re.search(r"original (\d+) current (\d+)", str(err))
-                if lost:
-                    state.atoms_lost = int(lost.group(1)) - int(lost.group(2))
+                state.atoms_lost = max(state.atoms_lost, _atoms_lost(err))
                 raise RunError(_classify(err)) from None
             state.loop_time += time.perf_counter() - loop0
             state.atom_steps += float(nint) * n
@@ -566,7 +575,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                                "raise lammps.stiffness")
             if stop_all:
                 break
-            if k % checkpoint_every == 0 or k == k_end:
+            if k % checkpoint_every == 0 and k < k_end:  # the last one follows the loop
                 _checkpoint(lmp, rank, rd, state, restart)
         else:
             status = "complete"
@@ -657,6 +666,12 @@ def _lammps_message(err: Exception) -> str:
         if "ERROR" in ln:
             return ln
     return text[0] if text else type(err).__name__
+
+
+def _atoms_lost(err: Exception) -> int:
+    """Atoms LAMMPS reports lost in its error ("Lost atoms: original N current M"), else 0."""
+    lost = re.search(r"original (\d+) current (\d+)", str(err))
+    return int(lost.group(1)) - int(lost.group(2)) if lost else 0
 
 
 def _classify(err: Exception) -> str:
@@ -785,35 +800,45 @@ def _bare_rate(scene: Scene, workdir: Path, n_procs: int, events: int) -> float:
     cmd = ([mpiexec_path(), "-n", str(n_procs)] if n_procs > 1 else []) + \
         [lmp, "-in", str(INPUT_FILE), "-log", str(workdir / LOG_NAME), "-screen", "none"] + command_line(variables)
     subprocess.run(cmd, check=True)
-    rates = re.findall(r"([0-9.]+) Matom-step/s", (workdir / LOG_NAME).read_text())
-    return float(rates[-1]) * 1e6
+    # every run of the sampling window (run ... every splits it into one run per
+    # interval): total atom-steps over total loop time, as the engine counts them
+    loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms",
+                       (workdir / LOG_NAME).read_text())
+    seconds = sum(float(t) for t, steps, _ in loops if int(steps) > 0)
+    atom_steps = sum(float(steps) * int(atoms) for _, steps, atoms in loops)
+    return atom_steps / seconds
 
 
 def bench_main(argv=None) -> int:
     """The benchmark of issue 4: bare lmp vs the engine, atom-steps per second, 1 and 2 ranks.
 
     N = 1000 at area fraction 0.3, r = 0.99, default lammps settings (full
-    engine: profiles, histograms, wall and flight tallies), and N = 10^4.
-    Prints a table and writes benchmarks/results/lammps.json.
+    engine: profiles, histograms, wall and flight tallies), and N = 10^4.  Each
+    rate is the best of ``--repeat`` runs (a loaded machine only slows runs down).
+    Prints a table and writes benchmarks/results/lammps.json and lammps.md.
     """
     import tempfile
     ap = argparse.ArgumentParser(prog="granlmp bench lammps")
-    ap.add_argument("--time", type=float, default=6.0, help="simulated time per N = 1000 case")
+    ap.add_argument("--time", type=float, default=6.0, help="simulated time per case")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per rate; the best is kept")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "benchmarks" / "results"
                                          / "lammps.json"))
     args = ap.parse_args(argv)
-    results = {"lammps_version": None, "cases": []}
+    results = {"lammps_version": None, "repeat": args.repeat, "cases": []}
     with tempfile.TemporaryDirectory() as tmp:
-        for n, sim_time in ((1000, args.time), (10000, max(2.0, args.time / 4.0))):
-            scene = _bench_scene(n, sim_time)
+        for n in (1000, 10000):
+            scene = _bench_scene(n, args.time)
             for ranks in (1, 2):
-                physics = _bare_rate(scene, Path(tmp) / f"phys{n}_{ranks}", ranks, events=0)
-                bare = _bare_rate(scene, Path(tmp) / f"bare{n}_{ranks}", ranks, events=1)
-                summary = run_scene(scene, Path(tmp) / f"eng{n}_{ranks}", quiet=True, n_procs=ranks)
-                engine = summary["atom_steps_per_second"]
-                wall = summary["steps"] * n / summary["wall_time_s"]
-                results["lammps_version"] = summary["engine_version"]
-                case = {"n_particles": n, "ranks": ranks, "simulated_time": sim_time,
+                physics = bare = wall = engine = 0.0
+                for rep in range(args.repeat):
+                    base = Path(tmp) / f"{n}_{ranks}_{rep}"
+                    physics = max(physics, _bare_rate(scene, base / "phys", ranks, events=0))
+                    bare = max(bare, _bare_rate(scene, base / "bare", ranks, events=1))
+                    summary = run_scene(scene, base / "eng", quiet=True, n_procs=ranks)
+                    engine = max(engine, summary["atom_steps_per_second"])
+                    wall = max(wall, summary["steps"] * n / summary["wall_time_s"])
+                    results["lammps_version"] = summary["engine_version"]
+                case = {"n_particles": n, "ranks": ranks, "simulated_time": args.time,
                         "bare_lmp_physics_atom_steps_per_s": physics,
                         "bare_lmp_atom_steps_per_s": bare, "engine_loop_atom_steps_per_s": engine,
                         "engine_wall_atom_steps_per_s": wall,
@@ -824,19 +849,32 @@ def bench_main(argv=None) -> int:
                       f"{bare / 1e6:7.3f} M, engine {wall / 1e6:7.3f} M atom-steps/s; engine overhead "
                       f"{100 * case['engine_overhead']:+.1f}%", flush=True)
     by = {(c["n_particles"], c["ranks"]): c for c in results["cases"]}
-    results["speedup_2_ranks_n10000_engine"] = (by[(10000, 2)]["engine_wall_atom_steps_per_s"]
-                                                / by[(10000, 1)]["engine_wall_atom_steps_per_s"])
-    results["speedup_2_ranks_n10000_bare"] = (by[(10000, 2)]["bare_lmp_physics_atom_steps_per_s"]
-                                              / by[(10000, 1)]["bare_lmp_physics_atom_steps_per_s"])
+    for key, label in (("engine_wall_atom_steps_per_s", "engine"), ("bare_lmp_atom_steps_per_s", "bare_events"),
+                       ("bare_lmp_physics_atom_steps_per_s", "bare")):
+        results[f"speedup_2_ranks_n10000_{label}"] = by[(10000, 2)][key] / by[(10000, 1)][key]
     load = os.getloadavg()
     results["load_average_at_end"] = load
     print(f"N=10000 speed-up 2 ranks / 1 rank: engine {results['speedup_2_ranks_n10000_engine']:.2f}x, "
+          f"bare with event dumps {results['speedup_2_ranks_n10000_bare_events']:.2f}x, "
           f"bare physics {results['speedup_2_ranks_n10000_bare']:.2f}x (load average {load[0]:.2f})")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    write_json(out, results)
+    rows = ["| N | ranks | bare lmp, physics | bare lmp, with event dumps | engine (wall clock) | engine overhead |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    for c in results["cases"]:
+        rows.append(f"| {c['n_particles']} | {c['ranks']} | {c['bare_lmp_physics_atom_steps_per_s'] / 1e6:.1f} M "
+                    f"| {c['bare_lmp_atom_steps_per_s'] / 1e6:.1f} M | {c['engine_wall_atom_steps_per_s'] / 1e6:.1f} M "
+                    f"| {100 * c['engine_overhead']:+.1f}% |")
+    out.with_suffix(".md").write_text(
+        f"# LAMMPS engine benchmark (`granlmp bench lammps`)\n\n"
+        f"LAMMPS {results['lammps_version']}; atom-steps per second, best of {args.repeat} runs of "
+        f"{args.time:g} time units each; area fraction 0.3, r = 0.99, default lammps settings. "
+        f"Load average at the end: {load[0]:.2f}.\n\n" + "\n".join(rows) + "\n\n"
+        f"Speed-up of 2 ranks over 1 at N = 10^4: engine {results['speedup_2_ranks_n10000_engine']:.2f}x, "
+        f"bare lmp with event dumps {results['speedup_2_ranks_n10000_bare_events']:.2f}x, "
+        f"bare lmp physics only {results['speedup_2_ranks_n10000_bare']:.2f}x.\n")
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(_worker())

@@ -343,3 +343,46 @@ def test_two_ranks_interrupted(tmp_path):
     assert summary["status"] == "interrupted" and (tmp_path / "run" / "lammps.restart").exists()
     assert RunDir(tmp_path / "run").read_scene() == scene
     assert len(ts.read_text().splitlines()) == round(summary["simulated_time"]) + 2  # header, t = 0
+
+
+def test_lost_atoms_message_from_real_lammps_error():
+    """A real LAMMPS "Lost atoms" error becomes the engine's message, naming the cause and the keys to change.
+
+    The engine's settings are validated so that a gas does not lose atoms (dt at
+    least 5 steps per contact, overlap below 10% of d), so the error is made
+    the way LAMMPS makes it: a disk shot out of a fixed box with no walls,
+    under the engine's own ``thermo_modify lost error``.
+    """
+    from granlmp.lammps_engine import _atoms_lost, _classify
+    from granlmp.lammps_loader import load_lammps
+    lmp = load_lammps().lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
+    try:
+        lmp.commands_string("""
+units lj
+dimension 2
+atom_style sphere
+boundary f f p
+region box block 0 10 0 10 -0.5 0.5
+create_box 1 box
+create_atoms 1 single 5 5 0
+create_atoms 1 single 2 5 0
+set type 1 diameter 1.0
+set type 1 mass 1.0
+velocity all set 0 0 0
+set atom 1 vx 100.0
+pair_style zero 1.0
+pair_coeff * *
+fix 1 all nve
+fix 2 all enforce2d
+timestep 0.01
+thermo 1
+thermo_modify lost error
+""")
+        with pytest.raises(Exception) as info:
+            lmp.command("run 20")
+    finally:
+        lmp.close()
+    assert _atoms_lost(info.value) == 1
+    message = _classify(info.value)
+    assert "lost atoms" in message.lower()
+    assert "lammps.steps_per_contact" in message and "lammps.stiffness" in message

@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from granlmp.lammps_engine import (INPUT_FILE, FlightTracker, _read_events, command_line, input_variables,
-                                   time_step, wall_tally, write_data_file)
+                                   run_interval, time_step, wall_tally, write_data_file)
 from granlmp.scene import scene_from_dict
 
 
@@ -31,11 +31,7 @@ def wall_events(scene, tmp_path, intervals):
     try:
         lmp.file(str(INPUT_FILE))
         for k in range(intervals):
-            if k:
-                for cmd in ("undump walls", "undump contacts", "${open_walls}", "${modify_walls}",
-                            "${open_contacts}", "${modify_contacts}"):
-                    lmp.command(cmd)
-            lmp.command(f"run {time_step(scene).steps_per_sample} post no")
+            run_interval(lmp, time_step(scene).steps_per_sample, reopen=k > 0)
             lmp.command("set group all z 0.0")
             rows.append(_read_events(tmp_path / "w.walls.events", 11)[1])
     finally:
