@@ -73,6 +73,9 @@ def cmd_run(args) -> int:
         scene = load_scene(args.scene)
         if args.set:
             scene = scene.with_overrides(dict(parse_override(s) for s in args.set))
+    if args.np > 1 and args.engine != "lammps":
+        raise SceneError("--np", f"{args.np} ranks: --np applies to --engine lammps only (the reference "
+                         "engine is serial; run independent scenes in parallel instead)")
     out = Path(args.out) if args.out else default_run_dir(scene, args.engine)
     summary = run_engine(scene, args.engine, out, resume=args.resume, quiet=args.quiet,
                          n_procs=args.np)
@@ -129,6 +132,17 @@ def cmd_tradeoff(args) -> int:
 
 
 # ----------------------------------------------------------------------------- parser
+def _count(text: str) -> int:
+    """argparse type of --np, --jobs, --seeds: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer; allowed >= 1") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is out of range; allowed >= 1")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="granlmp",
@@ -143,7 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, e.g. --set system.restitution=0.95 (repeatable)")
     p.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
-    p.add_argument("--np", type=int, default=1, help="MPI ranks for the LAMMPS engine (default 1)")
+    p.add_argument("--np", type=_count, default=1, help="MPI ranks for the LAMMPS engine (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_run)
 
@@ -176,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scene", nargs="?", default=str(DEFAULT_SCENE),
                    help=f"scene file (default {DEFAULT_SCENE.relative_to(SCENES_DIR.parent.parent)})")
     p.add_argument("--out", default="runs/validate", help="output directory (default runs/validate)")
-    p.add_argument("--np", type=int, default=1, help="MPI ranks for the LAMMPS run")
+    p.add_argument("--np", type=_count, default=1, help="MPI ranks for the LAMMPS run")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 
@@ -187,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="run the paper's scenes and write the reproduction report")
     p.add_argument("--out", required=True)
-    p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--jobs", type=_count, default=2, help="parallel processes (default 2)")
     p.add_argument("--quick", action="store_true", help="reduced version, same report structure")
     p.set_defaults(func=cmd_reproduce)
 
@@ -196,8 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--quick", action="store_true", help="two settings and one refusal: the machinery only")
     p.add_argument("--runs", help="directory of the runs (default OUT/runs); complete runs are reused")
-    p.add_argument("--jobs", type=int, default=2, help="parallel runs (default 2)")
-    p.add_argument("--seeds", type=int, help="reference seeds of the reference profile (default 8; --quick 3)")
+    p.add_argument("--jobs", type=_count, default=2, help="parallel runs (default 2)")
+    p.add_argument("--seeds", type=_count, help="reference seeds of the reference profile (default 8; --quick 3)")
     p.add_argument("--lammps-seeds", type=int, help="LAMMPS seeds per setting, compared as their mean (default 1)")
     p.add_argument("--settings", help="LAMMPS settings instead of the grid, e.g. hooke:1e5:15,hertz:1e5:5")
     p.set_defaults(func=cmd_tradeoff)

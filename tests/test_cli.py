@@ -82,3 +82,18 @@ def test_import_granlmp_does_not_import_lammps():
            "print('lammps' in sys.modules)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and res.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("args, message", [
+    (("run", str(DEFAULT_SCENE), "--engine", "lammps", "--np", "0"), "argument --np: 0 is out of range; allowed >= 1"),
+    (("run", str(DEFAULT_SCENE), "--np", "two"), "argument --np: 'two' is not an integer; allowed >= 1"),
+    (("reproduce", "--out", "never", "--jobs", "-1"), "argument --jobs: -1 is out of range; allowed >= 1"),
+    (("run", str(DEFAULT_SCENE), "--np", "2"), "--np: 2 ranks: --np applies to --engine lammps only"),
+])
+def test_bad_counts_exit_2(tmp_path, args, message):
+    """Rank and job counts are checked before anything runs: one line, exit 2, nothing written."""
+    out = subprocess.run([sys.executable, "-m", "granlmp.cli", *args], capture_output=True, text=True,
+                         timeout=120, cwd=tmp_path)
+    assert out.returncode == 2
+    assert message in out.stderr and "Traceback" not in out.stderr
+    assert not any(tmp_path.iterdir())
