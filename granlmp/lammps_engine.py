@@ -231,6 +231,7 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
         "restart_in": restart_in, "teq": repr(run.equilibration_time), "tsamp": repr(run.sampling_time),
         "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "events": str(events),
         "dump_every": str(dump_every), "out": prefix, "drive": drive,
+        "flights": str(int(scene.measure.mean_free_path)),
     }
 
 
@@ -283,19 +284,22 @@ def _gather(lmp, name: str, n: int) -> np.ndarray:
     return np.ctypeslib.as_array(data).reshape(n, 3).astype(float)
 
 
-def run_interval(lmp, steps: int, reopen: bool) -> None:
-    """One sample interval of the input's run with one pair of event files.
+def run_interval(lmp, steps: int, reopen: bool, flights: bool = True) -> None:
+    """One sample interval of the input's run with one set of event files.
 
     ``reopen``: open the event dumps anew (heated_box.in opens them for the
-    first interval).  They are closed at the end, so that the files are complete
-    when read (the dumps are not flushed every step).
+    first interval).  ``flights``: the contacts dump is on (``-var flights 1``).
+    The dumps are closed at the end, so that the files are complete when read
+    (they are not flushed every step).
     """
+    dumps = ("walls", "contacts") if flights else ("walls",)
     if reopen:
-        for cmd in ("${open_walls}", "${modify_walls}", "${open_contacts}", "${modify_contacts}"):
-            lmp.command(cmd)
+        for name in dumps:
+            lmp.command(f"${{open_{name}}}")
+            lmp.command(f"${{modify_{name}}}")
     lmp.command(f"run {steps} post no")
-    lmp.command("undump walls")
-    lmp.command("undump contacts")
+    for name in dumps:
+        lmp.command(f"undump {name}")
 
 
 def _read_events(path: Path, ncols: int) -> tuple[np.ndarray, np.ndarray]:
@@ -498,13 +502,15 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
         if rank == 0:
             writer = TimeseriesWriter(rd.timeseries_file, resume_after=state.time if resume else None)
             if not resume:
-                writer.write(0.0, state.ke0 / n, state.ke0, 0, 0.0, 0.0)
+                writer.write(0.0, state.ke0 / n, state.ke0, 0 if scene.measure.mean_free_path else float("nan"),
+                             0.0, 0.0)
         progress = _Progress(t_end, quiet or rank != 0, state.time)
         checkpoint_every = max(1, int(round(scene.run.sampling_time / scene.run.blocks / scene.run.sample_interval)))
         k = int(round(state.time / scene.run.sample_interval))
         walls_file = Path(variables["out"] + ".walls.events")
         contacts_file = Path(variables["out"] + ".contacts.events")
         half_dt = 0.5 * ts.dt
+        flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
         if state.flights is None:
             state.flights = FlightTracker(n)
         k_end = int(round(t_end / scene.run.sample_interval))
@@ -515,7 +521,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             lmp.command(f"variable stopflag equal {flag}")
             loop0 = time.perf_counter()
             try:
-                run_interval(lmp, nint, reopen=not first)
+                run_interval(lmp, nint, reopen=not first, flights=flights)
             except Exception as err:
                 state.atoms_lost = max(state.atoms_lost, _atoms_lost(err))
                 raise RunError(_classify(err)) from None
@@ -539,13 +545,16 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                                                  lammps_mod.LMP_TYPE_SCALAR)) > 0.5
             if rank == 0:
                 wsteps, wrows = _read_events(walls_file, 11)
-                csteps, crows = _read_events(contacts_file, 3)
                 tally = wall_tally(wrows, half_dt, length, width)
                 walls = (tally.energy_injected, tally.heated_hits, tally.impulse_far, tally.impulse_side)
-                collisions = 0.5 * len(crows)
-                start_x, flight_len = state.flights.update(np.concatenate([wsteps, csteps]),
-                                                           np.concatenate([wrows[:, 0], crows[:, 0]]),
-                                                           np.concatenate([wrows[:, 1:3], crows[:, 1:3]]))
+                if flights:
+                    csteps, crows = _read_events(contacts_file, 3)
+                    collisions = 0.5 * len(crows)
+                    start_x, flight_len = state.flights.update(
+                        np.concatenate([wsteps, csteps]), np.concatenate([wrows[:, 0], crows[:, 0]]),
+                        np.concatenate([wrows[:, 1:3], crows[:, 1:3]]))
+                else:  # not tracked: the counts stay NaN (null in summary.json, empty in timeseries.csv)
+                    collisions = float("nan")
                 state.collisions += collisions
                 state.injected += walls[0]
                 state.hits += walls[1]
@@ -566,8 +575,9 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                                   velocities=vel[:, :2].copy())
                     state.sampler.sample(frame)
                     # flights that ended in this interval, in the block of its middle
-                    state.sampler.add_flights(start_x, flight_len, t - 0.5 * scene.run.sample_interval)
-                writer.write(t, ke / n, ke, int(round(state.collisions)), state.injected,
+                    if flights:
+                        state.sampler.add_flights(start_x, flight_len, t - 0.5 * scene.run.sample_interval)
+                writer.write(t, ke / n, ke, state.collisions, state.injected,
                              state.injected - (ke - state.ke0))
                 progress.update(t)
             if overlap > MAX_OVERLAP:
@@ -637,7 +647,7 @@ def _finish(scene: Scene, rd: RunDir, state: _State, status: str, version, ts: T
     summary = {
         "engine": "lammps", "engine_version": version, "seed": scene.run.seed, "status": status,
         "wall_time_s": state.wall_time, "simulated_time": state.time, "sampling_time": sampling_done,
-        "n_particles": scene.system.n_particles, "collisions_sampled": int(round(w["collisions"])),
+        "n_particles": scene.system.n_particles, "collisions_sampled": _count_or_none(w["collisions"]),
         "wall_hits_sampled": int(round(w["hits"])), "energy_injected": w["injected"],
         "energy_dissipated": dissipated,
         "pressure_far_wall": w["far"] / (sampling_done * scene.system.width) if sampling_done > 0 else None,
@@ -653,6 +663,11 @@ def _finish(scene: Scene, rd: RunDir, state: _State, status: str, version, ts: T
                                         if sampling_done > 0 else None)
     rd.write_summary(summary)
     return summary
+
+
+def _count_or_none(value: float):
+    """A tallied count as an int; None (JSON null) when it was not tracked (NaN)."""
+    return int(round(value)) if math.isfinite(value) else None
 
 
 def _last_ke(rd: RunDir) -> float:

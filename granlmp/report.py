@@ -17,6 +17,11 @@ def _plt():
     return plt
 
 
+def _or_dash(value) -> str:
+    """A summary value for a table cell; "not tracked" for null."""
+    return "not tracked" if value is None else str(value)
+
+
 def write_runs_report(rundirs: list[Path], out: Path) -> None:
     """Profiles of each run (one series per run) and a table of their summaries."""
     from analysis.plots import profile_figure
@@ -29,7 +34,7 @@ def write_runs_report(rundirs: list[Path], out: Path) -> None:
         runs[label] = rd.read_profiles()
         rows.append(f"| {path} | {summary['engine']} | {summary['status']} | "
                     f"{summary['n_particles']} | {summary['simulated_time']:.4g} | "
-                    f"{summary['wall_time_s']:.1f} | {summary['collisions_sampled']} |")
+                    f"{summary['wall_time_s']:.1f} | {_or_dash(summary['collisions_sampled'])} |")
     quantities = ["density_ratio", "temperature", "temperature_plus", "temperature_minus",
                   "mean_speed"]
     if any(np.isfinite(p["mean_free_path"]).any() for p in runs.values()):

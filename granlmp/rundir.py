@@ -66,6 +66,12 @@ def _cell(value) -> str:
     return repr(value) if math.isfinite(value) else ""
 
 
+def _count_cell(value) -> str:
+    """A count as an integer cell; empty when it was not tracked (NaN)."""
+    value = float(value)
+    return str(int(round(value))) if math.isfinite(value) else ""
+
+
 class RunDir:
     """One run's directory.
 
@@ -188,7 +194,7 @@ class TimeseriesWriter:
 
     def write(self, time, temperature, kinetic_energy, collisions, energy_injected, energy_dissipated):
         self._writer.writerow([repr(float(time)), repr(float(temperature)), repr(float(kinetic_energy)),
-                               str(int(collisions)), repr(float(energy_injected)),
+                               _count_cell(collisions), repr(float(energy_injected)),
                                repr(float(energy_dissipated))])
         self._fh.flush()
 

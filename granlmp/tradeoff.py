@@ -451,7 +451,7 @@ def main(args) -> int:
             s = summaries[key]
             row = _row(key, "reference", scenes[key], status=s["status"], wall_time_s=s["wall_time_s"], tc=tc,
                        collisions_per_second=s.get("collisions_per_second", math.nan),
-                       tc_collision_fraction=s.get("tc_collisions_sampled", 0) / max(s.get("collisions_sampled", 0), 1))
+                       tc_collision_fraction=s.get("tc_collisions_sampled", 0) / max(s.get("collisions_sampled") or 0, 1))
             _fill_errors(row, RunDir(runs_dir / key).read_profiles(), ens)
         else:
             row = _row(key, "reference", scenes[key], status="failed", tc=tc, message=failures.get(key, "failed"))

@@ -386,3 +386,31 @@ thermo_modify lost error
     message = _classify(info.value)
     assert "lost atoms" in message.lower()
     assert "lammps.steps_per_contact" in message and "lammps.stiffness" in message
+
+
+def test_no_contact_tracking_without_mean_free_path(tmp_path):
+    """measure.mean_free_path = false: LAMMPS runs without compute contact/atom or the contacts dump.
+
+    The collision count is then not tracked (null in summary.json, empty in
+    timeseries.csv, the mean free path column empty), while the wall tallies,
+    which do not need contacts, are the same as with tracking for the same seed
+    (the trajectory does not depend on what is measured).
+    """
+    tracked = run_scene(small_scene(), tmp_path / "tracked", quiet=True)
+    scene = small_scene(measure={"mean_free_path": False})
+    summary = run_scene(scene, tmp_path / "plain", quiet=True)
+    assert summary["status"] == "complete" and summary["collisions_sampled"] is None
+    assert not (tmp_path / "plain" / "lammps.contacts.events").exists()
+    assert (tmp_path / "tracked" / "lammps.contacts.events").exists()
+    import re
+    executed = [ln for ln in (tmp_path / "plain" / "lammps.log").read_text().splitlines()
+                if not ln.lstrip().startswith("#")]
+    assert not any(re.match(r"(compute\s+ncontact|dump\s+contacts)\b", ln) for ln in executed)
+    tracked_log = (tmp_path / "tracked" / "lammps.log").read_text().splitlines()
+    assert any(re.match(r"compute\s+ncontact\b", ln) for ln in tracked_log)
+    ts = RunDir(tmp_path / "plain").read_timeseries()
+    assert np.all(np.isnan(ts["collisions"]))
+    assert np.all(np.isnan(RunDir(tmp_path / "plain").read_profiles()["mean_free_path"]))
+    for key in ("energy_injected", "wall_hits_sampled", "pressure_far_wall", "pressure_side_walls"):
+        assert summary[key] == pytest.approx(tracked[key], rel=1e-12), key
+    assert tracked["collisions_sampled"] > 100
