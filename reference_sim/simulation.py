@@ -49,8 +49,10 @@ _INIT_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "coll_t", "partner", "pc
 def _one_block(st: dict) -> dict:
     """The same arrays as views of one allocation (all are 8-byte types).
 
-    One block of tens of MB is eligible for transparent huge pages, so the random
-    accesses of the event loop at large N miss the TLB less.
+    One block of tens of MB can be backed by transparent huge pages where the
+    system grants them unasked (THP ``always``); where it grants them only on
+    request (``madvise``, as on the benchmark machine) an madvise'd mapping was
+    measured and made no difference (docs/reference_engine.md), so none is made.
     """
     names = [k for k in st if k != "urand"]  # urand is replaced at every refill
     total = sum(st[k].size for k in names)
