@@ -27,6 +27,11 @@ PAPER_GAMMA, PAPER_ALPHA = 2.26, 1.15
 ENGINE_LABELS = {"reference": "event-driven (exact)", "lammps": "LAMMPS (soft spheres)"}
 
 
+def _num(value, spec: str) -> str:
+    """A number for a report cell; an empty cell for None."""
+    return "" if value is None else format(value, spec)
+
+
 def momentum_balance(profiles: dict, summary: dict) -> dict:
     """P_xx(x) against its mean and against the far-wall pressure.
 
@@ -181,14 +186,14 @@ def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_
             lines.append(f"| {k} | {m['mean']:.4g} ± {m['mean_err']:.2g} | {m['chi2']:.1f} / {m['dof']} | "
                          f"{m['pressure_far_wall']:.4g} | {m['relative_difference_far_wall']:+.2%} |")
         else:
-            lines.append(f"| {k} | not measured by this engine | | {summaries[k].get('pressure_far_wall')} | |")
+            lines.append(f"| {k} | not measured by this engine | | {_num(summaries[k].get('pressure_far_wall'), '.4g')} | |")
     lines += ["", "## Runs", "",
               "| engine | version | wall time [s] | speed |", "| --- | --- | --- | --- |",
               f"| reference | {ref.get('engine_version')} | {ref.get('wall_time_s', 0):.1f} | "
               f"{ref.get('collisions_per_second', 0):.3g} collisions/s |",
               f"| lammps | {lmp.get('engine_version')} | {lmp.get('wall_time_s', 0):.1f} | "
-              f"{lmp.get('atom_steps_per_second', 0):.3g} atom-steps/s, dt = {lmp.get('timestep')}, "
-              f"max overlap {lmp.get('max_overlap')} d |", "",
+              f"{lmp.get('atom_steps_per_second', 0):.3g} atom-steps/s, dt = {_num(lmp.get('timestep'), '.4g')}, "
+              f"max overlap {_num(lmp.get('max_overlap'), '.3g')} d |", "",
               f"Python {platform.python_version()} on {platform.machine()}.", ""]
     if have_theory:
         lines += ["The solid line in the density panel is the paper's density equation (eq. zgen "
