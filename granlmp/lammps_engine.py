@@ -232,7 +232,47 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
         "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "events": str(events),
         "dump_every": str(dump_every), "out": prefix, "drive": drive,
         "flights": str(int(scene.measure.mean_free_path)),
+        "severy": str(stress_every(ts, lc.steps_per_contact)),
     }
+
+
+#: Target spacing of the collisional-stress samples, in contact times.
+STRESS_SAMPLE_CONTACTS = 6.0
+
+
+def stress_every(ts: "TimeStep", steps_per_contact: float) -> int:
+    """Steps between samples of the collisional stress: about STRESS_SAMPLE_CONTACTS contact times.
+
+    The divisor of the steps per sample interval nearest (in ratio) to that target, so
+    that the samples are uniform in time over every interval (fix ave/chunk needs the
+    interval to be a whole number of them).  Uniform sampling is unbiased at any
+    spacing.  Measured on the demo scene (mean P_xx error, loop speed): every 12 steps
+    +-0.0036 at 5.4 M atom-steps/s, every 89 (6 contact times) +-0.0038 at 7.1 M,
+    every 712 +-0.0088 at 7.0 M: beyond a few contact times apart the samples are
+    nearly independent, and closer ones cost without helping.
+    """
+    target = STRESS_SAMPLE_CONTACTS * max(1.0, steps_per_contact)
+    n = ts.steps_per_sample
+    divisors = [d for d in range(1, n + 1) if n % d == 0]
+    return min(divisors, key=lambda d: abs(math.log(d / target)))
+
+
+def read_stress(path: Path, bins: int, offset: int = 0) -> tuple[np.ndarray, int]:
+    """The newest block of ``PREFIX.stress`` after byte ``offset``, and the offset after it.
+
+    Values: the mean per-bin sum of the per-atom pair virial s_xx over one interval,
+    shape (bins,), [energy] (pressure times area); P_xx,coll = -value / (bin width W).
+    """
+    with open(path, "rb") as fh:
+        fh.seek(offset)
+        text = fh.read().decode()
+    rows = [ln.split() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+    if len(rows) < 1 + bins:
+        raise RunError(f"{path}: no complete stress block after byte {offset}")
+    block = rows[-(1 + bins):]
+    if len(block[0]) != 3 or int(block[0][1]) != bins:
+        raise RunError(f"{path}: the last stress block does not have the scene's {bins} bins")
+    return np.array([float(r[3]) for r in block[1:]]), offset + len(text.encode())
 
 
 def command_line(variables: dict[str, str]) -> list[str]:
@@ -509,6 +549,8 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
         k = int(round(state.time / scene.run.sample_interval))
         walls_file = Path(variables["out"] + ".walls.events")
         contacts_file = Path(variables["out"] + ".contacts.events")
+        stress_file = Path(variables["out"] + ".stress")
+        stress_offset = 0  # the input (re)creates the file, also on resume
         half_dt = 0.5 * ts.dt
         flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
         if state.flights is None:
@@ -577,6 +619,10 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                     # flights that ended in this interval, in the block of its middle
                     if flights:
                         state.sampler.add_flights(start_x, flight_len, t - 0.5 * scene.run.sample_interval)
+                    # the interval's collisional transfer: -(mean sum of s_xx per bin) x interval
+                    sxx, stress_offset = read_stress(stress_file, scene.measure.bins, stress_offset)
+                    state.sampler.add_collisional_stress_bins(-sxx * scene.run.sample_interval,
+                                                              t - 0.5 * scene.run.sample_interval)
                 writer.write(t, ke / n, ke, state.collisions, state.injected,
                              state.injected - (ke - state.ke0))
                 progress.update(t)

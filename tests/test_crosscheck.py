@@ -73,12 +73,16 @@ def test_pressure_is_the_same_on_the_walls_and_between_engines(demo_runs):
     ref, lmp = summaries["reference"], summaries["lammps"]
     for s in (ref, lmp):
         assert s["pressure_far_wall"] > 0 and s["pressure_side_walls"] > 0
-    # momentum balance: where the engine measures P_xx(x), it is flat and equals the
-    # far-wall pressure
+    # momentum balance, in both engines: P_xx(x) (kinetic + collisional) is flat and equals
+    # the far-wall pressure.  The reference engine bins every collision's impulse; LAMMPS
+    # the per-atom pair virial, sampled every ~6 contact times.  Measured on this scene:
+    # -0.13% (reference), -1.7% (LAMMPS, mean P_xx 0.7904 +- 0.0038, chi2 25.7 / 17);
+    # the bound, 3%, is about 3 errors of the difference (the wall pressure's own noise
+    # is ~1%: heated-wall power and mean T differ by 1-1.4 sigma between the engines).
     for engine, s in summaries.items():
         mb = momentum_balance(RunDir(out / engine).read_profiles(), s)
-        if mb["available"]:
-            assert mb["p_value"] > 1e-3 and abs(mb["relative_difference_far_wall"]) < 0.03, mb
+        assert mb["available"], engine
+        assert mb["p_value"] > 1e-3 and abs(mb["relative_difference_far_wall"]) < 0.03, mb
 
 
 def test_validate_reports_on_the_same_runs(demo_runs):
@@ -97,3 +101,4 @@ def test_validate_reports_on_the_same_runs(demo_runs):
     results = json.loads((out / "validate.json").read_text())
     assert results["verdict"] == "pass"
     assert results["momentum_balance"]["reference"]["available"]
+    assert results["momentum_balance"]["lammps"]["available"]

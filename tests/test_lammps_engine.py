@@ -414,3 +414,14 @@ def test_no_contact_tracking_without_mean_free_path(tmp_path):
     for key in ("energy_injected", "wall_hits_sampled", "pressure_far_wall", "pressure_side_walls"):
         assert summary[key] == pytest.approx(tracked[key], rel=1e-12), key
     assert tracked["collisions_sampled"] > 100
+
+
+def test_stress_sampling_divides_the_interval():
+    """The stress samples are uniform over every interval: their spacing divides it, near 6 contact times."""
+    from granlmp.lammps_engine import stress_every
+    ts = time_step(small_scene())
+    every = stress_every(ts, 15)
+    assert ts.steps_per_sample % every == 0
+    assert 45 <= every <= 180, (ts.steps_per_sample, every)
+    prime = type("T", (), {"steps_per_sample": 2137})
+    assert stress_every(prime, 15) in (1, 2137)
