@@ -187,6 +187,11 @@ def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_
                          f"{m['pressure_far_wall']:.4g} | {m['relative_difference_far_wall']:+.2%} |")
         else:
             lines.append(f"| {k} | not measured by this engine | | {_num(summaries[k].get('pressure_far_wall'), '.4g')} | |")
+    if momentum.get("lammps", {}).get("available"):
+        lines += ["", "The reference engine bins each collision's impulse along the segment between the "
+                  "two centres (method of planes). LAMMPS places each contact's virial at the two centres "
+                  "(per-atom virial), which biases the bins within about 2 d of a wall and where the disks "
+                  "form layers, so its chi2 about the mean grows with the run's length (docs/lammps_engine.md)."]
     lines += ["", "## Runs", "",
               "| engine | version | wall time [s] | speed |", "| --- | --- | --- | --- |",
               f"| reference | {ref.get('engine_version')} | {ref.get('wall_time_s', 0):.1f} | "

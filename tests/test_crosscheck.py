@@ -78,7 +78,9 @@ def test_pressure_is_the_same_on_the_walls_and_between_engines(demo_runs):
     # the per-atom pair virial, sampled every ~6 contact times.  Measured on this scene:
     # -0.13% (reference), -1.7% (LAMMPS, mean P_xx 0.7904 +- 0.0038, chi2 25.7 / 17);
     # the bound, 3%, is about 3 errors of the difference (the wall pressure's own noise
-    # is ~1%: heated-wall power and mean T differ by 1-1.4 sigma between the engines).
+    # is ~1%: heated-wall power and mean T differ by 1-1.4 sigma between the engines),
+    # above the LAMMPS estimator's own bias (-1.0% and -1.1% in runs 4x longer: the
+    # per-atom virial is not the method of planes near the walls, docs/lammps_engine.md).
     for engine, s in summaries.items():
         mb = momentum_balance(RunDir(out / engine).read_profiles(), s)
         assert mb["available"], engine
