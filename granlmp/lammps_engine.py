@@ -265,14 +265,14 @@ def read_stress(path: Path, bins: int, offset: int = 0) -> tuple[np.ndarray, int
     """
     with open(path, "rb") as fh:
         fh.seek(offset)
-        text = fh.read().decode()
-    rows = [ln.split() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+        data = fh.read()
+    rows = [ln.split() for ln in data.decode().splitlines() if ln.strip() and not ln.startswith("#")]
     if len(rows) < 1 + bins:
         raise RunError(f"{path}: no complete stress block after byte {offset}")
     block = rows[-(1 + bins):]
     if len(block[0]) != 3 or int(block[0][1]) != bins:
         raise RunError(f"{path}: the last stress block does not have the scene's {bins} bins")
-    return np.array([float(r[3]) for r in block[1:]]), offset + len(text.encode())
+    return np.array([float(r[3]) for r in block[1:]]), offset + len(data)
 
 
 def command_line(variables: dict[str, str]) -> list[str]:
@@ -539,11 +539,11 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
             state = _State(sampler=SceneSampler.for_scene(scene) if rank == 0 else None, time=0.0, ke0=ke0,
                            window={"collisions": 0.0, "injected": 0.0, "hits": 0.0, "far": 0.0, "side": 0.0},
                            ke_window_start=ke0 if t_eq == 0 else float("nan"))
+        flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
         if rank == 0:
             writer = TimeseriesWriter(rd.timeseries_file, resume_after=state.time if resume else None)
             if not resume:
-                writer.write(0.0, state.ke0 / n, state.ke0, 0 if scene.measure.mean_free_path else float("nan"),
-                             0.0, 0.0)
+                writer.write(0.0, state.ke0 / n, state.ke0, 0 if flights else float("nan"), 0.0, 0.0)
         progress = _Progress(t_end, quiet or rank != 0, state.time)
         checkpoint_every = max(1, int(round(scene.run.sampling_time / scene.run.blocks / scene.run.sample_interval)))
         k = int(round(state.time / scene.run.sample_interval))
@@ -552,7 +552,6 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
         stress_file = Path(variables["out"] + ".stress")
         stress_offset = 0  # the input (re)creates the file, also on resume
         half_dt = 0.5 * ts.dt
-        flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
         if state.flights is None:
             state.flights = FlightTracker(n)
         k_end = int(round(t_end / scene.run.sample_interval))

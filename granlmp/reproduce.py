@@ -8,11 +8,11 @@ The analysis is :mod:`granlmp.report`.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 from granlmp.paths import SCENES_DIR
+from granlmp.rundir import write_json
 from granlmp.runner import RunTask, load_task_scene, run_tasks
 
 #: restitution values of the decay-length sweeps (scene files inputs/scenes/fig2, fig3)
@@ -76,7 +76,7 @@ def main(args) -> int:
     manifest = {"tasks": [{"key": t.key, "engine": t.engine, "dir": str(t.out.relative_to(out)),
                            "group": t.extra.get("group")} for t in tasks],
                 "quick": args.quick, "jobs": args.jobs, "command_wall_time_s": wall}
-    (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    write_json(out / "manifest.json", manifest)
     write_reproduction_report(out, tasks, summaries, quick=args.quick, jobs=args.jobs,
                               command_wall_time=wall)
     missing = [t.key for t in tasks if t.key not in summaries]

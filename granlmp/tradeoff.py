@@ -62,6 +62,7 @@ from pathlib import Path
 import numpy as np
 
 from analysis.compare import compare_quantity
+from granlmp.report import fmt_cell
 from granlmp.rundir import RunDir, write_json
 from granlmp.runner import RunTask, run_state, run_tasks
 from granlmp.scene import Scene, SceneError, load_scene
@@ -339,10 +340,6 @@ def _fmt_pct(x) -> str:
     return "" if x is None or not math.isfinite(x) else f"{100 * x:.2f}%"
 
 
-def _fmt(x, spec=".3g") -> str:
-    return "" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
-
-
 def main(args) -> int:
     """The command: ``args.scene``, ``args.out``, ``args.quick`` (and ``runs``, ``jobs``)."""
     scene = load_scene(args.scene)
@@ -596,7 +593,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
               "| quantity | noise floor: mean abs rel. diff., one seed against the others | seed scatter / block error (rms over bins; 1 = honest block errors) |",
               "| --- | --- | --- |"]
     for q in QUANTITIES:
-        lines.append(f"| {q} | {_fmt_pct(floor[q])} | {_fmt(scatter[q]['rms_ratio'], '.2f')} |")
+        lines.append(f"| {q} | {_fmt_pct(floor[q])} | {fmt_cell(scatter[q]['rms_ratio'], '.2f')} |")
     lines += ["", "Where the seed scatter exceeds the block errors (ratio well above 1, with "
               f"{n_seeds} seeds the ratio itself is uncertain by ~{100 / math.sqrt(2 * (n_seeds - 1)):.0f}%), "
               "the blocks are shorter than the gas's correlation time and block errors would overstate "
@@ -605,7 +602,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     lines += ["## LAMMPS grid", "",
               "rel = mean |relative difference| over bins against the reference profile (seed mean); sys = noise-corrected "
               "rms relative difference (0: not resolved from noise); max|z| (errors from the seed scatter) against the Bonferroni bound "
-              f"{_fmt(runs[0]['density_ratio_z_bound'] if runs else math.nan, '.2f')}. e_eff: effective "
+              f"{fmt_cell(runs[0]['density_ratio_z_bound'] if runs else math.nan, '.2f')}. e_eff: effective "
               "restitution, head-on at relative speed 2 sqrt(T_w) at the run's time step, averaged over 16 "
               "contact phases; (e_eff - r)/(1 - r) beside it.", "",
               "| setting | status | wall [s] | Matom-steps/s | dt | max overlap [d] | (e_eff-r)/(1-r) | "
@@ -618,7 +615,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
         if r["status"] != "complete":
             lines.append(f"| {label} | {r['status']}: {r['message']} | | | | | | | | |")
             continue
-        cells = [f"{_fmt_pct(r[f'{q}_rel'])} / {_fmt_pct(r[f'{q}_sys'])} / {_fmt(r[f'{q}_max_abs_z'], '.1f')}"
+        cells = [f"{_fmt_pct(r[f'{q}_rel'])} / {_fmt_pct(r[f'{q}_sys'])} / {fmt_cell(r[f'{q}_max_abs_z'], '.1f')}"
                  for q in QUANTITIES]
         lines.append(f"| {label} | complete | {r['wall_time_s']:.1f} | {r['atom_steps_per_second'] / 1e6:.2f} | "
                      f"{r['timestep']:.3g} | {r['max_overlap']:.3g} | {_fmt_pct(r['restitution_relative_error'])} | "
@@ -706,7 +703,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
                 lines.append(f"| {r['tc']:g} | {r['status']}: {r['message']} | | | | | |")
             else:
                 lines.append(f"| {r['tc']:g} | complete | {r['wall_time_s']:.2f} | {r['tc_collision_fraction']:.2e} | "
-                             + " | ".join(f"{_fmt_pct(r[f'{q}_rel'])} / {_fmt(r[f'{q}_max_abs_z'], '.1f')}"
+                             + " | ".join(f"{_fmt_pct(r[f'{q}_rel'])} / {fmt_cell(r[f'{q}_max_abs_z'], '.1f')}"
                                           for q in QUANTITIES) + " |")
             tc_json.append({k: r[k] for k in ("tc", "status", "message", "wall_time_s", "tc_collision_fraction")}
                            | {f"{q}_rel": r[f"{q}_rel"] for q in QUANTITIES}
@@ -724,8 +721,8 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
               "| mode | wall [s] | events in the kernel | kernel events/s | kernel collisions/s |", "| --- | --- | --- | --- | --- |"]
     for name in ("compiled", "interpreted"):
         s = speed[name]
-        lines.append(f"| {name} | {s['wall_time_s']:.2f} | {s['events']} | {_fmt(s['kernel_events_per_second'])} | "
-                     f"{_fmt(s['kernel_collisions_per_second'])} |")
+        lines.append(f"| {name} | {s['wall_time_s']:.2f} | {s['events']} | {fmt_cell(s['kernel_events_per_second'])} | "
+                     f"{fmt_cell(s['kernel_collisions_per_second'])} |")
     lines += ["", f"Compiled is {ratio:.0f}x faster in the event loop.", ""]
     command = _command(args, quick)
     js = {"scene": scene.name, "command": command, "density_ratio": scene.density_ratio, "n_particles": scene.system.n_particles,
@@ -777,9 +774,9 @@ def readme(dirs: list[str]) -> str:
                      f"{js['sampling_time']:g} | {_fmt_pct(ref['mean_density_error_bar'])} | "
                      f"{ref['wall_time_s']:.2f}, {k * ref['wall_time_s']:.3g} | "
                      f"{b.get('setting', 'none')}{' (floor above 1%: not certified)' if unresolved and b else ''} | "
-                     f"{_fmt(b.get('wall_time_s'), '.1f')}, {_fmt(k * b['wall_time_s'] if b else None, '.3g')} | "
-                     f"{_fmt(df.get('wall_time_s'), '.1f')}, {_fmt_pct(df.get('density_ratio_rel'))} / "
-                     f"{_fmt_pct(df.get('density_ratio_sys'))}, {_fmt(k * df['wall_time_s'] if df else None, '.3g')} | "
+                     f"{fmt_cell(b.get('wall_time_s'), '.1f')}, {fmt_cell(k * b['wall_time_s'] if b else None, '.3g')} | "
+                     f"{fmt_cell(df.get('wall_time_s'), '.1f')}, {_fmt_pct(df.get('density_ratio_rel'))} / "
+                     f"{_fmt_pct(df.get('density_ratio_sys'))}, {fmt_cell(k * df['wall_time_s'] if df else None, '.3g')} | "
                      f"{_fmt_pct(fl['density_ratio'])} / {_fmt_pct(fl['temperature'])} / {_fmt_pct(fl['mean_free_path'])} |")
         if df:
             ratio = df["wall_time_s"] / ref["wall_time_s"]
@@ -841,9 +838,9 @@ def readme(dirs: list[str]) -> str:
         for label, r in (("default", js.get("default")), ("cheapest, density sys < 1%", js.get("cheapest_row"))):
             if r:
                 lines.append(f"| {Path(d).name} | {label}: {Setting(r['normal_model'], r['stiffness'], r['steps_per_contact']).label} | "
-                             f"{_fmt_pct(r['restitution_relative_error'])} | {_fmt(r['max_overlap'], '.3g')} | "
+                             f"{_fmt_pct(r['restitution_relative_error'])} | {fmt_cell(r['max_overlap'], '.3g')} | "
                              f"{_fmt_pct(r['density_ratio_sys'])} | {_fmt_pct(r['temperature_sys'])} | "
-                             f"{_fmt_pct(r['mean_free_path_sys'])} | {_fmt(r['wall_time_s'], '.1f')} |")
+                             f"{_fmt_pct(r['mean_free_path_sys'])} | {fmt_cell(r['wall_time_s'], '.1f')} |")
     resolved = []
     for d, js in zip(dirs, loaded):
         res = js.get("resolvable", js["noise_floor"])

@@ -19,17 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from analysis.compare import cross_check, energy_balance
+from granlmp.report import fmt_cell
 from granlmp.rundir import RunDir, write_json
 from granlmp.runner import RunTask, run_tasks
 from granlmp.scene import load_scene
 
 PAPER_GAMMA, PAPER_ALPHA = 2.26, 1.15
 ENGINE_LABELS = {"reference": "event-driven (exact)", "lammps": "LAMMPS (soft spheres)"}
-
-
-def _num(value, spec: str) -> str:
-    """A number for a report cell; an empty cell for None."""
-    return "" if value is None else format(value, spec)
 
 
 def momentum_balance(profiles: dict, summary: dict) -> dict:
@@ -186,7 +182,7 @@ def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_
             lines.append(f"| {k} | {m['mean']:.4g} ± {m['mean_err']:.2g} | {m['chi2']:.1f} / {m['dof']} | "
                          f"{m['pressure_far_wall']:.4g} | {m['relative_difference_far_wall']:+.2%} |")
         else:
-            lines.append(f"| {k} | not measured by this engine | | {_num(summaries[k].get('pressure_far_wall'), '.4g')} | |")
+            lines.append(f"| {k} | not measured by this engine | | {fmt_cell(summaries[k].get('pressure_far_wall'), '.4g')} | |")
     if momentum.get("lammps", {}).get("available"):
         lines += ["", "The reference engine bins each collision's impulse along the segment between the "
                   "two centres (method of planes). LAMMPS places each contact's virial at the two centres "
@@ -197,8 +193,8 @@ def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_
               f"| reference | {ref.get('engine_version')} | {ref.get('wall_time_s', 0):.1f} | "
               f"{ref.get('collisions_per_second', 0):.3g} collisions/s |",
               f"| lammps | {lmp.get('engine_version')} | {lmp.get('wall_time_s', 0):.1f} | "
-              f"{lmp.get('atom_steps_per_second', 0):.3g} atom-steps/s, dt = {_num(lmp.get('timestep'), '.4g')}, "
-              f"max overlap {_num(lmp.get('max_overlap'), '.3g')} d |", "",
+              f"{lmp.get('atom_steps_per_second', 0):.3g} atom-steps/s, dt = {fmt_cell(lmp.get('timestep'), '.4g')}, "
+              f"max overlap {fmt_cell(lmp.get('max_overlap'), '.3g')} d |", "",
               f"Python {platform.python_version()} on {platform.machine()}.", ""]
     if have_theory:
         lines += ["The solid line in the density panel is the paper's density equation (eq. zgen "
