@@ -13,6 +13,10 @@
   for an elastic gas with specular walls, whose equilibrium state is the same at
   every N: there only the algorithm's cost per collision differs.
 
+``--memory-scan`` measures the cost per collision of the elastic gas against the
+size of the state the kernels read at random, beside the latency of a dependent
+load over that many bytes (docs/reference_engine.md, "Speed").
+
 ``--tc-scan`` instead measures the effect of the TC time on a dense (area
 fraction 0.73, rho/rho_c = 0.8, the paper's dense limit) r = 0.9 gas: profiles
 of T and density against the smallest tc, the fraction of TC collisions and the
@@ -288,6 +292,142 @@ def collapse_scan(args) -> dict:
     return report
 
 
+# ----- the memory scan ------------------------------------------------------------------
+def _chase_kernel():
+    import numba
+
+    @numba.njit(cache=True)
+    def chase(nxt, steps):
+        """Follow the cycle nxt for ``steps`` loads, each address depending on the last."""
+        j = 0
+        for _ in range(steps):
+            j = nxt[j]
+        return j
+    return chase
+
+
+def chase_cycle(lines: int, seed: int = 1) -> np.ndarray:
+    """One random cycle through ``lines`` cache lines: nxt[8 a] = 8 b, a -> b, one int64 per line."""
+    stride = 8
+    order = np.random.default_rng(seed).permutation(lines)
+    nxt = np.zeros(lines * stride, dtype=np.int64)
+    nxt[order * stride] = np.roll(order, -1) * stride
+    return nxt
+
+
+def load_latency(nbytes: int, steps: int = 4_000_000, seed: int = 1) -> float:
+    """Time per dependent load [ns] over a random cyclic permutation of ``nbytes``.
+
+    One int64 per 64-byte cache line, so every load touches a new line: the latency
+    of the memory level that holds ``nbytes``, which is what a pair search pays when
+    it follows cell head -> disk -> next disk through a state of that size.
+    """
+    nxt = chase_cycle(max(2, nbytes // 64), seed)
+    chase = _chase_kernel()
+    chase(nxt, 1000)
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        chase(nxt, steps)
+        best = min(best, time.perf_counter() - t0)
+    return best / steps * 1e9
+
+
+def cache_sizes() -> dict:
+    """Data and unified cache sizes of CPU 0 [bytes] by level, from sysfs (empty if unknown)."""
+    out = {}
+    for index in sorted(Path("/sys/devices/system/cpu/cpu0/cache").glob("index*")):
+        try:
+            kind = (index / "type").read_text().strip()
+            level = int((index / "level").read_text())
+            size = (index / "size").read_text().strip()
+        except (OSError, ValueError):
+            continue
+        if kind == "Instruction":
+            continue
+        scale = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30}.get(size[-1], 1)
+        out[f"L{level}"] = int(size.rstrip("KMG")) * scale
+    return out
+
+
+def memory_scan(args) -> dict:
+    """Cost per collision against the size of the state, beside the latency of a load at that size.
+
+    The elastic equilibrium gas (r = 1, specular walls) of the scaling benchmark, whose
+    state is the same at every N, at each of ``--memory-sizes``; for each, the bytes the
+    kernels read at random (disks, cells, tree) and the measured latency of a dependent
+    load over that many bytes.  Each rate is the fastest of ``--repeat`` measurements.
+    """
+    from reference_sim.simulation import Simulation
+
+    report = {"machine_before": machine(), "caches": cache_sizes(), "memory": {}}
+    for n in args.memory_sizes:
+        scene = bench_scene(n, restitution=1.0, kind="specular")
+        sim = Simulation(scene, *initial_state(scene))
+        grow, fixed = sim.state_bytes()
+        _run_collisions(sim, 20 * n)
+        # the fastest of --repeat measurements: the machine's other load only ever slows a run
+        r = max((_run_collisions(sim, max(20 * n, args.memory_collisions)) for _ in range(args.repeat)),
+                key=lambda x: x["collisions_per_cpu_s"])
+        row = {"state_bytes": grow, "bytes_per_disk": grow / n, "fixed_buffer_bytes": fixed,
+               "collisions_per_cpu_s": r["collisions_per_cpu_s"],
+               "ns_per_collision": 1e9 / r["collisions_per_cpu_s"],
+               "events_per_collision": r["events"] / r["collisions"],
+               "load_latency_ns": load_latency(grow)}
+        report["memory"][str(n)] = row
+        print(f"N={n}: state {grow / 2**20:.2f} MiB ({row['bytes_per_disk']:.0f} B per disk), "
+              f"{row['collisions_per_cpu_s'] / 1e6:.3f} M collisions per CPU s "
+              f"({row['ns_per_collision']:.0f} ns each), dependent load over the state "
+              f"{row['load_latency_ns']:.1f} ns", flush=True)
+    lat = np.array([r["load_latency_ns"] for r in report["memory"].values()])
+    cost = np.array([r["ns_per_collision"] for r in report["memory"].values()])
+    if len(lat) >= 2:
+        # cost = compute + (loads that wait one after the other) x latency
+        slope, intercept = np.polyfit(lat, cost, 1)
+        report["fit"] = {"ns_per_collision_at_zero_latency": float(intercept),
+                         "serial_loads_per_collision": float(slope)}
+        print(f"ns per collision = {intercept:.0f} + {slope:.1f} x latency: about {slope:.0f} loads per "
+              "collision wait for one another", flush=True)
+    report["machine_after"] = machine()
+    return report
+
+
+def _size(nbytes: float) -> str:
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:g} {unit}"
+    return f"{nbytes:g} B"
+
+
+def plot_memory(report: dict, path: Path) -> None:
+    """Collisions per CPU second and load latency against the state size, caches marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(report["memory"].items())
+    size = np.array([r["state_bytes"] for _, r in rows]) / 2**20
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(size, [r["collisions_per_cpu_s"] / 1e6 for _, r in rows], "o-", color="C0")
+    for (n, r), s_mb in zip(rows, size):
+        ax.annotate(f"N={int(n):,}", (s_mb, r["collisions_per_cpu_s"] / 1e6), textcoords="offset points",
+                    xytext=(4, 6), fontsize=7)
+    ax.set_xscale("log")
+    ax.set_xlabel("state read at random by the kernels [MiB]")
+    ax.set_ylabel("M collisions per CPU second", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(size, [r["load_latency_ns"] for _, r in rows], "s--", color="C3")
+    ax2.set_ylabel("dependent load over that state [ns]", color="C3")
+    for level, nbytes in report.get("caches", {}).items():
+        if nbytes / 2**20 <= size.max() * 2:
+            ax.axvline(nbytes / 2**20, color="0.6", lw=0.8)
+            ax.text(nbytes / 2**20, ax.get_ylim()[1], f" {level}", va="top", fontsize=8, color="0.4")
+    ax.set_title("elastic gas, area fraction 0.3: cost per collision follows the memory level", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 # ----- output ------------------------------------------------------------------------
 def _print(title: str, r: dict) -> None:
     print(f"{title}: {r['collisions_per_s']:,.0f} collisions/s, {r['events_per_s']:,.0f} events/s "
@@ -312,6 +452,22 @@ def markdown(report: dict) -> str:
             lines.append(f"| {label} | {row['collisions_per_second']:,.0f} | {row['collisions']:,} | "
                          f"{row['tc_fraction']:.2e} | {row.get('temperature_hot_half_rms_log_dev', 0):.4f} | "
                          f"{row.get('density_ratio_rms_rel_dev', 0):.4f} |")
+        return "\n".join(lines) + "\n"
+    if "memory" in report:
+        caches = ", ".join(f"{k} {_size(v)}" for k, v in report.get("caches", {}).items())
+        lines += [f"Caches of one core (sysfs): {caches or 'unknown'}.", "",
+                  "| N | state read at random | bytes per disk | collisions / CPU s | ns per collision | "
+                  "events per collision | dependent load over the state |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        for n, r in report["memory"].items():
+            lines.append(f"| {int(n):,} | {r['state_bytes'] / 2**20:.2f} MiB | {r['bytes_per_disk']:.0f} | "
+                         f"{r['collisions_per_cpu_s']:,.0f} | {r['ns_per_collision']:.0f} | "
+                         f"{r['events_per_collision']:.2f} | {r['load_latency_ns']:.1f} ns |")
+        if "fit" in report:
+            f = report["fit"]
+            lines += ["", f"Least-squares line through the rows: ns per collision = "
+                          f"{f['ns_per_collision_at_zero_latency']:.0f} + {f['serial_loads_per_collision']:.1f} "
+                          "x (load latency): about that many loads per collision wait for one another."]
         return "\n".join(lines) + "\n"
     if "collapse" in report:
         lines += ["| run | finished | collisions | TC fraction | kernel s |", "| --- | --- | --- | --- | --- |"]
@@ -356,9 +512,18 @@ def main(argv=None) -> int:
     parser.add_argument("--collapse-scan", action="store_true",
                         help="dense r = 0.5 and r = 0 gases at each --tc-values: finished or stopped, and cost")
     parser.add_argument("--tc-sampling-time", type=float, default=100.0)
+    parser.add_argument("--memory-scan", action="store_true",
+                        help="cost per collision against the state size, with the memory latency at that size")
+    parser.add_argument("--memory-sizes", type=int, nargs="+",
+                        default=[1000, 3000, 10_000, 30_000, 100_000, 300_000])
+    parser.add_argument("--memory-collisions", type=int, default=2_000_000,
+                        help="memory scan: at least this many collisions per measurement")
+    parser.add_argument("--repeat", type=int, default=3, help="memory scan: measurements per size, the fastest kept")
     args = parser.parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    if args.collapse_scan:
+    if args.memory_scan:
+        report, default = memory_scan(args), DEFAULT_OUT.with_name("reference_memory.json")
+    elif args.collapse_scan:
         report, default = collapse_scan(args), DEFAULT_OUT.with_name("reference_collapse_scan.json")
     elif args.tc_scan:
         report, default = tc_scan(args), DEFAULT_OUT.with_name("reference_tc_scan.json")
@@ -369,6 +534,9 @@ def main(argv=None) -> int:
     out.write_text(json.dumps(report, indent=2) + "\n")
     out.with_suffix(".md").write_text(markdown(report))
     print(f"wrote {out} and {out.with_suffix('.md')}")
+    if "memory" in report:
+        plot_memory(report, out.with_suffix(".png"))
+        print(f"wrote {out.with_suffix('.png')}")
     return 0
 
 

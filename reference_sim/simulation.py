@@ -260,6 +260,22 @@ class Simulation:
         out[self.order, 1] = self._array("vy")
         return out
 
+    def state_bytes(self) -> tuple[int, int]:
+        """Memory of the event loop's state [bytes]: (arrays that grow with N, fixed buffers).
+
+        The first is what the kernels read at random (disks, cells, tree); the second
+        (random numbers, flight buffer, counters) is read and written in order.
+        """
+        sizes = {self.n, len(self._state["key"]), len(self._state["head"])}
+        grow = fixed = 0
+        for v in self._state.values():
+            nbytes = np.asarray(v).nbytes
+            if len(v) in sizes:
+                grow += nbytes
+            else:
+                fixed += nbytes
+        return grow, fixed
+
     def kinetic_energy(self) -> float:
         """sum v^2 / 2 [energy]."""
         vx, vy = self._array("vx"), self._array("vy")

@@ -1,0 +1,48 @@
+"""The reference benchmark's memory scan: its pieces, and the command end to end (rates not asserted)."""
+
+import json
+
+import numpy as np
+
+from granlmp.placement import initial_state
+from reference_sim import bench
+from reference_sim.simulation import Simulation
+
+
+def test_chase_cycle_visits_every_line_once():
+    # every load must touch a new cache line, or the latency would be that of a smaller set
+    lines = 1000
+    nxt = bench.chase_cycle(lines, seed=3)
+    seen, j = set(), 0
+    for _ in range(lines):
+        assert j % 8 == 0  # one int64 per 64-byte line
+        seen.add(j)
+        j = int(nxt[j])
+    assert j == 0 and len(seen) == lines
+
+
+def test_state_bytes_grow_with_n_and_buffers_do_not():
+    rows = {}
+    for n in (500, 2000):
+        scene = bench.bench_scene(n)
+        rows[n] = Simulation(scene, *initial_state(scene)).state_bytes()
+    (g1, f1), (g2, f2) = rows[500], rows[2000]
+    assert f1 == f2  # random numbers, flight buffer and counters do not depend on N
+    # 11 floats + 8 ints per disk, the tree (2 entries per leaf, leaves a power of 2) and cells
+    for n, g in ((500, g1), (2000, g2)):
+        assert 150 <= g / n <= 300, g / n
+
+
+def test_memory_scan_writes_its_table_fit_and_plot(tmp_path):
+    out = tmp_path / "mem.json"
+    assert bench.main(["--memory-scan", "--memory-sizes", "200", "800", "--repeat", "1",
+                       "--memory-collisions", "20000", "--out", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert list(report["memory"]) == ["200", "800"]
+    for row in report["memory"].values():
+        assert row["load_latency_ns"] > 0 and row["collisions_per_cpu_s"] > 0
+        assert np.isclose(row["ns_per_collision"], 1e9 / row["collisions_per_cpu_s"])
+    assert np.isfinite(report["fit"]["serial_loads_per_collision"])
+    md = out.with_suffix(".md").read_text()
+    assert "| 800 |" in md and "Least-squares line" in md
+    assert out.with_suffix(".png").stat().st_size > 10_000
