@@ -100,7 +100,7 @@ def steady_state(timeseries: dict, t_start: float, column: str = "temperature", 
         te = t[equil]
         tail = q[equil][te >= te[0] + 0.75 * (t_start - te[0])]
         if len(tail):
-            numbers["equilibration_tail_relative"] = float(tail.mean() / mean - 1.0)
+            numbers["equilibration_tail_relative"] = float(tail.mean() / mean - 1.0) if mean else math.nan
     steady = halves_sigma < threshold and drift_sigma < threshold
     warning = None
     if not steady:
