@@ -244,9 +244,10 @@ def stress_every(ts: "TimeStep", steps_per_contact: float) -> int:
     """Steps between samples of the collisional stress: about STRESS_SAMPLE_CONTACTS contact times.
 
     The divisor of the steps per sample interval nearest (in ratio) to that target, so
-    that the samples are uniform in time over every interval (fix ave/chunk needs the
+    that the samples are uniform in time over every interval (fix ave/time needs the
     interval to be a whole number of them).  Uniform sampling is unbiased at any
-    spacing.  Measured on the demo scene (mean P_xx error, loop speed): every 12 steps
+    spacing.  Measured on the demo scene with the per-atom virial estimator used before
+    compute stress/cartesian (mean P_xx error, loop speed): every 12 steps
     +-0.0036 at 5.4 M atom-steps/s, every 89 (6 contact times) +-0.0038 at 7.1 M,
     every 712 +-0.0088 at 7.0 M: beyond a few contact times apart the samples are
     nearly independent, and closer ones cost without helping.
@@ -260,19 +261,45 @@ def stress_every(ts: "TimeStep", steps_per_contact: float) -> int:
 def read_stress(path: Path, bins: int, offset: int = 0) -> tuple[np.ndarray, int]:
     """The newest block of ``PREFIX.stress`` after byte ``offset``, and the offset after it.
 
-    Values: the mean per-bin sum of the per-atom pair virial s_xx over one interval,
-    shape (bins,), [energy] (pressure times area); P_xx,coll = -value / (bin width W).
+    Values: the configurational P_xx per bin (compute stress/cartesian, the line contour
+    between the centres of each contact) averaged over one interval, shape (bins,),
+    [pressure]; times the bin area (bin width x W) it is the bin's collisional virial.
+    The file is ``fix ave/time ... mode vector``: a line ``step rows`` per block, then one
+    ``row value`` line per bin.
     """
+    rows, end = _new_rows(path, offset)
+    if len(rows) < 1 + bins:
+        raise RunError(f"{path}: no complete stress block after byte {offset}")
+    block = rows[-(1 + bins):]
+    if len(block[0]) != 2 or int(block[0][1]) != bins:
+        raise RunError(f"{path}: the last stress block does not have the scene's {bins} bins")
+    return np.array([float(r[1]) for r in block[1:]]), end
+
+
+def read_virial(path: Path, offset: int = 0) -> tuple[float, int]:
+    """The newest value of ``PREFIX.virial`` after byte ``offset`` (``step value`` lines): the
+    exact total pair virial sum dx f_x [energy] averaged over one interval; and the offset after it."""
+    rows, end = _new_rows(path, offset)
+    if not rows or len(rows[-1]) != 2:
+        raise RunError(f"{path}: no virial value after byte {offset}")
+    return float(rows[-1][1]), end
+
+
+def scale_to_total(pxx: np.ndarray, bin_area: float, total: float) -> np.ndarray:
+    """The line-contour profile scaled so that sum(pxx) x bin area equals the exact ``total``.
+
+    Unchanged when the profile sums to zero (no contact in the interval).
+    """
+    s = float(pxx.sum()) * bin_area
+    return pxx * (total / s) if s != 0.0 else pxx
+
+
+def _new_rows(path: Path, offset: int) -> tuple[list[list[str]], int]:
     with open(path, "rb") as fh:
         fh.seek(offset)
         data = fh.read()
     rows = [ln.split() for ln in data.decode().splitlines() if ln.strip() and not ln.startswith("#")]
-    if len(rows) < 1 + bins:
-        raise RunError(f"{path}: no complete stress block after byte {offset}")
-    block = rows[-(1 + bins):]
-    if len(block[0]) != 3 or int(block[0][1]) != bins:
-        raise RunError(f"{path}: the last stress block does not have the scene's {bins} bins")
-    return np.array([float(r[3]) for r in block[1:]]), offset + len(data)
+    return rows, offset + len(data)
 
 
 def command_line(variables: dict[str, str]) -> list[str]:
@@ -550,7 +577,8 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
         walls_file = Path(variables["out"] + ".walls.events")
         contacts_file = Path(variables["out"] + ".contacts.events")
         stress_file = Path(variables["out"] + ".stress")
-        stress_offset = 0  # the input (re)creates the file, also on resume
+        virial_file = Path(variables["out"] + ".virial")
+        stress_offset = virial_offset = 0  # the input (re)creates the files, also on resume
         half_dt = 0.5 * ts.dt
         if state.flights is None:
             state.flights = FlightTracker(n)
@@ -618,10 +646,13 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                     # flights that ended in this interval, in the block of its middle
                     if flights:
                         state.sampler.add_flights(start_x, flight_len, t - 0.5 * scene.run.sample_interval)
-                    # the interval's collisional transfer: -(mean sum of s_xx per bin) x interval
-                    sxx, stress_offset = read_stress(stress_file, scene.measure.bins, stress_offset)
-                    state.sampler.add_collisional_stress_bins(-sxx * scene.run.sample_interval,
-                                                              t - 0.5 * scene.run.sample_interval)
+                    # the interval's collisional transfer: P_xx,coll x bin area x interval
+                    pxx, stress_offset = read_stress(stress_file, scene.measure.bins, stress_offset)
+                    total, virial_offset = read_virial(virial_file, virial_offset)
+                    area = (length / scene.measure.bins) * width
+                    state.sampler.add_collisional_stress_bins(
+                        scale_to_total(pxx, area, total) * area * scene.run.sample_interval,
+                        t - 0.5 * scene.run.sample_interval)
                 writer.write(t, ke / n, ke, state.collisions, state.injected,
                              state.injected - (ke - state.ke0))
                 progress.update(t)

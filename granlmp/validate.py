@@ -184,10 +184,10 @@ def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_
         else:
             lines.append(f"| {k} | not measured by this engine | | {fmt_cell(summaries[k].get('pressure_far_wall'), '.4g')} | |")
     if momentum.get("lammps", {}).get("available"):
-        lines += ["", "The reference engine bins each collision's impulse along the segment between the "
-                  "two centres (method of planes). LAMMPS places each contact's virial at the two centres "
-                  "(per-atom virial), which biases the bins within about 2 d of a wall and where the disks "
-                  "form layers, so its chi2 about the mean grows with the run's length (docs/lammps_engine.md)."]
+        lines += ["", "Both engines spread each contact's momentum transfer along the segment between the "
+                  "two centres: the reference engine bins each collision's impulse, LAMMPS samples "
+                  "compute stress/cartesian every few contact times, scaled to the exact pair virial of "
+                  "the same samples (docs/lammps_engine.md)."]
     lines += ["", "## Runs", "",
               "| engine | version | wall time [s] | speed |", "| --- | --- | --- | --- |",
               f"| reference | {ref.get('engine_version')} | {ref.get('wall_time_s', 0):.1f} | "

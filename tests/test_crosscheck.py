@@ -74,13 +74,13 @@ def test_pressure_is_the_same_on_the_walls_and_between_engines(demo_runs):
     for s in (ref, lmp):
         assert s["pressure_far_wall"] > 0 and s["pressure_side_walls"] > 0
     # momentum balance, in both engines: P_xx(x) (kinetic + collisional) is flat and equals
-    # the far-wall pressure.  The reference engine bins every collision's impulse; LAMMPS
-    # the per-atom pair virial, sampled every ~6 contact times.  Measured on this scene:
-    # -0.13% (reference), -1.7% (LAMMPS, mean P_xx 0.7904 +- 0.0038, chi2 25.7 / 17);
-    # the bound, 3%, is about 3 errors of the difference (the wall pressure's own noise
-    # is ~1%: heated-wall power and mean T differ by 1-1.4 sigma between the engines),
-    # above the LAMMPS estimator's own bias (-1.0% and -1.1% in runs 4x longer: the
-    # per-atom virial is not the method of planes near the walls, docs/lammps_engine.md).
+    # the far-wall pressure.  Both spread each contact's transfer along the segment between
+    # the centres: the reference engine bins every collision's impulse, LAMMPS samples compute
+    # stress/cartesian every ~6 contact times, scaled to the exact pair virial.  Measured on
+    # this scene: -0.13% (reference, chi2 1.3 / 17), -0.42% (LAMMPS, mean P_xx 0.8005 +- 0.004,
+    # chi2 10.4 / 17; -0.13% and -0.02% in runs 4x longer).  The bound, 3%, is about 3 errors
+    # of the difference: the wall pressure's own noise is ~1% (heated-wall power and mean T
+    # differ by 1-1.4 sigma between the engines).
     for engine, s in summaries.items():
         mb = momentum_balance(RunDir(out / engine).read_profiles(), s)
         assert mb["available"], engine
