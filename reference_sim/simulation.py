@@ -49,10 +49,10 @@ _INIT_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "coll_t", "partner", "pc
 def _one_block(st: dict) -> dict:
     """The same arrays as views of one allocation (all are 8-byte types).
 
-    One block of tens of MB can be backed by transparent huge pages where the
-    system grants them unasked (THP ``always``); where it grants them only on
-    request (``madvise``, as on the benchmark machine) an madvise'd mapping was
-    measured and made no difference (docs/reference_engine.md), so none is made.
+    One block of tens of MB is backed by transparent huge pages on the benchmark
+    machine (THP ``madvise``): numpy itself asks for them for any array of 4 MB or
+    more (AnonHugePages grows with the block), which is why an explicitly madvise'd
+    mapping, measured, made no difference (docs/reference_engine.md).
     """
     names = [k for k in st if k != "urand"]  # urand is replaced at every refill
     total = sum(st[k].size for k in names)
