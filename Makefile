@@ -26,6 +26,7 @@ test-slow: install
 
 bench: install
 	$(BIN)/python benchmarks/bench_reference.py
+	$(BIN)/python benchmarks/bench_reference.py --memory-scan
 	$(BIN)/python benchmarks/bench_lammps.py
 
 reproduce: install
