@@ -288,10 +288,14 @@ def read_virial(path: Path, offset: int = 0) -> tuple[float, int]:
 def scale_to_total(pxx: np.ndarray, bin_area: float, total: float) -> np.ndarray:
     """The line-contour profile scaled so that sum(pxx) x bin area equals the exact ``total``.
 
-    Unchanged when the profile sums to zero (no contact in the interval).
+    Unchanged when the profile sums to nearly zero by cancellation (no contact in the
+    interval, or tensile damping forces as large as the repulsive ones), where a ratio
+    of two small sums would only amplify noise.
     """
     s = float(pxx.sum()) * bin_area
-    return pxx * (total / s) if s != 0.0 else pxx
+    if abs(s) <= 1e-3 * float(np.abs(pxx).sum()) * bin_area:
+        return pxx
+    return pxx * (total / s)
 
 
 def _new_rows(path: Path, offset: int) -> tuple[list[list[str]], int]:

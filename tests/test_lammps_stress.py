@@ -78,3 +78,5 @@ def test_scale_to_total_keeps_the_shape():
     out = scale_to_total(pxx, 2.0, 16.0)
     np.testing.assert_allclose(out, [0.0, 2.0, 6.0])  # sum x area = 16, ratios kept
     np.testing.assert_array_equal(scale_to_total(np.zeros(3), 2.0, 0.0), np.zeros(3))
+    cancelling = np.array([1.0, -1.0, 1e-6])  # sums to ~0: left as it is
+    np.testing.assert_array_equal(scale_to_total(cancelling, 2.0, 5.0), cancelling)
