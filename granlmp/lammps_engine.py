@@ -583,6 +583,7 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
         stress_file = Path(variables["out"] + ".stress")
         virial_file = Path(variables["out"] + ".virial")
         stress_offset = virial_offset = 0  # the input (re)creates the files, also on resume
+        bin_area = (length / scene.measure.bins) * width
         half_dt = 0.5 * ts.dt
         if state.flights is None:
             state.flights = FlightTracker(n)
@@ -653,9 +654,8 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                     # the interval's collisional transfer: P_xx,coll x bin area x interval
                     pxx, stress_offset = read_stress(stress_file, scene.measure.bins, stress_offset)
                     total, virial_offset = read_virial(virial_file, virial_offset)
-                    area = (length / scene.measure.bins) * width
                     state.sampler.add_collisional_stress_bins(
-                        scale_to_total(pxx, area, total) * area * scene.run.sample_interval,
+                        scale_to_total(pxx, bin_area, total) * bin_area * scene.run.sample_interval,
                         t - 0.5 * scene.run.sample_interval)
                 writer.write(t, ke / n, ke, state.collisions, state.injected,
                              state.injected - (ke - state.ke0))

@@ -30,6 +30,7 @@ machine's load; the load average is recorded with them.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -293,7 +294,9 @@ def collapse_scan(args) -> dict:
 
 
 # ----- the memory scan ------------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
 def _chase_kernel():
+    """The compiled pointer chase, built once per process."""
     import numba
 
     @numba.njit(cache=True)

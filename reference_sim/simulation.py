@@ -266,11 +266,10 @@ class Simulation:
         The first is what the kernels read at random (disks, cells, tree); the second
         (random numbers, flight buffer, counters) is read and written in order.
         """
-        sizes = {self.n, len(self._state["key"]), len(self._state["head"])}
         grow = fixed = 0
-        for v in self._state.values():
+        for name, v in self._state.items():
             nbytes = np.asarray(v).nbytes
-            if len(v) in sizes:
+            if name in _FLOAT_STATE or name in _INT_STATE:
                 grow += nbytes
             else:
                 fixed += nbytes
