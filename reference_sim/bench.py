@@ -15,7 +15,8 @@
 
 ``--memory-scan`` measures the cost per collision of the elastic gas against the
 size of the state the kernels read at random, beside the latency of a dependent
-load over that many bytes (docs/reference_engine.md, "Speed").
+load over that many bytes and the times of the engine's own tree update and pair
+search on that state (docs/reference_engine.md, "Speed").
 
 ``--tc-scan`` instead measures the effect of the TC time on a dense (area
 fraction 0.73, rho/rho_c = 0.8, the paper's dense limit) r = 0.9 gas: profiles
@@ -336,6 +337,71 @@ def load_latency(nbytes: int, steps: int = 4_000_000, seed: int = 1) -> float:
     return best / steps * 1e9
 
 
+@functools.lru_cache(maxsize=None)
+def _kernel_probes():
+    """Compiled loops over the engine's own tree update and pair search, built once per process."""
+    import numba
+
+    from reference_sim import core
+
+    @numba.njit(cache=True, _nrt=False)
+    def reinsert(tree, key, m, delays):
+        """Take the winner and put it back later by each delay, as every event does."""
+        for q in range(len(delays)):
+            i = tree[1]
+            key[m + i] = key[1] + delays[q]
+            core.tree_update(tree, key, m, i)
+        return tree[1]
+
+    @numba.njit(cache=True, _nrt=False)
+    def search(disks, t, rx, ry, vx, vy, tloc, cx, cy, head, nxt, nx, ny, tol):
+        """The 3 x 3 pair search of ``predict`` for each disk in turn (independent searches)."""
+        found = 0
+        for q in range(len(disks)):
+            i = disks[q]
+            gx = cx[i]
+            gy = cy[i]
+            best, who = core.scan_cells(i, t, max(gx - 1, 0), min(gx + 2, nx), max(gy - 1, 0),
+                                        min(gy + 2, ny), math.inf, core.NO_PARTNER, rx, ry, vx, vy,
+                                        tloc, head, nxt, ny, tol)
+            found += who >= 0
+        return found
+    return reinsert, search
+
+
+def kernel_costs(sim, probes: int = 1_000_000, seed: int = 1) -> dict:
+    """Time [ns] of one tree update of the winner and one 3 x 3 pair search, on a copy of sim's state.
+
+    The tree: the winner is taken and put back later by the delay of a pending event
+    drawn from the tree's own keys, probes times over, each update starting from the
+    tree the last one left (as consecutive events do).  The search: the pair search of
+    a disk drawn at random, probes times over; the searches do not wait one for another,
+    so this is the cheapest a search can be at that size.
+    """
+    from reference_sim import core
+
+    reinsert, search = _kernel_probes()
+    st = sim._state
+    rng = np.random.default_rng(seed)
+    n, m = sim.n, int(st["iprm"][core.I_TREE])
+    tree, key = np.array(st["tree"]), np.array(st["key"])
+    pending = key[m:m + n]
+    delays = np.maximum(rng.choice(pending, probes) - key[1], 0.0)
+    disks = rng.integers(0, n, probes)
+    args = [np.asarray(st[k]) for k in ("rx", "ry", "vx", "vy", "tloc", "cx", "cy", "head", "nxt")]
+    nx, ny = sim.grid
+    tol = float(st["prm"][core.P_TOL])
+    t = float(np.max(args[4]))
+    reinsert(tree.copy(), key.copy(), m, delays[:1000])
+    search(disks[:1000], t, *args, nx, ny, tol)
+    t0 = time.perf_counter()
+    reinsert(tree, key, m, delays)
+    t1 = time.perf_counter()
+    search(disks, t, *args, nx, ny, tol)
+    t2 = time.perf_counter()
+    return {"tree_update_ns": (t1 - t0) / probes * 1e9, "pair_search_ns": (t2 - t1) / probes * 1e9}
+
+
 def cache_sizes() -> dict:
     """Data and unified cache sizes of CPU 0 [bytes] by level, from sysfs (empty if unknown)."""
     out = {}
@@ -377,11 +443,13 @@ def memory_scan(args) -> dict:
                "ns_per_collision": 1e9 / r["collisions_per_cpu_s"],
                "events_per_collision": r["events"] / r["collisions"],
                "load_latency_ns": load_latency(grow)}
+        row.update(kernel_costs(sim))
         report["memory"][str(n)] = row
         print(f"N={n}: state {grow / 2**20:.2f} MiB ({row['bytes_per_disk']:.0f} B per disk), "
               f"{row['collisions_per_cpu_s'] / 1e6:.3f} M collisions per CPU s "
               f"({row['ns_per_collision']:.0f} ns each), dependent load over the state "
-              f"{row['load_latency_ns']:.1f} ns", flush=True)
+              f"{row['load_latency_ns']:.1f} ns; tree update {row['tree_update_ns']:.0f} ns, "
+              f"pair search {row['pair_search_ns']:.0f} ns", flush=True)
     lat = np.array([r["load_latency_ns"] for r in report["memory"].values()])
     cost = np.array([r["ns_per_collision"] for r in report["memory"].values()])
     if len(lat) >= 2:
@@ -460,17 +528,24 @@ def markdown(report: dict) -> str:
         caches = ", ".join(f"{k} {_size(v)}" for k, v in report.get("caches", {}).items())
         lines += [f"Caches of one core (sysfs): {caches or 'unknown'}.", "",
                   "| N | state read at random | bytes per disk | collisions / CPU s | ns per collision | "
-                  "events per collision | dependent load over the state |",
-                  "| --- | --- | --- | --- | --- | --- | --- |"]
+                  "events per collision | dependent load over the state | tree update of the winner | "
+                  "3 x 3 pair search |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for n, r in report["memory"].items():
             lines.append(f"| {int(n):,} | {r['state_bytes'] / 2**20:.2f} MiB | {r['bytes_per_disk']:.0f} | "
                          f"{r['collisions_per_cpu_s']:,.0f} | {r['ns_per_collision']:.0f} | "
-                         f"{r['events_per_collision']:.2f} | {r['load_latency_ns']:.1f} ns |")
+                         f"{r['events_per_collision']:.2f} | {r['load_latency_ns']:.1f} ns | "
+                         f"{r.get('tree_update_ns', math.nan):.0f} ns | {r.get('pair_search_ns', math.nan):.0f} ns |")
         if "fit" in report:
             f = report["fit"]
             lines += ["", f"Least-squares line through the rows: ns per collision = "
                           f"{f['ns_per_collision_at_zero_latency']:.0f} + {f['serial_loads_per_collision']:.1f} "
                           "x (load latency): about that many loads per collision wait for one another."]
+        lines += ["", "The last two columns time the engine's own kernels on the state of that run: the "
+                      "winner of the tournament tree taken and put back later, each update starting from the "
+                      "tree the last one left (every event does one to three), and the 3 x 3 pair search of a "
+                      "disk drawn at random, the searches independent of one another (a collision does two, a "
+                      "cell crossing one over a strip of three cells)."]
         return "\n".join(lines) + "\n"
     if "collapse" in report:
         lines += ["| run | finished | collisions | TC fraction | kernel s |", "| --- | --- | --- | --- | --- |"]

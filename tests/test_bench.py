@@ -42,7 +42,20 @@ def test_memory_scan_writes_its_table_fit_and_plot(tmp_path):
     for row in report["memory"].values():
         assert row["load_latency_ns"] > 0 and row["collisions_per_cpu_s"] > 0
         assert np.isclose(row["ns_per_collision"], 1e9 / row["collisions_per_cpu_s"])
+        assert row["tree_update_ns"] > 0 and row["pair_search_ns"] > 0
     assert np.isfinite(report["fit"]["serial_loads_per_collision"])
     md = out.with_suffix(".md").read_text()
     assert "| 800 |" in md and "Least-squares line" in md
     assert out.with_suffix(".png").stat().st_size > 10_000
+
+
+def test_kernel_costs_probe_a_copy_and_leave_the_run_as_it_was():
+    # the probes time the engine's own kernels; the run they measure must continue unchanged
+    scene = bench.bench_scene(400)
+    sim = Simulation(scene, *initial_state(scene))
+    sim.advance(5.0, 10**6)
+    before = {k: np.array(v) for k, v in sim._state.items()}
+    costs = bench.kernel_costs(sim, probes=20_000)
+    assert costs["tree_update_ns"] > 0 and costs["pair_search_ns"] > 0
+    for k, v in sim._state.items():
+        assert np.array_equal(np.asarray(v), before[k]), k
