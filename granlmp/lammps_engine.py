@@ -648,6 +648,8 @@ def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
                     frame = Frame(time=t, length=length, width=width, positions=pos[:, :2].copy(),
                                   velocities=vel[:, :2].copy())
                     state.sampler.sample(frame)
+                    state.sampler.add_wall_momentum(t, scene.run.sample_interval,
+                                                    [tally.impulse_far, tally.impulse_far_mid, tally.impulse_side])
                     # flights that ended in this interval, in the block of its middle
                     if flights:
                         state.sampler.add_flights(start_x, flight_len, t - 0.5 * scene.run.sample_interval)

@@ -396,12 +396,13 @@ def _section_eos(rep: _Report, out: Path, tasks, summaries):
             "Z = P/(rho T) measured in elastic (r = 1) runs of both engines: P is the pressure on "
             "the middle half of the far wall (momentum transfer per unit length and time, away "
             "from the corners), rho and T those of the bulk, the disks at least 3 d from every wall "
-            "(the density oscillates next to a wall). The error bar is that of the bulk density "
-            "(block errors) only: the wall pressure's own statistical error is not measured; "
-            "counting statistics of the wall hits put it at a few percent in the dilute runs "
-            "(about 400 hits per 1000 time units on the middle half of the wall at area fraction "
-            "0.05), falling to a fraction of a percent in the dense ones, so the dilute points "
-            "scatter by more than their bars.", "")
+            "(the density oscillates next to a wall), all three from the same sampling intervals. "
+            "Z is the ratio of the time averages, and its error is that of a blocking analysis of "
+            "the per-interval series (analysis.blocking: Flyvbjerg & Petersen 1989, the level chosen "
+            "by Jonsson's M-test) with the covariance of P and rho T: the kinetic energy of a small "
+            "gas at a thermal wall wanders over hundreds of time units and P follows it, which the "
+            "ratio cancels. An error marked * did not converge (the run is short for its "
+            "correlation time) and is a lower bound.", "")
     rows, result = [], {}
     measured = {"reference": [], "lammps": []}
     for t in tasks:
@@ -411,17 +412,21 @@ def _section_eos(rep: _Report, out: Path, tasks, summaries):
         rho, rho_err, temp = s.get("bulk_density"), s.get("bulk_density_err"), s.get("bulk_temperature")
         p = s.get("pressure_far_wall_mid")
         if not (rho and temp and p):
-            rows.append(f"| {t.engine} | {t.key}: no bulk density or mid-wall pressure | | | | |")
+            rows.append(f"| {t.engine} | {t.key}: no bulk density or mid-wall pressure | | | | | | |")
             continue
-        z = p / (rho * temp)
+        if s.get("compressibility_far_wall_mid") is not None:
+            z, z_err = s["compressibility_far_wall_mid"], s["compressibility_far_wall_mid_err"]
+            mark = "" if s.get("compressibility_error_converged") else "*"
+        else:  # a run of an older version: the bulk density's error only
+            z, z_err, mark = p / (rho * temp), p / (rho * temp) * rho_err / rho, "*"
         phi = rho * np.pi / 4
-        z_err = z * rho_err / rho
         measured[t.engine].append((phi, z, z_err))
         z_h, z_l = float(eos.henderson_compressibility(phi)), float(eos.luding_compressibility(phi))
         z_p = float(eos.pressgen_compressibility(rho / (2 / np.sqrt(3))))
-        rows.append(f"| {t.engine} | {phi:.3f} | {z:.3f} ± {z_err:.3f} | {z_h:.3f} | {z_l:.3f} | {z_p:.3f} |")
-        result[t.key] = {"area_fraction": phi, "Z": z, "Z_err": z_err, "henderson": z_h, "luding": z_l,
-                         "pressgen": z_p}
+        rows.append(f"| {t.engine} | {phi:.3f} | {z:.3f} ± {z_err:.3f}{mark} | {z_h:.3f} | "
+                    f"{(z - z_h) / z_err:+.1f} | {z_l:.3f} | {(z - z_l) / z_err:+.1f} | {z_p:.3f} |")
+        result[t.key] = {"area_fraction": phi, "Z": z, "Z_err": z_err, "error_converged": not mark,
+                         "henderson": z_h, "luding": z_l, "pressgen": z_p}
     fig, ax = rep.plt.subplots(figsize=(6, 4))
     phis = np.linspace(0.01, 0.75, 200)
     y = phis * 4 / np.pi / (2 / np.sqrt(3))
@@ -438,8 +443,9 @@ def _section_eos(rep: _Report, out: Path, tasks, summaries):
     ax.set_ylabel(r"$Z = P/(\rho T)$")
     ax.legend(fontsize=8)
     rep.figure(fig, "eos.png", "Equation of state of hard disks: theory and the two engines")
-    rep.add("| engine | area fraction | Z measured | Henderson | Luding | pressgen |",
-            "| --- | --- | --- | --- | --- | --- |", *rows, "")
+    rep.add("| engine | area fraction | Z measured | Henderson | (Z - Henderson) / error | Luding | "
+            "(Z - Luding) / error | pressgen |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |", *rows, "")
     rep.results["eos"] = result
 
 

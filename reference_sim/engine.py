@@ -180,6 +180,11 @@ class _Run:
             if flags & 2:
                 self.sampler.sample(frame)
                 self.sampler.add_collisional_stress_bins(sim.take_stress(), t)
+                c, w0 = sim.counters(), self.window_start
+                self.sampler.add_wall_momentum(
+                    t, self.scene.run.sample_interval,
+                    [c[k] - w0[k] for k in ("momentum_far_wall", "momentum_far_wall_mid", "momentum_side_walls")],
+                    cumulative=True)
             if flags & 4:
                 self.traj_offset += write_dump_frame(self.traj, frame)
 

@@ -97,6 +97,12 @@ def test_engine_run_directory_and_balances(tmp_path):
     assert np.all(prof["mean_free_path"][np.isfinite(prof["mean_free_path"])] > 0)
     p_kin = prof["density_ratio"][-1] * 2 / math.sqrt(3) * prof["temperature_x"][-1]
     assert 0.3 * p_kin < summary["pressure_far_wall"] < 3 * p_kin
+    # the shared observables' blocking errors of the wall pressures and Z are there, and
+    # 10 samples are too few for them to be trusted, which the summary says
+    for key in ("pressure_far_wall_err", "pressure_far_wall_mid_err", "pressure_side_walls_err"):
+        assert summary[key] > 0, key
+    assert summary["pressure_errors_converged"] is False
+    assert summary["compressibility_far_wall_mid"] > 0
 
 
 def test_elastic_equilibrium_uniform():

@@ -109,3 +109,27 @@ def test_equilibrium_profiles_are_flat(tmp_path):
     assert (np.abs(temperature - 1.0) < 4 * temperature_err).all()
     # and no drift: <v_x> = 0
     assert (np.abs(prof["drift_x"][inner]) < 4 * prof["drift_x_err"][inner]).all()
+
+
+def test_run_errors_of_z_and_wall_pressure_match_the_scatter_over_seeds(tmp_path):
+    # The summary's Z = P_far,mid / (rho T) and its blocking error (analysis.blocking), over
+    # 16 independent runs of a small box (115 disks, area fraction 0.1, whose kinetic
+    # energy wanders over ~100 time units): the runs' scatter must be what their error bars
+    # say.  The standard deviation of 16 values scatters by 1/sqrt(30) = 18%, so the ratio
+    # of the scatter to the mean error bar must lie within [0.55, 1.5] (measured: 0.92).
+    zs, z_errs, converged, phis = [], [], [], []
+    for seed in range(1, 17):
+        scene = elastic_scene(0.1, 30.0, seed=seed, equilibration_time=50.0, sampling_time=1600.0,
+                              blocks=10)
+        s = reference_sim.run_scene(scene, tmp_path / str(seed), quiet=True)
+        zs.append(s["compressibility_far_wall_mid"])
+        phis.append(s["bulk_density"] * math.pi / 4)
+        z_errs.append(s["compressibility_far_wall_mid_err"])
+        converged.append(s["compressibility_error_converged"])
+        assert s["pressure_far_wall_mid_err"] > 0 and s["bulk_temperature_err"] > 0
+    assert all(converged)
+    ratio = np.std(zs, ddof=1) / np.mean(z_errs)
+    assert 0.55 < ratio < 1.5, ratio
+    # and Z itself is Henderson's at the bulk density (the mean of 16 runs, to 3 of its errors;
+    # measured 1.2498 +- 0.0045 against 1.2537)
+    assert np.mean(zs) == pytest.approx(henderson_z(np.mean(phis)), abs=3 * np.std(zs, ddof=1) / 4)

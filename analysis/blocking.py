@@ -1,0 +1,180 @@
+"""Standard errors of time averages of correlated samples, by blocking, in bounded memory.
+
+Successive samples of a simulation are correlated: the kinetic energy of a small
+gas at a thermal wall relaxes over ~N / (wall hits per unit time), hundreds of
+time units in a box of 100 disks, and a pressure or a temperature follows it.
+The blocking transformation of H. Flyvbjerg and H. G. Petersen (J. Chem. Phys.
+91, 461 (1989)) averages neighbouring pairs of samples level after level; the
+naive variance of the mean grows with the level until the blocks are longer than
+the correlation time, then stays.  The level is chosen by the M-test of
+M. Jonsson (Phys. Rev. E 98, 043304 (2018)): the first level j at which
+
+    M_j = sum_{k >= j} n_k (gamma_k / sigma_k^2)^2
+
+(gamma_k the lag-1 autocovariance and sigma_k^2 the variance of the level-k
+series of n_k blocks) is below the 99% quantile of chi-square with as many
+degrees of freedom as levels summed: from there on the blocks are uncorrelated.
+The variance of the mean is taken two levels further, sigma_k^2 / (n_k - 1) at
+k = j + 2: blocks only just longer than the correlation time still hold
+correlated neighbours, and the variance of their means is short by about the
+correlation time over the block length.  Measured on AR(1) series of 10^4
+samples (40 seeds): at phi = 0.9 the error at level j is 0.88 of the exact one,
+at j + 2 1.00 (spread 0.11); at phi = 0.99, 0.78 and 1.01 (0.22).  When level
+j + 2 has fewer than MIN_BLOCKS blocks, the deepest level that has them is used
+and the error is marked unconverged: the series is too short for its
+correlation time (at phi = 0.99 and 10^3 samples the error is then 0.4 of the
+exact one).
+
+:class:`Blocking` does this as the samples arrive, keeping per level only sums
+(of the values, their products and lag-1 products, the first and last value and
+a pending value waiting for its pair): memory grows as log2 of the number of
+samples.  It takes vectors of several quantities, so that a ratio of two of them
+(a temperature: sum of v^2 over a count of disks) gets the error of the
+delta method at the chosen level, with their covariance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import stats
+
+#: the M-test's level of significance (Jonsson 2018)
+ALPHA = 0.01
+#: levels past the M-test's that the error is read at (see the module docstring)
+EXTRA_LEVELS = 2
+#: fewest blocks an error is read from
+MIN_BLOCKS = 8
+
+
+class Blocking:
+    """Online blocking analysis of a series of vectors of ``m`` quantities.
+
+    Errors are of linear combinations c . x of the quantities' means, each judged by
+    the M-test on its own series: a ratio of two quantities that wander together
+    (a pressure over rho T) decorrelates much faster than either.
+
+    Parameters
+    ----------
+    m : int
+        Quantities per sample.
+    """
+
+    def __init__(self, m: int = 1):
+        self.m = int(m)
+        self.levels: list[dict] = []
+
+    def _level(self, k: int) -> dict:
+        while len(self.levels) <= k:
+            m = self.m
+            self.levels.append({"n": 0, "s1": np.zeros(m), "s2": np.zeros((m, m)), "lag": np.zeros((m, m)),
+                                "first": None, "last": None, "pending": None})
+        return self.levels[k]
+
+    def add(self, values) -> None:
+        """One sample (a vector of ``m`` values)."""
+        x = np.asarray(values, dtype=float).reshape(self.m)
+        k = 0
+        while True:
+            lv = self._level(k)
+            lv["n"] += 1
+            lv["s1"] += x
+            lv["s2"] += np.outer(x, x)
+            if lv["last"] is not None:
+                lv["lag"] += np.outer(lv["last"], x)
+            else:
+                lv["first"] = x.copy()
+            lv["last"] = x.copy()
+            if lv["pending"] is None:
+                lv["pending"] = x.copy()
+                return
+            x = 0.5 * (lv["pending"] + x)
+            lv["pending"] = None
+            k += 1
+
+    @property
+    def n(self) -> int:
+        return self.levels[0]["n"] if self.levels else 0
+
+    def mean(self) -> np.ndarray:
+        if not self.n:
+            return np.full(self.m, np.nan)
+        return self.levels[0]["s1"] / self.n
+
+    def _moments(self, k: int, c: np.ndarray) -> tuple[int, float, float]:
+        """Level k, combination c: blocks, variance (1/n) and lag-1 autocovariance (1/n)."""
+        lv = self.levels[k]
+        n = lv["n"]
+        mu = lv["s1"] / n
+        cov = lv["s2"] / n - np.outer(mu, mu)
+        # sum_{i<n} (x_i - mu)(x_{i+1} - mu)^T from the sums: the lag products, less the
+        # sums without the last (first) value times mu, plus (n - 1) mu mu^T
+        lag = (lv["lag"] - np.outer(lv["s1"] - lv["last"], mu) - np.outer(mu, lv["s1"] - lv["first"])
+               + (n - 1) * np.outer(mu, mu)) / n
+        return n, float(c @ cov @ c), float(c @ lag @ c)
+
+    def level(self, c) -> int:
+        """The first level at which blocks of c . x are uncorrelated (M-test); -1 if none is."""
+        c = np.asarray(c, dtype=float)
+        usable = [k for k in range(len(self.levels)) if self.levels[k]["n"] >= 2]
+        terms = []
+        for k in usable:
+            n, var, lag = self._moments(k, c)
+            terms.append(n * (lag / var) ** 2 if var > 0 else 0.0)
+        tail = np.cumsum(terms[::-1])[::-1]  # M_j
+        for j, k in enumerate(usable):
+            if tail[j] < stats.chi2.ppf(1.0 - ALPHA, len(usable) - j):
+                return k
+        return -1
+
+    def variance_of_mean(self, c) -> tuple[float, int, bool]:
+        """(variance of c . mean, level read, converged); NaN with fewer than MIN_BLOCKS blocks.
+
+        Read EXTRA_LEVELS past the M-test's level; when that level has fewer than
+        MIN_BLOCKS blocks the deepest level that has them is read and the variance is
+        marked unconverged (a lower bound)."""
+        c = np.asarray(c, dtype=float)
+        deepest = max((k for k, lv in enumerate(self.levels) if lv["n"] >= MIN_BLOCKS), default=-1)
+        if deepest < 0:
+            return math.nan, -1, False
+        j = self.level(c)
+        k, converged = (j + EXTRA_LEVELS, True) if 0 <= j and j + EXTRA_LEVELS <= deepest else (deepest, False)
+        n, var, _ = self._moments(k, c)
+        return var / (n - 1), k, converged  # the unbiased variance of n block means, over n
+
+    def error(self, i: int = 0) -> tuple[float, bool]:
+        """(standard error of the mean of quantity i, converged)."""
+        var, _, ok = self.variance_of_mean(np.eye(self.m)[i])
+        return math.sqrt(var) if var >= 0 else math.nan, ok
+
+
+def _unit(m: int, i: int) -> np.ndarray:
+    return np.eye(m)[i]
+
+
+def combine(series: list[Blocking], c=None, ratio: tuple[int, int] | None = None) -> tuple[float, float, bool]:
+    """Estimate, standard error and convergence over independent series (runs), weighted by length.
+
+    Either a linear combination ``c`` of the means, or ``ratio = (i, j)``: mean_i / mean_j
+    with the delta-method error, whose series is x_i - R x_j (the covariance included).
+    """
+    series = [s for s in series if s.n]
+    if not series:
+        return math.nan, math.nan, False
+    m = series[0].m
+    total = sum(s.n for s in series)
+    mean = sum(s.n * s.mean() for s in series) / total
+    if ratio is not None:
+        i, j = ratio
+        if not mean[j] != 0:
+            return math.nan, math.nan, False
+        value = mean[i] / mean[j]
+        c = (_unit(m, i) - value * _unit(m, j)) / mean[j]
+    else:
+        c = np.asarray(c, dtype=float)
+        value = float(c @ mean)
+    parts = [s.variance_of_mean(c) for s in series]
+    var = sum((s.n / total) ** 2 * v for s, (v, _, _) in zip(series, parts))
+    err = math.sqrt(var) if var >= 0 else math.nan
+    return float(value), float(err), all(ok for _, _, ok in parts)
