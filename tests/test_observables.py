@@ -140,3 +140,30 @@ def test_ratio_and_error_unequal_blocks():
     assert value == pytest.approx(2.5) and err == pytest.approx(0.0, abs=1e-15)
     value, err = ratio_and_error(np.array([1.0]), np.array([2.0]))
     assert value == 0.5 and np.isnan(err)
+
+
+def test_wall_observable_pressures_and_cumulative_input():
+    from analysis.observables import WallObservable
+    rng = np.random.default_rng(3)
+    steps = rng.exponential(1.0, size=(400, 3))
+    a, b = WallObservable(20.0, 10.0, tag=1), WallObservable(20.0, 10.0, tag=2)
+    for k, m in enumerate(steps):
+        a.add(k + 1.0, 0.5, m, bulk=(0.3, 0.3))
+    cumulative = np.cumsum(steps, axis=0)
+    for k, m in enumerate(cumulative):
+        b.add_cumulative(k + 1.0, 0.5, m, bulk=(0.3, 0.3))
+    pa, pb = a.pressures(), b.pressures()
+    total_time = 0.5 * len(steps)
+    for i, (wall, span) in enumerate(zip(WallObservable.WALLS, (10.0, 5.0, 40.0))):
+        # the pressure is the total momentum over span and time, whichever way it was fed
+        assert pa[wall][0] == pytest.approx(steps[:, i].sum() / (span * total_time))
+        assert pb[wall][0] == pytest.approx(pa[wall][0]) and pb[wall][1] == pytest.approx(pa[wall][1])
+        # independent intervals: the error is the naive one
+        naive = steps[:, i].std(ddof=1) / (span * 0.5) / math.sqrt(len(steps))
+        assert pa[wall][1] == pytest.approx(naive, rel=0.15)
+    z, z_err, _ = a.compressibility()
+    assert z == pytest.approx(pa["far_wall_mid"][0] / 0.3)
+    a.merge(b)  # two runs: two independent series
+    assert set(a.series) == {1, 2}
+    with pytest.raises(ValueError):
+        a.merge(b)  # the same run twice
