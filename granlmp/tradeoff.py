@@ -67,7 +67,12 @@ from granlmp.rundir import RunDir, write_json
 from granlmp.runner import RunTask, run_state, run_tasks
 from granlmp.scene import Scene, SceneError, load_scene
 
-QUANTITIES = ("density_ratio", "temperature", "mean_free_path")
+#: profiles compared; pressure_xx is P_xx(x), kinetic plus collisional (analysis.stress), which
+#: momentum balance makes the far-wall pressure at every x: where soft contacts shorten the
+#: effective diameter it shows first
+QUANTITIES = ("density_ratio", "temperature", "mean_free_path", "pressure_xx")
+NAMES = {"density_ratio": "density", "temperature": "temperature", "mean_free_path": "mean free path",
+         "pressure_xx": "pressure P_xx"}
 THRESHOLDS = (0.01, 0.03, 0.10)
 TARGET_DENSITY_ERROR = 0.01
 
@@ -606,14 +611,14 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
               "restitution, head-on at relative speed 2 sqrt(T_w) at the run's time step, averaged over 16 "
               "contact phases; (e_eff - r)/(1 - r) beside it.", "",
               "| setting | status | wall [s] | Matom-steps/s | dt | max overlap [d] | (e_eff-r)/(1-r) | "
-              "density rel / sys / max abs z | temperature rel / sys / max abs z | mean free path rel / sys / max abs z |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+              + " | ".join(f"{NAMES[q]} rel / sys / max abs z" for q in QUANTITIES) + " |",
+              "|" + " --- |" * (7 + len(QUANTITIES))]
     for r in rows:
         if r["engine"] != "lammps":
             continue
         label = Setting(r["normal_model"], r["stiffness"], r["steps_per_contact"]).label
         if r["status"] != "complete":
-            lines.append(f"| {label} | {r['status']}: {r['message']} | | | | | | | | |")
+            lines.append(f"| {label} | {r['status']}: {r['message']} |" + " |" * (5 + len(QUANTITIES)))
             continue
         cells = [f"{_fmt_pct(r[f'{q}_rel'])} / {_fmt_pct(r[f'{q}_sys'])} / {fmt_cell(r[f'{q}_max_abs_z'], '.1f')}"
                  for q in QUANTITIES]
@@ -623,8 +628,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     lines += ["", "`tradeoff.png`: rel against wall time, the Pareto front marked. Points at or below the "
               "noise floor are ranked by noise, so the front there is not a ranking of the settings.", ""]
     # settings table
-    cols = [("density", ("density_ratio",)), ("temperature", ("temperature",)),
-            ("mean free path", ("mean_free_path",)), ("all three", QUANTITIES)]
+    cols = [(NAMES[q], (q,)) for q in QUANTITIES] + [("all four", QUANTITIES)]
     table = {}
     if lammps_seeds > 1:
         lines += [f"Each LAMMPS row is the mean profile of {lammps_seeds} LAMMPS runs (seeds scene seed + "
@@ -692,15 +696,16 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
               "floor mean no effect of tc resolved. With the same seed a run is identical to the default "
               "one until the first collision the TC rule treats differently (with no TC collision at all, "
               "identical throughout).", "",
-              "| tc | status | wall [s] | TC collisions / collisions | density rel / max abs z | "
-              "temperature rel / max abs z | mean free path rel / max abs z |", "| --- | --- | --- | --- | --- | --- | --- |"]
+              "| tc | status | wall [s] | TC collisions / collisions | "
+              + " | ".join(f"{NAMES[q]} rel / max abs z" for q in QUANTITIES) + " |",
+              "|" + " --- |" * (4 + len(QUANTITIES))]
     lines.append(f"| {scene.reference.tc:g} (default) | {ref['status']} | {ref['wall_time_s']:.2f} | "
-                 f"{ref['tc_collision_fraction']:.2e} | | | |")
+                 f"{ref['tc_collision_fraction']:.2e} |" + " |" * len(QUANTITIES))
     tc_json = []
     for r in rows:
         if r["key"].startswith("reference_tc"):
             if r["status"] != "complete":
-                lines.append(f"| {r['tc']:g} | {r['status']}: {r['message']} | | | | | |")
+                lines.append(f"| {r['tc']:g} | {r['status']}: {r['message']} |" + " |" * (2 + len(QUANTITIES)))
             else:
                 lines.append(f"| {r['tc']:g} | complete | {r['wall_time_s']:.2f} | {r['tc_collision_fraction']:.2e} | "
                              + " | ".join(f"{_fmt_pct(r[f'{q}_rel'])} / {fmt_cell(r[f'{q}_max_abs_z'], '.1f')}"
@@ -756,7 +761,7 @@ def readme(dirs: list[str]) -> str:
              "can resolve. Wall times were measured on 2 shared cores (load average in each tradeoff.md).", "",
              "| scene | rho/rho_c | N | sampling time | one run's density error bar | reference: one run [s], 1% density [s] | "
              "cheapest LAMMPS with density sys < 1% | its run [s], 1% density [s] | LAMMPS default (hooke 1e5, 15): run [s], "
-             "density rel / sys, 1% density [s] | noise floor density / temperature / mfp |",
+             "density rel / sys, 1% density [s] | noise floor density / temperature / mfp / P_xx |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     choice, loaded = [], []
     for d in dirs:
@@ -777,7 +782,7 @@ def readme(dirs: list[str]) -> str:
                      f"{fmt_cell(b.get('wall_time_s'), '.1f')}, {fmt_cell(k * b['wall_time_s'] if b else None, '.3g')} | "
                      f"{fmt_cell(df.get('wall_time_s'), '.1f')}, {_fmt_pct(df.get('density_ratio_rel'))} / "
                      f"{_fmt_pct(df.get('density_ratio_sys'))}, {fmt_cell(k * df['wall_time_s'] if df else None, '.3g')} | "
-                     f"{_fmt_pct(fl['density_ratio'])} / {_fmt_pct(fl['temperature'])} / {_fmt_pct(fl['mean_free_path'])} |")
+                     + " / ".join(_fmt_pct(fl.get(q)) for q in QUANTITIES) + " |")
         if df:
             ratio = df["wall_time_s"] / ref["wall_time_s"]
             choice.append(f"- {Path(d).name} (rho/rho_c {js['density_ratio']:.3f}, sampling {js['sampling_time']:g}): "
@@ -831,16 +836,17 @@ def readme(dirs: list[str]) -> str:
         "so an error of 1% is resolved only where each setting is the mean of several LAMMPS seeds "
         "(`--lammps-seeds`):", ""] + certified + ["",
         "## What the scene defaults rest on", "",
-        "| scene | setting | (e_eff - r)/(1 - r) | max overlap [d] | density sys | temperature sys | mean free path sys | wall [s] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        "| scene | setting | (e_eff - r)/(1 - r) | max overlap [d] | "
+        + " | ".join(f"{NAMES[q]} sys" for q in QUANTITIES) + " | wall [s] |",
+        "|" + " --- |" * (5 + len(QUANTITIES))]
     for d in dirs:
         js = json.loads((Path(d) / "tradeoff.json").read_text())
         for label, r in (("default", js.get("default")), ("cheapest, density sys < 1%", js.get("cheapest_row"))):
             if r:
                 lines.append(f"| {Path(d).name} | {label}: {Setting(r['normal_model'], r['stiffness'], r['steps_per_contact']).label} | "
                              f"{_fmt_pct(r['restitution_relative_error'])} | {fmt_cell(r['max_overlap'], '.3g')} | "
-                             f"{_fmt_pct(r['density_ratio_sys'])} | {_fmt_pct(r['temperature_sys'])} | "
-                             f"{_fmt_pct(r['mean_free_path_sys'])} | {fmt_cell(r['wall_time_s'], '.1f')} |")
+                             + " | ".join(_fmt_pct(r.get(f"{q}_sys")) for q in QUANTITIES)
+                             + f" | {fmt_cell(r['wall_time_s'], '.1f')} |")
     resolved = []
     for d, js in zip(dirs, loaded):
         res = js.get("resolvable", js["noise_floor"])
@@ -867,7 +873,7 @@ def readme(dirs: list[str]) -> str:
                  else "shows the resolved errors listed above")
               + " and meets the requirement (+0.36%, -6.3% .. +6.7% at r = 0.99, docs/lammps_engine.md). "
               "Cheaper settings that pass the multi-seed check above (where listed: within the resolvable "
-              "errors in all three quantities) are the user's choice when speed matters; they are not the "
+              "errors in all four quantities) are the user's choice when speed matters; they are not the "
               "default where their single collisions fail the requirement (10 steps: -20% .. +20% of "
               "(1 - r) at r = 0.99; 5 steps: velocity Verlet near its limit), so the defaults stay "
               "hooke, 1e5, 15. For tc see each tradeoff.md: in the dense scene tc = 1e-4 shifts the "

@@ -101,7 +101,7 @@ def test_tradeoff_command_quick(tmp_path):
     assert float(ran["wall_time_s"]) > 0 and float(ran["atom_steps_per_second"]) > 0
     # effective restitution at the default: within 1.5% of (1 - r) (tests/test_lammps_engine.py)
     assert abs(float(ran["restitution_relative_error"])) < 0.015
-    for q in ("density_ratio", "temperature", "mean_free_path"):
+    for q in ("density_ratio", "temperature", "mean_free_path", "pressure_xx"):
         assert float(ran[f"{q}_rel"]) >= 0 and float(ran[f"{q}_sys"]) >= 0
     assert "reference_seed2" in by_key and "reference_tc0.0001" in by_key
     text = (out / "tradeoff.csv").read_text() + (out / "tradeoff.md").read_text()
