@@ -71,6 +71,11 @@ from granlmp.scene import Scene, SceneError, load_scene
 #: momentum balance makes the far-wall pressure at every x: where soft contacts shorten the
 #: effective diameter it shows first
 QUANTITIES = ("density_ratio", "temperature", "mean_free_path", "pressure_xx")
+#: quantities that are one number across the bins (P_xx is the far-wall pressure at every x):
+#: a single run's offset is not averaged down over the bins, so only means of several LAMMPS
+#: seeds resolve their errors (measured: in the dense scene the single runs of every setting,
+#: which all start from the same state, read 4-12% low; the 8-seed means of the default do not)
+ONE_NUMBER = ("pressure_xx",)
 NAMES = {"density_ratio": "density", "temperature": "temperature", "mean_free_path": "mean free path",
          "pressure_xx": "pressure P_xx"}
 THRESHOLDS = (0.01, 0.03, 0.10)
@@ -856,6 +861,8 @@ def readme(dirs: list[str]) -> str:
                     continue
                 label = Setting(r["normal_model"], float(r["stiffness"]), float(r["steps_per_contact"])).label
                 for q in QUANTITIES:
+                    if q in ONE_NUMBER and js.get("lammps_seeds", 1) < 2:
+                        continue
                     sys_q = float(r[f"{q}_sys"]) if r[f"{q}_sys"] else math.nan
                     if math.isfinite(sys_q) and sys_q > 2 * res[q]:
                         resolved.append(f"- {Path(d).name}{' (mean of ' + str(js.get('lammps_seeds')) + ' LAMMPS seeds)' if js.get('lammps_seeds', 1) > 1 else ''}: "
@@ -863,6 +870,10 @@ def readme(dirs: list[str]) -> str:
                                         f"{_fmt_pct(res[q])} or more")
     lines += ["", "Errors resolved (noise-corrected sys above twice what the measurement resolves):", ""]
     lines += resolved or ["- none"]
+    lines += ["", "P_xx(x) is one number across the bins (momentum balance makes it the far-wall pressure at "
+              "every x), so the offset of a single run is not averaged down over the bins the way a profile's "
+              "noise is: its errors above count only from the means of several LAMMPS seeds (dense_certify, "
+              "dense_certify2); a single-seed row's P_xx sys is the offset of one run, not a resolved error."]
     lines += ["", "Rule: a default changes only for a setting measured to be more accurate, or as accurate and "
               "cheaper where the measurement resolves the difference, and it must also meet the LAMMPS "
               "engine's single-collision requirement (tests/test_lammps_engine.py: mean restitution error "
