@@ -106,11 +106,15 @@ class Blocking:
         """Level k, combination c: blocks, variance (1/n) and lag-1 autocovariance (1/n)."""
         lv = self.levels[k]
         n = lv["n"]
-        mu = lv["s1"] / n
-        cov = lv["s2"] / n - np.outer(mu, mu)
+        # only the quantities in the combination: another one may be NaN (not measured)
+        nz = np.flatnonzero(c)
+        c, sub = c[nz], np.ix_(nz, nz)
+        s1, first, last = lv["s1"][nz], lv["first"][nz], lv["last"][nz]
+        mu = s1 / n
+        cov = lv["s2"][sub] / n - np.outer(mu, mu)
         # sum_{i<n} (x_i - mu)(x_{i+1} - mu)^T from the sums: the lag products, less the
         # sums without the last (first) value times mu, plus (n - 1) mu mu^T
-        lag = (lv["lag"] - np.outer(lv["s1"] - lv["last"], mu) - np.outer(mu, lv["s1"] - lv["first"])
+        lag = (lv["lag"][sub] - np.outer(s1 - last, mu) - np.outer(mu, s1 - first)
                + (n - 1) * np.outer(mu, mu)) / n
         return n, float(c @ cov @ c), float(c @ lag @ c)
 

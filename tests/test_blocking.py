@@ -93,3 +93,12 @@ def test_combine_weights_independent_runs_by_length():
     assert err == pytest.approx(math.hypot(4000 / 6000 * ea, 2000 / 6000 * eb))
     assert converged
     assert combine([], [1.0])[0] != combine([], [1.0])[0]  # NaN
+
+
+def test_a_quantity_not_measured_leaves_the_others_their_errors():
+    # the bulk of a narrow channel is empty (NaN): the wall pressures keep their errors
+    x = np.random.default_rng(8).normal(size=512)
+    b = fed(np.column_stack([x, np.full_like(x, np.nan)]))
+    err, converged = b.error(0)
+    assert converged and err == pytest.approx(x.std(ddof=1) / math.sqrt(len(x)), rel=0.05)
+    assert math.isnan(b.error(1)[0])
