@@ -35,9 +35,10 @@ equation of state, chi = (1 - 7 phi / 16) / (1 - phi)^2 (D. Henderson, Mol. Phys
   reach).  The density n is N over that area, (L - 1)(W - 1).
 
 The exact engine is checked against these closed forms in a dilute box (area
-fraction 0.01, where chi = 1.016 and the homogeneous state is stable: the
-shear mode grows only in boxes wider than pi / (n sqrt(pi (1 - r^2))) = 160 d,
-from the Navier-Stokes shear viscosity of dilute disks; this box is 125 d).  The
+fraction 0.01, where chi = 1.016 and the homogeneous state is stable: with
+the shear viscosity of dilute disks, eta = sqrt(T / pi) / 2, the shear mode
+between elastic walls grows only in boxes wider than
+pi / (n sqrt(pi (1 - r^2))) = 310 d; this box is 125 d).  The
 LAMMPS engine is checked against the exact engine in a dense box (area fraction
 0.2), where the closed forms hold less well (the walls raise the density next to
 them), with the same scene and seeds on both engines.
