@@ -41,7 +41,9 @@ between elastic walls grows only in boxes wider than
 pi / (n sqrt(pi (1 - r^2))) = 310 d; this box is 125 d).  The
 LAMMPS engine is checked against the exact engine in a dense box (area fraction
 0.2), where the closed forms hold less well (the walls raise the density next to
-them), with the same scene and seeds on both engines.
+them, and the box is wider than its shear-instability length, 16 d, so shear
+modes grow by a factor ~2 over the run), with the same scene and seeds on both
+engines: the same physics, whatever it is.
 """
 
 import math
