@@ -26,7 +26,9 @@ are also kept as series of samples in :class:`analysis.blocking.Blocking`, whose
 memory grows as the logarithm of the run's length: their errors come from a
 blocking analysis that finds the correlation time itself, since the kinetic
 energy of a small gas at a thermal wall wanders over hundreds of time units,
-longer than a scene's blocks may be.
+longer than a scene's blocks may be.  A series is one run's, continued through
+its checkpoints; :meth:`merge` combines the series of different runs (tags) as
+independent, and refuses two series of the same run, which cannot be joined.
 """
 
 from __future__ import annotations
