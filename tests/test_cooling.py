@@ -163,3 +163,33 @@ def test_lammps_free_cooling_matches_the_exact_engine(tmp_path):
     # within the homogeneous-cooling correction (0.993) and the spread of one dense box
     for eng in (ref, lmp):
         assert eng[:, 1].mean() == pytest.approx(0.993, abs=0.03)
+
+
+def test_cooling_state_fourth_cumulant_changes_sign_at_r_one_over_sqrt2():
+    # The velocity distribution of the homogeneous cooling state is not Maxwellian: its
+    # fourth cumulant a2 = <v^4> / (2 <v^2>^2) - 1 (d = 2) is negative for r > 1/sqrt(2) and
+    # positive below, -0.027 at r = 0.9 and +0.083 at r = 0.5 in the first Sonine
+    # approximation (van Noije & Ernst 1998).  That approximation is known to underestimate
+    # |a2| at strong dissipation (A. Santos and J. M. Montanero, Granular Matter 11, 157
+    # (2009), disks and spheres against simulation).  Measured here over 64 seeds, from 10 to
+    # 60 collisions per disk in the dilute box of the Haff test: -0.0290 +- 0.0015 and
+    # +0.0968 +- 0.0022, 8% and 17% above it; asserted: the signs and 25%.
+    n, side = 200, 125.0
+    for r in (0.9, 0.5):
+        per_seed = []
+        for seed in range(1, 65):
+            scene = cooling_scene(n, side, r, seed)
+            sim = Simulation(scene, *initial_state(scene))
+            values = []
+            for k in range(1, 61):  # a snapshot after every n collisions
+                while sim.counters()["collisions"] < k * n:
+                    assert sim.advance(math.inf, 200) in (core.MAX_EVENTS, core.DONE)
+                if k > 10:  # the cooling state is reached within a few collisions per disk
+                    v2 = (sim.velocities() ** 2).sum(axis=1)
+                    values.append(0.5 * np.mean(v2 ** 2) / np.mean(v2) ** 2 - 1.0)
+            # + 1/n: the ratio of sample moments of n disks is low by 1/n (delta method for a
+            # Maxwellian: E[m2 / m1^2] = (<v^4> / <v^2>^2)(1 - 1/n))
+            per_seed.append(np.mean(values) + 1.0 / n)
+        a2 = np.mean(per_seed)
+        assert np.sign(a2) == np.sign(hcs_a2(r))
+        assert a2 / hcs_a2(r) == pytest.approx(1.0, abs=0.25), (r, a2, hcs_a2(r))
