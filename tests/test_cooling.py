@@ -26,11 +26,14 @@ equation of state, chi = (1 - 7 phi / 16) / (1 - phi)^2 (D. Henderson, Mol. Phys
   a2 = 16 (1 - r)(1 - 2 r^2) / (57 - 25 r + 30 r^2 (1 - r)) (T. P. C. van Noije and
   M. H. Ernst, Granular Matter 1, 57 (1998), d = 2; -0.027 at r = 0.9) changes the
   collision rate by (1 - a2/16) and the loss per collision by
-  (1 + 3 a2/16) / (1 - a2/16) (both checked here by Monte Carlo integration over
-  the Sonine-corrected distribution);
-* walls: a disk whose centre is within 1 d of a wall finds partners on the open
-  side only; for isotropic velocities its rate is 1 - arccos(h)/pi of the bulk
-  rate at distance h, on average 1 - 1/pi over the layer, so the rate of the
+  (1 + 3 a2/16) / (1 - a2/16) (both checked in developing this test by a Monte
+  Carlo integration over the Sonine-corrected distribution, 2 10^7 pairs: -0.0615
+  and +0.193 per unit a2 for the rate and the energy loss rate, against -1/16 and
+  3/16);
+* walls: a disk whose centre is within 1 d of the line its centre cannot cross
+  finds partners on the open side only; for isotropic velocities its rate is
+  1 - arccos(h)/pi of the bulk rate at distance h from that line, on average
+  1 - 1/pi over the layer, so the rate of the
   whole box is lower by (1/pi) x (the layer's share of the area the centres can
   reach).  The density n is N over that area, (L - 1)(W - 1).
 
@@ -43,7 +46,8 @@ LAMMPS engine is checked against the exact engine in a dense box (area fraction
 0.2), where the closed forms hold less well (the walls raise the density next to
 them, and the box is wider than its shear-instability length, 16 d, so shear
 modes grow by a factor ~2 over the run), with the same scene and seeds on both
-engines: the same physics, whatever it is.
+engines: the same physics, whatever it is.  Last, the sign and size of the cooling
+state's a2 itself, in the dilute box.
 """
 
 import math
