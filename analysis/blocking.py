@@ -26,9 +26,9 @@ correlation time (at phi = 0.99 and 10^3 samples the error is then 0.4 of the
 exact one).
 
 :class:`Blocking` does this as the samples arrive, keeping per level only sums
-(of the values, their products and lag-1 products, the first and last value and
-a pending value waiting for its pair): memory grows as log2 of the number of
-samples.  It takes vectors of several quantities, so that a ratio of two of them
+(of the values, their products and lag-1 products, and the first and last value,
+which at an odd count is also the one waiting for its pair): memory grows as log2
+of the number of samples.  It takes vectors of several quantities, so that a ratio of two of them
 (a temperature: sum of v^2 over a count of disks) gets the error of the
 delta method at the chosen level, with their covariance.
 """
@@ -69,28 +69,27 @@ class Blocking:
         while len(self.levels) <= k:
             m = self.m
             self.levels.append({"n": 0, "s1": np.zeros(m), "s2": np.zeros((m, m)), "lag": np.zeros((m, m)),
-                                "first": None, "last": None, "pending": None})
+                                "first": None, "last": None})
         return self.levels[k]
 
     def add(self, values) -> None:
         """One sample (a vector of ``m`` values)."""
-        x = np.asarray(values, dtype=float).reshape(self.m)
+        x = np.array(values, dtype=float).reshape(self.m)  # a copy: levels keep it
         k = 0
         while True:
             lv = self._level(k)
+            previous = lv["last"]
             lv["n"] += 1
             lv["s1"] += x
             lv["s2"] += np.outer(x, x)
-            if lv["last"] is not None:
-                lv["lag"] += np.outer(lv["last"], x)
+            if previous is None:
+                lv["first"] = x
             else:
-                lv["first"] = x.copy()
-            lv["last"] = x.copy()
-            if lv["pending"] is None:
-                lv["pending"] = x.copy()
+                lv["lag"] += np.outer(previous, x)
+            lv["last"] = x
+            if lv["n"] % 2:  # the first of a pair waits (it is the level's last value) for the second
                 return
-            x = 0.5 * (lv["pending"] + x)
-            lv["pending"] = None
+            x = 0.5 * (previous + x)
             k += 1
 
     @property
@@ -153,10 +152,6 @@ class Blocking:
         return math.sqrt(var) if var >= 0 else math.nan, ok
 
 
-def _unit(m: int, i: int) -> np.ndarray:
-    return np.eye(m)[i]
-
-
 def combine(series: list[Blocking], c=None, ratio: tuple[int, int] | None = None) -> tuple[float, float, bool]:
     """Estimate, standard error and convergence over independent series (runs), weighted by length.
 
@@ -171,10 +166,10 @@ def combine(series: list[Blocking], c=None, ratio: tuple[int, int] | None = None
     mean = sum(s.n * s.mean() for s in series) / total
     if ratio is not None:
         i, j = ratio
-        if not mean[j] != 0:
+        if mean[j] == 0:
             return math.nan, math.nan, False
         value = mean[i] / mean[j]
-        c = (_unit(m, i) - value * _unit(m, j)) / mean[j]
+        c = (np.eye(m)[i] - value * np.eye(m)[j]) / mean[j]
     else:
         c = np.asarray(c, dtype=float)
         value = float(c @ mean)
