@@ -460,14 +460,14 @@ FLUID_LIMIT = 0.700
 def _eos_summary(result: dict) -> str:
     """One paragraph from the table: each engine's largest deviation from Henderson's equation of
     state in the fluid, and its relative deviation at the densest fluid point."""
-    parts = []
+    parts, densest = [], {}
     for engine in ("reference", "lammps"):
         rows = [r for k, r in result.items() if k.endswith(f"_{engine}") and r["area_fraction"] < FLUID_LIMIT
                 and r["Z_err"] > 0]
         if not rows:
             continue
         pulls = [(r["Z"] - r["henderson"]) / r["Z_err"] for r in rows]
-        dense = max(rows, key=lambda r: r["area_fraction"])
+        dense = densest[engine] = max(rows, key=lambda r: r["area_fraction"])
         rel, rel_err = dense["Z"] / dense["henderson"] - 1, dense["Z_err"] / dense["henderson"]
         parts.append(f"the {'exact' if engine == 'reference' else 'LAMMPS'} engine's {len(rows)} fluid points lie "
                      f"within {max(abs(x) for x in pulls):.1f} errors of Henderson's equation of state "
@@ -475,13 +475,11 @@ def _eos_summary(result: dict) -> str:
                      f"{dense['area_fraction']:.2f} it reads {100 * rel:+.1f}% ± {100 * rel_err:.1f}% from it")
     if not parts:
         return ""
-    lmp = [r for k, r in result.items() if k.endswith("_lammps") and r["area_fraction"] < FLUID_LIMIT]
     soft = ""
-    if lmp:
-        dense = max(lmp, key=lambda r: r["area_fraction"])
-        if dense["Z"] < dense["henderson"] - 2 * dense["Z_err"]:
-            soft = (" LAMMPS's low Z at the densest fluid point is that of its soft contacts, whose effective "
-                    "diameter is shorter than d: docs/lammps_engine.md measures how it falls with the stiffness.")
+    dense = densest.get("lammps")
+    if dense and dense["Z"] < dense["henderson"] - 2 * dense["Z_err"]:
+        soft = (" LAMMPS's low Z at the densest fluid point is that of its soft contacts, whose effective "
+                "diameter is shorter than d: docs/lammps_engine.md measures how it falls with the stiffness.")
     return ("Below area fraction 0.70, " + "; ".join(parts) + "." + soft + " From 0.70 on the hard-disk fluid coexists "
             "with the hexatic phase (Bernard & Krauth, PRL 107, 155704 (2011): 0.700 to 0.716), where no fluid "
             "equation of state applies; Luding's, built to follow the simulated pressure through that region, is "
