@@ -870,10 +870,12 @@ def readme(dirs: list[str]) -> str:
                                         f"{_fmt_pct(res[q])} or more")
     lines += ["", "Errors resolved (noise-corrected sys above twice what the measurement resolves):", ""]
     lines += resolved or ["- none"]
+    multi = [Path(d).name for d, js in zip(dirs, loaded) if js.get("lammps_seeds", 1) > 1]
     lines += ["", "P_xx(x) is one number across the bins (momentum balance makes it the far-wall pressure at "
               "every x), so the offset of a single run is not averaged down over the bins the way a profile's "
-              "noise is: its errors above count only from the means of several LAMMPS seeds (dense_certify, "
-              "dense_certify2); a single-seed row's P_xx sys is the offset of one run, not a resolved error."]
+              "noise is: its errors above count only from the means of several LAMMPS seeds ("
+              + (", ".join(multi) or "none here") + "); a single-seed row's P_xx sys is the offset of one "
+              "run, not a resolved error."]
     lines += ["", "Rule: a default changes only for a setting measured to be more accurate, or as accurate and "
               "cheaper where the measurement resolves the difference, and it must also meet the LAMMPS "
               "engine's single-collision requirement (tests/test_lammps_engine.py: mean restitution error "
