@@ -166,11 +166,10 @@ class _Run:
 
     def at_stop(self, t: float, flags: int) -> None:
         sim = self.sim
+        c = sim.counters()  # the kernel is stopped: the same at every action below
         if flags & 8:
-            self.window_start = sim.counters()
-            self.window_start["time"] = t
+            self.window_start = dict(c, time=t)
         if flags & 1:
-            c = sim.counters()
             ke = sim.kinetic_energy()
             self.ts_writer.write(t, ke / sim.n, ke, c["collisions"], c["energy_injected"],
                                  c["energy_dissipated"])
@@ -180,7 +179,7 @@ class _Run:
             if flags & 2:
                 self.sampler.sample(frame)
                 self.sampler.add_collisional_stress_bins(sim.take_stress(), t)
-                c, w0 = sim.counters(), self.window_start
+                w0 = self.window_start
                 self.sampler.add_wall_momentum(
                     t, self.scene.run.sample_interval,
                     [c[k] - w0[k] for k in ("momentum_far_wall", "momentum_far_wall_mid", "momentum_side_walls")],
