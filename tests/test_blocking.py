@@ -21,7 +21,7 @@ def ar1_error(phi, n):
 
 
 def fed(x):
-    b = Blocking(np.ndim(x[0]) and len(x[0]) or 1)
+    b = Blocking(np.size(x[0]))
     for v in x:
         b.add(np.atleast_1d(v))
     return b
