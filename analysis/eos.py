@@ -31,10 +31,8 @@ import math
 
 import numpy as np
 
-#: Close-packing density rho_c = 2 / (sqrt(3) d^2) [1/length^2].
-RHO_CLOSE = 2.0 / math.sqrt(3.0)
-#: Area fraction at close packing, pi / (2 sqrt 3).
-AREA_FRACTION_CLOSE = math.pi / (2.0 * math.sqrt(3.0))
+from analysis.constants import AREA_FRACTION_CLOSE, RHO_CLOSE
+
 #: Exact reduced virial coefficients of hard disks B_k / B_2^(k-1) (k = 3, 4, 5):
 #: B3 from Tonks (1936), B4 from Rowlinson / Kratky, J. Stat. Phys. 15, 399 (1976)
 #: (0.53223180); B5 from Kratky (1977) (0.33355604).

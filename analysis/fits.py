@@ -30,9 +30,11 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from analysis import hydro
+from analysis.closures import HydroError
+from analysis.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
 
 
-class FitError(hydro.HydroError):
+class FitError(HydroError):
     """A fit that cannot be made (too few points, bad weights); one line (the CLI exits 2)."""
 
 
@@ -254,17 +256,8 @@ class RunProfile:
                    np.asarray(columns["density_ratio"], float), np.asarray(columns["density_ratio_err"], float),
                    reach, name)
 
-    @classmethod
-    def from_rundir(cls, path):
-        from granlmp.rundir import RunDir
 
-        run = RunDir(path)
-        sysc = run.read_scene().system
-        return cls.from_columns(run.read_profiles(), sysc.n_particles, sysc.width, sysc.length,
-                                sysc.restitution, str(path))
-
-
-def fit_constants(runs, gamma0: float = hydro.GAMMA_PAPER, alpha0: float = hydro.ALPHA_PAPER, *,
+def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER, *,
                   closure: str = "paper", eos: str = "pressgen", walls: str = "exclude") -> FitResult:
     """(gamma, alpha) by weighted least squares of eq. zgen + bcnorm to density profiles.
 
@@ -335,7 +328,7 @@ def decay_lengths_for_run(run: RunProfile, profile: dict, regime_threshold: floa
     (the paper's dense runs: ~0.8; dilute: ~0.1).  Returns a dict with
     ``decay_length_dense`` / ``decay_length_dilute`` and its error, or {} on failure.
     """
-    mean_ratio = run.n_particles / (hydro.close_packing_density() * run.width * run.length)
+    mean_ratio = run.n_particles / (close_packing_density() * run.width * run.length)
     out = {"mean_density_ratio": mean_ratio}
     try:
         if mean_ratio >= regime_threshold:

@@ -49,7 +49,8 @@ import math
 import numpy as np
 
 from analysis import eos as _eos
-from analysis.hydro import Closure, HydroError, close_packing_density, derivative_step
+from analysis.closures import Closure, HydroError, derivative_step
+from analysis.constants import close_packing_density
 
 CONTACT_VALUES = ("henderson", "luding")
 

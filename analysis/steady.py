@@ -110,9 +110,24 @@ def steady_state(timeseries: dict, t_start: float, column: str = "temperature", 
     return SteadyStateReport(steady, "steady" if steady else "transient", numbers, warning)
 
 
-def steady_state_of_rundir(path, column: str = "temperature", n_blocks: int = 10) -> SteadyStateReport:
-    """:func:`steady_state` of a run directory (its timeseries.csv and the scene's equilibration_time)."""
-    from granlmp.rundir import RunDir
+def steady_state_fields(timeseries: dict, equilibration_time: float, blocks: int) -> dict:
+    """The summary's steady-state keys: ``steady_state`` (steady / transient /
+    undetermined), ``steady_state_numbers`` and ``steady_state_warning``.
 
-    run = RunDir(path)
-    return steady_state(run.read_timeseries(), run.read_scene().run.equilibration_time, column, n_blocks)
+    Parameters
+    ----------
+    timeseries : dict of ndarray
+        The run's ``timeseries.csv`` columns (``time`` [time] and the quantity).
+    equilibration_time : float [time]
+        Start of the sampling window.
+    blocks : int
+        The scene's ``run.blocks``; an even number of at least 4 is used, so the
+        two halves hold whole blocks.
+    """
+    n_blocks = max(4, blocks - blocks % 2)
+    try:
+        report = steady_state(timeseries, equilibration_time, n_blocks=n_blocks)
+    except (ValueError, IndexError, np.linalg.LinAlgError) as err:
+        return {"steady_state": "undetermined", "steady_state_warning": f"steady state undetermined: {err}"}
+    return {"steady_state": report.verdict, "steady_state_numbers": report.numbers,
+            "steady_state_warning": report.warning}

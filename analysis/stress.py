@@ -16,14 +16,14 @@ So, per bin and per block b,
     P_xx = [ sum v_x^2 * dt_sample / dx  +  sum_collisions J |n_x| overlap / dx ] / (W tau_b)
 
 with tau_b = frames_b * dt_sample the block's sampled time.  Errors are block ratio errors
-(:func:`analysis.observables.ratio_and_error`).
+(:func:`analysis.blocks.ratio_and_error`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from analysis.observables import BlockAccumulator, bin_edges, ratio_and_error
+from analysis.blocks import BlockAccumulator, bin_edges, ratio_and_error
 
 
 def segment_bin_overlap(x_lo: np.ndarray, x_hi: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -40,7 +40,7 @@ class CollisionalStressObservable:
     ----------
     length, width : float [length]
     bins : int
-    block_time, t_start, tag : as :class:`analysis.observables.BlockAccumulator`.
+    block_time, t_start, tag : as :class:`analysis.blocks.BlockAccumulator`.
     """
 
     QUANTITIES = ("transfer",)

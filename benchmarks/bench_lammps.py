@@ -7,7 +7,7 @@ benchmarks/results/lammps.json.
 
 import sys
 
-from granlmp.lammps_engine import bench_main
+from granlmp.lammps.engine import bench_main
 
 if __name__ == "__main__":
     sys.exit(bench_main(sys.argv[1:]))

@@ -7,7 +7,7 @@
 
 import sys
 
-from reference_sim.bench import main
+from benchmarks.reference import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,7 +1,7 @@
 """granlmp: a LAMMPS-backed validation toolkit for granular hydrodynamics in two dimensions.
 
 Importing granlmp does not import LAMMPS; the LAMMPS engine loads it on first use
-(:func:`granlmp.lammps_loader.load_lammps`).
+(:func:`granlmp.lammps.loader.load_lammps`).
 """
 
 from granlmp.scene import Scene, SceneError, load_scene, scene_from_dict

@@ -2,7 +2,7 @@
 
 Exit status: 0 success; 2 bad input (a scene key, a parameter: one line, no
 traceback); 3 a run that stopped (LAMMPS error, lost atoms, watchdog: the
-partial output is marked interrupted); 4 a part that is not built; 130
+partial output is marked interrupted); 130
 interrupted by the user (the run keeps what it measured; continue with
 ``granlmp run --resume DIR``).
 """
@@ -11,36 +11,16 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import importlib
 import sys
 from pathlib import Path
 
+from analysis.closures import HydroError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
+from granlmp.rundir import RunStopped
 from granlmp.scene import SceneError, load_scene, parse_override
+from granlmp.workflows import commands
 
 ENGINES = ("reference", "lammps")
-
-
-class NotBuiltError(RuntimeError):
-    """A subcommand whose part does not exist yet."""
-
-
-def _import(module: str, what: str):
-    """Import a part lazily; a missing part says so instead of pretending."""
-    try:
-        return importlib.import_module(module)
-    except ModuleNotFoundError as err:
-        if err.name and (err.name == module or module.startswith(err.name + ".")):
-            raise NotBuiltError(f"{what} is not built yet (module {module} does not exist)") from None
-        raise
-
-
-def _function(module: str, name: str, what: str):
-    mod = _import(module, what)
-    fn = getattr(mod, name, None)
-    if fn is None:
-        raise NotBuiltError(f"{what} is not built yet ({module}.{name} does not exist)")
-    return fn
 
 
 def default_run_dir(scene, engine: str) -> Path:
@@ -53,10 +33,10 @@ def run_engine(scene, engine: str, out: Path, *, resume: bool = False, quiet: bo
                n_procs: int = 1) -> dict:
     """Run ``scene`` on ``engine`` into ``out``; returns the summary."""
     if engine == "reference":
-        run_scene = _function("reference_sim", "run_scene", "the reference engine")
-        return run_scene(scene, out, resume=resume, quiet=quiet)
-    run_scene = _function("granlmp.lammps_engine", "run_scene", "the LAMMPS engine")
-    return run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs)
+        import reference_sim
+        return reference_sim.run_scene(scene, out, resume=resume, quiet=quiet)
+    from granlmp.lammps import engine as lammps_engine
+    return lammps_engine.run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs)
 
 
 # ----------------------------------------------------------------------------- subcommands
@@ -97,38 +77,44 @@ def cmd_check(args) -> int:
 
 
 def cmd_solve(args) -> int:
-    return _function("analysis.commands", "solve_main", "granlmp solve")(args)
+    return commands.solve_main(args)
 
 
 def cmd_fit(args) -> int:
-    return _function("analysis.commands", "fit_main", "granlmp fit")(args)
+    return commands.fit_main(args)
 
 
 def cmd_analyse(args) -> int:
-    main = _function("granlmp.analyse", "main", "granlmp analyse")
-    return main(args.dump, args.scene, args.out) or 0
+    from granlmp.lammps import analyse
+    return analyse.main(args.dump, args.scene, args.out) or 0
 
 
 def cmd_bench(args) -> int:
     if args.engine == "reference":
-        return _function("reference_sim.bench", "main", "the reference benchmark")(args.rest) or 0
-    return _function("granlmp.lammps_engine", "bench_main", "the LAMMPS benchmark")(args.rest) or 0
+        from benchmarks import reference
+        return reference.main(args.rest) or 0
+    from granlmp.lammps import engine as lammps_engine
+    return lammps_engine.bench_main(args.rest) or 0
 
 
 def cmd_validate(args) -> int:
-    return _function("granlmp.validate", "main", "granlmp validate")(args)
+    from granlmp.workflows import validate
+    return validate.main(args)
 
 
 def cmd_report(args) -> int:
-    return _function("granlmp.reproduce", "report_main", "granlmp report")(args)
+    from granlmp.workflows import reproduce
+    return reproduce.report_main(args)
 
 
 def cmd_reproduce(args) -> int:
-    return _function("granlmp.reproduce", "main", "granlmp reproduce")(args)
+    from granlmp.workflows import reproduce
+    return reproduce.main(args)
 
 
 def cmd_tradeoff(args) -> int:
-    return _function("granlmp.tradeoff", "main", "granlmp tradeoff")(args)
+    from granlmp.workflows import tradeoff
+    return tradeoff.main(args)
 
 
 # ----------------------------------------------------------------------------- parser
@@ -167,11 +153,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("solve", help="solve the hydrodynamic density equation (eq. zgen) to CSV")
-    _add_optional(p, "analysis.commands", "add_solve_arguments")
+    commands.add_solve_arguments(p)
     p.set_defaults(func=cmd_solve)
 
     p = sub.add_parser("fit", help="fit gamma and alpha to run directories")
-    _add_optional(p, "analysis.commands", "add_fit_arguments")
+    commands.add_fit_arguments(p)
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("analyse", help="profiles of a run directory from a LAMMPS dump alone")
@@ -218,52 +204,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _add_optional(parser, module: str, name: str) -> None:
-    """Let an analysis module declare its own arguments; without it, accept anything."""
-    try:
-        adder = getattr(importlib.import_module(module), name)
-    except (ModuleNotFoundError, AttributeError):
-        parser.add_argument("rest", nargs=argparse.REMAINDER)
-        return
-    adder(parser)
-
-
-def _one_line_errors() -> tuple:
-    """Exception types that are the user's input, printed as one line with exit status 2."""
-    kinds = [SceneError]
-    try:
-        from analysis.hydro import HydroError
-        kinds.append(HydroError)
-    except ImportError:
-        pass
-    return tuple(kinds)
-
-
-def _run_errors() -> tuple:
-    kinds = []
-    for module in ("reference_sim", "granlmp.lammps_engine"):
-        try:
-            kinds.append(importlib.import_module(module).RunError)
-        except (ImportError, AttributeError):
-            pass
-    return tuple(kinds) or (type("_NoRunError", (Exception,), {}),)
-
-
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except _one_line_errors() as err:
+    except (SceneError, HydroError) as err:
         print(f"granlmp: error: {err}", file=sys.stderr)
         return 2
-    except NotBuiltError as err:
-        print(f"granlmp {args.command}: {err}", file=sys.stderr)
-        return 4
     except KeyboardInterrupt:
         print("granlmp: interrupted", file=sys.stderr)
         return 130
-    except _run_errors() as err:
+    except RunStopped as err:
         print(f"granlmp {args.command}: stopped: {err}", file=sys.stderr)
         return 3
 

@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-from granlmp.scene import LATTICE_GAP, Scene, SceneError
+from granlmp.lattice import LATTICE_GAP, lattice_sites
+from granlmp.scene import Scene, SceneError
 
 #: Streams of numpy.random.SeedSequence(seed).spawn(): one per use, so that
 #: changing how one part consumes random numbers leaves the others unchanged.
@@ -27,35 +28,6 @@ STREAM_PLACEMENT, STREAM_VELOCITIES, STREAM_ENGINE = 0, 1, 2
 def rng_streams(seed: int, n: int = 3) -> list[np.random.Generator]:
     """Independent generators derived from one seed."""
     return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
-
-
-def lattice_sites(length: float, width: float, gap: float = LATTICE_GAP) -> np.ndarray:
-    """Sites of a hexagonal lattice with centres inside [1/2, L-1/2] x [1/2, W-1/2].
-
-    Returns
-    -------
-    ndarray, shape (M, 2) [length]
-    """
-    a = 1.0 + gap
-    row = a * math.sqrt(3.0) / 2.0
-    lx, ly = length - 1.0, width - 1.0  # reachable extent of centres
-    if lx < 0 or ly < 0:
-        return np.zeros((0, 2))
-    # rows along the longer side
-    long_, short = (lx, ly) if lx >= ly else (ly, lx)
-    n_rows = int(math.floor(short / row + 1e-12)) + 1
-    sites = []
-    for j in range(n_rows):
-        offset = 0.5 * a if j % 2 else 0.0
-        n_in_row = int(math.floor((long_ - offset) / a + 1e-12)) + 1 if long_ >= offset else 0
-        u = offset + a * np.arange(n_in_row)
-        sites.append(np.column_stack([u, np.full(n_in_row, j * row)]))
-    pts = np.concatenate(sites) if sites else np.zeros((0, 2))
-    if lx < ly:
-        pts = pts[:, ::-1]
-    # centre the lattice in the reachable area
-    pts = pts + 0.5 + 0.5 * (np.array([lx, ly]) - (pts.max(axis=0) - pts.min(axis=0))) - pts.min(axis=0)
-    return pts
 
 
 def random_positions(n: int, length: float, width: float, rng: np.random.Generator,

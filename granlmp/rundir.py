@@ -30,6 +30,12 @@ SUMMARY_KEYS = ("engine", "engine_version", "seed", "status", "wall_time_s", "si
                 "energy_injected", "energy_dissipated", "pressure_far_wall", "pressure_side_walls")
 
 
+class RunStopped(RuntimeError):
+    """A run that cannot go on (an engine's stop: watchdog, LAMMPS error, lost atoms,
+    unreadable checkpoint); ``str(err)`` is one line naming the cause.  Each engine
+    raises its own subclass; the command line exits 3 on any of them."""
+
+
 def _atomic_write(path: Path, data: bytes | str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     mode = "wb" if isinstance(data, bytes) else "w"
@@ -101,28 +107,13 @@ class RunDir:
     def read_scene(self) -> Scene:
         return load_scene(self.scene_file)
 
-    def write_summary(self, summary: dict) -> None:
-        """summary.json, with the steady-state verdict of the sampling window added
-        (:mod:`analysis.steady`) when the run has a timeseries."""
+    def write_summary(self, summary: dict, steady_state: dict | None = None) -> None:
+        """summary.json, with the engine's steady-state verdict of the sampling window
+        (the keys of :func:`analysis.steady.steady_state_fields`) merged in."""
         missing = [k for k in SUMMARY_KEYS if k not in summary]
         if missing:
             raise ValueError(f"summary lacks keys {missing}")
-        summary = dict(summary, **self.steady_state_fields())
-        write_json(self.summary_file, summary)
-
-    def steady_state_fields(self) -> dict:
-        """``steady_state`` (steady / transient / undetermined), its numbers and a warning."""
-        if not (self.timeseries_file.exists() and self.scene_file.exists()):
-            return {}
-        from analysis.steady import steady_state
-        scene = self.read_scene()
-        blocks = max(4, scene.run.blocks - scene.run.blocks % 2)
-        try:
-            report = steady_state(self.read_timeseries(), scene.run.equilibration_time, n_blocks=blocks)
-        except (ValueError, IndexError, np.linalg.LinAlgError) as err:
-            return {"steady_state": "undetermined", "steady_state_warning": f"steady state undetermined: {err}"}
-        return {"steady_state": report.verdict, "steady_state_numbers": report.numbers,
-                "steady_state_warning": report.warning}
+        write_json(self.summary_file, dict(summary, **(steady_state or {})))
 
     def read_summary(self) -> dict:
         return json.loads(self.summary_file.read_text())

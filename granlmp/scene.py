@@ -26,6 +26,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from granlmp.lattice import lattice_capacity
+
 #: Close-packing density of disks of diameter 1, rho_c = 2 / (sqrt(3) d^2).
 RHO_CLOSE = 2.0 / math.sqrt(3.0)
 #: Area fraction of the hexagonal close packing, pi / (2 sqrt(3)).
@@ -34,9 +36,6 @@ AREA_FRACTION_CLOSE = math.pi / (2.0 * math.sqrt(3.0))
 #: & Jossang, J. Stat. Phys. 44, 793 (1986)); insertion slows long before, so
 #: a random start is offered only up to this area fraction.
 RANDOM_START_MAX_AREA_FRACTION = 0.45
-#: Lattice start: hexagonal lattice of spacing (1 + LATTICE_GAP) d, so that no
-#: two disks touch at t = 0.
-LATTICE_GAP = 0.01
 
 HEATED_WALL_KINDS = ("thermal", "specular", "maxwell")
 NORMAL_MODELS = ("hooke", "hertz")
@@ -201,6 +200,22 @@ class Scene:
         """Samples in the sampling window (taken at uniform times)."""
         return int(math.floor(self.run.sampling_time / self.run.sample_interval + 1e-9))
 
+    def sample_time(self, k: int) -> float:
+        """Time [time] of sample k = 1 .. n_samples: ``equilibration_time + k * sample_interval``.
+
+        The one definition of the sample grid, used by both engines and by the
+        dump reader."""
+        return self.run.equilibration_time + k * self.run.sample_interval
+
+    def sample_index(self, time: float, tolerance: float = 1e-6) -> int | None:
+        """k when ``time`` [time] is sample k of the sampling window (within
+        ``tolerance`` of a sample interval), else None."""
+        k = (time - self.run.equilibration_time) / self.run.sample_interval
+        nearest = round(k)
+        if nearest < 1 or nearest > self.n_samples or abs(k - nearest) > tolerance:
+            return None
+        return int(nearest)
+
     @property
     def total_time(self) -> float:
         return self.run.equilibration_time + self.run.sampling_time
@@ -324,15 +339,6 @@ def _build_table(table: str, raw: Any):
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise SceneError(f"{table}.{name}", f"missing; it has no default ({f.metadata['doc']})")
     return cls(**kwargs)
-
-
-def lattice_capacity(length: float, width: float, gap: float = LATTICE_GAP) -> int:
-    """Sites of the hexagonal start lattice that fit with centres in [d/2, L-d/2] x [d/2, W-d/2].
-
-    Rows run along the longer side so that thin boxes are filled well.
-    """
-    from granlmp.placement import lattice_sites
-    return len(lattice_sites(length, width, gap))
 
 
 def _check_consistency(scene: Scene) -> None:

@@ -1,7 +1,7 @@
 """The exact event-driven engine for inelastic hard disks (numba-compiled Python).
 
 Entry points: :func:`run_scene` (a scene in, a run directory out) and
-``reference_sim.bench.main`` (the benchmark).  The kernels are in
+``benchmarks.reference.main`` (the benchmark).  The kernels are in
 :mod:`reference_sim.core`, the state in :mod:`reference_sim.simulation`.
 """
 

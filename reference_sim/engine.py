@@ -28,9 +28,11 @@ import numba
 import numpy as np
 
 from analysis.frames import Frame
-from analysis.observables import NotComputedError, SceneSampler
+from analysis.blocks import NotComputedError
+from analysis.sampler import SceneSampler
+from analysis.steady import steady_state_fields
 from granlmp.placement import initial_state
-from granlmp.rundir import RunDir, TimeseriesWriter
+from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter
 from granlmp.scene import Scene
 from reference_sim import core
 from reference_sim.simulation import JIT_ENABLED, Simulation
@@ -47,7 +49,7 @@ CHECKPOINT_SECONDS = 300.0
 CHUNK_SECONDS = 0.2
 
 
-class RunError(RuntimeError):
+class RunError(RunStopped):
     """A run that cannot go on (watchdog stop, unreadable checkpoint); ``str()`` is one line."""
 
 
@@ -74,7 +76,7 @@ def stop_schedule(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     for k in range(int(math.floor(total / dt + 1e-9)) + 1):
         add(k * dt, 1)
     for k in range(1, scene.n_samples + 1):
-        add(run.equilibration_time + k * dt, 2)
+        add(scene.sample_time(k), 2)
     if scene.measure.trajectory_interval > 0:
         ti = scene.measure.trajectory_interval
         for k in range(int(math.floor(total / ti + 1e-9)) + 1):
@@ -333,7 +335,8 @@ class _Run:
         self.write_checkpoint(wall_time)
         summary = self.summary(status, wall_time)
         summary.update(self.sampler.scalars())
-        self.rd.write_summary(summary)
+        self.rd.write_summary(summary, steady_state_fields(
+            self.rd.read_timeseries(), self.scene.run.equilibration_time, self.scene.run.blocks))
         return summary
 
 

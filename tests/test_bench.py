@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from granlmp.placement import initial_state
-from reference_sim import bench
+from benchmarks import reference as bench
 from reference_sim.simulation import Simulation
 
 

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from granlmp.cli import NotBuiltError, _function, build_parser, main
+from granlmp.cli import build_parser, main
 from granlmp.paths import DEFAULT_SCENE
 
 
@@ -70,11 +70,6 @@ def test_check_prints_resolved_scene(capsys):
     assert main(["check", str(DEFAULT_SCENE)]) == 0
     out = capsys.readouterr().out
     assert 'name = "demo"' in out and "[lammps]" in out
-
-
-def test_missing_part_says_not_built():
-    with pytest.raises(NotBuiltError, match="is not built yet"):
-        _function("granlmp.no_such_part", "main", "granlmp something")
 
 
 def test_import_granlmp_does_not_import_lammps():

@@ -15,9 +15,9 @@ import pytest
 from analysis.compare import energy_balance
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.rundir import RunDir
-from granlmp.runner import RunTask, run_tasks
+from granlmp.workflows.runner import RunTask, run_tasks
 from granlmp.scene import load_scene
-from granlmp.validate import cross_check_runs, momentum_balance
+from granlmp.workflows.validate import cross_check_runs, momentum_balance
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +92,7 @@ def test_validate_reports_on_the_same_runs(demo_runs):
     import argparse
     import json
 
-    from granlmp import validate
+    from granlmp.workflows import validate
     out, _, _ = demo_runs
     args = argparse.Namespace(scene=str(DEFAULT_SCENE), out=str(out), np=1, quiet=True)
     assert validate.main(args) == 0

@@ -24,7 +24,7 @@ Invariants of a completed run (:func:`check_run_dir`):
   freedom (5.41 for 8 blocks): a false alarm once in a thousand cells.
 
 Outcomes go to the JSON file named by ``GRANLMP_EXTREMES_REPORT`` (if set), from which
-``python -m granlmp.extremes_doc FILE > docs/extremes.md`` writes the documented table.
+``python -m granlmp.workflows.extremes_doc FILE > docs/extremes.md`` writes the documented table.
 """
 
 from __future__ import annotations
@@ -264,7 +264,7 @@ def test_extreme_cell(cid, engine, tmp_path):
 
     if engine == "hydro":
         s = data["system"]
-        from analysis.hydro import HydroError
+        from analysis.closures import HydroError
         try:
             t0 = time.monotonic()
             sol = _solve_with_timeout(60, s["n_particles"], s["width"], s["length"], s["restitution"])

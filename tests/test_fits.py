@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from analysis import commands, fits, hydro
+from analysis import fits, hydro
+from analysis.constants import close_packing_density
+from granlmp.workflows import commands
 
-RHO_C = hydro.close_packing_density()
+RHO_C = close_packing_density()
 
 
 def _reach(edges, length):

@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from analysis import hydro
-from analysis.hydro import HydroError, solve
+from analysis import closures, hydro
+from analysis.closures import HydroError
+from analysis.constants import close_packing_density
+from analysis.hydro import solve
 
-RHO_C = hydro.close_packing_density()
+RHO_C = close_packing_density()
 
 
 # ----------------------------------------------------------------------------- coefficients
@@ -19,22 +21,22 @@ def test_zgen_coefficients_follow_from_energy_balance():
     B_m3 = (1 - r^2)/gamma f^(3/2)/(z l), f = z(z-1)/(z+1); the paper's A and B are both
     sqrt(32/3)/d times these.  Rounding only: 1e-12.
     """
-    cl = hydro.PaperClosure(0.9, 2.26, 1.15)
+    cl = closures.PaperClosure(0.9, 2.26, 1.15)
     eps = np.logspace(-6, 4, 41)
     z = 1 + eps
     a_paper, b_paper = cl._zgen_coefficients(eps)
-    l = z * eps / (hydro.SQRT_32_3 * (z - hydro.A_LGEN))
+    l = z * eps / (closures.SQRT_32_3 * (z - closures.A_LGEN))
     f = z * eps / (z + 1)
     f_prime = (z * z + 2 * z - 1) / (z + 1) ** 2
     a_m3 = (1.15 * l + 1) ** 2 / l * np.sqrt(f) * f_prime / z
     b_m3 = (1 - 0.81) / 2.26 * f ** 1.5 / (z * l)
-    np.testing.assert_allclose(a_paper / a_m3, hydro.SQRT_32_3, rtol=1e-12)
-    np.testing.assert_allclose(b_paper / b_m3, hydro.SQRT_32_3, rtol=1e-12)
+    np.testing.assert_allclose(a_paper / a_m3, closures.SQRT_32_3, rtol=1e-12)
+    np.testing.assert_allclose(b_paper / b_m3, closures.SQRT_32_3, rtol=1e-12)
 
 
 def test_lgen_limits():
     """l = 1/(sqrt 8 rho d) at low density, (rho_c - rho) d/(2 rho_c) near close packing."""
-    cl = hydro.PaperClosure(0.9)
+    cl = closures.PaperClosure(0.9)
     big = np.array([1e6])
     assert cl._mean_free_path(big)[0] == pytest.approx(big[0] / (math.sqrt(8) * RHO_C), rel=1e-5)
     small = np.array([1e-8])  # rho_c - rho = rho_c eps / z
@@ -43,10 +45,10 @@ def test_lgen_limits():
 
 def test_closed_form_log_coefficients_match_finite_differences():
     """R and h' of the log-variable form (closed form) against the generic 5-point route (1e-7)."""
-    cl = hydro.PaperClosure(0.95, 2.26, 1.15)
+    cl = closures.PaperClosure(0.95, 2.26, 1.15)
     eps = np.logspace(-30, 5, 36)
     rate, hprime = cl.log_coefficients(eps)
-    rate_fd, hprime_fd = hydro.Closure.log_coefficients(cl, eps)
+    rate_fd, hprime_fd = closures.Closure.log_coefficients(cl, eps)
     np.testing.assert_allclose(rate, rate_fd, rtol=1e-12)
     np.testing.assert_allclose(hprime, hprime_fd, rtol=1e-7)
     # the limits quoted in the module docstring

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from analysis import hydro, kinetic
+from analysis.closures import HydroError
 from analysis.eos import henderson_compressibility
 
 
@@ -59,5 +60,5 @@ def test_enskog_dilute_limit_is_paper_with_gamma_alpha2_16_over_pi():
 
 def test_enskog_too_dense_is_a_clear_error():
     """Henderson's chi keeps T finite at close packing; the closure cannot hold 0.72 rho_c here."""
-    with pytest.raises(hydro.HydroError, match="^n_particles"):
+    with pytest.raises(HydroError, match="^n_particles"):
         hydro.solve(1000, 20.0, 60.0, 0.99, closure="enskog")

@@ -3,8 +3,8 @@
 import numpy as np
 
 from analysis.frames import frames_from_lammps_dump
-from granlmp.analyse import analyse_dump, main
-from granlmp.lammps_engine import run_scene, time_step
+from granlmp.lammps.analyse import analyse_dump, main
+from granlmp.lammps.engine import run_scene, time_step
 from granlmp.rundir import RunDir
 from granlmp.scene import scene_from_dict
 

@@ -13,7 +13,7 @@ shape.
 import numpy as np
 import pytest
 
-from granlmp.lammps_engine import (INPUT_FILE, command_line, input_variables, scale_to_total,
+from granlmp.lammps.engine import (INPUT_FILE, command_line, input_variables, scale_to_total,
                                    write_data_file)
 from granlmp.scene import scene_from_dict
 
@@ -27,7 +27,7 @@ def stress_totals(tmp_path, restitution, length=10.3, width=12.0, bins=60, sampl
     """
     from lammps.constants import LMP_SIZE_ROWS, LMP_STYLE_GLOBAL, LMP_TYPE_ARRAY, LMP_TYPE_SCALAR
 
-    from granlmp.lammps_loader import load_lammps
+    from granlmp.lammps.loader import load_lammps
 
     n = int(0.6 * length * width / (np.pi / 4))
     scene = scene_from_dict({"name": "stress", "system": {"n_particles": n, "length": length, "width": width,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from granlmp.lammps_engine import (INPUT_FILE, FlightTracker, _read_events, command_line, input_variables,
+from granlmp.lammps.engine import (INPUT_FILE, FlightTracker, _read_events, command_line, input_variables,
                                    run_interval, time_step, wall_tally, write_data_file)
 from granlmp.scene import scene_from_dict
 
@@ -22,7 +22,7 @@ def narrow_scene(kind="thermal", accommodation=0.5):
 
 def wall_events(scene, tmp_path, intervals):
     """Rows of the walls event dump over ``intervals`` sample intervals (the engine's way)."""
-    from granlmp.lammps_loader import load_lammps
+    from granlmp.lammps.loader import load_lammps
     lammps = load_lammps()
     write_data_file(tmp_path / "initial.data", scene)
     variables = input_variables(scene, str(tmp_path / "w"), start="data", data=str(tmp_path / "initial.data"))

@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from analysis.frames import Frame
-from analysis.observables import (RHO_CLOSE, FlightObservable, NotComputedError, ProfileObservable,
-                                  VelocityHistogramObservable, pressure_pressgen, ratio_and_error)
+from analysis.blocks import NotComputedError, ratio_and_error
+from analysis.constants import RHO_CLOSE
+from analysis.observables import (FlightObservable, ProfileObservable, VelocityHistogramObservable,
+                                  pressure_pressgen)
+from analysis.walls import WallObservable
 
 L, W = 20.0, 10.0
 
@@ -143,7 +146,6 @@ def test_ratio_and_error_unequal_blocks():
 
 
 def test_wall_observable_pressures_and_cumulative_input():
-    from analysis.observables import WallObservable
     rng = np.random.default_rng(3)
     steps = rng.exponential(1.0, size=(400, 3))
     a, b = WallObservable(20.0, 10.0, tag=1), WallObservable(20.0, 10.0, tag=2)

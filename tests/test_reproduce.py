@@ -8,9 +8,9 @@ import json
 
 import pytest
 
-from granlmp.reproduce import plan
-from granlmp.report import write_reproduction_report
-from granlmp.runner import run_tasks
+from granlmp.workflows.reproduce import plan
+from granlmp.workflows.report import write_reproduction_report
+from granlmp.workflows.runner import run_tasks
 
 TINY = {"run.equilibration_time": 4.0, "run.sampling_time": 16.0, "run.sample_interval": 1.0,
         "run.blocks": 4}

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from granlmp.paths import SCENES_DIR
-from granlmp.placement import initial_state, lattice_sites
+from granlmp.lattice import lattice_capacity, lattice_sites
+from granlmp.placement import initial_state
 from granlmp.scene import (RHO_CLOSE, Scene, SceneError, load_scene, parse_override,
                            scene_from_dict, scene_from_toml)
 
@@ -193,3 +194,14 @@ def test_random_start_is_uniform_and_non_overlapping():
     assert not cKDTree(pos).query_pairs(1.0)
     # mean x of a uniform start on [0.5, 39.5]: 20 +- 11.3/sqrt(400)
     assert abs(pos[:, 0].mean() - 20.0) < 4 * 39 / math.sqrt(12 * 400)
+
+
+@pytest.mark.parametrize("length,width", [(5.0, 5.0), (1330.0, 88.0), (20.0, 2000.0), (1.2, 40.0),
+                                          (3.03, 1.0), (57.3, 9.9)])
+def test_lattice_capacity_counts_the_sites_without_building_them(length, width):
+    assert lattice_capacity(length, width) == len(lattice_sites(length, width))
+
+
+def test_the_contract_copy_of_the_close_packing_density_equals_the_analysis_one():
+    from analysis.constants import RHO_CLOSE as rho_close_analysis
+    assert RHO_CLOSE == rho_close_analysis

@@ -3,7 +3,7 @@
 import numpy as np
 
 from analysis.frames import Frame
-from analysis.observables import SceneSampler
+from analysis.sampler import SceneSampler
 from analysis.stress import segment_bin_overlap
 
 

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from granlmp.tradeoff import pareto_front, profile_errors, wall_time_for_error
+from granlmp.workflows.tradeoff import pareto_front, profile_errors, wall_time_for_error
 
 TINY = """name = "tiny_tradeoff"
 [system]
@@ -66,7 +66,7 @@ def test_pareto_front_and_wall_time_scaling():
 
 def test_ensemble_errors_leave_one_out():
     """Seeds drawn with a known sigma: the ensemble recovers it, and a seed scores at the floor."""
-    from granlmp.tradeoff import Ensemble
+    from granlmp.workflows.tradeoff import Ensemble
     rng = np.random.default_rng(2)
     x = np.arange(50.0)
     profs = [{"x": x, "q": 1.0 + rng.normal(0, 0.03, 50), "q_err": np.full(50, 0.01)} for _ in range(8)]
@@ -113,7 +113,7 @@ def test_tradeoff_command_quick(tmp_path):
 
 def test_parse_settings():
     from granlmp.scene import SceneError
-    from granlmp.tradeoff import parse_settings
+    from granlmp.workflows.tradeoff import parse_settings
     assert [s.key for s in parse_settings("hooke:1e5:15, hertz:1e6:5")] == [
         "lammps_hooke_k1e05_s15", "lammps_hertz_k1e06_s5"]
     with pytest.raises(SceneError, match="--settings"):

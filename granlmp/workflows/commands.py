@@ -1,9 +1,9 @@
 """``granlmp solve`` and ``granlmp fit``: argument definitions and entry points.
 
-The lead's :mod:`granlmp.cli` wires them: ``add_solve_arguments(parser)`` /
+:mod:`granlmp.cli` wires them: ``add_solve_arguments(parser)`` /
 ``add_fit_arguments(parser)`` add the arguments to a subparser, and
 ``solve_main(args)`` / ``fit_main(args)`` take the parsed Namespace and return an
-exit code.  Bad input raises :class:`analysis.hydro.HydroError` (one line naming
+exit code.  Bad input raises :class:`analysis.closures.HydroError` (one line naming
 the parameter and its allowed range); the CLI prints it and exits 2.
 """
 
@@ -15,6 +15,10 @@ import sys
 from pathlib import Path
 
 from analysis import fits, hydro
+from analysis.closures import HydroError
+from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
+from granlmp.rundir import RunDir, write_json
+from granlmp.workflows.rundata import run_profile
 
 
 def add_solve_arguments(parser) -> None:
@@ -23,8 +27,8 @@ def add_solve_arguments(parser) -> None:
     parser.add_argument("--width", type=float, required=True, help="W [d]")
     parser.add_argument("--length", type=float, required=True, help="L [d]; heated wall at x = 0")
     parser.add_argument("--restitution", type=float, required=True, help="r in [0, 1]")
-    parser.add_argument("--gamma", type=float, default=hydro.GAMMA_PAPER, help="the paper's gamma (2.26)")
-    parser.add_argument("--alpha", type=float, default=hydro.ALPHA_PAPER, help="the paper's alpha (1.15)")
+    parser.add_argument("--gamma", type=float, default=GAMMA_PAPER, help="the paper's gamma (2.26)")
+    parser.add_argument("--alpha", type=float, default=ALPHA_PAPER, help="the paper's alpha (1.15)")
     parser.add_argument("--closure", choices=hydro.CLOSURES, default="paper",
                         help="paper: eq. zgen; enskog: Enskog kinetic theory (analysis.kinetic)")
     parser.add_argument("--eos", default="pressgen", help="EOS of the paper closure: pressgen, tonks, henderson, luding")
@@ -56,7 +60,7 @@ def solve_main(args) -> int:
     the measured T(0) is lower, the paper's Sec. III).
     """
     sol = hydro.solve(args.n_particles, args.width, args.length, args.restitution,
-                      getattr(args, "gamma", hydro.GAMMA_PAPER), getattr(args, "alpha", hydro.ALPHA_PAPER),
+                      getattr(args, "gamma", GAMMA_PAPER), getattr(args, "alpha", ALPHA_PAPER),
                       closure=getattr(args, "closure", "paper"), eos=getattr(args, "eos", "pressgen") or "pressgen",
                       grid=getattr(args, "grid", 201))
     pressure = getattr(args, "pressure", None)
@@ -65,7 +69,7 @@ def solve_main(args) -> int:
     for name, value in (("--pressure", pressure), ("--temperature-far-wall", t_far),
                         ("--temperature-heated-wall", t_heated)):
         if value is not None and not (math.isfinite(value) and value > 0):
-            raise hydro.HydroError(f"{name}: must be a finite number > 0, got {value!r}")
+            raise HydroError(f"{name}: must be a finite number > 0, got {value!r}")
     if pressure is not None:
         temp = sol.temperature(pressure=pressure)
     elif t_far is not None:
@@ -95,10 +99,8 @@ def fit_main(args) -> int:
     for path in args.rundirs:
         p = Path(path)
         if not (p / "profiles.csv").exists() or not (p / "scene.toml").exists():
-            raise hydro.HydroError(f"rundirs: {path} is not a run directory (needs profiles.csv and scene.toml)")
-        from granlmp.rundir import RunDir
-
-        run = fits.RunProfile.from_rundir(p)
+            raise HydroError(f"rundirs: {path} is not a run directory (needs profiles.csv and scene.toml)")
+        run = run_profile(p)
         runs.append(run)
         entry = {"rundir": str(p)}
         entry.update(fits.decay_lengths_for_run(run, RunDir(p).read_profiles()))
@@ -125,6 +127,5 @@ def fit_main(args) -> int:
         for key in ("decay_length_dense", "decay_length_dense_err", "decay_length_dilute", "decay_length_dilute_err"):
             if key in entry and len(per_run) == 1:
                 out[key] = entry[key]
-    from granlmp.rundir import write_json
     write_json(args.out, out)
     return 0

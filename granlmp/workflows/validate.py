@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from analysis.compare import cross_check, energy_balance
-from granlmp.report import fmt_cell
+from granlmp.workflows.report import fmt_cell
 from granlmp.rundir import RunDir, write_json
-from granlmp.runner import RunTask, run_tasks
+from granlmp.workflows.runner import RunTask, run_tasks
 from granlmp.scene import load_scene
 
 PAPER_GAMMA, PAPER_ALPHA = 2.26, 1.15

@@ -2,7 +2,7 @@
 
 Frames are streamed from the dump through MDAnalysis
 (:func:`analysis.frames.frames_from_lammps_dump`) into the same
-:class:`analysis.observables.SceneSampler` the engines use, at the sample
+:class:`analysis.sampler.SceneSampler` the engines use, at the sample
 times of the scene's sampling window (t = equilibration_time + k
 sample_interval, k = 1..n_samples); frames at other times are skipped.
 Writes ``profiles.csv`` and ``velocity_hist.npz`` (mean_free_path is empty:
@@ -28,20 +28,18 @@ def analyse_dump(dump, scene_path, out_dir) -> dict:
     """Analyse ``dump`` with the scene at ``scene_path``; write into ``out_dir``; return the profile columns.
 
     The time step is the LAMMPS engine's for the scene
-    (:func:`granlmp.lammps_engine.time_step`), so steps in the dump map to times.
+    (:func:`granlmp.lammps.engine.time_step`), so steps in the dump map to times.
     """
     from analysis.frames import frames_from_lammps_dump
-    from analysis.observables import SceneSampler
-    from granlmp.lammps_engine import time_step
+    from analysis.sampler import SceneSampler
+    from granlmp.lammps.engine import time_step
     scene = load_scene(scene_path)
     dt = time_step(scene).dt
-    run = scene.run
     sampler = SceneSampler.for_scene(scene)
     sampler.flights = None  # no collisions in a dump
     used = 0
     for frame in frames_from_lammps_dump(dump, scene.system.length, scene.system.width, dt):
-        k = (frame.time - run.equilibration_time) / run.sample_interval
-        if k < 0.5 or abs(k - round(k)) > 1e-6 or round(k) > scene.n_samples:
+        if scene.sample_index(frame.time) is None:
             continue
         sampler.sample(frame)
         used += 1

@@ -3,7 +3,7 @@
 Usage::
 
     GRANLMP_EXTREMES_REPORT=/tmp/extremes.json python -m pytest tests/test_extremes.py --runslow
-    python -m granlmp.extremes_doc /tmp/extremes.json > docs/extremes.md
+    python -m granlmp.workflows.extremes_doc /tmp/extremes.json > docs/extremes.md
 
 The JSON holds the matrix (every cell, its scene, which engines' cells are in the slow set)
 and one outcome per cell and engine that ran: ``pass`` (completed, invariants checked),
@@ -45,7 +45,7 @@ def _cell_text(o: dict | None, slow: bool) -> str:
 def render(report: dict) -> str:
     outcomes = {(o["id"], o["engine"]): o for o in report["outcomes"]}
     lines = ["# The extremes matrix", "",
-             "Generated from the test results by `python -m granlmp.extremes_doc RESULTS.json` "
+             "Generated from the test results by `python -m granlmp.workflows.extremes_doc RESULTS.json` "
              "(`GRANLMP_EXTREMES_REPORT=RESULTS.json python -m pytest tests/test_extremes.py --runslow`); "
              "do not edit by hand. Each cell is a test, `tests/test_extremes.py::test_extreme_cell[ID-ENGINE]`.", "",
              "**pass**: the run completed and its invariants held: `summary.json` without NaN, status "
@@ -90,7 +90,7 @@ def render(report: dict) -> str:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 1:
-        print("usage: python -m granlmp.extremes_doc RESULTS.json > docs/extremes.md", file=sys.stderr)
+        print("usage: python -m granlmp.workflows.extremes_doc RESULTS.json > docs/extremes.md", file=sys.stderr)
         return 2
     with open(argv[0]) as fh:
         sys.stdout.write(render(json.load(fh)))

@@ -5,7 +5,7 @@ settings (normal model, stiffness, steps per contact), every run with the same
 statistical effort: the same scene, equilibration, sampling time, sample interval and
 blocks.  For each LAMMPS run: wall time, atom-steps per second, the effective restitution
 (head-on collisions at that setting, averaged over the contact phase,
-:func:`granlmp.lammps_engine.effective_restitution`), the largest overlap, and the error
+:func:`granlmp.lammps.engine.effective_restitution`), the largest overlap, and the error
 of the density, temperature and mean-free-path profiles against the reference run.
 
 Errors, and how noise is separated from them
@@ -44,7 +44,7 @@ Outputs in ``--out``: ``tradeoff.csv`` (one row per run), ``tradeoff.png`` (erro
 wall time, Pareto front marked), ``tradeoff.md`` (tables), ``tradeoff.json`` (the numbers of
 the tables).  Runs go to ``--runs`` (default OUT/runs); complete runs are reused.
 
-``python -m granlmp.tradeoff readme DIR ...`` writes the summary README of several outputs.
+``python -m granlmp.workflows.tradeoff readme DIR ...`` writes the summary README of several outputs.
 """
 
 from __future__ import annotations
@@ -62,9 +62,9 @@ from pathlib import Path
 import numpy as np
 
 from analysis.compare import compare_quantity
-from granlmp.report import fmt_cell
+from granlmp.workflows.report import fmt_cell
 from granlmp.rundir import RunDir, write_json
-from granlmp.runner import RunTask, run_state, run_tasks
+from granlmp.workflows.runner import RunTask, run_state, run_tasks
 from granlmp.scene import Scene, SceneError, load_scene
 
 #: profiles compared; pressure_xx is P_xx(x), kinetic plus collisional (analysis.stress), which
@@ -315,7 +315,7 @@ def _speed_run(scene: Scene, out: Path, interpreted: bool) -> dict:
 
 
 def _refusal(scene: Scene) -> str | None:
-    from granlmp.lammps_engine import RunError, time_step
+    from granlmp.lammps.engine import RunError, time_step
     try:
         time_step(scene)
     except RunError as err:
@@ -465,7 +465,7 @@ def main(args) -> int:
         rows.append(row)
 
     # ---- LAMMPS grid
-    from granlmp.lammps_engine import effective_restitution
+    from granlmp.lammps.engine import effective_restitution
     for s in grid:
         sc = scenes[s.key]
         base = dict(normal_model=s.model, stiffness=float(s.stiffness), steps_per_contact=float(s.steps))
@@ -580,7 +580,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
     runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
     ref = rows[0]
     lines = [f"# Speed against accuracy: {scene.name}", "",
-             f"Made by `{_command(args, quick)}` (module `granlmp.tradeoff`; do not edit by hand).", "",
+             f"Made by `{_command(args, quick)}` (module `granlmp.workflows.tradeoff`; do not edit by hand).", "",
              f"Scene: {scene.description or scene.name}. N = {scene.system.n_particles}, "
              f"{scene.system.length:g} x {scene.system.width:g}, rho/rho_c = {scene.density_ratio:.3f}, "
              f"area fraction {scene.area_fraction:.4f}, r = {scene.system.restitution:g}; every run: "
@@ -757,7 +757,7 @@ def _tables(scene, rows, floor, scatter, speed, quick, args, load_start, load_en
 def readme(dirs: list[str]) -> str:
     """The summary README of several ``granlmp tradeoff`` outputs (from their tradeoff.json)."""
     lines = ["# Speed against accuracy: LAMMPS settings measured against the exact engine", "",
-             "Made by `python -m granlmp.tradeoff readme " + " ".join(dirs) + "` from the outputs of "
+             "Made by `python -m granlmp.workflows.tradeoff readme " + " ".join(dirs) + "` from the outputs of "
              "`granlmp tradeoff` (commands below; each `tradeoff.md` has the full tables, `tradeoff.csv` "
              "one row per run, `tradeoff.png` error against wall time with the Pareto front).", "",
              "Errors are against the mean of several reference seeds, with the noise of one run taken "
@@ -901,6 +901,6 @@ if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "readme":
         sys.stdout.write(readme(sys.argv[2:]))
     else:
-        print("usage: python -m granlmp.tradeoff readme DIR ...  (the command is `granlmp tradeoff`)",
+        print("usage: python -m granlmp.workflows.tradeoff readme DIR ...  (the command is `granlmp tradeoff`)",
               file=sys.stderr)
         sys.exit(2)

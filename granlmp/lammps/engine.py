@@ -5,10 +5,10 @@ module renders its ``-var`` values from the scene, writes the shared initial
 state (:func:`granlmp.placement.initial_state`) as a data file, drives the run
 in sample intervals through the LAMMPS Python module, extracts frames
 in-process at every sample time into the engine-agnostic
-:class:`analysis.observables.SceneSampler`, and writes the run directory.
+:class:`analysis.sampler.SceneSampler`, and writes the run directory.
 
 Serial runs happen in this process.  ``n_procs > 1`` starts
-``mpiexec -n K python -m granlmp.lammps_engine --worker OUT`` (the mpich
+``mpiexec -n K python -m granlmp.lammps.engine --worker OUT`` (the mpich
 wheel's mpiexec); every rank drives the same LAMMPS instance, rank 0 samples
 and writes.
 
@@ -37,11 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.steady import steady_state_fields
+from granlmp.paths import LAMMPS_INPUTS
 from granlmp.placement import STREAM_ENGINE, initial_state, rng_streams
-from granlmp.rundir import RunDir, TimeseriesWriter, write_json
+from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter, write_json
 from granlmp.scene import Scene
 
-INPUT_FILE = Path(__file__).resolve().parent.parent / "inputs" / "lammps" / "heated_box.in"
+INPUT_FILE = LAMMPS_INPUTS / "heated_box.in"
 #: Relative speed, in units of sqrt(T_w), at which the hertz contact time and the
 #: predicted overlap are evaluated: 6 standard deviations of one component of
 #: the relative velocity (variance 2 T_w) is 8.5 sqrt(T_w); 6 covers all but
@@ -59,7 +61,7 @@ DATA_NAME = "initial.data"
 PREFIX = "lammps"
 
 
-class RunError(RuntimeError):
+class RunError(RunStopped):
     """A LAMMPS run that cannot go on; ``str(err)`` names the cause and the scene key to change."""
 
 
@@ -148,7 +150,7 @@ def head_on_restitution(restitution: float, dt: float, phase: float, model: str 
     coeff_restitution``, frictionless), time step ``dt`` [time], disks approaching at
     ``+-speed`` [length/time]; ``phase`` in [0, 1) shifts the contact onset within a step.
     """
-    from granlmp.lammps_loader import load_lammps
+    from granlmp.lammps.loader import load_lammps
     lammps = load_lammps()
     gap = 1.0 + 2 * speed * dt * phase
     steps = int(math.ceil(4 * contact_time(model, stiffness, 2 * speed) / dt)) + 20
@@ -515,7 +517,7 @@ def _stop_requested(flag_path: Path, got_signal: list) -> int:
 def _run(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict:
     """Drive LAMMPS (on every rank when under mpiexec); rank 0 samples and writes."""
     from analysis.frames import Frame
-    from analysis.observables import SceneSampler
+    from analysis.sampler import SceneSampler
     lammps_mod = _load()
     rd = RunDir(out_dir)
     ts = time_step(scene)
@@ -743,7 +745,8 @@ def _finish(scene: Scene, rd: RunDir, state: _State, status: str, version, ts: T
     summary.update(state.sampler.scalars())
     summary["pressure_far_wall_mid"] = (w.get("far_mid", float("nan")) / (sampling_done * 0.5 * scene.system.width)
                                         if sampling_done > 0 else None)
-    rd.write_summary(summary)
+    rd.write_summary(summary, steady_state_fields(rd.read_timeseries(), scene.run.equilibration_time,
+                                                  scene.run.blocks))
     return summary
 
 
@@ -780,7 +783,7 @@ def _classify(err: Exception) -> str:
 
 
 def _load():
-    from granlmp.lammps_loader import LammpsUnavailable, load_lammps
+    from granlmp.lammps.loader import LammpsUnavailable, load_lammps
     try:
         return load_lammps()
     except LammpsUnavailable as err:
@@ -825,8 +828,8 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
 
 
 def _run_mpi(out: Path, resume: bool, quiet: bool, n_procs: int) -> dict:
-    from granlmp.lammps_loader import mpiexec_path
-    cmd = [mpiexec_path(), "-n", str(n_procs), sys.executable, "-m", "granlmp.lammps_engine",
+    from granlmp.lammps.loader import mpiexec_path
+    cmd = [mpiexec_path(), "-n", str(n_procs), sys.executable, "-m", "granlmp.lammps.engine",
            "--worker", str(out)] + (["--resume"] if resume else []) + (["--quiet"] if quiet else [])
     stop = out / ".stop"
     stop.unlink(missing_ok=True)
@@ -858,7 +861,7 @@ def _run_mpi(out: Path, resume: bool, quiet: bool, n_procs: int) -> dict:
 
 
 def _worker(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m granlmp.lammps_engine")
+    ap = argparse.ArgumentParser(prog="python -m granlmp.lammps.engine")
     ap.add_argument("--worker", required=True)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--quiet", action="store_true")
@@ -888,7 +891,7 @@ def _bare_rate(scene: Scene, workdir: Path, n_procs: int, events: int) -> float:
     events = 0: the physics and the fix ave/chunk profiles only.
     """
     import re
-    from granlmp.lammps_loader import mpiexec_path
+    from granlmp.lammps.loader import mpiexec_path
     workdir.mkdir(parents=True, exist_ok=True)
     write_data_file(workdir / DATA_NAME, scene)
     variables = input_variables(scene, str(workdir / PREFIX), start="data", data=str(workdir / DATA_NAME),
@@ -918,8 +921,7 @@ def bench_main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granlmp bench lammps")
     ap.add_argument("--time", type=float, default=6.0, help="simulated time per case")
     ap.add_argument("--repeat", type=int, default=3, help="runs per rate; the best is kept")
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parent.parent / "benchmarks" / "results"
-                                         / "lammps.json"))
+    ap.add_argument("--out", default="benchmarks/results/lammps.json")
     args = ap.parse_args(argv)
     results = {"lammps_version": None, "repeat": args.repeat, "cases": []}
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,9 +1,9 @@
 """``granlmp reproduce``: the paper's scenes, run in parallel processes, and the report.
 
-Runs are independent ``granlmp run`` processes (:mod:`granlmp.runner`), reused when
+Runs are independent ``granlmp run`` processes (:mod:`granlmp.workflows.runner`), reused when
 complete and resumed when interrupted, so the command can be stopped and started again.
 ``--quick`` runs fewer restitution values and shorter runs with the same report structure.
-The analysis is :mod:`granlmp.report`.
+The analysis is :mod:`granlmp.workflows.report`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from granlmp.paths import SCENES_DIR
 from granlmp.rundir import write_json
-from granlmp.runner import RunTask, load_task_scene, run_tasks
+from granlmp.workflows.runner import RunTask, load_task_scene, run_tasks
 
 #: restitution values of the decay-length sweeps (scene files inputs/scenes/fig2, fig3)
 SWEEP_FULL = ("0.900", "0.950", "0.970", "0.980", "0.990", "0.995")
@@ -72,7 +72,7 @@ def main(args) -> int:
     tasks = plan(out, args.quick)
     summaries = run_tasks(tasks, jobs=args.jobs)
     wall = time.monotonic() - t0
-    from granlmp.report import write_reproduction_report
+    from granlmp.workflows.report import write_reproduction_report
     manifest = {"tasks": [{"key": t.key, "engine": t.engine, "dir": str(t.out.relative_to(out)),
                            "group": t.extra.get("group")} for t in tasks],
                 "quick": args.quick, "jobs": args.jobs, "command_wall_time_s": wall}
@@ -89,7 +89,7 @@ def main(args) -> int:
 
 def report_main(args) -> int:
     """``granlmp report RUNDIR ... --out DIR``: figures and a summary of any run directories."""
-    from granlmp.report import write_runs_report
+    from granlmp.workflows.report import write_runs_report
     write_runs_report([Path(p) for p in args.rundirs], Path(args.out))
     print(f"granlmp report: {Path(args.out) / 'report.md'}")
     return 0

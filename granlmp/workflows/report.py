@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from granlmp.rundir import RunDir, write_json
+from granlmp.workflows.rundata import run_profile
 
 
 def _plt():
@@ -213,7 +214,7 @@ def _section_joint(rep: _Report, out: Path, tasks, summaries):
             "0.700, Bernard & Krauth 2011) excluded: there the disks order, the block errors of a "
             "frozen structure understate its scatter, and the fluid closure does not apply. Errors "
             "from the Jacobian, scaled by sqrt(chi2/dof) when that exceeds 1.", "")
-    runs = {k: _fluid_bins(fits.RunProfile.from_rundir(out / "runs" / k)) for k in keys}
+    runs = {k: _fluid_bins(run_profile(out / "runs" / k)) for k in keys}
     result = {"runs": keys}
     rows = []
     # the accurate EOS makes every solve ~100x slower (finite-difference coefficients), so the

@@ -1,6 +1,6 @@
 """Benchmark of the event-driven engine, and the measurement behind the default TC time.
 
-``python -m reference_sim.bench`` (also ``granlmp bench reference`` and
+``python -m benchmarks.reference`` (also ``granlmp bench reference`` and
 ``benchmarks/bench_reference.py``):
 
 * N = 1000, area fraction 0.3, r = 0.99, thermal wall, in steady state (after
@@ -111,7 +111,7 @@ def measure_interpreted(n: int, state: dict, seconds: float) -> dict:
         np.savez(path, **state)
         code = (
             "import json, sys, time, numpy as np\n"
-            "from reference_sim.bench import bench_scene, _run_collisions\n"
+            "from benchmarks.reference import bench_scene, _run_collisions\n"
             "from reference_sim.simulation import Simulation, JIT_ENABLED\n"
             "assert not JIT_ENABLED\n"
             f"s = np.load({str(path)!r})\n"

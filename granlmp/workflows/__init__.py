@@ -1,0 +1,1 @@
+"""Workflows on top of both engines: parallel runs, validation, reproduction, trade-off."""
