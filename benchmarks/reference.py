@@ -42,10 +42,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from granlmp.placement import initial_state
+from granlmp.rundir import RunDir
 from granlmp.scene import Scene, scene_from_dict
+from reference_sim import RunError, core, run_scene
+from reference_sim.simulation import Simulation
 
 DEFAULT_OUT = Path("benchmarks/results/reference.json")
 
@@ -66,7 +70,6 @@ def bench_scene(n: int, area_fraction: float = 0.3, restitution: float = 0.99, k
 
 def _run_collisions(sim, target: int) -> dict:
     """Advance until ``target`` more collisions; return rates measured on the kernel calls."""
-    from reference_sim import core
 
     start = sim.counters()
     t = sim.time
@@ -92,7 +95,6 @@ def _run_collisions(sim, target: int) -> dict:
 
 def measure_steady(n: int, equilibration: float, collisions: int) -> tuple[dict, dict]:
     """Compiled rates at N = n in steady state; returns (result, state for the interpreter)."""
-    from reference_sim.simulation import Simulation
 
     scene = bench_scene(n)
     sim = Simulation(scene, *initial_state(scene))
@@ -140,7 +142,6 @@ def measure_fresh(n: int, collisions_per_disk: float = 30.0, warmup_per_disk: fl
     ``elastic``: r = 1 and all walls specular, an equilibrium gas whose state is the
     same at every N and every time, so that only the algorithm's cost differs.
     """
-    from reference_sim.simulation import Simulation
 
     scene = bench_scene(n, restitution=1.0, kind="specular") if elastic else bench_scene(n)
     t0 = time.perf_counter()
@@ -158,7 +159,6 @@ def machine() -> dict:
 
 
 def benchmark(args) -> dict:
-    import numba
 
     report = {"engine": "reference", "numba": numba.__version__, "machine_before": machine()}
     steady, state = measure_steady(1000, args.equilibration, args.collisions)
@@ -220,8 +220,6 @@ def tc_scan(args) -> dict:
     is judged against the difference between seeds instead: the RMS relative
     difference of the T and density profiles from the first tc's seed-1 run.
     """
-    from granlmp.rundir import RunDir
-    from reference_sim import RunError, run_scene
 
     report = {"scene": tc_scene(0.0).to_dict(), "machine_before": machine(), "runs": {}}
     runs = [(tc, 1) for tc in args.tc_values] + [(args.tc_values[0], seed) for seed in (2, 3)]
@@ -273,7 +271,6 @@ def collapse_scene(restitution: float, tc: float) -> Scene:
 
 def collapse_scan(args) -> dict:
     """Which tc keeps strongly inelastic dense gases running, and at what cost."""
-    from reference_sim import RunError, run_scene
 
     report = {"machine_before": machine(), "collapse": {}}
     with tempfile.TemporaryDirectory() as tmp:
@@ -298,7 +295,6 @@ def collapse_scan(args) -> dict:
 @functools.lru_cache(maxsize=None)
 def _chase_kernel():
     """The compiled pointer chase, built once per process."""
-    import numba
 
     @numba.njit(cache=True)
     def chase(nxt, steps):
@@ -340,9 +336,7 @@ def load_latency(nbytes: int, steps: int = 4_000_000, seed: int = 1) -> float:
 @functools.lru_cache(maxsize=None)
 def _kernel_probes():
     """Compiled loops over the engine's own tree update and pair search, built once per process."""
-    import numba
 
-    from reference_sim import core
 
     @numba.njit(cache=True, _nrt=False)
     def reinsert(tree, key, m, delays):
@@ -378,7 +372,6 @@ def kernel_costs(sim, probes: int = 1_000_000, seed: int = 1) -> dict:
     a disk drawn at random, probes times over; the searches do not wait one for another,
     so this is the cheapest a search can be at that size.
     """
-    from reference_sim import core
 
     reinsert, search = _kernel_probes()
     st = sim._state
@@ -427,7 +420,6 @@ def memory_scan(args) -> dict:
     kernels read at random (disks, cells, tree) and the measured latency of a dependent
     load over that many bytes.  Each rate is the fastest of ``--repeat`` measurements.
     """
-    from reference_sim.simulation import Simulation
 
     report = {"machine_before": machine(), "caches": cache_sizes(), "memory": {}}
     for n in args.memory_sizes:
