@@ -39,7 +39,9 @@ An independent method, :func:`solve_quadrature`, uses the first integral of the
 autonomous equation, (A z')^2 / 2 = int_{z_L}^{z} A B dz, and plain quadrature.
 
 Closures: ``closure="paper"`` (default; eq. zgen with the EOS ``eos``, default
-eq. pressgen) or ``closure="enskog"`` (Enskog kinetic theory, :mod:`analysis.kinetic`).
+eq. pressgen), ``closure="enskog"`` (Enskog kinetic theory, :mod:`analysis.kinetic`) or
+``closure="garzo-dufty"`` (inelastic Enskog transport with the mu dn/dx heat flux,
+:mod:`analysis.transport`).
 
 Units: d = 1 by default, lengths in d, densities in 1/d^2, T in units of the
 heated wall's temperature.
@@ -59,8 +61,9 @@ from analysis import eos as _eos
 from analysis.closures import Closure, HydroError, PaperClosure, five_point_derivative
 from analysis.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
 from analysis.kinetic import EnskogClosure
+from analysis.transport import GarzoDuftyClosure
 
-CLOSURES = ("paper", "enskog")
+CLOSURES = ("paper", "enskog", "garzo-dufty")
 
 
 def dense_decay_length(restitution, gamma=GAMMA_PAPER, diameter: float = 1.0):
@@ -152,13 +155,15 @@ def dilute_profile(x, length: float, decay_length: float, z_far_wall: float):
 
 def make_closure(closure: str, restitution: float, gamma: float, alpha: float, diameter: float = 1.0,
                  eos: str = "pressgen", contact: str = "henderson") -> Closure:
-    """The closure object for ``solve`` (``"paper"`` or ``"enskog"``)."""
+    """The closure object for ``solve`` (one of :data:`CLOSURES`)."""
     if closure == "paper":
         if eos not in _eos.EOS_BY_NAME:
             raise HydroError(f"eos: must be one of {sorted(_eos.EOS_BY_NAME)}, got {eos!r}")
         return PaperClosure(restitution, gamma, alpha, diameter, eos)
     if closure == "enskog":
         return EnskogClosure(restitution, diameter=diameter, contact=contact)
+    if closure == "garzo-dufty":
+        return GarzoDuftyClosure(restitution, diameter=diameter, contact=contact)
     raise HydroError(f"closure: must be one of {list(CLOSURES)}, got {closure!r}")
 
 
@@ -346,9 +351,10 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
     restitution : float, r in [0, 1]
     gamma, alpha : float, the paper's constants (> 0); ignored by ``closure="enskog"``
     diameter : float, d [length]
-    closure : "paper" (eq. zgen with ``eos``) or "enskog" (:mod:`analysis.kinetic`)
+    closure : "paper" (eq. zgen with ``eos``), "enskog" (:mod:`analysis.kinetic`) or
+        "garzo-dufty" (:mod:`analysis.transport`)
     eos : name in ``analysis.eos.EOS_BY_NAME`` for the paper closure (default eq. pressgen)
-    contact : pair correlation at contact for the Enskog closure ("henderson" or "luding")
+    contact : pair correlation at contact for the kinetic closures ("henderson" or "luding")
     grid : int, points of the returned grid on [0, L]
     s_guess : float, optional, a guess of ln(z(L) - 1) (speeds up fits)
     rtol : float, optional, relative tolerance of the integration; default 1e-11 for eq. zgen
@@ -378,7 +384,7 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
     params = dict(n_particles=float(n_particles), width=float(width), length=float(length),
                   restitution=float(restitution), gamma=float(gamma), alpha=float(alpha),
                   diameter=float(diameter), closure=closure, eos=eos if closure == "paper" else None,
-                  contact=contact if closure == "enskog" else None, rho_close=rho_c)
+                  contact=contact if closure != "paper" else None, rho_close=rho_c)
     x = np.linspace(0.0, length, grid)
     capacity = rho_c * width * length
     z_mean_minus_one = capacity / n_particles - 1.0  # z of the uniform state, minus 1, exact
