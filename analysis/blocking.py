@@ -30,7 +30,9 @@ exact one).
 which at an odd count is also the one waiting for its pair): memory grows as log2
 of the number of samples.  It takes vectors of several quantities, so that a ratio of two of them
 (a temperature: sum of v^2 over a count of disks) gets the error of the
-delta method at the chosen level, with their covariance.
+delta method at the chosen level, with their covariance.  Two series cannot be
+joined from their sums (the pairs across the join are lost), so independent runs
+are kept as separate series and :func:`combine` d.
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ import math
 
 import numpy as np
 from scipy import stats
+
+from analysis.blocks import NotComputedError
+from analysis.state import StateError, read_fields, read_state, state_array
 
 #: the M-test's level of significance (Jonsson 2018)
 ALPHA = 0.01
@@ -61,6 +66,9 @@ class Blocking:
         Quantities per sample.
     """
 
+    STATE_VERSION = 1
+    LEVEL_SUMS = ("s1", "s2", "lag")
+
     def __init__(self, m: int = 1):
         self.m = int(m)
         self.levels: list[dict] = []
@@ -72,7 +80,7 @@ class Blocking:
                                 "first": None, "last": None})
         return self.levels[k]
 
-    def add(self, values) -> None:
+    def update(self, values) -> None:
         """One sample (a vector of ``m`` values)."""
         x = np.array(values, dtype=float).reshape(self.m)  # a copy: levels keep it
         k = 0
@@ -95,6 +103,53 @@ class Blocking:
     @property
     def n(self) -> int:
         return self.levels[0]["n"] if self.levels else 0
+
+    def merge(self, other: "Blocking") -> "Blocking":
+        """Adopt the samples of ``other`` when this series has none; two series with samples
+        cannot be joined (keep them apart and :func:`combine` them)."""
+        if other.m != self.m:
+            raise ValueError(f"cannot merge series of {other.m} and {self.m} quantities")
+        if other.n and self.n:
+            raise ValueError("cannot join two series from their sums: combine() them instead")
+        if other.n:
+            self.levels = Blocking.from_state(other.state()).levels
+        return self
+
+    def results(self) -> dict:
+        """``n`` samples, ``mean``, ``error`` (standard error of the mean) and ``converged``,
+        each of shape (m,) but n; reading before any sample raises NotComputedError."""
+        if not self.n:
+            raise NotComputedError("no samples were added to the series")
+        errors = [self.error(i) for i in range(self.m)]
+        return {"n": self.n, "mean": self.mean(), "error": np.array([e for e, _ in errors]),
+                "converged": np.array([ok for _, ok in errors])}
+
+    def state(self) -> dict:
+        """Plain-data state: ``m`` and ``levels``, a list of dicts of ``n`` (int), ``s1``
+        (shape (m,)), ``s2`` and ``lag`` (shape (m, m)), ``first`` and ``last`` (shape (m,)
+        or None)."""
+        levels = [{"n": lv["n"], **{k: lv[k].copy() for k in self.LEVEL_SUMS},
+                   "first": None if lv["first"] is None else lv["first"].copy(),
+                   "last": None if lv["last"] is None else lv["last"].copy()} for lv in self.levels]
+        return {"version": self.STATE_VERSION, "m": self.m, "levels": levels}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "Blocking":
+        kind = cls.__name__
+        read_state(state, kind, cls.STATE_VERSION, {"m": int, "levels": list})
+        self = cls(state["m"])
+        m = self.m
+        shapes = {"s1": (m,), "s2": (m, m), "lag": (m, m), "first": (m,), "last": (m,)}
+        for k, lv in enumerate(state["levels"]):
+            where = f"{kind} level {k}"
+            read_fields(lv, where, {"n": int, "s1": np.ndarray, "s2": np.ndarray, "lag": np.ndarray,
+                                    "first": (np.ndarray, type(None)), "last": (np.ndarray, type(None))})
+            if (lv["first"] is None) != (lv["n"] == 0) or (lv["last"] is None) != (lv["n"] == 0):
+                raise StateError(f"{where} state: keys 'first' and 'last' must be null exactly when 'n' is 0")
+            self.levels.append({"n": lv["n"], **{name: (None if lv[name] is None else
+                                                       state_array(lv, where, name, float, shape))
+                                                for name, shape in shapes.items()}})
+        return self
 
     def mean(self) -> np.ndarray:
         if not self.n:

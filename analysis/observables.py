@@ -14,13 +14,15 @@ import warnings
 
 import numpy as np
 
-from analysis.blocks import BlockAccumulator, bin_edges, bin_index, ratio_and_error, reachable_fraction
+from analysis.blocks import (BinnedState, BlockAccumulator, bin_edges, bin_index, ratio_and_error,
+                             reachable_fraction)
+from analysis.state import StateError, read_state, state_array
 from analysis.constants import RHO_CLOSE
 from analysis.eos import pressgen_compressibility
 from analysis.frames import Frame
 
 
-class ProfileObservable:
+class ProfileObservable(BinnedState):
     """Profiles in x of density and temperatures, from frames.
 
     Per bin, from the disks whose centre lies in it: rho (per unit area of the
@@ -36,9 +38,12 @@ class ProfileObservable:
     bins : int
     block_time : float [time]
     t_start : float [time]
-    tag : hashable
+    tag : int or str
+
+    Its state (:class:`~analysis.blocks.BinnedState`): ``length``, ``width``, ``bins``, ``acc``.
     """
 
+    SETTINGS = {"length": float, "width": float, "bins": int}
     QUANTITIES = ("frames", "count", "vx2", "vy2", "speed", "vx", "count_plus", "v2_plus",
                   "count_minus", "v2_minus")
 
@@ -67,7 +72,7 @@ class ProfileObservable:
         sums[7] = np.bincount(idx[plus], v2[plus], minlength=b)
         sums[8] = np.bincount(idx[minus], minlength=b)
         sums[9] = np.bincount(idx[minus], v2[minus], minlength=b)
-        self.acc.add(frame.time, sums)
+        self.acc.update(frame.time, sums)
 
     def merge(self, other: "ProfileObservable") -> "ProfileObservable":
         if not np.allclose(other.edges, self.edges):
@@ -143,7 +148,7 @@ def _pressgen_blocks(s: dict, area: np.ndarray) -> np.ndarray:
                 np.maximum(finite, 1))
 
 
-class FlightObservable:
+class FlightObservable(BinnedState):
     """Mean free path profile: mean free-flight length binned by where the flight starts.
 
     A flight runs from one collision of a disk to its next one, with a disk or
@@ -156,8 +161,11 @@ class FlightObservable:
     length : float [length]
     bins : int
     block_time, t_start, tag : as :class:`BlockAccumulator`.
+
+    Its state (:class:`~analysis.blocks.BinnedState`): ``length``, ``bins``, ``acc``.
     """
 
+    SETTINGS = {"length": float, "bins": int}
     QUANTITIES = ("flights", "length_sum")
 
     def __init__(self, length: float, bins: int, block_time: float, t_start: float = 0.0, tag=0):
@@ -188,11 +196,12 @@ class FlightObservable:
             idx = bin_index(start_x[sel], self.length, self.bins)
             sums = np.stack([np.bincount(idx, minlength=self.bins).astype(float),
                              np.bincount(idx, lengths[sel], minlength=self.bins)])
-            self.acc.add(t, sums)
+            self.acc.update(t, sums)
 
     def merge(self, other: "FlightObservable") -> "FlightObservable":
         self.acc.merge(other.acc)
         return self
+
 
     def results(self) -> dict[str, np.ndarray]:
         s = self.acc.stacked()
@@ -216,18 +225,21 @@ class VelocityHistogramObservable:
     block_time, t_start, tag : as :class:`BlockAccumulator`.
     """
 
+    STATE_VERSION = 1
     QUANTITIES = ("vx_counts", "vy_counts")
+    MOMENTS = ("count", "vx", "vx2", "vx3", "vy2", "speed")
 
     def __init__(self, length: float, centres, slab_width: float, v_max: float, n_bins: int,
                  block_time: float, t_start: float = 0.0, tag=0):
         self.length = float(length)
         self.centres = np.asarray(centres, dtype=float)
         self.slab_width = float(slab_width)
-        self.v_edges = np.linspace(-v_max, v_max, n_bins + 1)
+        self.v_max, self.n_bins = float(v_max), int(n_bins)
+        self.v_edges = np.linspace(-self.v_max, self.v_max, self.n_bins + 1)
         # outer columns count the overflow below -v_max and above v_max
         self.acc = BlockAccumulator(self.QUANTITIES, (len(self.centres), n_bins + 2),
                                     block_time, t_start, tag)
-        self.moments = BlockAccumulator(("count", "vx", "vx2", "vx3", "vy2", "speed"),
+        self.moments = BlockAccumulator(self.MOMENTS,
                                         (len(self.centres),), block_time, t_start, tag)
 
     def update(self, frame: Frame) -> None:
@@ -246,12 +258,36 @@ class VelocityHistogramObservable:
             a, bvy = vx[sel], vy[sel]
             mom[:, k] = (a.size, a.sum(), (a * a).sum(), (a ** 3).sum(), (bvy * bvy).sum(),
                          np.sqrt(a * a + bvy * bvy).sum())
-        self.acc.add(frame.time, sums)
-        self.moments.add(frame.time, mom)
+        self.acc.update(frame.time, sums)
+        self.moments.update(frame.time, mom)
 
     def merge(self, other: "VelocityHistogramObservable") -> "VelocityHistogramObservable":
         self.acc.merge(other.acc)
         self.moments.merge(other.moments)
+        return self
+
+    def state(self) -> dict:
+        """Plain-data state: ``length``, ``centres`` (array), ``slab_width``, ``v_max``,
+        ``n_bins``, and the block sums ``acc`` (histograms) and ``moments``."""
+        return {"version": self.STATE_VERSION, "length": self.length, "centres": self.centres.copy(),
+                "slab_width": self.slab_width, "v_max": self.v_max, "n_bins": self.n_bins,
+                "acc": self.acc.state(), "moments": self.moments.state()}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "VelocityHistogramObservable":
+        kind = cls.__name__
+        read_state(state, kind, cls.STATE_VERSION, {
+            "length": float, "centres": np.ndarray, "slab_width": float, "v_max": float, "n_bins": int,
+            "acc": dict, "moments": dict})
+        centres = state_array(state, kind, "centres", float, (None,))
+        slabs = len(centres)
+        acc = BlockAccumulator.from_state(state["acc"], cls.QUANTITIES, (slabs, state["n_bins"] + 2))
+        moments = BlockAccumulator.from_state(state["moments"], cls.MOMENTS, (slabs,))
+        if (moments.block_time, moments.t_start, moments.tag) != (acc.block_time, acc.t_start, acc.tag):
+            raise StateError(f"{kind} state: keys 'acc' and 'moments' have different blocks")
+        self = cls(state["length"], centres, state["slab_width"], state["v_max"], state["n_bins"],
+                   acc.block_time, acc.t_start, acc.tag)
+        self.acc, self.moments = acc, moments
         return self
 
     def results(self) -> dict[str, np.ndarray]:

@@ -9,12 +9,18 @@ import numpy as np
 
 from analysis.frames import Frame
 from analysis.observables import FlightObservable, ProfileObservable, VelocityHistogramObservable
+from analysis.state import StateError, read_state
 from analysis.stress import CollisionalStressObservable
 from analysis.walls import BulkObservable, WallObservable
 
 
 #: Distance from the walls of the bulk region [d]: the density oscillates within ~3 d of a wall.
 BULK_MARGIN = 3.0
+
+#: The observables of a sampler: attribute, class (None where the scene does not ask for it).
+PARTS = (("profiles", ProfileObservable), ("flights", FlightObservable),
+         ("histograms", VelocityHistogramObservable), ("bulk", BulkObservable),
+         ("walls", WallObservable), ("stress", CollisionalStressObservable))
 
 
 @dataclass
@@ -23,8 +29,12 @@ class SceneSampler:
 
     Engines call :meth:`sample` with a :class:`Frame` at every sample time of the
     sampling window and :meth:`add_flights` with completed free flights; the
-    run directory is written from :meth:`profile_columns` and :meth:`histogram_arrays`.
+    run directory is written from :meth:`profile_columns`, :meth:`histogram_arrays`,
+    :meth:`scalars` and :meth:`wall_pressures`.  Like every observable it has
+    :meth:`merge`, :meth:`results`, :meth:`state` and :meth:`from_state`.
     """
+
+    STATE_VERSION = 1
 
     profiles: ProfileObservable
     flights: FlightObservable | None
@@ -35,8 +45,9 @@ class SceneSampler:
     walls: WallObservable | None = None
     #: collisional momentum transfer (:mod:`analysis.stress`), created by the first
     #: :meth:`add_collisional_transfer` of an engine that provides it
-    stress: object = None
-
+    stress: CollisionalStressObservable | None = None
+    #: (rho, rho T) of the bulk in the frame last sampled, for the wall momenta that follow it
+    bulk_now: tuple = (math.nan, math.nan)
     @classmethod
     def for_scene(cls, scene, tag=None) -> "SceneSampler":
         run, meas, sysc = scene.run, scene.measure, scene.system
@@ -58,7 +69,7 @@ class SceneSampler:
     def sample(self, frame: Frame) -> None:
         self.profiles.update(frame)
         if self.bulk is not None:
-            self._bulk_now = self.bulk.update(frame)
+            self.bulk_now = self.bulk.update(frame)
         if self.histograms is not None:
             self.histograms.update(frame)
 
@@ -69,11 +80,9 @@ class SceneSampler:
     def add_wall_momentum(self, time: float, duration: float, momenta, cumulative: bool = False) -> None:
         """Momenta received by (far wall, its middle half, side walls) in the interval ending at
         ``time`` (or, with ``cumulative``, since the start of the sampling window)."""
-        walls = getattr(self, "walls", None)  # absent in checkpoints of older versions
-        if walls is None:
-            return
-        bulk = getattr(self, "_bulk_now", (math.nan, math.nan))  # of the frame just sampled
-        (walls.add_cumulative if cumulative else walls.add)(time, duration, momenta, bulk)
+        if self.walls is not None:
+            update = self.walls.update_cumulative if cumulative else self.walls.update
+            update(time, duration, momenta, self.bulk_now)
 
     def add_collisional_transfer(self, x_a: np.ndarray, x_b: np.ndarray, transfer: np.ndarray,
                                  time: float) -> None:
@@ -93,20 +102,12 @@ class SceneSampler:
         return self.stress
 
     def merge(self, other: "SceneSampler") -> "SceneSampler":
-        self.profiles.merge(other.profiles)
-        if self.bulk is not None and getattr(other, "bulk", None) is not None:
-            self.bulk.merge(other.bulk)
-        if getattr(self, "walls", None) is not None and getattr(other, "walls", None) is not None:
-            self.walls.merge(other.walls)
-        if other.stress is not None:
-            if self.stress is None:
-                self.stress = other.stress
-            else:
-                self.stress.merge(other.stress)
-        if self.flights is not None and other.flights is not None:
-            self.flights.merge(other.flights)
-        if self.histograms is not None and other.histograms is not None:
-            self.histograms.merge(other.histograms)
+        for name, _ in PARTS:
+            mine, theirs = getattr(self, name), getattr(other, name)
+            if name == "stress" and mine is None and theirs is not None:
+                self.stress = type(theirs).from_state(theirs.state())  # a copy: other stays its own
+            elif mine is not None and theirs is not None:
+                mine.merge(theirs)
         return self
 
     def profile_columns(self) -> dict[str, np.ndarray]:
@@ -125,15 +126,52 @@ class SceneSampler:
 
     def scalars(self) -> dict[str, float]:
         """Scalar results for summary.json: the bulk density and temperature, the wall pressures'
-        block errors."""
+        errors and the compressibility factor.  The pressures themselves are
+        :meth:`wall_pressures`, apart, so that an engine that writes its own is not overruled."""
         out = {}
-        bulk = getattr(self, "bulk", None)  # absent in checkpoints of older versions
-        if bulk is not None and bulk.acc.n_blocks:
-            out.update(bulk.results())
-        walls = getattr(self, "walls", None)
-        if walls is not None:
-            out.update(walls.results())
+        if self.bulk is not None and self.bulk.acc.n_blocks:
+            out.update(self.bulk.results())
+        if self.walls is not None:
+            out.update({k: v for k, v in self.walls.results().items() if k not in WallObservable.PRESSURE_KEYS})
         return out
+
+    def wall_pressures(self) -> dict[str, float | None]:
+        """``pressure_far_wall``, ``pressure_far_wall_mid``, ``pressure_side_walls``
+        [energy/length^2] of :class:`WallObservable`: total momentum over span x total duration;
+        None before any sample (or without walls)."""
+        if self.walls is None:
+            return dict.fromkeys(WallObservable.PRESSURE_KEYS)
+        results = self.walls.results()
+        return {k: results[k] for k in WallObservable.PRESSURE_KEYS}
 
     def histogram_arrays(self) -> dict[str, np.ndarray] | None:
         return None if self.histograms is None else self.histograms.results()
+
+    def results(self) -> dict:
+        """``profiles`` (:meth:`profile_columns`), ``histograms`` (:meth:`histogram_arrays`)
+        and ``scalars`` (:meth:`scalars` and :meth:`wall_pressures`); NotComputedError before
+        the first sample."""
+        return {"profiles": self.profile_columns(), "histograms": self.histogram_arrays(),
+                "scalars": {**self.scalars(), **self.wall_pressures()}}
+
+    def state(self) -> dict:
+        """Plain-data state: ``sample_interval``, ``bulk_now`` (list of 2 floats), and the state
+        of each observable (:data:`PARTS`; null for one the scene does not ask for)."""
+        out = {"version": self.STATE_VERSION, "sample_interval": self.sample_interval,
+               "bulk_now": [float(v) for v in self.bulk_now]}
+        for name, _ in PARTS:
+            part = getattr(self, name)
+            out[name] = None if part is None else part.state()
+        return out
+
+    @classmethod
+    def from_state(cls, state: dict) -> "SceneSampler":
+        kind = cls.__name__
+        read_state(state, kind, cls.STATE_VERSION, {"sample_interval": float, "bulk_now": list, "profiles": dict,
+                                                    **{name: (dict, type(None)) for name, _ in PARTS[1:]}})
+        bulk_now = state["bulk_now"]
+        if len(bulk_now) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in bulk_now):
+            raise StateError(f"{kind} state: key 'bulk_now' must be a list of 2 floats")
+        parts = {name: None if state[name] is None else part.from_state(state[name]) for name, part in PARTS}
+        return cls(sample_interval=float(state["sample_interval"]), bulk_now=tuple(float(v) for v in bulk_now),
+                   **parts)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis.blocks import BlockAccumulator, bin_edges, ratio_and_error
+from analysis.blocks import BinnedState, BlockAccumulator, bin_edges, ratio_and_error
 
 
 def segment_bin_overlap(x_lo: np.ndarray, x_hi: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -33,7 +33,7 @@ def segment_bin_overlap(x_lo: np.ndarray, x_hi: np.ndarray, edges: np.ndarray) -
     return np.clip(hi - lo, 0.0, None)
 
 
-class CollisionalStressObservable:
+class CollisionalStressObservable(BinnedState):
     """Collisional momentum transfer across planes, binned in x.
 
     Parameters
@@ -41,8 +41,11 @@ class CollisionalStressObservable:
     length, width : float [length]
     bins : int
     block_time, t_start, tag : as :class:`analysis.blocks.BlockAccumulator`.
+
+    Its state (:class:`~analysis.blocks.BinnedState`): ``length``, ``width``, ``bins``, ``acc``.
     """
 
+    SETTINGS = {"length": float, "width": float, "bins": int}
     QUANTITIES = ("transfer",)
 
     def __init__(self, length: float, width: float, bins: int, block_time: float,
@@ -66,18 +69,24 @@ class CollisionalStressObservable:
             return
         overlap = segment_bin_overlap(np.minimum(x_a, x_b), np.maximum(x_a, x_b), self.edges)
         sums = (np.asarray(transfer, float)[:, None] * overlap).sum(axis=0)
-        self.acc.add(time, sums[None, :])
+        self.acc.update(time, sums[None, :])
 
     def update_binned(self, sums: np.ndarray, time: float) -> None:
         """Add transfer already binned by the engine: sum of J |n_x| overlap per bin, shape (bins,)."""
         sums = np.asarray(sums, float)
         if sums.shape != (self.bins,):
             raise ValueError(f"binned transfer has shape {sums.shape}, expected ({self.bins},)")
-        self.acc.add(time, sums[None, :])
+        self.acc.update(time, sums[None, :])
 
     def merge(self, other: "CollisionalStressObservable") -> "CollisionalStressObservable":
         self.acc.merge(other.acc)
         return self
+
+    def results(self) -> dict[str, np.ndarray]:
+        """``collisional_transfer``: sum of J |n_x| overlap per bin over all blocks [momentum
+        length], shape (bins,); the pressures need the profiles' frames
+        (:meth:`pressure_columns`)."""
+        return {"collisional_transfer": self.acc.totals()["transfer"]}
 
     def pressure_columns(self, profile_acc: BlockAccumulator, sample_interval: float) -> dict:
         """P_xx (kinetic + collisional) and the collisional part, per bin, with errors.

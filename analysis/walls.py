@@ -18,6 +18,32 @@ import numpy as np
 from analysis.blocking import Blocking, combine
 from analysis.blocks import BlockAccumulator, ratio_and_error
 from analysis.frames import Frame
+from analysis.state import StateError, check_tag, read_state, read_tags, state_array
+
+
+def _series_state(series: dict) -> dict:
+    """The series of runs (tag -> Blocking) as plain data: tags and states in one order."""
+    return {"series_tags": list(series), "series": [s.state() for s in series.values()]}
+
+
+def _series_from_state(state: dict, kind: str, m: int) -> dict:
+    tags = read_tags(state, kind, "series_tags")
+    if not isinstance(state["series"], list) or len(state["series"]) != len(tags):
+        raise StateError(f"{kind} state: key 'series' must be a list as long as 'series_tags'")
+    if len(set(tags)) != len(tags):
+        raise StateError(f"{kind} state: key 'series_tags' names a run twice")
+    series = {tag: Blocking.from_state(s) for tag, s in zip(tags, state["series"])}
+    if any(s.m != m for s in series.values()):
+        raise StateError(f"{kind} state: key 'series' holds series of other than {m} quantities")
+    return series
+
+
+def _merge_series(mine: dict, theirs: dict) -> None:
+    """Add the independent series of other runs; two series of one run cannot be joined."""
+    common = set(mine) & set(theirs)
+    if common:
+        raise ValueError(f"cannot merge two series of run {sorted(common, key=repr)[0]!r}")
+    mine.update(theirs)
 
 
 class BulkObservable:
@@ -31,6 +57,7 @@ class BulkObservable:
     block_time, t_start, tag : as :class:`BlockAccumulator`.
     """
 
+    STATE_VERSION = 1
     QUANTITIES = ("frames", "count", "v2")
 
     def __init__(self, length: float, width: float, margin: float, block_time: float,
@@ -47,20 +74,30 @@ class BulkObservable:
         inside = (x >= m) & (x <= self.length - m) & (y >= m) & (y <= self.width - m)
         v = frame.velocities[inside]
         count, v2 = float(inside.sum()), float((v * v).sum())
-        self.acc.add(frame.time, np.array([[1.0], [count], [v2]]))
-        if not hasattr(self, "series"):  # checkpoints of older versions
-            self.series = {}
-        self.series.setdefault(self.acc.tag, Blocking(2)).add([count, v2])
+        self.acc.update(frame.time, np.array([[1.0], [count], [v2]]))
+        self.series.setdefault(self.acc.tag, Blocking(2)).update([count, v2])
         return (count / self.area, 0.5 * v2 / self.area) if self.area > 0 else (math.nan, math.nan)
 
     def merge(self, other: "BulkObservable") -> "BulkObservable":
+        _merge_series(self.series, other.series)
         self.acc.merge(other.acc)
-        mine, theirs = getattr(self, "series", {}), getattr(other, "series", {})
-        for tag, series in theirs.items():
-            if tag in mine:
-                raise ValueError(f"cannot merge two series of run {tag!r}")
-            mine[tag] = series
-        self.series = mine
+        return self
+
+    def state(self) -> dict:
+        """Plain-data state: ``length``, ``width``, ``margin``, the block sums ``acc``, and the
+        per-frame series of each run (``series_tags``, ``series``: Blocking states)."""
+        return {"version": self.STATE_VERSION, "length": self.length, "width": self.width,
+                "margin": self.margin, "acc": self.acc.state(), **_series_state(self.series)}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "BulkObservable":
+        kind = cls.__name__
+        read_state(state, kind, cls.STATE_VERSION, {"length": float, "width": float, "margin": float,
+                                                    "acc": dict, "series_tags": list, "series": list})
+        acc = BlockAccumulator.from_state(state["acc"], cls.QUANTITIES, (1,))
+        self = cls(state["length"], state["width"], state["margin"], acc.block_time, acc.t_start, acc.tag)
+        self.acc = acc
+        self.series = _series_from_state(state, kind, 2)
         return self
 
     def results(self) -> dict[str, float]:
@@ -77,7 +114,7 @@ class BulkObservable:
         t, t_err = ratio_and_error(0.5 * s["v2"], s["count"])
         out = {"bulk_margin": self.margin, "bulk_density": float(rho[0]), "bulk_density_err": float(rho_err[0]),
                "bulk_temperature": float(t[0]), "bulk_temperature_err": float(t_err[0])}
-        series = [v for v in getattr(self, "series", {}).values() if v.n]
+        series = [v for v in self.series.values() if v.n]
         if series:
             _, count_err, ok_rho = combine(series, [1.0, 0.0])
             _, v2_ratio_err, ok_t = combine(series, ratio=(1, 0))
@@ -93,50 +130,83 @@ class WallObservable:
     The far wall (x = L, span W), its middle half (W/4 <= y <= 3W/4, span W/2: away
     from the corners its normal stress is the bulk pressure) and the two side walls
     (y = 0 and y = W, span 2 L).  Engines add, per sampling interval, the momentum
-    each received and the interval's duration; each interval's pressure, momentum over
-    (span x duration), is one sample of a correlated series.
+    each received and the interval's duration.  The pressure is the total momentum
+    over (span x total duration); each interval's pressure, momentum over (span x
+    duration), is one sample of a correlated series, which gives its error.
 
     Parameters
     ----------
     length, width : float [length]
-    tag : hashable
+    tag : int or str
         Names the run; runs of different tags are independent series.
     """
 
+    STATE_VERSION = 1
     WALLS = ("far_wall", "far_wall_mid", "side_walls")
+    #: keys of :meth:`results` that are the pressures themselves
+    PRESSURE_KEYS = tuple(f"pressure_{wall}" for wall in WALLS)
 
     def __init__(self, length: float, width: float, tag=0):
-        self.spans = np.array([float(width), 0.5 * float(width), 2.0 * float(length)])
-        self.tag = tag
+        self.length, self.width = float(length), float(width)
+        self.spans = np.array([self.width, 0.5 * self.width, 2.0 * self.length])
+        self.tag = check_tag(tag)
         self.series: dict = {}
         self.last = np.zeros(len(self.WALLS))
+        #: momentum [momentum] received by each wall and the time [time] it was received in,
+        #: summed over all intervals (of all runs merged)
+        self.total_momentum = np.zeros(len(self.WALLS))
+        self.total_duration = 0.0
 
-    def add(self, time: float, duration: float, momenta, bulk=(math.nan, math.nan)) -> None:
+    def update(self, time: float, duration: float, momenta, bulk=(math.nan, math.nan)) -> None:
         """Momenta [momentum] received by (far wall, its middle half, side walls) in the
         ``duration`` [time] that ends at ``time``, and the bulk's (rho, rho T) in the frame
         at ``time`` (for the compressibility factor, with the covariance of P and T)."""
         if not duration > 0:
             raise ValueError(f"duration must be > 0, got {duration!r}")
-        series = self.series.setdefault(self.tag, Blocking(len(self.WALLS) + 2))
-        series.add(np.concatenate([np.asarray(momenta, dtype=float) / (self.spans * duration),
-                                   np.asarray(bulk, dtype=float)]))
-
-    def add_cumulative(self, time: float, duration: float, momenta, bulk=(math.nan, math.nan)) -> None:
-        """As :meth:`add`, from momenta summed since the start of the sampling window."""
         momenta = np.asarray(momenta, dtype=float)
-        self.add(time, duration, momenta - self.last, bulk)
-        self.last = momenta
+        series = self.series.setdefault(self.tag, Blocking(len(self.WALLS) + 2))
+        series.update(np.concatenate([momenta / (self.spans * duration), np.asarray(bulk, dtype=float)]))
+        self.total_momentum += momenta
+        self.total_duration += float(duration)
+
+    def update_cumulative(self, time: float, duration: float, momenta, bulk=(math.nan, math.nan)) -> None:
+        """As :meth:`update`, from momenta summed since the start of the sampling window."""
+        momenta = np.asarray(momenta, dtype=float)
+        self.update(time, duration, momenta - self.last, bulk)
+        self.last = momenta.copy()
 
     def merge(self, other: "WallObservable") -> "WallObservable":
-        for tag, series in other.series.items():
-            if tag in self.series:
-                raise ValueError(f"cannot merge two series of run {tag!r}")
-            self.series[tag] = series
+        if not np.array_equal(other.spans, self.spans):
+            raise ValueError("cannot merge the walls of boxes of different sizes")
+        _merge_series(self.series, other.series)
+        self.total_momentum = self.total_momentum + other.total_momentum
+        self.total_duration += other.total_duration
+        return self
+
+    def state(self) -> dict:
+        """Plain-data state: ``length``, ``width``, ``tag``, ``last`` (the cumulative momenta
+        last given), ``total_momentum`` and ``total_duration``, and the series of each run
+        (``series_tags``, ``series``: Blocking states)."""
+        return {"version": self.STATE_VERSION, "length": self.length, "width": self.width, "tag": self.tag,
+                "last": self.last.copy(), "total_momentum": self.total_momentum.copy(),
+                "total_duration": self.total_duration, **_series_state(self.series)}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "WallObservable":
+        kind = cls.__name__
+        read_state(state, kind, cls.STATE_VERSION, {
+            "length": float, "width": float, "tag": (int, str), "last": np.ndarray,
+            "total_momentum": np.ndarray, "total_duration": float, "series_tags": list, "series": list})
+        self = cls(state["length"], state["width"], state["tag"])
+        self.last = state_array(state, kind, "last", float, (len(cls.WALLS),))
+        self.total_momentum = state_array(state, kind, "total_momentum", float, (len(cls.WALLS),))
+        self.total_duration = float(state["total_duration"])
+        self.series = _series_from_state(state, kind, len(cls.WALLS) + 2)
         return self
 
     def pressures(self) -> dict[str, tuple[float, float, bool]]:
-        """(pressure [energy/length^2], standard error, converged) of each wall; empty before
-        any sample."""
+        """(mean of the intervals' pressures [energy/length^2], standard error, converged) of
+        each wall; empty before any sample."""
         if not self.series:
             return {}
         m = len(self.WALLS) + 2
@@ -154,13 +224,15 @@ class WallObservable:
         return combine(list(self.series.values()), ratio=(1, len(self.WALLS) + 1))
 
     def results(self) -> dict:
-        """For summary.json: ``pressure_<wall>_err``, ``pressure_errors_converged`` and the
-        compressibility factor ``compressibility_far_wall_mid`` with its error.
-
-        The pressures themselves (total momentum over span and sampling time) the engines
-        report from their own tallies; they equal the means here."""
+        """For summary.json: the pressures ``pressure_<wall>`` (:attr:`PRESSURE_KEYS`: total
+        momentum over span x total duration [energy/length^2]; None before any sample),
+        their errors ``pressure_<wall>_err``, ``pressure_errors_converged`` and the
+        compressibility factor ``compressibility_far_wall_mid`` with its error."""
+        sampled = self.total_duration > 0
+        out = {key: float(self.total_momentum[i] / (self.spans[i] * self.total_duration)) if sampled else None
+               for i, key in enumerate(self.PRESSURE_KEYS)}
         p = self.pressures()
-        out = {f"pressure_{wall}_err": err for wall, (_, err, _) in p.items()}
+        out.update({f"pressure_{wall}_err": err for wall, (_, err, _) in p.items()})
         if p:
             out["pressure_errors_converged"] = all(ok for _, _, ok in p.values())
             z, z_err, z_ok = self.compressibility()

@@ -94,7 +94,8 @@ class RunDir:
     profiles_file = property(lambda self: self.path / "profiles.csv")
     timeseries_file = property(lambda self: self.path / "timeseries.csv")
     histograms_file = property(lambda self: self.path / "velocity_hist.npz")
-    checkpoint_file = property(lambda self: self.path / "checkpoint.pkl")
+    #: the engine's checkpoint, data only (:mod:`granlmp.checkpoint`)
+    checkpoint_file = property(lambda self: self.path / "checkpoint.npz")
     trajectory_file = property(lambda self: self.path / "trajectory.lammpstrj")
 
     def create(self) -> "RunDir":

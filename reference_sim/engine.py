@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import io
 import math
-import os
-import pickle
 import signal
 import sys
 import time as _time
@@ -30,6 +28,8 @@ import numpy as np
 from analysis.frames import Frame
 from analysis.blocks import NotComputedError
 from analysis.sampler import SceneSampler
+from analysis.state import StateError, read_state
+from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, write_checkpoint
 from analysis.steady import steady_state_fields
 from granlmp.placement import initial_state
 from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter
@@ -39,7 +39,8 @@ from reference_sim.simulation import JIT_ENABLED, Simulation
 
 ENGINE_NAME = "reference"
 ENGINE_VERSION = "0.1.0"
-CHECKPOINT_VERSION = 1
+#: Version of the checkpoint's state (:meth:`_Run.checkpoint_state`); 1 was a pickle.
+CHECKPOINT_VERSION = 2
 #: LAMMPS dumps need integer steps: a frame at time t is written as step round(t / DUMP_TIME_UNIT).
 DUMP_TIME_UNIT = 1.0e-3
 #: Wall seconds between progress lines and between periodic checkpoints.
@@ -126,38 +127,44 @@ class _Run:
 
     # ----- checkpoint ----------------------------------------------------------
     def _load_checkpoint(self) -> None:
+        """The run's state from ``checkpoint.npz`` (:mod:`granlmp.checkpoint`): data only,
+        checked against the engine, the version, the scene and its checksum."""
         try:
             self.scene = self.rd.read_scene()
-            with open(self.rd.checkpoint_file, "rb") as fh:
-                ck = pickle.load(fh)
-        except (OSError, pickle.UnpicklingError, EOFError) as err:
+        except OSError as err:
             raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
-        if ck.get("version") != CHECKPOINT_VERSION:
-            raise RunError(f"cannot resume from {self.rd.path}: checkpoint version "
-                           f"{ck.get('version')!r}, expected {CHECKPOINT_VERSION}")
-        self.sim = Simulation.restore(self.scene, ck["simulation"])
-        self.sampler = ck["sampler"]
+        try:
+            ck = read_checkpoint(self.rd.checkpoint_file, engine=ENGINE_NAME, version=CHECKPOINT_VERSION,
+                                 scene_sha256=scene_digest(self.scene))
+            read_state(ck, "checkpoint", CHECKPOINT_VERSION, {
+                "simulation": dict, "sampler": dict, "stop_index": int, "last_stop_time": float,
+                "window_start": (dict, type(None)), "wall_time_s": float, "kernel_seconds": float,
+                "trajectory_offset": int})
+            self.sim = Simulation.restore(self.scene, ck["simulation"])
+            self.sampler = SceneSampler.from_state(ck["sampler"])
+        except (CheckpointError, StateError) as err:
+            raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
         self.stop_index = ck["stop_index"]
-        self.last_stop_time = ck["last_stop_time"]
+        self.last_stop_time = float(ck["last_stop_time"])
         self.window_start = ck["window_start"]
-        self.wall_time_before = ck["wall_time_s"]
-        self.kernel_seconds = ck["kernel_seconds"]
+        self.wall_time_before = float(ck["wall_time_s"])
+        self.kernel_seconds = float(ck["kernel_seconds"])
         self.traj_offset = ck["trajectory_offset"]
         self.status_reason = None
 
+    def checkpoint_state(self, wall_time: float) -> dict:
+        """The run's state as plain data: the simulation's snapshot, the sampler's state, where
+        the run is in its stops, the counters at the start of the sampling window, the time
+        spent and the trajectory file's length."""
+        return {"version": CHECKPOINT_VERSION, "simulation": self.sim.snapshot(),
+                "sampler": self.sampler.state(), "stop_index": self.stop_index,
+                "last_stop_time": float(self.last_stop_time), "window_start": self.window_start,
+                "wall_time_s": float(wall_time), "kernel_seconds": float(self.kernel_seconds),
+                "trajectory_offset": self.traj_offset}
+
     def write_checkpoint(self, wall_time: float) -> None:
-        ck = {"version": CHECKPOINT_VERSION, "simulation": self.sim.snapshot(), "sampler": self.sampler,
-              "stop_index": self.stop_index, "last_stop_time": self.last_stop_time,
-              "window_start": self.window_start, "wall_time_s": wall_time,
-              "kernel_seconds": self.kernel_seconds,
-              "trajectory_offset": self.traj_offset}
-        path = self.rd.checkpoint_file
-        tmp = path.with_name(f".{path.name}.tmp")
-        with open(tmp, "wb") as fh:
-            pickle.dump(ck, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        write_checkpoint(self.rd.checkpoint_file, self.checkpoint_state(wall_time), engine=ENGINE_NAME,
+                         version=CHECKPOINT_VERSION, scene_sha256=scene_digest(self.scene))
 
     # ----- stop actions ----------------------------------------------------------
     def flush_flights(self) -> None:
@@ -261,13 +268,13 @@ class _Run:
             return c[key] - w0[key] if w0 is not None else 0
 
         length, width = scene.system.length, scene.system.width
-        p_far = window("momentum_far_wall") / (width * sampling) if sampling > 0 else math.nan
-        p_side = window("momentum_side_walls") / (2.0 * length * sampling) if sampling > 0 else math.nan
+        # the far wall, its middle half and the side walls from the sampler's WallObservable
+        # (total momentum over span x sampled time); the heated wall and the side walls'
+        # middle halves, which it does not follow, from the counters.  On the middle half of
+        # a wall, away from the corners, the normal stress is the bulk pressure (the whole-wall
+        # averages carry corrections of order d/W from the layers next to the other walls)
+        pressures = self.sampler.wall_pressures()
         p_heated = window("momentum_heated_wall") / (width * sampling) if sampling > 0 else math.nan
-        # the same on the middle half of each wall, away from the corners: there the
-        # normal stress on a wall is the bulk pressure (the whole-wall averages carry
-        # corrections of order d/W from the layers next to the perpendicular walls)
-        p_far_mid = window("momentum_far_wall_mid") / (0.5 * width * sampling) if sampling > 0 else math.nan
         p_side_mid = window("momentum_side_walls_mid") / (length * sampling) if sampling > 0 else math.nan
         out = {
             "engine": ENGINE_NAME,
@@ -284,10 +291,10 @@ class _Run:
             "wall_hits_sampled": window("heated_wall_hits"),
             "energy_injected": window("energy_injected"),
             "energy_dissipated": window("energy_dissipated"),
-            "pressure_far_wall": p_far,
-            "pressure_side_walls": p_side,
+            "pressure_far_wall": pressures["pressure_far_wall"],
+            "pressure_side_walls": pressures["pressure_side_walls"],
             "pressure_heated_wall": p_heated,
-            "pressure_far_wall_mid": p_far_mid,
+            "pressure_far_wall_mid": pressures["pressure_far_wall_mid"],
             "pressure_side_walls_mid": p_side_mid,
             "collisions_per_second": c["collisions"] / wall_time if wall_time > 0 else math.nan,
             "events_per_second": c["events"] / wall_time if wall_time > 0 else math.nan,
@@ -399,8 +406,10 @@ def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool
     out_dir = Path(out_dir)
     if scene is None and not resume:
         raise ValueError("run_scene needs a scene unless resume=True")
-    if resume and not (out_dir / "checkpoint.pkl").exists():
-        raise RunError(f"cannot resume: no checkpoint.pkl in {out_dir}")
+    checkpoint = RunDir(out_dir).checkpoint_file
+    if resume and not checkpoint.exists():
+        older = " (checkpoint.pkl of an older version is not read)" if (out_dir / "checkpoint.pkl").exists() else ""
+        raise RunError(f"cannot resume: no {checkpoint.name} in {out_dir}{older}")
     run = _Run(scene, out_dir, resume=resume, quiet=quiet, debug_overlaps=debug_overlaps)
     received: list[int] = []
 

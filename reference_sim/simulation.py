@@ -16,6 +16,7 @@ import math
 import numba
 import numpy as np
 
+from analysis.state import StateError, read_state, state_array
 from granlmp.placement import STREAM_ENGINE, rng_streams
 from granlmp.scene import HEATED_WALL_KINDS, Scene
 from reference_sim import core
@@ -32,6 +33,8 @@ RANDOM_BLOCK = 1 << 14
 FLIGHT_BUFFER = 1 << 16
 
 JIT_ENABLED = not numba.config.DISABLE_JIT
+#: Version of :meth:`Simulation.snapshot`'s layout.
+SNAPSHOT_VERSION = 1
 
 _FLOAT_STATE = ("rx", "ry", "vx", "vy", "tloc", "last_coll", "coll_t", "cross_t", "key",
                 "fl_t0", "fl_x0", "fl_y0")
@@ -297,31 +300,79 @@ class Simulation:
 
     # ----- checkpoint ---------------------------------------------------------
     def snapshot(self) -> dict:
-        """Everything needed to continue exactly (numpy arrays and the generator state)."""
-        # flights are flushed before a checkpoint, so the flight buffers are saved empty
+        """Everything needed to continue exactly, as plain data (:mod:`analysis.state`).
+
+        ``version``; ``arrays``: the kernels' arrays by name (the flight buffers, flushed
+        before a checkpoint, are left out); ``rng_state``: the engine generator's
+        ``bit_generator.state`` with its ints as decimal strings (PCG64's exceed 64 bits);
+        ``grid``: [nx, ny]; ``order``: the stored order of the disks, shape (N,).
+        """
         arrays = {k: np.array(self._state[k]) for k in self._state if k not in _FLIGHT_BUFFERS}
-        return {"arrays": arrays,
-                "rng_state": self.rng.bit_generator.state, "grid": self.grid, "order": self.order}
+        return {"version": SNAPSHOT_VERSION, "arrays": arrays,
+                "rng_state": _ints_as_strings(self.rng.bit_generator.state),
+                "grid": [int(g) for g in self.grid], "order": self.order.copy()}
 
     @classmethod
     def restore(cls, scene: Scene, snap: dict) -> "Simulation":
+        """The simulation of :meth:`snapshot`; StateError (a ValueError, one line naming the
+        key) for a snapshot of another version or of another scene's sizes."""
+        kind = "Simulation"
+        read_state(snap, kind, SNAPSHOT_VERSION, {"arrays": dict, "rng_state": dict, "grid": list,
+                                                  "order": np.ndarray})
         self = cls.__new__(cls)
         self.scene = scene
         self.n = scene.system.n_particles
+        if len(snap["grid"]) != 2 or not all(isinstance(g, int) and g > 0 for g in snap["grid"]):
+            raise StateError(f"{kind} state: key 'grid' must be a list of 2 ints > 0")
         self.grid = tuple(snap["grid"])
-        self.order = np.asarray(snap["order"], dtype=np.int64)
-        self.rng = np.random.default_rng()
-        self.rng.bit_generator.state = snap["rng_state"]
-        st = {k: np.array(v) for k, v in snap["arrays"].items()}
+        self.order = state_array(snap, kind, "order", np.int64, (self.n,))
+        self.rng = _generator(snap["rng_state"])
+        arrays = snap["arrays"]
+        names = [k for k in _KERNEL_ORDER if k not in _FLIGHT_BUFFERS]
+        missing = [k for k in names if k not in arrays]
+        if missing or set(arrays) - set(names):
+            raise StateError(f"{kind} state: key 'arrays' must hold exactly {names}")
+        st = {}
+        for k in names:
+            dtype = np.int64 if k in ("cnt", "iprm") + _INT_STATE else float
+            st[k] = state_array(arrays, kind, k, dtype, (None,))
         if int(st["cnt"][core.C_FLIGHTS]) != 0:
-            raise ValueError("snapshot taken with unflushed flights")
+            raise StateError(f"{kind} state: snapshot taken with unflushed flights")
         for k in _FLIGHT_BUFFERS:
             st[k] = np.zeros(FLIGHT_BUFFER)
-        if "stress" not in st:  # checkpoints written before the stress profile existed
-            st["stress"] = np.zeros(scene.measure.bins)
-        for k in ("prm", "acc", "urand", "stress") + _FLIGHT_BUFFERS + _FLOAT_STATE:
-            st[k] = st[k].astype(float)
-        for k in ("cnt", "iprm") + _INT_STATE:
-            st[k] = st[k].astype(np.int64)
         self._state = self._containers(_one_block(st))
         return self
+
+
+def _ints_as_strings(value):
+    """A generator state with every int as its decimal string (JSON readers keep 64 bits at most)."""
+    if isinstance(value, dict):
+        return {k: _ints_as_strings(v) for k, v in value.items()}
+    if isinstance(value, int) and not isinstance(value, bool):
+        return str(value)
+    if isinstance(value, (str, float)) or value is None:
+        return value
+    raise TypeError(f"generator state holds a {type(value).__name__}")
+
+
+def _generator(plain: dict) -> np.random.Generator:
+    """The generator of a state from :func:`_ints_as_strings`: each string where the bit
+    generator's own state has an int is read back as that int."""
+    name = plain.get("bit_generator")
+    if name not in ("PCG64", "PCG64DXSM"):  # states of ints only
+        raise StateError(f"Simulation state: key 'rng_state' has bit generator {name!r}")
+
+    def back(template, value, where):
+        if isinstance(template, dict):
+            if not isinstance(value, dict) or set(value) != set(template):
+                raise StateError(f"Simulation state: key {where!r} must hold {sorted(template)}")
+            return {k: back(template[k], value[k], f"{where}.{k}") for k in template}
+        if isinstance(template, int) and not isinstance(template, bool):
+            if not isinstance(value, str) or not value.isdigit():
+                raise StateError(f"Simulation state: key {where!r} must be a decimal string")
+            return int(value)
+        return value
+
+    bit_generator = getattr(np.random, name)()
+    bit_generator.state = back(bit_generator.state, plain, "rng_state")
+    return np.random.Generator(bit_generator)

@@ -23,7 +23,7 @@ def ar1_error(phi, n):
 def fed(x):
     b = Blocking(np.size(x[0]))
     for v in x:
-        b.add(np.atleast_1d(v))
+        b.update(np.atleast_1d(v))
     return b
 
 

@@ -2,7 +2,7 @@
 
 Layers, lowest first (README, "Architecture"):
 
-* the contract, ``granlmp.{scene,lattice,placement,rundir,paths}``: imports only itself;
+* the contract, ``granlmp.{scene,lattice,placement,rundir,checkpoint,paths}``: imports only itself;
 * ``analysis``: imports only itself (frames, arrays and numbers; never a run directory);
 * the engines, ``reference_sim`` and ``granlmp.lammps``: the contract and analysis, never
   each other and never a workflow;
@@ -20,7 +20,7 @@ import pathlib
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = ("granlmp", "reference_sim", "analysis", "benchmarks")
-CONTRACT = {"granlmp", "granlmp.scene", "granlmp.lattice", "granlmp.placement", "granlmp.rundir",
+CONTRACT = {"granlmp", "granlmp.scene", "granlmp.lattice", "granlmp.placement", "granlmp.rundir", "granlmp.checkpoint",
             "granlmp.paths"}
 
 

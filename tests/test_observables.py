@@ -150,10 +150,10 @@ def test_wall_observable_pressures_and_cumulative_input():
     steps = rng.exponential(1.0, size=(400, 3))
     a, b = WallObservable(20.0, 10.0, tag=1), WallObservable(20.0, 10.0, tag=2)
     for k, m in enumerate(steps):
-        a.add(k + 1.0, 0.5, m, bulk=(0.3, 0.3))
+        a.update(k + 1.0, 0.5, m, bulk=(0.3, 0.3))
     cumulative = np.cumsum(steps, axis=0)
     for k, m in enumerate(cumulative):
-        b.add_cumulative(k + 1.0, 0.5, m, bulk=(0.3, 0.3))
+        b.update_cumulative(k + 1.0, 0.5, m, bulk=(0.3, 0.3))
     pa, pb = a.pressures(), b.pressures()
     total_time = 0.5 * len(steps)
     for i, (wall, span) in enumerate(zip(WallObservable.WALLS, (10.0, 5.0, 40.0))):

@@ -75,7 +75,7 @@ def test_run_directory_contract(reference_run):
     for key in SUMMARY_KEYS + ("collisions_per_second", "tc_collisions", "events"):
         assert key in summary, key
     for name in ("scene.toml", "summary.json", "profiles.csv", "velocity_hist.npz", "timeseries.csv",
-                 "checkpoint.pkl", "trajectory.lammpstrj"):
+                 "checkpoint.npz", "trajectory.lammpstrj"):
         assert (out / name).exists(), name
     assert RunDir(out).read_scene() == scene
     assert summary["max_overlap"] < 1e-9
@@ -196,7 +196,7 @@ def test_collapse_without_tc_stops_with_watchdog(restitution, tmp_path):
     summary = RunDir(tmp_path).read_summary()
     assert summary["status"] == "interrupted" and summary["stop_reason"] == "watchdog"
     assert summary["simulated_time"] < 20.0
-    assert (tmp_path / "checkpoint.pkl").exists()
+    assert (tmp_path / "checkpoint.npz").exists()
 
 
 def test_resume_without_checkpoint_is_a_run_error(tmp_path):
