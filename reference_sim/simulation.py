@@ -44,6 +44,8 @@ _KERNEL_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "last_coll", "coll_t",
                  "pcount", "cross_t", "cross_dir", "key", "tree", "cx", "cy", "head", "nxt",
                  "prv", "fl_t0", "fl_x0", "fl_y0", "buf_x", "buf_len", "buf_t", "stress", "urand", "acc",
                  "cnt", "prm", "iprm")
+#: the arrays of a snapshot, in order (flights are flushed before a checkpoint)
+_SNAPSHOT_ORDER = tuple(k for k in _KERNEL_ORDER if k not in _FLIGHT_BUFFERS)
 
 _INIT_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "coll_t", "partner", "pcount", "cross_t",
                "cross_dir", "key", "tree", "cx", "cy", "head", "nxt", "prv", "prm", "iprm")
@@ -307,7 +309,7 @@ class Simulation:
         ``bit_generator.state`` with its ints as decimal strings (PCG64's exceed 64 bits);
         ``grid``: [nx, ny]; ``order``: the stored order of the disks, shape (N,).
         """
-        arrays = {k: np.array(self._state[k]) for k in self._state if k not in _FLIGHT_BUFFERS}
+        arrays = {k: np.array(self._state[k]) for k in _SNAPSHOT_ORDER}
         return {"version": SNAPSHOT_VERSION, "arrays": arrays,
                 "rng_state": _ints_as_strings(self.rng.bit_generator.state),
                 "grid": [int(g) for g in self.grid], "order": self.order.copy()}
@@ -328,12 +330,10 @@ class Simulation:
         self.order = state_array(snap, kind, "order", np.int64, (self.n,))
         self.rng = _generator(snap["rng_state"])
         arrays = snap["arrays"]
-        names = [k for k in _KERNEL_ORDER if k not in _FLIGHT_BUFFERS]
-        missing = [k for k in names if k not in arrays]
-        if missing or set(arrays) - set(names):
-            raise StateError(f"{kind} state: key 'arrays' must hold exactly {names}")
+        if list(arrays) != list(_SNAPSHOT_ORDER):
+            raise StateError(f"{kind} state: key 'arrays' must hold {list(_SNAPSHOT_ORDER)}")
         st = {}
-        for k in names:
+        for k in _SNAPSHOT_ORDER:
             dtype = np.int64 if k in ("cnt", "iprm") + _INT_STATE else float
             st[k] = state_array(arrays, kind, k, dtype, (None,))
         if int(st["cnt"][core.C_FLIGHTS]) != 0:

@@ -5,12 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from analysis.frames import Frame
-from analysis.blocks import NotComputedError, ratio_and_error
+from analysis.blocking import Blocking
+from analysis.blocks import BlockAccumulator, NotComputedError, ratio_and_error
 from analysis.constants import RHO_CLOSE
+from analysis.frames import Frame
 from analysis.observables import (FlightObservable, ProfileObservable, VelocityHistogramObservable,
                                   pressure_pressgen)
-from analysis.walls import WallObservable
+from analysis.state import StateError
+from analysis.stress import CollisionalStressObservable
+from analysis.walls import BulkObservable, WallObservable
 
 L, W = 20.0, 10.0
 
@@ -169,3 +172,217 @@ def test_wall_observable_pressures_and_cumulative_input():
     assert set(a.series) == {1, 2}
     with pytest.raises(ValueError):
         a.merge(b)  # the same run twice
+
+
+# ----- the protocol: update, merge, results, state / from_state -----------------------------
+PLAIN = (str, int, float, bool, type(None))
+
+
+def _assert_plain(value, where="state"):
+    """Only str, int, float, bool, None, lists, dicts with str keys and numeric numpy arrays."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            assert isinstance(key, str), f"{where}: key {key!r}"
+            _assert_plain(item, f"{where}.{key}")
+    elif isinstance(value, list):
+        for k, item in enumerate(value):
+            _assert_plain(item, f"{where}[{k}]")
+    elif isinstance(value, np.ndarray):
+        assert value.dtype.kind in "biuf", f"{where}: dtype {value.dtype}"
+    else:
+        assert type(value) in PLAIN, f"{where}: {type(value).__name__}"
+
+
+def _assert_identical(a, b, where="results"):
+    """Equal values and types, arrays bit for bit (NaN equal to NaN)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and list(a) == list(b), where
+        for key in a:
+            _assert_identical(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b)):
+            _assert_identical(x, y, f"{where}[{k}]")
+    elif isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray) and a.dtype == b.dtype and a.shape == b.shape, where
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    elif isinstance(a, float) and math.isnan(a):
+        assert isinstance(b, float) and math.isnan(b), where
+    else:
+        assert type(a) is type(b) and a == b, where
+
+
+def _feed_frames(obs, seed, t0):
+    for f in _frames(12, n=120, seed=seed, t0=t0):
+        obs.update(f)
+
+
+def _feed_accumulator(acc, seed, t0):
+    rng = np.random.default_rng(seed)
+    for k in range(12):
+        acc.update(t0 + k + 1.0, rng.uniform(size=(2, 3)))
+
+
+def _feed_flights(obs, seed, t0):
+    rng = np.random.default_rng(seed)
+    obs.update_flights(rng.uniform(0, L, 50), rng.exponential(2.0, 50), t0 + rng.uniform(0.5, 12, 50))
+
+
+def _feed_walls(obs, seed, t0):
+    rng = np.random.default_rng(seed)
+    for k in range(12):
+        obs.update_cumulative(t0 + k + 1.0, 1.0, obs.last + rng.exponential(1.0, 3), bulk=(0.3, 0.3))
+
+
+def _feed_stress(obs, seed, t0):
+    rng = np.random.default_rng(seed)
+    for k in range(6):
+        obs.update(rng.uniform(0, L, 20), rng.uniform(0, L, 20), rng.exponential(1.0, 20), t0 + k + 1.0)
+        obs.update_binned(rng.uniform(size=obs.bins), t0 + k + 1.5)
+
+
+def _feed_blocking(obs, seed, t0):
+    for v in np.random.default_rng(seed).standard_normal((37, obs.m)):
+        obs.update(v)
+
+
+def _feed_sampler(sampler, seed, t0):
+    rng = np.random.default_rng(seed)
+    for f in _frames(12, n=120, seed=seed, t0=t0):
+        sampler.sample(f)
+        sampler.add_wall_momentum(f.time, 1.0, rng.exponential(1.0, 3))
+        sampler.add_flights(rng.uniform(0, L, 10), rng.exponential(2.0, 10), f.time)
+        sampler.add_collisional_stress_bins(rng.uniform(size=10), f.time)
+
+
+def _sampler(make_scene, tag):
+    from analysis.sampler import SceneSampler
+    scene = make_scene(length=L, width=W, n_particles=120, measure__bins=10, run__blocks=4,
+                       run__sampling_time=48.0)
+    return SceneSampler.for_scene(scene, tag=tag)
+
+
+#: (name, factory of an empty observable of run ``tag``, feed(obs, seed, t0))
+CASES = [
+    ("BlockAccumulator", lambda tag, _: BlockAccumulator(("a", "b"), (3,), 4.0, 0.0, tag), _feed_accumulator),
+    ("ProfileObservable", lambda tag, _: ProfileObservable(L, W, 10, 4.0, 0.0, tag), _feed_frames),
+    ("FlightObservable", lambda tag, _: FlightObservable(L, 10, 4.0, 0.0, tag), _feed_flights),
+    ("VelocityHistogramObservable",
+     lambda tag, _: VelocityHistogramObservable(L, [4.0, 10.0], 2.0, 3.0, 12, 4.0, 0.0, tag), _feed_frames),
+    ("BulkObservable", lambda tag, _: BulkObservable(L, W, 3.0, 4.0, 0.0, tag), _feed_frames),
+    ("WallObservable", lambda tag, _: WallObservable(L, W, tag), _feed_walls),
+    ("CollisionalStressObservable", lambda tag, _: CollisionalStressObservable(L, W, 10, 4.0, 0.0, tag),
+     _feed_stress),
+    ("Blocking", lambda tag, _: Blocking(3), _feed_blocking),
+    ("SceneSampler", lambda tag, make_scene: _sampler(make_scene, tag), _feed_sampler),
+]
+
+
+def _merged(make, feed, make_scene):
+    """An observable after a merge: two runs (tags 1 and "b"), or for a Blocking, whose two
+    series cannot be joined, a fresh series that adopts a filled one."""
+    a, b = make(1, make_scene), make("b", make_scene)
+    feed(a, 0, 0.0)
+    feed(b, 1, 0.0)
+    if isinstance(a, Blocking):
+        return Blocking(a.m).merge(a)
+    return a.merge(b)
+
+
+@pytest.mark.parametrize("name, make, feed", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("merged", [False, True], ids=["one run", "after a merge"])
+def test_state_round_trip_is_exact(name, make, feed, merged, make_scene):
+    if merged:
+        obs = _merged(make, feed, make_scene)
+    else:
+        obs = make(7, make_scene)
+        feed(obs, 0, 0.0)
+    state = obs.state()
+    _assert_plain(state)
+    assert state["version"] == 1
+    copy = type(obs).from_state(state)
+    _assert_identical(copy.results(), obs.results())
+    _assert_identical(copy.state(), state, "state")
+    # the same future: more data to both, then the same results and states
+    feed(obs, 5, 12.0)
+    feed(copy, 5, 12.0)
+    _assert_identical(copy.results(), obs.results())
+    _assert_identical(copy.state(), obs.state(), "state")
+    # the state is a copy: the observable went on without changing it
+    _assert_identical(type(obs).from_state(state).state(), state, "state")
+
+
+def _mistyped(value):
+    return "a str" if isinstance(value, dict) else {"a": "dict"}
+
+
+@pytest.mark.parametrize("name, make, feed", CASES, ids=[c[0] for c in CASES])
+def test_from_state_refuses_a_bad_state_naming_the_key(name, make, feed, make_scene):
+    obs = make(7, make_scene)
+    feed(obs, 0, 0.0)
+    state = obs.state()
+    cls = type(obs)
+    for bad, key in ([dict(state, version=2), "'version'"], [dict(state, version="1"), "'version'"]):
+        with pytest.raises(StateError, match=key):
+            cls.from_state(bad)
+    for key in state:
+        missing = {k: v for k, v in state.items() if k != key}
+        with pytest.raises(StateError, match=f"missing key '{key}'") as err:
+            cls.from_state(missing)
+        assert "\n" not in str(err.value)
+        if key != "version":
+            with pytest.raises(StateError, match=f"key '{key}'"):
+                cls.from_state(dict(state, **{key: _mistyped(state[key])}))
+    assert isinstance(StateError("x"), ValueError)
+
+
+def test_block_accumulator_refuses_arrays_of_the_wrong_shape_and_keeps_tags_plain():
+    acc = BlockAccumulator(("a", "b"), (3,), 4.0, tag=np.int64(3))
+    _feed_accumulator(acc, 0, 0.0)
+    state = acc.state()
+    assert state["tag"] == 3 and type(state["tag"]) is int
+    assert state["block_tags"] == [3, 3, 3] and state["block_indices"].tolist() == [0, 1, 2]
+    assert state["sums"].shape == (3, 2, 3)
+    with pytest.raises(StateError, match="'sums' has shape"):
+        BlockAccumulator.from_state(dict(state, sums=state["sums"][:, :, :2]))
+    with pytest.raises(StateError, match="'block_tags'"):
+        BlockAccumulator.from_state(dict(state, block_tags=[3, (1, 2), 3]))
+    with pytest.raises(StateError, match="names"):
+        ProfileObservable.from_state({"version": 1, "length": L, "width": W, "bins": 3, "acc": state})
+    with pytest.raises(ValueError, match="tag"):
+        BlockAccumulator(("a",), (1,), 1.0, tag=(1, 2))
+
+
+def test_wall_pressures_are_total_momentum_over_span_and_duration(make_scene):
+    walls = WallObservable(L, W, tag=1)
+    assert all(walls.results()[key] is None for key in WallObservable.PRESSURE_KEYS)
+    rng = np.random.default_rng(8)
+    momenta, durations = rng.exponential(1.0, (50, 3)), rng.uniform(0.5, 1.5, 50)
+    for k, (m, dt) in enumerate(zip(momenta, durations)):
+        walls.update(k + 1.0, dt, m)
+    res = walls.results()
+    for i, span in enumerate((W, W / 2, 2 * L)):
+        assert res[WallObservable.PRESSURE_KEYS[i]] == pytest.approx(momenta[:, i].sum() / (span * durations.sum()),
+                                                                     rel=1e-14)
+    # two runs: the totals add (a duration-weighted mean of the runs' pressures)
+    other = WallObservable(L, W, tag=2)
+    other.update(1.0, 10.0, [1.0, 2.0, 3.0])
+    merged = walls.merge(other).results()
+    assert merged["pressure_far_wall"] == pytest.approx((momenta[:, 0].sum() + 1.0) / (W * (durations.sum() + 10)))
+    # the sampler gives them apart from its scalars, which an engine adds after its own keys
+    sampler = _sampler(make_scene, 3)
+    _feed_sampler(sampler, 0, 0.0)
+    assert not set(sampler.scalars()) & set(WallObservable.PRESSURE_KEYS)
+    assert "pressure_far_wall_err" in sampler.scalars()
+    assert sampler.wall_pressures() == {k: sampler.walls.results()[k] for k in WallObservable.PRESSURE_KEYS}
+    assert sampler.wall_pressures()["pressure_side_walls"] > 0
+
+
+def test_blocking_joins_no_two_filled_series():
+    a, b = Blocking(2), Blocking(2)
+    _feed_blocking(a, 0, 0.0)
+    _feed_blocking(b, 1, 0.0)
+    with pytest.raises(ValueError, match="combine"):
+        a.merge(b)
+    with pytest.raises(NotComputedError):
+        Blocking(2).results()

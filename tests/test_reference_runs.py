@@ -202,3 +202,21 @@ def test_collapse_without_tc_stops_with_watchdog(restitution, tmp_path):
 def test_resume_without_checkpoint_is_a_run_error(tmp_path):
     with pytest.raises(reference_sim.RunError, match="no checkpoint"):
         reference_sim.run_scene(None, tmp_path, resume=True)
+
+
+def test_wall_pressures_equal_the_engine_counters(tmp_path):
+    # the far wall, its middle half and the side walls come from the sampler's WallObservable
+    # (sum over sample intervals); they equal the kernel's cumulative momentum counters over
+    # span x sampling time (the formula the engine used before) to round-off.  With no
+    # equilibration the counters at the start of the window are zero.
+    data = scene_dict(run={"equilibration_time": 0.0, "sampling_time": 40.0},
+                      measure={"trajectory_interval": 0.0})
+    seen = []
+    summary = reference_sim.run_scene(scene_from_dict(data), tmp_path, quiet=True,
+                                      _stop_requested=lambda sim: bool(seen.append(sim)))
+    c = seen[-1].counters()
+    length, width, sampling = 20.0, 12.0, summary["sampling_time"]
+    assert sampling == 40.0
+    for key, span in (("far_wall", width), ("far_wall_mid", 0.5 * width), ("side_walls", 2.0 * length)):
+        assert summary[f"pressure_{key}"] > 0
+        assert summary[f"pressure_{key}"] == pytest.approx(c[f"momentum_{key}"] / (span * sampling), rel=1e-12), key
