@@ -28,9 +28,9 @@ import numpy as np
 from analysis.frames import Frame
 from analysis.blocks import NotComputedError
 from analysis.sampler import SceneSampler
-from analysis.state import StateError, read_state
-from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, write_checkpoint
+from analysis.state import StateError, read_fields, read_state
 from analysis.steady import steady_state_fields
+from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, write_checkpoint
 from granlmp.placement import initial_state
 from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter
 from granlmp.scene import Scene
@@ -112,6 +112,9 @@ class _Run:
             self.traj_offset = 0
             self.status_reason = None
         self.times, self.flags = stop_schedule(self.scene)
+        if resume and not (0 <= self.stop_index <= len(self.times) and self.traj_offset >= 0):
+            raise RunError(f"cannot resume from {self.rd.path}: checkpoint keys 'stop_index', "
+                           "'trajectory_offset' out of range")
         self.ts_writer = TimeseriesWriter(self.rd.timeseries_file,
                                           resume_after=self.last_stop_time if resume else None)
         self.traj = None
@@ -142,6 +145,9 @@ class _Run:
                 "trajectory_offset": int})
             self.sim = Simulation.restore(self.scene, ck["simulation"])
             self.sampler = SceneSampler.from_state(ck["sampler"])
+            if ck["window_start"] is not None:
+                read_fields(ck["window_start"], "checkpoint window_start",
+                            dict.fromkeys([*self.sim.counters(), "time"], (int, float)))
         except (CheckpointError, StateError) as err:
             raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
         self.stop_index = ck["stop_index"]

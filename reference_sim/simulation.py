@@ -332,10 +332,19 @@ class Simulation:
         arrays = snap["arrays"]
         if list(arrays) != list(_SNAPSHOT_ORDER):
             raise StateError(f"{kind} state: key 'arrays' must hold {list(_SNAPSHOT_ORDER)}")
+        # the kernels index by these sizes without bounds checks: each is the scene's
+        nx, ny = self.grid
+        m = 1 << max(0, (self.n - 1).bit_length())
+        sizes = dict.fromkeys(_FLOAT_STATE + _INT_STATE, self.n)
+        sizes.update(key=2 * m, tree=2 * m, head=nx * ny, stress=scene.measure.bins, urand=None,
+                     prm=core.N_PRM, iprm=core.N_IPRM, acc=core.N_ACC, cnt=core.N_CNT)
         st = {}
         for k in _SNAPSHOT_ORDER:
             dtype = np.int64 if k in ("cnt", "iprm") + _INT_STATE else float
-            st[k] = state_array(arrays, kind, k, dtype, (None,))
+            st[k] = state_array(arrays, kind, k, dtype, (sizes[k],))
+        iprm = st["iprm"]
+        if (iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY]) != (self.n, m, nx, ny):
+            raise StateError(f"{kind} state: key 'iprm' does not match the scene's N and cells")
         if int(st["cnt"][core.C_FLIGHTS]) != 0:
             raise StateError(f"{kind} state: snapshot taken with unflushed flights")
         for k in _FLIGHT_BUFFERS:

@@ -224,12 +224,18 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_with_one_line(interrupted, t
                          scene_sha256=scene_digest(RunDir(out).read_scene()))
         with pytest.raises(reference_sim.RunError, match=message):
             reference_sim.run_scene(None, out, resume=True, quiet=True)
-    # a state whose observable has a key of the wrong type: refused naming the key
-    out = _copy(part, tmp_path / "mistyped")
-    path = RunDir(out).checkpoint_file
-    state = read_checkpoint(path, engine="reference", version=CHECKPOINT_VERSION)
-    state["sampler"]["walls"]["total_duration"] = "long"
-    write_checkpoint(path, state, engine="reference", version=CHECKPOINT_VERSION,
-                     scene_sha256=scene_digest(RunDir(out).read_scene()))
-    code, err = _resume_cli(out, capsys)
-    assert code == 3 and err.count("\n") == 1 and "'total_duration'" in err, err
+    # a state whose observable has a key of the wrong type, or whose kernel arrays are not
+    # the scene's sizes (the compiled kernels index them unchecked): refused naming the key
+    for k, (name, edit) in enumerate((
+            ("'total_duration'", lambda st: st["sampler"]["walls"].update(total_duration="long")),
+            ("'rx' has shape", lambda st: st["simulation"]["arrays"].update(
+                rx=st["simulation"]["arrays"]["rx"][:-1])),
+            ("'stop_index'", lambda st: st.update(stop_index=10 ** 6)))):
+        out = _copy(part, tmp_path / f"state{k}")
+        path = RunDir(out).checkpoint_file
+        state = read_checkpoint(path, engine="reference", version=CHECKPOINT_VERSION)
+        edit(state)
+        write_checkpoint(path, state, engine="reference", version=CHECKPOINT_VERSION,
+                         scene_sha256=scene_digest(RunDir(out).read_scene()))
+        code, err = _resume_cli(out, capsys)
+        assert code == 3 and err.count("\n") == 1 and name in err, err
