@@ -1,4 +1,4 @@
-"""Benchmark of the LAMMPS engine (issue 4): ``python benchmarks/bench_lammps.py [--time T]``.
+"""Benchmark of the LAMMPS engine: ``python benchmarks/bench_lammps.py [--time T]`` (see benchmarks/lammps.py).
 
 Bare ``lmp`` on inputs/lammps/heated_box.in against the full engine, 1 and 2
 ranks, N = 1000 (area fraction 0.3, r = 0.99) and N = 10^4; writes
@@ -6,8 +6,14 @@ benchmarks/results/lammps.json.
 """
 
 import sys
+from pathlib import Path
 
-from granlmp.lammps.engine import bench_main
+# run as a script, this directory is first on sys.path, and its lammps.py would be found
+# as the LAMMPS Python module ``lammps``
+HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
+
+from benchmarks.lammps import bench_main  # noqa: E402  (after the path is fixed)
 
 if __name__ == "__main__":
     sys.exit(bench_main(sys.argv[1:]))

@@ -35,8 +35,8 @@ def run_engine(scene, engine: str, out: Path, *, resume: bool = False, quiet: bo
     if engine == "reference":
         import reference_sim
         return reference_sim.run_scene(scene, out, resume=resume, quiet=quiet)
-    from granlmp.lammps import engine as lammps_engine
-    return lammps_engine.run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs)
+    from granlmp.lammps import run_scene
+    return run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs)
 
 
 # ----------------------------------------------------------------------------- subcommands
@@ -93,8 +93,8 @@ def cmd_bench(args) -> int:
     if args.engine == "reference":
         from benchmarks import reference
         return reference.main(args.rest) or 0
-    from granlmp.lammps import engine as lammps_engine
-    return lammps_engine.bench_main(args.rest) or 0
+    from benchmarks import lammps as lammps_bench
+    return lammps_bench.bench_main(args.rest) or 0
 
 
 def cmd_validate(args) -> int:

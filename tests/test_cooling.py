@@ -149,7 +149,7 @@ def _cooling_run(engine, out, n, side, r, seed, sampling_time):
 def test_lammps_free_cooling_matches_the_exact_engine(tmp_path):
     # area fraction 0.2, r = 0.9, from T = 1 to about 0.13 in 30 time units: about 11 collisions
     # per disk; the same scenes and seeds (so the same initial states) on both engines
-    from granlmp.lammps import engine as lammps_engine
+    from granlmp.lammps import launch as lammps_engine
     from reference_sim import engine as reference_engine
 
     n, side, r, t_end, seeds = 400, 40.0, 0.9, 30.0, 8

@@ -8,8 +8,12 @@ import sys
 import numpy as np
 import pytest
 
-from granlmp.lammps.engine import (INPUT_FILE, RunError, command_line, contact_time, head_on_restitution,
-                                   input_variables, run_scene, time_step, write_data_file)
+from granlmp.lammps import RunError, run_scene, time_step
+from granlmp.lammps.contact import contact_time, head_on_restitution, predicted_max_overlap
+from granlmp.lammps.driver import _atoms_lost, _classify
+from granlmp.lammps.events import read_events, wall_tally
+from granlmp.lammps.inputs import INPUT_FILE, command_line, input_variables, stress_every, write_data_file
+from granlmp.lammps.loader import load_lammps
 from granlmp.rundir import RunDir
 from granlmp.scene import scene_from_dict
 
@@ -28,7 +32,7 @@ def head_on(restitution, steps_per_contact, phase, model="hooke", stiffness=1e5,
     """Outgoing/incoming relative speed of a head-on two-disk collision in LAMMPS.
 
     ``phase`` in [0, 1) shifts the contact onset within a time step
-    (:func:`granlmp.lammps.engine.head_on_restitution` at dt = t_c(2 speed) / steps).
+    (:func:`granlmp.lammps.contact.head_on_restitution` at dt = t_c(2 speed) / steps).
     """
     dt = contact_time(model, stiffness, 2 * speed) / steps_per_contact
     return head_on_restitution(restitution, dt, phase, model, stiffness, speed)
@@ -186,7 +190,9 @@ def test_two_ranks_agree_with_one(tmp_path):
 
 
 def test_import_granlmp_does_not_import_lammps():
-    code = "import granlmp, granlmp.lammps.engine, sys; print('lammps' in sys.modules)"
+    code = ("import granlmp, granlmp.lammps, sys; "
+            "from granlmp.lammps import analyse, contact, driver, events, inputs, launch, loader; "
+            "print('lammps' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 
@@ -198,7 +204,7 @@ def test_sigterm_leaves_restart_and_interrupted(tmp_path):
     import time
     scene = small_scene(run={"sampling_time": 400.0, "blocks": 4})
     (tmp_path / "scene.toml").write_text(scene.to_toml())
-    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps.engine import run_scene; "
+    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps import run_scene; "
             f"run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "scene.toml"), str(tmp_path / "run")])
     deadline = time.time() + 60
@@ -224,7 +230,7 @@ def test_resume_after_interruption_completes(tmp_path):
     import signal
     import time
     (out / "scene.toml").write_text(scene2.to_toml())
-    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps.engine import run_scene; "
+    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps import run_scene; "
             "run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(out / "scene.toml"), str(out)])
     deadline = time.time() + 60
@@ -274,7 +280,6 @@ def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
     digit), so energy, hits, impulses and collisions over the sampling window must agree to
     rounding: this checks that no event is lost or counted twice at interval boundaries.
     """
-    from granlmp.lammps.engine import _read_events, wall_tally
     scene = small_scene()
     bare = tmp_path / "bare"
     bare.mkdir()
@@ -286,9 +291,9 @@ def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
                    + command_line(variables), check=True)
     ts = time_step(scene)
     start = round(scene.run.equilibration_time / scene.run.sample_interval) * ts.steps_per_sample
-    steps, rows = _read_events(bare / "lammps.walls.events", 11)
+    steps, rows = read_events(bare / "lammps.walls.events", 11)
     tally = wall_tally(rows[steps > start], 0.5 * ts.dt, scene.system.length)
-    csteps, crows = _read_events(bare / "lammps.contacts.events", 3)
+    csteps, crows = read_events(bare / "lammps.contacts.events", 3)
     summary = run_scene(scene, tmp_path / "engine", quiet=True)
     assert summary["energy_injected"] == pytest.approx(tally.energy_injected, rel=1e-9)
     assert summary["wall_hits_sampled"] == tally.heated_hits
@@ -301,7 +306,6 @@ def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
 def test_contact_time_and_overlap_against_integration(model):
     """t_c and delta_max of the undamped contact, mu delta'' = -F(delta), mu = 1/2, to 1e-3."""
     from scipy.integrate import solve_ivp
-    from granlmp.lammps.engine import predicted_max_overlap
     k, v = 1e5, 2.0
     force = (lambda d: k * d) if model == "hooke" else (lambda d: 0.5 * k * d ** 1.5)
     def rhs(t, y):
@@ -336,7 +340,7 @@ def test_two_ranks_interrupted(tmp_path):
     import time
     scene = small_scene(run={"equilibration_time": 2.0, "sampling_time": 200.0, "blocks": 4})
     (tmp_path / "scene.toml").write_text(scene.to_toml())
-    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps.engine import run_scene; "
+    code = ("import sys; from granlmp.scene import load_scene; from granlmp.lammps import run_scene; "
             "run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True, n_procs=2)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path / "scene.toml"), str(tmp_path / "run")])
     deadline = time.time() + 120
@@ -359,8 +363,6 @@ def test_lost_atoms_message_from_real_lammps_error():
     the way LAMMPS makes it: a disk shot out of a fixed box with no walls,
     under the engine's own ``thermo_modify lost error``.
     """
-    from granlmp.lammps.engine import _atoms_lost, _classify
-    from granlmp.lammps.loader import load_lammps
     lmp = load_lammps().lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
     try:
         lmp.commands_string("""
@@ -424,7 +426,6 @@ def test_no_contact_tracking_without_mean_free_path(tmp_path):
 
 def test_stress_sampling_divides_the_interval():
     """The stress samples are uniform over every interval: their spacing divides it, near 6 contact times."""
-    from granlmp.lammps.engine import stress_every
     ts = time_step(small_scene())
     every = stress_every(ts, 15)
     assert ts.steps_per_sample % every == 0

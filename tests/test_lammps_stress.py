@@ -6,15 +6,16 @@ the forces LAMMPS applied).  compute stress/cartesian re-evaluates each contact 
 with the pair style's single(), which takes the velocities at the end of the step
 while the applied force used the half-step velocities; the damping term therefore
 differs by O(damping x dt), zero at r = 1.  The engine therefore scales each interval's
-line-contour profile to the exact total (lammps_engine.scale_to_total), keeping only its
+line-contour profile to the exact total (granlmp.lammps.events.scale_to_total), keeping only its
 shape.
 """
 
 import numpy as np
 import pytest
 
-from granlmp.lammps.engine import (INPUT_FILE, command_line, input_variables, scale_to_total,
-                                   write_data_file)
+from granlmp.lammps.events import scale_to_total
+from granlmp.lammps.inputs import INPUT_FILE, command_line, input_variables, write_data_file
+from granlmp.lammps.loader import load_lammps
 from granlmp.scene import scene_from_dict
 
 
@@ -26,8 +27,6 @@ def stress_totals(tmp_path, restitution, length=10.3, width=12.0, bins=60, sampl
     L = 10.3 with 60 bins is a case where int(L / (L / 60)) is 59 in floating point.
     """
     from lammps.constants import LMP_SIZE_ROWS, LMP_STYLE_GLOBAL, LMP_TYPE_ARRAY, LMP_TYPE_SCALAR
-
-    from granlmp.lammps.loader import load_lammps
 
     n = int(0.6 * length * width / (np.pi / 4))
     scene = scene_from_dict({"name": "stress", "system": {"n_particles": n, "length": length, "width": width,

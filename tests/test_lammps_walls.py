@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from granlmp.lammps.engine import (INPUT_FILE, FlightTracker, _read_events, command_line, input_variables,
-                                   run_interval, time_step, wall_tally, write_data_file)
+from granlmp.lammps.contact import time_step
+from granlmp.lammps.driver import run_interval
+from granlmp.lammps.events import FlightTracker, read_events, wall_tally
+from granlmp.lammps.inputs import INPUT_FILE, command_line, input_variables, write_data_file
+from granlmp.lammps.loader import load_lammps
 from granlmp.scene import scene_from_dict
 
 
@@ -22,7 +25,6 @@ def narrow_scene(kind="thermal", accommodation=0.5):
 
 def wall_events(scene, tmp_path, intervals):
     """Rows of the walls event dump over ``intervals`` sample intervals (the engine's way)."""
-    from granlmp.lammps.loader import load_lammps
     lammps = load_lammps()
     write_data_file(tmp_path / "initial.data", scene)
     variables = input_variables(scene, str(tmp_path / "w"), start="data", data=str(tmp_path / "initial.data"))
@@ -33,7 +35,7 @@ def wall_events(scene, tmp_path, intervals):
         for k in range(intervals):
             run_interval(lmp, time_step(scene).steps_per_sample, reopen=k > 0)
             lmp.command("set group all z 0.0")
-            rows.append(_read_events(tmp_path / "w.walls.events", 11)[1])
+            rows.append(read_events(tmp_path / "w.walls.events", 11)[1])
     finally:
         lmp.close()
     return np.concatenate(rows)

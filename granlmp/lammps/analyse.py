@@ -14,6 +14,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from analysis.frames import frames_from_lammps_dump
+from analysis.sampler import SceneSampler
+from granlmp.lammps.contact import time_step
 from granlmp.rundir import RunDir
 from granlmp.scene import SceneError, load_scene
 
@@ -28,11 +31,8 @@ def analyse_dump(dump, scene_path, out_dir) -> dict:
     """Analyse ``dump`` with the scene at ``scene_path``; write into ``out_dir``; return the profile columns.
 
     The time step is the LAMMPS engine's for the scene
-    (:func:`granlmp.lammps.engine.time_step`), so steps in the dump map to times.
+    (:func:`granlmp.lammps.contact.time_step`), so steps in the dump map to times.
     """
-    from analysis.frames import frames_from_lammps_dump
-    from analysis.sampler import SceneSampler
-    from granlmp.lammps.engine import time_step
     scene = load_scene(scene_path)
     dt = time_step(scene).dt
     sampler = SceneSampler.for_scene(scene)

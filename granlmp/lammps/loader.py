@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import ctypes
 import importlib.metadata
+import shutil
+import sys
+from pathlib import Path
 
 INSTALL_HINT = "pip install 'lammps[mpi]>=2025.7.22.4.0'"
 
@@ -34,9 +37,6 @@ def mpich_library() -> str | None:
 
 def mpiexec_path() -> str:
     """The mpiexec of the mpich wheel (the one matching liblammps' MPI)."""
-    import shutil
-    import sys
-    from pathlib import Path
     candidate = Path(sys.executable).parent / "mpiexec"
     if candidate.exists():
         return str(candidate)

@@ -5,7 +5,7 @@ settings (normal model, stiffness, steps per contact), every run with the same
 statistical effort: the same scene, equilibration, sampling time, sample interval and
 blocks.  For each LAMMPS run: wall time, atom-steps per second, the effective restitution
 (head-on collisions at that setting, averaged over the contact phase,
-:func:`granlmp.lammps.engine.effective_restitution`), the largest overlap, and the error
+:func:`granlmp.lammps.effective_restitution`), the largest overlap, and the error
 of the density, temperature and mean-free-path profiles against the reference run.
 
 Errors, and how noise is separated from them
@@ -315,7 +315,7 @@ def _speed_run(scene: Scene, out: Path, interpreted: bool) -> dict:
 
 
 def _refusal(scene: Scene) -> str | None:
-    from granlmp.lammps.engine import RunError, time_step
+    from granlmp.lammps import RunError, time_step
     try:
         time_step(scene)
     except RunError as err:
@@ -465,7 +465,7 @@ def main(args) -> int:
         rows.append(row)
 
     # ---- LAMMPS grid
-    from granlmp.lammps.engine import effective_restitution
+    from granlmp.lammps import effective_restitution
     for s in grid:
         sc = scenes[s.key]
         base = dict(normal_model=s.model, stiffness=float(s.stiffness), steps_per_contact=float(s.steps))

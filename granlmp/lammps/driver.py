@@ -1,0 +1,448 @@
+"""The LAMMPS run driver: one run directory written from a LAMMPS instance, interval by interval.
+
+:func:`drive` runs :class:`_Run` on every rank (all ranks under mpiexec drive the same
+LAMMPS instance through ``inputs/lammps/heated_box.in``).  After each sample interval
+rank 0 extracts the frame in-process into the engine-agnostic
+:class:`analysis.sampler.SceneSampler`, tallies the walls and the flights from the
+interval's event dumps (:mod:`granlmp.lammps.events`) and writes a timeseries row; at the
+end it writes the profiles, histograms and summary.json.
+
+Times are counted from t = 0 on the grid t = k sample_interval, k = 1, 2, ... (the
+equilibration time is a whole number of intervals, :func:`~granlmp.lammps.contact.time_step`);
+the sampling window is the intervals that end after the equilibration time.
+
+SIGINT, SIGTERM or the file ``.stop`` in the run directory (the MPI launcher's way to
+reach every rank) stop the run at the end of the current interval; a stop on any rank
+stops all.  ``lammps.restart`` and ``checkpoint.pkl`` are written every
+sampling_time / blocks and at the end, for ``resume``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import re
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from analysis.frames import Frame
+from analysis.sampler import SceneSampler
+from analysis.steady import steady_state_fields
+from granlmp.lammps.contact import MAX_OVERLAP, RunError, time_step
+from granlmp.lammps.events import (FlightTracker, WallTally, read_events, read_stress, read_virial,
+                                   scale_to_total, wall_tally)
+from granlmp.lammps.inputs import (DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, RESTART_NAME, bare_command,
+                                   command_line, input_variables, trajectory_dump_every)
+from granlmp.lammps.loader import LammpsUnavailable, load_lammps
+from granlmp.rundir import RunDir, TimeseriesWriter
+from granlmp.scene import Scene
+
+#: A file of this name in the run directory asks every rank to stop.
+STOP_NAME = ".stop"
+#: Wall seconds between progress lines.
+PROGRESS_SECONDS = 2.0
+
+
+@dataclass
+class _State:
+    """What a resumed run needs besides the LAMMPS restart (pickled to checkpoint.pkl)."""
+
+    sampler: object
+    time: float
+    ke0: float
+    collisions: float = 0.0
+    injected: float = 0.0
+    hits: float = 0.0
+    impulse_far: float = 0.0
+    impulse_side: float = 0.0
+    window: dict = None  # the same tallies over the sampling window
+    max_overlap: float = 0.0
+    atoms_lost: int = 0
+    ke_window_start: float = float("nan")
+    wall_time: float = 0.0
+    atom_steps: float = 0.0
+    loop_time: float = 0.0
+    flights: FlightTracker = None
+
+
+class _Progress:
+    def __init__(self, total_time: float, quiet: bool, start_time: float):
+        self.total, self.quiet, self.t0 = total_time, quiet, start_time
+        self.wall0 = time.monotonic()
+        self.last = 0.0
+
+    def update(self, t: float, force: bool = False) -> None:
+        if self.quiet:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < PROGRESS_SECONDS:
+            return
+        self.last = now
+        elapsed = now - self.wall0
+        rate = (t - self.t0) / elapsed if elapsed > 0 else float("nan")
+        left = (self.total - t) / rate if rate > 0 else float("nan")
+        print(f"lammps: t = {t:.1f} / {self.total:.1f}  {rate:.2f} time units/s  ~{left:.0f} s left",
+              file=sys.stderr, flush=True)
+
+
+def run_interval(lmp, steps: int, reopen: bool, flights: bool = True) -> None:
+    """One sample interval of the input's run with one set of event files.
+
+    ``reopen``: open the event dumps anew (heated_box.in opens them for the
+    first interval).  ``flights``: the contacts dump is on (``-var flights 1``).
+    The dumps are closed at the end, so that the files are complete when read
+    (they are not flushed every step).
+    """
+    dumps = ("walls", "contacts") if flights else ("walls",)
+    if reopen:
+        for name in dumps:
+            lmp.command(f"${{open_{name}}}")
+            lmp.command(f"${{modify_{name}}}")
+    lmp.command(f"run {steps} post no")
+    for name in dumps:
+        lmp.command(f"undump {name}")
+
+
+# ----------------------------------------------------------------------------- the run
+class _Run:
+    """One LAMMPS run directory being written (fresh or resumed), on one rank.
+
+    Every rank makes the same LAMMPS calls in the same order (gathers and reductions
+    are collective); only rank 0 reads the event files and writes the outputs.
+    """
+
+    def __init__(self, scene: Scene, out_dir: Path, *, resume: bool, quiet: bool):
+        self.lammps = _load()
+        self.scene, self.out, self.resume, self.quiet = scene, out_dir, resume, quiet
+        self.rd = RunDir(out_dir)
+        self.ts = time_step(scene)
+        self.restart = out_dir / RESTART_NAME
+        self.state: _State | None = self._load_checkpoint() if resume else None
+        log = out_dir / (f"lammps.resume{int(time.time())}.log" if resume else LOG_NAME)
+        self.variables = input_variables(scene, str(out_dir / PREFIX),
+                                         start="restart" if resume else "data", data=str(out_dir / DATA_NAME),
+                                         restart_in=str(self.restart),
+                                         dump_every=trajectory_dump_every(scene), events=1)
+        try:
+            self.lmp = self.lammps.lammps(cmdargs=["-screen", "none", "-nocite", "-log", str(log)]
+                                          + command_line(self.variables))
+        except Exception as err:  # LAMMPS raises plain Exceptions
+            raise RunError(f"LAMMPS could not start: {err}") from None
+        self.rank = self.lmp.extract_setting("world_rank")
+        if self.rank == 0:  # the same physics as a bare lmp command, for users who run LAMMPS themselves
+            (out_dir / "lammps_command.txt").write_text(bare_command(self.variables) + "\n")
+        self.n = scene.system.n_particles
+        self.flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
+        out = self.variables["out"]
+        self.walls_file, self.contacts_file = Path(out + ".walls.events"), Path(out + ".contacts.events")
+        self.stress_file, self.virial_file = Path(out + ".stress"), Path(out + ".virial")
+        self.stress_offset = self.virial_offset = 0  # the input (re)creates the files, also on resume
+        self.bin_area = (scene.system.length / scene.measure.bins) * scene.system.width
+        self.signals: list = []
+        self.writer: TimeseriesWriter | None = None
+        self.progress: _Progress | None = None
+
+    # ----- checkpoint ----------------------------------------------------------
+    def _load_checkpoint(self) -> _State:
+        if not self.restart.exists() or not self.rd.checkpoint_file.exists():
+            raise RunError(f"{self.out}: no {RESTART_NAME} and checkpoint.pkl to resume from; "
+                           "run without --resume")
+        try:
+            with open(self.rd.checkpoint_file, "rb") as fh:
+                return pickle.load(fh)
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError) as err:
+            raise RunError(f"cannot resume from {self.out}: checkpoint.pkl is unreadable ({err}); "
+                           "run without --resume") from None
+
+    def checkpoint(self) -> None:
+        """lammps.restart (every rank takes part) and checkpoint.pkl (rank 0), each replaced atomically."""
+        tmp = self.restart.with_name(self.restart.name + ".tmp")
+        self.lmp.command(f"write_restart {tmp}")
+        if self.rank == 0:
+            os.replace(tmp, self.restart)
+            blob = pickle.dumps(self.state)
+            ck = self.rd.checkpoint_file
+            ck_tmp = ck.with_name(ck.name + ".tmp")
+            ck_tmp.write_bytes(blob)
+            os.replace(ck_tmp, ck)
+
+    # ----- set-up --------------------------------------------------------------
+    def setup(self) -> None:
+        """Read the input, add the stop reduction and thermo output; the state, timeseries and progress."""
+        lmp = self.lmp
+        try:
+            lmp.file(str(INPUT_FILE))
+            lmp.command("variable stopflag equal 0")
+            lmp.command("variable stopme atom v_stopflag")
+            lmp.command("compute stopred all reduce max v_stopme")
+            lmp.command("thermo_style custom step time atoms v_kinetic v_overlap c_stopred")
+            lmp.command(f"thermo {self.ts.steps_per_sample}")
+            lmp.command("thermo_modify norm no lost error")
+        except Exception as err:
+            raise RunError(f"LAMMPS rejected the input: {_lammps_message(err)}") from None
+        if self.state is None:
+            ke0 = _kinetic_energy(_gather(lmp, "v", self.n))
+            self.state = _State(sampler=SceneSampler.for_scene(self.scene) if self.rank == 0 else None,
+                                time=0.0, ke0=ke0,
+                                window={"collisions": 0.0, "injected": 0.0, "hits": 0.0, "far": 0.0, "side": 0.0},
+                                ke_window_start=ke0 if self.scene.run.equilibration_time == 0 else float("nan"))
+        state = self.state
+        if self.rank == 0:
+            self.writer = TimeseriesWriter(self.rd.timeseries_file, resume_after=state.time if self.resume else None)
+            if not self.resume:
+                self.writer.write(0.0, state.ke0 / self.n, state.ke0, 0 if self.flights else float("nan"), 0.0, 0.0)
+        self.progress = _Progress(self.scene.total_time, self.quiet or self.rank != 0, state.time)
+        if state.flights is None:
+            state.flights = FlightTracker(self.n)
+
+    # ----- main loop -------------------------------------------------------------
+    def run(self) -> str:
+        """Advance to the end or to a stop; return 'complete' or 'interrupted'."""
+        self.setup()
+        run = self.scene.run
+        checkpoint_every = max(1, int(round(run.sampling_time / run.blocks / run.sample_interval)))
+        k = int(round(self.state.time / run.sample_interval))
+        k_end = int(round(self.scene.total_time / run.sample_interval))
+        status = "interrupted"
+        first = True
+        wall_start = time.monotonic()
+        while k < k_end:
+            self.advance(reopen=not first)
+            first = False
+            k += 1
+            if self.at_stop(k * run.sample_interval):
+                break
+            if k % checkpoint_every == 0 and k < k_end:  # the last one follows the loop
+                self.checkpoint()
+        else:
+            status = "complete"
+        self.state.wall_time += time.monotonic() - wall_start
+        self.checkpoint()
+        return status
+
+    def advance(self, reopen: bool) -> None:
+        """One sample interval; this rank's stop request goes to all through the reduction stopred."""
+        stop = int(bool(self.signals) or (self.out / STOP_NAME).exists())
+        self.lmp.command(f"variable stopflag equal {stop}")
+        loop0 = time.perf_counter()
+        try:
+            run_interval(self.lmp, self.ts.steps_per_sample, reopen=reopen, flights=self.flights)
+        except Exception as err:
+            self.state.atoms_lost = max(self.state.atoms_lost, _atoms_lost(err))
+            raise RunError(_classify(err)) from None
+        self.state.loop_time += time.perf_counter() - loop0
+        self.state.atom_steps += float(self.ts.steps_per_sample) * self.n
+        self.lmp.command("set group all z 0.0")
+
+    def at_stop(self, t: float) -> bool:
+        """The checks and measurements at the end of the interval ending at ``t`` [time]; True: stop."""
+        lmp, state, n = self.lmp, self.state, self.n
+        state.time = t
+        natoms = int(lmp.get_natoms())
+        if natoms != n:
+            state.atoms_lost = n - natoms
+            raise RunError(f"{n - natoms} atoms lost at t = {t:g}; lower the time step "
+                           "(raise lammps.steps_per_contact) or raise lammps.stiffness")
+        overlap = max(0.0, float(lmp.extract_variable("overlap")))
+        state.max_overlap = max(state.max_overlap, overlap)
+        pos = _gather(lmp, "x", n)
+        vel = _gather(lmp, "v", n)
+        stop_all = float(lmp.extract_compute("stopred", self.lammps.LMP_STYLE_GLOBAL,
+                                             self.lammps.LMP_TYPE_SCALAR)) > 0.5
+        if self.rank == 0:
+            self.record(t, pos, vel)
+        if overlap > MAX_OVERLAP:
+            raise RunError(f"overlap {overlap:.3g} d at t = {t:g} exceeds {MAX_OVERLAP:g} d; "
+                           "raise lammps.stiffness")
+        return stop_all
+
+    # ----- rank 0: tallies, samples, the timeseries ------------------------------
+    def record(self, t: float, pos: np.ndarray, vel: np.ndarray) -> None:
+        """The interval's wall and flight tallies, its sample when in the window, its timeseries row."""
+        state, t_eq = self.state, self.scene.run.equilibration_time
+        wsteps, wrows = read_events(self.walls_file, 11)
+        tally = wall_tally(wrows, 0.5 * self.ts.dt, self.scene.system.length, self.scene.system.width)
+        collisions, flights = self.read_flights(wsteps, wrows)
+        state.collisions += collisions
+        state.injected += tally.energy_injected
+        state.hits += tally.heated_hits
+        state.impulse_far += tally.impulse_far
+        state.impulse_side += tally.impulse_side
+        ke = _kinetic_energy(vel)
+        if abs(t - t_eq) < 1e-9 * max(1.0, t_eq):
+            state.ke_window_start = ke
+        if t > t_eq + 1e-9:
+            self.add_to_window(collisions, tally)
+            self.sample(t, pos, vel, tally, flights)
+        self.writer.write(t, ke / self.n, ke, state.collisions, state.injected, state.injected - (ke - state.ke0))
+        self.progress.update(t)
+
+    def read_flights(self, wsteps: np.ndarray, wrows: np.ndarray):
+        """(collisions, (start_x, length) of the flights completed) of the interval; (NaN, None) untracked."""
+        if not self.flights:  # the counts stay NaN (null in summary.json, empty in timeseries.csv)
+            return float("nan"), None
+        csteps, crows = read_events(self.contacts_file, 3)
+        flights = self.state.flights.update(
+            np.concatenate([wsteps, csteps]), np.concatenate([wrows[:, 0], crows[:, 0]]),
+            np.concatenate([wrows[:, 1:3], crows[:, 1:3]]))
+        return 0.5 * len(crows), flights
+
+    def add_to_window(self, collisions: float, tally: WallTally) -> None:
+        w = self.state.window
+        w["collisions"] += collisions
+        w["injected"] += tally.energy_injected
+        w["hits"] += tally.heated_hits
+        w["far"] += tally.impulse_far
+        w["side"] += tally.impulse_side
+        w["far_mid"] = w.get("far_mid", 0.0) + tally.impulse_far_mid
+
+    def sample(self, t: float, pos: np.ndarray, vel: np.ndarray, tally: WallTally, flights) -> None:
+        """The sample at ``t``: frame, wall momenta, the interval's flights and collisional stress."""
+        sampler, interval = self.state.sampler, self.scene.run.sample_interval
+        length, width = self.scene.system.length, self.scene.system.width
+        sampler.sample(Frame(time=t, length=length, width=width, positions=pos[:, :2].copy(),
+                             velocities=vel[:, :2].copy()))
+        sampler.add_wall_momentum(t, interval, [tally.impulse_far, tally.impulse_far_mid, tally.impulse_side])
+        # flights that ended in this interval, in the block of its middle
+        if flights is not None:
+            sampler.add_flights(*flights, t - 0.5 * interval)
+        # the interval's collisional transfer: P_xx,coll x bin area x interval
+        pxx, self.stress_offset = read_stress(self.stress_file, self.scene.measure.bins, self.stress_offset)
+        total, self.virial_offset = read_virial(self.virial_file, self.virial_offset)
+        sampler.add_collisional_stress_bins(scale_to_total(pxx, self.bin_area, total) * self.bin_area * interval,
+                                            t - 0.5 * interval)
+
+    # ----- outputs ---------------------------------------------------------------
+    def close_timeseries(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+    def finish(self, status: str) -> dict | None:
+        """Rank 0 writes the results (when there is a state to write); every rank closes LAMMPS."""
+        try:
+            version = self.lmp.version()
+        except Exception:
+            version = None
+        summary = None
+        if self.rank == 0 and self.state is not None and self.state.sampler is not None:
+            summary = self.write_results(status, version)
+        try:
+            self.lmp.close()
+        except Exception:
+            pass
+        return summary
+
+    def summary(self, status: str, version) -> dict:
+        """summary.json's values (without the steady-state verdict) from what was measured."""
+        state, scene, ts, w = self.state, self.scene, self.ts, self.state.window
+        sampling_done = max(0.0, state.time - scene.run.equilibration_time)
+        ke_now = float(self.rd.read_timeseries()["kinetic_energy"][-1])
+        dissipated = (w["injected"] - (ke_now - state.ke_window_start)) if sampling_done > 0 else 0.0
+        summary = {
+            "engine": "lammps", "engine_version": version, "seed": scene.run.seed, "status": status,
+            "wall_time_s": state.wall_time, "simulated_time": state.time, "sampling_time": sampling_done,
+            "n_particles": scene.system.n_particles, "collisions_sampled": _count_or_none(w["collisions"]),
+            "wall_hits_sampled": int(round(w["hits"])), "energy_injected": w["injected"],
+            "energy_dissipated": dissipated,
+            "pressure_far_wall": w["far"] / (sampling_done * scene.system.width) if sampling_done > 0 else None,
+            "pressure_side_walls": (w["side"] / (sampling_done * 2.0 * scene.system.length)
+                                    if sampling_done > 0 else None),
+            "steps": int(round(state.time / ts.dt)), "timestep": ts.dt, "contact_time": ts.contact_time,
+            "steps_per_sample": ts.steps_per_sample,
+            "atom_steps_per_second": state.atom_steps / state.loop_time if state.loop_time > 0 else None,
+            "max_overlap": state.max_overlap, "atoms_lost": state.atoms_lost,
+        }
+        summary.update(state.sampler.scalars())
+        summary["pressure_far_wall_mid"] = (w.get("far_mid", float("nan")) / (sampling_done * 0.5 * scene.system.width)
+                                            if sampling_done > 0 else None)
+        return summary
+
+    def write_results(self, status: str, version) -> dict:
+        """profiles.csv, velocity_hist.npz and summary.json (last); returns the summary."""
+        sampler = self.state.sampler
+        if sampler.profiles.acc.n_blocks:
+            self.rd.write_profiles(sampler.profile_columns())
+            hist = sampler.histogram_arrays()
+            if hist is not None:
+                self.rd.write_histograms(hist)
+        summary = self.summary(status, version)
+        self.rd.write_summary(summary, steady_state_fields(self.rd.read_timeseries(),
+                                                           self.scene.run.equilibration_time,
+                                                           self.scene.run.blocks))
+        return summary
+
+
+def drive(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict | None:
+    """Run ``scene`` into ``out_dir`` on this rank; rank 0 returns the summary, other ranks None.
+
+    Raises
+    ------
+    RunError
+        after the partial outputs are written (status ``interrupted``).
+    """
+    run = _Run(scene, out_dir, resume=resume, quiet=quiet)
+    handlers = {sig: signal.signal(sig, lambda s, f: run.signals.append(s))  # every rank: mpiexec forwards
+                for sig in (signal.SIGINT, signal.SIGTERM)}                  # signals to all
+    status, error = "interrupted", None
+    try:
+        status = run.run()
+    except RunError as err:
+        error = err
+    finally:
+        for sig, h in handlers.items():
+            signal.signal(sig, h)
+        run.close_timeseries()
+    summary = run.finish(status)
+    if error is not None:
+        raise error
+    return summary
+
+
+# ----------------------------------------------------------------------------- helpers of the run
+def _gather(lmp, name: str, n: int) -> np.ndarray:
+    data = lmp.gather_atoms(name, 1, 3)
+    return np.ctypeslib.as_array(data).reshape(n, 3).astype(float)
+
+
+def _kinetic_energy(vel: np.ndarray) -> float:
+    return 0.5 * float((vel[:, :2] ** 2).sum())
+
+
+def _count_or_none(value: float):
+    """A tallied count as an int; None (JSON null) when it was not tracked (NaN)."""
+    return int(round(value)) if math.isfinite(value) else None
+
+
+def _lammps_message(err: Exception) -> str:
+    text = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
+    for ln in text:
+        if "ERROR" in ln:
+            return ln
+    return text[0] if text else type(err).__name__
+
+
+def _atoms_lost(err: Exception) -> int:
+    """Atoms LAMMPS reports lost in its error ("Lost atoms: original N current M"), else 0."""
+    lost = re.search(r"original (\d+) current (\d+)", str(err))
+    return int(lost.group(1)) - int(lost.group(2)) if lost else 0
+
+
+def _classify(err: Exception) -> str:
+    msg = _lammps_message(err)
+    if "Lost atoms" in msg:
+        return (f"LAMMPS lost atoms ({msg}); lower the time step (raise lammps.steps_per_contact) "
+                "or raise lammps.stiffness")
+    return f"LAMMPS error: {msg}; check the lammps table of the scene"
+
+
+def _load():
+    try:
+        return load_lammps()
+    except LammpsUnavailable as err:
+        raise RunError(str(err)) from None

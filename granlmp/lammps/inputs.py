@@ -1,0 +1,106 @@
+"""Input rendering: the ``-var`` values of ``inputs/lammps/heated_box.in``, the data file, the command line.
+
+The physics lives in that one plain input; this module renders its variables
+from the scene and writes the shared initial state
+(:func:`granlmp.placement.initial_state`) as a LAMMPS data file.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+from pathlib import Path
+
+from granlmp.lammps.contact import CONTACT_SPEED, TimeStep, time_step
+from granlmp.paths import LAMMPS_INPUTS
+from granlmp.placement import STREAM_ENGINE, initial_state, rng_streams
+from granlmp.scene import Scene
+
+INPUT_FILE = LAMMPS_INPUTS / "heated_box.in"
+LOG_NAME = "lammps.log"
+RESTART_NAME = "lammps.restart"
+DATA_NAME = "initial.data"
+PREFIX = "lammps"
+#: Target spacing of the collisional-stress samples, in contact times.
+STRESS_SAMPLE_CONTACTS = 6.0
+
+
+def engine_seed(scene: Scene) -> int:
+    """The positive LAMMPS integer seed (heated wall) derived from the scene seed."""
+    rng = rng_streams(scene.run.seed)[STREAM_ENGINE]
+    return int(rng.integers(1, 900_000_000))
+
+
+def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str = "initial.data",
+                    restart_in: str = "heated_box.restart",
+                    drive: str = "engine", dump_every: int = 0, events: int = 1) -> dict[str, str]:
+    """The ``-var`` values of heated_box.in for a scene (all as strings)."""
+    ts = time_step(scene)
+    s, hw, run, lc = scene.system, scene.heated_wall, scene.run, scene.lammps
+    return {
+        "N": str(s.n_particles), "L": repr(s.length), "W": repr(s.width), "r": repr(s.restitution),
+        "model": lc.normal_model, "kn": repr(lc.stiffness), "spc": repr(lc.steps_per_contact),
+        "dt": repr(ts.dt), "vcontact": repr(CONTACT_SPEED), "Tw": repr(hw.temperature),
+        "wall": hw.kind, "accom": repr(hw.accommodation), "T0": repr(s.initial_temperature),
+        "seed": str(engine_seed(scene)), "skin": repr(lc.skin), "start": start, "data": data,
+        "restart_in": restart_in, "teq": repr(run.equilibration_time), "tsamp": repr(run.sampling_time),
+        "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "events": str(events),
+        "dump_every": str(dump_every), "out": prefix, "drive": drive,
+        "flights": str(int(scene.measure.mean_free_path)),
+        "severy": str(stress_every(ts, lc.steps_per_contact)),
+    }
+
+
+def stress_every(ts: TimeStep, steps_per_contact: float) -> int:
+    """Steps between samples of the collisional stress: about STRESS_SAMPLE_CONTACTS contact times.
+
+    The divisor of the steps per sample interval nearest (in ratio) to that target, so
+    that the samples are uniform in time over every interval (fix ave/time needs the
+    interval to be a whole number of them).  Uniform sampling is unbiased at any
+    spacing.  Measured on the demo scene with the per-atom virial estimator used before
+    compute stress/cartesian (mean P_xx error, loop speed): every 12 steps
+    +-0.0036 at 5.4 M atom-steps/s, every 89 (6 contact times) +-0.0038 at 7.1 M,
+    every 712 +-0.0088 at 7.0 M: beyond a few contact times apart the samples are
+    nearly independent, and closer ones cost without helping.
+    """
+    target = STRESS_SAMPLE_CONTACTS * max(1.0, steps_per_contact)
+    n = ts.steps_per_sample
+    divisors = [d for d in range(1, n + 1) if n % d == 0]
+    return min(divisors, key=lambda d: abs(math.log(d / target)))
+
+
+def command_line(variables: dict[str, str]) -> list[str]:
+    """``-var NAME VALUE`` arguments for lmp or the Python module."""
+    args = []
+    for k, v in variables.items():
+        args += ["-var", k, v]
+    return args
+
+
+def write_data_file(path, scene: Scene) -> None:
+    """The shared initial state (placement.initial_state) as a LAMMPS data file (atom_style sphere)."""
+    pos, vel = initial_state(scene)
+    s = scene.system
+    lines = ["LAMMPS data file: granlmp initial state, scene " + scene.name, "",
+             f"{s.n_particles} atoms", "1 atom types", "",
+             f"0.0 {s.length!r} xlo xhi", f"0.0 {s.width!r} ylo yhi", "-0.5 0.5 zlo zhi", "",
+             "Atoms # sphere", ""]
+    density = 1.0 / (math.pi / 4.0)  # mass 1 for diameter 1 (2D: mass = density * area)
+    lines += [f"{i + 1} 1 1.0 {density!r} {float(p[0])!r} {float(p[1])!r} 0.0" for i, p in enumerate(pos)]
+    lines += ["", "Velocities", ""]
+    lines += [f"{i + 1} {float(v[0])!r} {float(v[1])!r} 0.0 0.0 0.0 0.0" for i, v in enumerate(vel)]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def bare_command(variables: dict[str, str]) -> str:
+    """The ``lmp`` command line that runs the same physics without granlmp (``drive lmp``)."""
+    bare = command_line(dict(variables, drive="lmp"))
+    return "lmp -in " + shlex.quote(str(INPUT_FILE)) + " " + " ".join(shlex.quote(a) for a in bare)
+
+
+def trajectory_dump_every(scene: Scene) -> int:
+    """Sample intervals between frames of the trajectory dump (``-var dump_every``); 0: no dump."""
+    ti = scene.measure.trajectory_interval
+    if ti <= 0:
+        return 0
+    return max(1, int(round(ti / scene.run.sample_interval)))
