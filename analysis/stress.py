@@ -16,12 +16,16 @@ So, per bin and per block b,
     P_xx = [ sum v_x^2 * dt_sample / dx  +  sum_collisions J |n_x| overlap / dx ] / (W tau_b)
 
 with tau_b = frames_b * dt_sample the block's sampled time.  Errors are block ratio errors
-(:func:`analysis.blocks.ratio_and_error`).
+(:func:`analysis.blocks.ratio_and_error`).  :func:`momentum_balance` checks a measured
+P_xx(x) against the constant it must be.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy import stats
 
 from analysis.blocks import BlockAccumulator, bin_edges, ratio_and_error
 
@@ -97,3 +101,40 @@ class CollisionalStressObservable:
         pc, pc_err = ratio_and_error(coll_a, tau_w)
         return {"pressure_xx": p, "pressure_xx_err": p_err,
                 "pressure_collisional": pc, "pressure_collisional_err": pc_err}
+
+
+def momentum_balance(profiles: dict, pressure_far_wall: float | None = None) -> dict:
+    """P_xx(x) against its mean and against the far-wall pressure.
+
+    P_xx is constant across the box in a steady state.  Bins within d/2 of a wall
+    (reachable_fraction < 1) are left out: their kinetic part is not resolved there.
+
+    Parameters
+    ----------
+    profiles : dict of ndarray, shape (bins,)
+        ``pressure_xx``, ``pressure_xx_err`` [energy/length^2] and ``reachable_fraction``.
+    pressure_far_wall : float [energy/length^2], optional
+        The pressure measured on the far wall.
+
+    Returns
+    -------
+    dict
+        ``available`` (False when the profiles hold no P_xx, and nothing else then);
+        ``mean``, ``mean_err``: the error-weighted mean of the bins; ``chi2``, ``dof``,
+        ``p_value``: the bins about that mean; ``pressure_far_wall`` and
+        ``relative_difference_far_wall``, (mean - far) / far.
+    """
+    if "pressure_xx" not in profiles:
+        return {"available": False}
+    p, e = np.asarray(profiles["pressure_xx"]), np.asarray(profiles["pressure_xx_err"])
+    ok = np.isfinite(p) & np.isfinite(e) & (e > 0) & (np.asarray(profiles["reachable_fraction"]) >= 1)
+    w = 1 / e[ok] ** 2
+    mean = float((w * p[ok]).sum() / w.sum())
+    mean_err = float(1 / math.sqrt(w.sum()))
+    chi2 = float((((p[ok] - mean) / e[ok]) ** 2).sum())
+    dof = int(ok.sum()) - 1
+    far = pressure_far_wall
+    return {"available": True, "mean": mean, "mean_err": mean_err, "chi2": chi2, "dof": dof,
+            "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan"),
+            "pressure_far_wall": far,
+            "relative_difference_far_wall": (mean - far) / far if far else float("nan")}
