@@ -1,4 +1,4 @@
-"""The cross-check of the two engines on the demo scene (issue: the paper reproduced).
+"""The cross-check of the two engines on the demo scene.
 
 Both engines run inputs/scenes/demo.toml (110 disks, r = 0.99, mixed densities) from the same
 initial state (granlmp.placement, same seed), side by side in two processes.  Criterion
@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 
 from analysis.compare import energy_balance
+from analysis.stress import momentum_balance
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.rundir import RunDir
-from granlmp.workflows.runner import RunTask, run_tasks
 from granlmp.scene import load_scene
-from granlmp.workflows.validate import cross_check_runs, momentum_balance
+from granlmp.workflows.runner import RunTask, run_tasks
+from granlmp.workflows.validate import cross_check_runs
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +83,7 @@ def test_pressure_is_the_same_on_the_walls_and_between_engines(demo_runs):
     # of the difference: the wall pressure's own noise is ~1% (heated-wall power and mean T
     # differ by 1-1.4 sigma between the engines).
     for engine, s in summaries.items():
-        mb = momentum_balance(RunDir(out / engine).read_profiles(), s)
+        mb = momentum_balance(RunDir(out / engine).read_profiles(), s["pressure_far_wall"])
         assert mb["available"], engine
         assert mb["p_value"] > 1e-3 and abs(mb["relative_difference_far_wall"]) < 0.03, mb
 

@@ -9,7 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from granlmp.workflows.tradeoff import pareto_front, profile_errors, wall_time_for_error
+from analysis.ensemble import Ensemble, pareto_front, profile_errors, wall_time_for_error
+from granlmp.scene import SceneError
+from granlmp.workflows.tradeoff_grid import parse_settings
 
 TINY = """name = "tiny_tradeoff"
 [system]
@@ -55,18 +57,12 @@ def test_pareto_front_and_wall_time_scaling():
     cost = np.array([1.0, 2.0, 3.0, 4.0, np.nan])
     err = np.array([0.5, 0.6, 0.1, 0.1, 0.0])
     assert pareto_front(cost, err).tolist() == [0, 2]
-
-    class S:
-        class run:
-            equilibration_time = 0.0
-            sampling_time = 100.0
-    # a 2% error bar needs 4x the sampling time for 1%
-    assert wall_time_for_error({"wall_time_s": 10.0}, S, 0.02, 0.01) == pytest.approx(40.0)
+    # a 2% error bar needs 4x the sampling time for 1% (no equilibration: wall time 4x too)
+    assert wall_time_for_error(10.0, 0.0, 100.0, 0.02, 0.01) == pytest.approx(40.0)
 
 
 def test_ensemble_errors_leave_one_out():
     """Seeds drawn with a known sigma: the ensemble recovers it, and a seed scores at the floor."""
-    from granlmp.workflows.tradeoff import Ensemble
     rng = np.random.default_rng(2)
     x = np.arange(50.0)
     profs = [{"x": x, "q": 1.0 + rng.normal(0, 0.03, 50), "q_err": np.full(50, 0.01)} for _ in range(8)]
@@ -112,8 +108,6 @@ def test_tradeoff_command_quick(tmp_path):
 
 
 def test_parse_settings():
-    from granlmp.scene import SceneError
-    from granlmp.workflows.tradeoff import parse_settings
     assert [s.key for s in parse_settings("hooke:1e5:15, hertz:1e6:5")] == [
         "lammps_hooke_k1e05_s15", "lammps_hertz_k1e06_s5"]
     with pytest.raises(SceneError, match="--settings"):

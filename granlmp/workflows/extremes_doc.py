@@ -8,7 +8,7 @@ Usage::
 The JSON holds the matrix (every cell, its scene, which engines' cells are in the slow set)
 and one outcome per cell and engine that ran: ``pass`` (completed, invariants checked),
 ``refused`` (the exit status and the one-line message) or ``no solution`` (the solver's
-message).  Cells that did not run in that session are listed as such.
+message).  Cells that did not run in that test run are listed as such.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ ENGINES = (("reference", "reference (event-driven)"), ("lammps", "LAMMPS"), ("hy
 
 def _cell_text(o: dict | None, slow: bool) -> str:
     if o is None:
-        return "not run in this session" + (" (slow set: `--runslow`)" if slow else "")
+        return "not run in this test run" + (" (slow set: `--runslow`)" if slow else "")
     if o["outcome"] == "pass":
         d = o.get("details") or {}
         bits = []

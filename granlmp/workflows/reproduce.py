@@ -13,6 +13,7 @@ from pathlib import Path
 
 from granlmp.paths import SCENES_DIR
 from granlmp.rundir import write_json
+from granlmp.workflows.report import write_reproduction_report, write_runs_report
 from granlmp.workflows.runner import RunTask, load_task_scene, run_tasks
 
 #: restitution values of the decay-length sweeps (scene files inputs/scenes/fig2, fig3)
@@ -72,7 +73,6 @@ def main(args) -> int:
     tasks = plan(out, args.quick)
     summaries = run_tasks(tasks, jobs=args.jobs)
     wall = time.monotonic() - t0
-    from granlmp.workflows.report import write_reproduction_report
     manifest = {"tasks": [{"key": t.key, "engine": t.engine, "dir": str(t.out.relative_to(out)),
                            "group": t.extra.get("group")} for t in tasks],
                 "quick": args.quick, "jobs": args.jobs, "command_wall_time_s": wall}
@@ -89,7 +89,6 @@ def main(args) -> int:
 
 def report_main(args) -> int:
     """``granlmp report RUNDIR ... --out DIR``: figures and a summary of any run directories."""
-    from granlmp.workflows.report import write_runs_report
     write_runs_report([Path(p) for p in args.rundirs], Path(args.out))
     print(f"granlmp report: {Path(args.out) / 'report.md'}")
     return 0

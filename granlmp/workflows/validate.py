@@ -11,51 +11,28 @@ hold, 1 otherwise.
 
 from __future__ import annotations
 
-import math
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
-from analysis.compare import cross_check, energy_balance
-from granlmp.workflows.report import fmt_cell
+from analysis import hydro
+from analysis.compare import compare_scalar, cross_check, energy_balance, timeseries_mean
+from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
+from analysis.plots import plot_deviation, profile_figure
+from analysis.stress import momentum_balance
 from granlmp.rundir import RunDir, write_json
-from granlmp.workflows.runner import RunTask, run_tasks
 from granlmp.scene import load_scene
+from granlmp.workflows.markdown import fmt_cell
+from granlmp.workflows.runner import RunTask, run_tasks
 
-PAPER_GAMMA, PAPER_ALPHA = 2.26, 1.15
 ENGINE_LABELS = {"reference": "event-driven (exact)", "lammps": "LAMMPS (soft spheres)"}
-
-
-def momentum_balance(profiles: dict, summary: dict) -> dict:
-    """P_xx(x) against its mean and against the far-wall pressure.
-
-    P_xx is constant across the box in a steady state.  Returns the chi2 of the bins about
-    their weighted mean, and the mean against the far-wall pressure.  Bins within d/2 of
-    a wall (reachable_fraction < 1) are left out: their kinetic part is not resolved there.
-    """
-    if "pressure_xx" not in profiles:
-        return {"available": False}
-    p, e = np.asarray(profiles["pressure_xx"]), np.asarray(profiles["pressure_xx_err"])
-    ok = np.isfinite(p) & np.isfinite(e) & (e > 0) & (np.asarray(profiles["reachable_fraction"]) >= 1)
-    w = 1 / e[ok] ** 2
-    mean = float((w * p[ok]).sum() / w.sum())
-    mean_err = float(1 / math.sqrt(w.sum()))
-    chi2 = float((((p[ok] - mean) / e[ok]) ** 2).sum())
-    from scipy import stats
-    dof = int(ok.sum()) - 1
-    far = summary.get("pressure_far_wall")
-    return {"available": True, "mean": mean, "mean_err": mean_err, "chi2": chi2, "dof": dof,
-            "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan"),
-            "pressure_far_wall": far,
-            "relative_difference_far_wall": (mean - far) / far if far else float("nan")}
 
 
 def cross_check_runs(dir_a, dir_b, alpha: float = 1e-3):
     """Cross-check two run directories of one scene: profiles bin by bin, plus the mean
     temperature and the heated-wall power as scalars with block errors."""
-    from analysis.compare import compare_scalar, timeseries_mean
     ra, rb = RunDir(dir_a), RunDir(dir_b)
     sa, sb = ra.read_scene(), rb.read_scene()
     na, nb = sa.run.blocks, sb.run.blocks
@@ -78,7 +55,6 @@ def theory_curves(scene, pressure: float | None, gamma: float, alpha: float) -> 
     The temperature follows from the equation of state (eq. pressgen) at the measured
     far-wall pressure.
     """
-    from analysis import hydro
     s = scene.system
     sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, gamma, alpha, grid=401)
     if not sol.success:
@@ -107,38 +83,12 @@ def main(args) -> int:
     cc = cross_check_runs(out / "reference", out / "lammps")
     balances = {k: energy_balance(RunDir(out / k).read_timeseries(), scene.run.equilibration_time,
                                   scene.run.blocks) for k in summaries}
-    momentum = {k: momentum_balance(profiles[k], summaries[k]) for k in summaries}
+    momentum = {k: momentum_balance(profiles[k], summaries[k].get("pressure_far_wall")) for k in summaries}
     energy_ok = all(abs(b.deviation) < 4 for b in balances.values())
     verdict = cc.passed and energy_ok
 
-    import matplotlib
-    matplotlib.use("Agg")
-    from analysis.plots import plot_deviation, profile_figure
-    theory = None
-    try:
-        theory = theory_curves(scene, summaries["reference"].get("pressure_far_wall"),
-                               PAPER_GAMMA, PAPER_ALPHA)
-    except ImportError:
-        pass
-    quantities = ["density_ratio", "temperature", "temperature_plus", "temperature_minus"]
-    if np.isfinite(profiles["reference"]["mean_free_path"]).any():
-        quantities.append("mean_free_path")
-    if "pressure_xx" in profiles["reference"]:
-        quantities.append("pressure_xx")
-    fig = profile_figure({ENGINE_LABELS[k]: profiles[k] for k in profiles}, quantities, theory,
-                         theory_label=f"eq. zgen, gamma={PAPER_GAMMA}, alpha={PAPER_ALPHA}")
-    fig.savefig(out / "profiles.png", dpi=110)
-    import matplotlib.pyplot as plt
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for q, c in cc.comparisons.items():
-        plot_deviation(c.x, c.deviation, ax=ax, label=q)
-    ax.set_title("reference - LAMMPS, in units of the combined error")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "deviations.png", dpi=110)
-    plt.close(fig)
-
+    theory = theory_curves(scene, summaries["reference"].get("pressure_far_wall"), GAMMA_PAPER, ALPHA_PAPER)
+    _write_figures(out, profiles, cc, theory)
     results = {"scene": scene.name, "verdict": "pass" if verdict else "fail",
                "cross_check": cc.to_dict(),
                "energy_balance": {k: vars(b) | {"deviation": b.deviation,
@@ -154,8 +104,31 @@ def main(args) -> int:
     return 0 if verdict else 1
 
 
+def _write_figures(out: Path, profiles: dict, cc, theory: dict | None) -> None:
+    """profiles.png (both engines' profiles, the theory where solved) and deviations.png."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    quantities = ["density_ratio", "temperature", "temperature_plus", "temperature_minus"]
+    if np.isfinite(profiles["reference"]["mean_free_path"]).any():
+        quantities.append("mean_free_path")
+    if "pressure_xx" in profiles["reference"]:
+        quantities.append("pressure_xx")
+    fig = profile_figure({ENGINE_LABELS[k]: profiles[k] for k in profiles}, quantities, theory,
+                         theory_label=f"eq. zgen, gamma={GAMMA_PAPER}, alpha={ALPHA_PAPER}")
+    fig.savefig(out / "profiles.png", dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for q, c in cc.comparisons.items():
+        plot_deviation(c.x, c.deviation, ax=ax, label=q)
+    ax.set_title("reference - LAMMPS, in units of the combined error")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "deviations.png", dpi=110)
+    plt.close(fig)
+
+
 def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_theory) -> str:
-    ref, lmp = summaries["reference"], summaries["lammps"]
     lines = [f"# granlmp validate: {scene.name}", "",
              f"Scene `{scene_path}`: N = {scene.system.n_particles}, L = {scene.system.length:g}, "
              f"W = {scene.system.width:g}, r = {scene.system.restitution:g}, area fraction "
@@ -174,9 +147,17 @@ def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_
         lines.append(f"| {k} | {b.injected_rate:.4g} | {b.dissipated_rate:.4g} | "
                      f"{b.imbalance:.3g} ± {b.imbalance_err:.2g} | {b.deviation:.2f} σ | "
                      f"{b.bookkeeping_error:.1e} |")
-    lines += ["", "## Momentum balance: P_xx(x) constant, equal to the far-wall pressure", "",
-              "| engine | mean P_xx | chi2 / dof about the mean | far-wall pressure | rel. difference |",
-              "| --- | --- | --- | --- | --- |"]
+    lines += _momentum_table(momentum, summaries) + _runs_table(summaries)
+    if have_theory:
+        lines += ["The solid line in the density panel is the paper's density equation (eq. zgen "
+                  f"with bcnorm) for this scene with the paper's gamma = {GAMMA_PAPER:g} and alpha = {ALPHA_PAPER:g}.", ""]
+    return "\n".join(lines)
+
+
+def _momentum_table(momentum: dict, summaries: dict) -> list[str]:
+    lines = ["", "## Momentum balance: P_xx(x) constant, equal to the far-wall pressure", "",
+             "| engine | mean P_xx | chi2 / dof about the mean | far-wall pressure | rel. difference |",
+             "| --- | --- | --- | --- | --- |"]
     for k, m in momentum.items():
         if m.get("available"):
             lines.append(f"| {k} | {m['mean']:.4g} ± {m['mean_err']:.2g} | {m['chi2']:.1f} / {m['dof']} | "
@@ -188,15 +169,16 @@ def _report(scene, scene_path, cc, balances, momentum, summaries, verdict, have_
                   "two centres: the reference engine bins each collision's impulse, LAMMPS samples "
                   "compute stress/cartesian every few contact times, scaled to the exact pair virial of "
                   "the same samples (docs/lammps_engine.md)."]
-    lines += ["", "## Runs", "",
-              "| engine | version | wall time [s] | speed |", "| --- | --- | --- | --- |",
-              f"| reference | {ref.get('engine_version')} | {ref.get('wall_time_s', 0):.1f} | "
-              f"{ref.get('collisions_per_second', 0):.3g} collisions/s |",
-              f"| lammps | {lmp.get('engine_version')} | {lmp.get('wall_time_s', 0):.1f} | "
-              f"{lmp.get('atom_steps_per_second', 0):.3g} atom-steps/s, dt = {fmt_cell(lmp.get('timestep'), '.4g')}, "
-              f"max overlap {fmt_cell(lmp.get('max_overlap'), '.3g')} d |", "",
-              f"Python {platform.python_version()} on {platform.machine()}.", ""]
-    if have_theory:
-        lines += ["The solid line in the density panel is the paper's density equation (eq. zgen "
-                  "with bcnorm) for this scene with the paper's gamma = 2.26 and alpha = 1.15.", ""]
-    return "\n".join(lines)
+    return lines
+
+
+def _runs_table(summaries: dict) -> list[str]:
+    ref, lmp = summaries["reference"], summaries["lammps"]
+    return ["", "## Runs", "",
+            "| engine | version | wall time [s] | speed |", "| --- | --- | --- | --- |",
+            f"| reference | {ref.get('engine_version')} | {ref.get('wall_time_s', 0):.1f} | "
+            f"{ref.get('collisions_per_second', 0):.3g} collisions/s |",
+            f"| lammps | {lmp.get('engine_version')} | {lmp.get('wall_time_s', 0):.1f} | "
+            f"{lmp.get('atom_steps_per_second', 0):.3g} atom-steps/s, dt = {fmt_cell(lmp.get('timestep'), '.4g')}, "
+            f"max overlap {fmt_cell(lmp.get('max_overlap'), '.3g')} d |", "",
+            f"Python {platform.python_version()} on {platform.machine()}.", ""]

@@ -1,0 +1,36 @@
+"""Cells and rows of the markdown tables the workflows write (validate, reproduce, tradeoff)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def fmt_cell(value, spec: str = ".3g") -> str:
+    """A number for a report table cell; an empty cell for None, NaN and inf."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return format(value, spec)
+
+
+def fmt_pct(value) -> str:
+    """A fraction as a percentage with two decimals (0.0123 -> "1.23%"); empty for None, NaN, inf."""
+    return "" if value is None or not math.isfinite(value) else f"{100 * value:.2f}%"
+
+
+def or_not_tracked(value) -> str:
+    """A summary value for a table cell; "not tracked" for null."""
+    return "not tracked" if value is None else str(value)
+
+
+def sigma_distance(value, err, ref) -> str:
+    """'n.n σ': the distance of value ± err from ref in units of err; "no error" without one."""
+    if not (err and np.isfinite(err) and err > 0):
+        return "no error"
+    return f"{abs(value - ref) / err:.1f} σ"
+
+
+def table_head(*columns: str) -> list[str]:
+    """The header row and the separator row of a markdown table."""
+    return ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]

@@ -1,0 +1,503 @@
+"""The markdown of ``granlmp tradeoff``: the tables of one output, and the README of several.
+
+:func:`tables` renders one measurement (:class:`Measurement`, made by
+:func:`granlmp.workflows.tradeoff.main`) as ``tradeoff.md`` and the numbers of its tables as
+``tradeoff.json``; :func:`readme` reads several such outputs back and writes their summary::
+
+    python -m granlmp.workflows.tradeoff_report readme DIR ... > docs/tradeoff/README.md
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from analysis.ensemble import runs_for_error
+from granlmp.scene import Scene
+from granlmp.workflows.markdown import fmt_cell, fmt_pct, table_head
+from granlmp.workflows.tradeoff_grid import (DEFAULT_SETTING, LAMMPS_SEED_OFFSET, NAMES, ONE_NUMBER,
+                                             QUANTITIES, SPEED_RUN_EVENTS, SPEED_RUN_SAMPLES,
+                                             TARGET_DENSITY_ERROR, THRESHOLDS, Setting)
+
+
+@dataclass
+class Measurement:
+    """What one ``granlmp tradeoff`` measured, as its tables show it.
+
+    ``rows``: one dict per run (the reference run first, then its other seeds, the TC scan
+    and the LAMMPS grid), the columns of ``tradeoff.csv``.  ``noise_floor``, ``resolvable``:
+    per quantity, the relative error one reference seed scores against the others, and the
+    one the LAMMPS rows can resolve.  ``block_check``: per quantity,
+    :meth:`analysis.ensemble.Ensemble.block_error_check`.  ``speed``: the compiled and the
+    interpreted run.  ``sigma_density``: the relative density error bar of one run.
+    ``ran``: (runs made by this invocation, runs in all).  ``elapsed`` [s].  ``load``: load
+    average at the start and at the end.
+    """
+
+    scene: Scene
+    command: str
+    quick: bool
+    rows: list[dict]
+    noise_floor: dict
+    block_check: dict
+    resolvable: dict
+    speed: dict
+    sigma_density: float
+    n_seeds: int
+    lammps_seeds: int
+    ran: tuple[int, int]
+    elapsed: float
+    load: tuple[float, float]
+
+    @property
+    def lammps_runs(self) -> list[dict]:
+        """The completed LAMMPS rows."""
+        return [r for r in self.rows if r["engine"] == "lammps" and r["status"] == "complete"]
+
+
+def cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:
+    """The run of least wall time whose ``sys`` is below ``threshold`` in every quantity."""
+    ok = [r for r in runs if all(math.isfinite(r[f"{q}_sys"]) and r[f"{q}_sys"] < threshold for q in quantities)]
+    return min(ok, key=lambda r: r["wall_time_s"]) if ok else None
+
+
+# ----------------------------------------------------------------------------- one output
+def tables(m: Measurement) -> dict:
+    """``{"md": tradeoff.md, "json": the numbers of its tables}``."""
+    runs = m.lammps_runs
+    best1 = cheapest(runs, ("density_ratio",), TARGET_DENSITY_ERROR)
+    default = next((r for r in runs if r["key"] == DEFAULT_SETTING.key), None)
+    runs_needed = runs_for_error(m.sigma_density, TARGET_DENSITY_ERROR)
+    settings_lines, settings_table = _settings_section(m, runs)
+    lines = (_head(m) + _noise_section(m) + _grid_section(m, runs) + settings_lines
+             + _one_percent_section(m, best1, default, runs_needed) + _tc_section(m) + _speed_section(m))
+    js = {"scene": m.scene.name, "command": m.command, "density_ratio": m.scene.density_ratio,
+          "n_particles": m.scene.system.n_particles, "quick": m.quick, "noise_floor": m.noise_floor,
+          "lammps_seeds": m.lammps_seeds, "resolvable": m.resolvable, "block_error_check": m.block_check,
+          "sampling_time": m.scene.run.sampling_time, "runs_for_1pct_density": runs_needed,
+          "reference": _reference_json(m), "settings_table": settings_table,
+          "cheapest_within_1pct_density": None if best1 is None else _cheapest_json(best1),
+          "default": None if default is None else {k: default[k] for k in default},
+          "cheapest_row": None if best1 is None else {k: best1[k] for k in best1},
+          "tc_scan": _tc_json(m.rows), "speed": m.speed, "speed_ratio_kernel_events": _speed_ratio(m.speed),
+          "load_average": list(m.load)}
+    return {"md": "\n".join(lines) + "\n", "json": js}
+
+
+def _head(m: Measurement) -> list[str]:
+    scene = m.scene
+    return [f"# Speed against accuracy: {scene.name}", "",
+            f"Made by `{m.command}` (module `granlmp.workflows.tradeoff`; do not edit by hand).", "",
+            f"Scene: {scene.description or scene.name}. N = {scene.system.n_particles}, "
+            f"{scene.system.length:g} x {scene.system.width:g}, rho/rho_c = {scene.density_ratio:.3f}, "
+            f"area fraction {scene.area_fraction:.4f}, r = {scene.system.restitution:g}; every run: "
+            f"equilibration {scene.run.equilibration_time:g}, sampling {scene.run.sampling_time:g} "
+            f"(sample every {scene.run.sample_interval:g}, {scene.run.blocks} blocks), {scene.measure.bins} bins.",
+            f"Machine: 2 cores shared with other jobs. Each run's wall time is the one measured when it ran; "
+            f"this invocation ran {m.ran[0]} of the {m.ran[1]} runs (the others were complete and reused) in "
+            f"{m.elapsed / 60:.1f} min, load average {m.load[0]:.1f} at its start and {m.load[1]:.1f} at its end; "
+            "with other jobs on the cores, wall times are indicative to a factor ~1.5, atom-steps/s too.", ""]
+
+
+def _noise_section(m: Measurement) -> list[str]:
+    ref = m.rows[0]
+    lines = ["## Reference engine, the reference profile and the noise floor", "",
+             f"Reference run (tc = {m.scene.reference.tc:g}, seed {m.scene.run.seed}): wall time "
+             f"{ref['wall_time_s']:.2f} s, {ref['collisions_per_second']:.3g} collisions/s.", "",
+             f"The reference profile is the mean of {m.n_seeds} reference runs that differ only in the seed "
+             "(the reference engine is cheap); the standard deviation over them is the noise of one run "
+             "at this effort, used as the error of every single run (LAMMPS included) in the z and sys "
+             "columns below. The noise floor is what a single reference run scores against the mean of "
+             "the other seeds (leave one out), averaged over the seeds: a LAMMPS run cannot look "
+             "better than that here, and a LAMMPS error at the floor means no systematic error was resolved.", "",
+             *table_head("quantity", "noise floor: mean abs rel. diff., one seed against the others",
+                         "seed scatter / block error (rms over bins; 1 = honest block errors)")]
+    for q in QUANTITIES:
+        lines.append(f"| {q} | {fmt_pct(m.noise_floor[q])} | {fmt_cell(m.block_check[q]['rms_ratio'], '.2f')} |")
+    lines += ["", "Where the seed scatter exceeds the block errors (ratio well above 1, with "
+              f"{m.n_seeds} seeds the ratio itself is uncertain by ~{100 / math.sqrt(2 * (m.n_seeds - 1)):.0f}%), "
+              "the blocks are shorter than the gas's correlation time and block errors would overstate "
+              "every z; this is why the seed scatter is used.", ""]
+    return lines
+
+
+def _grid_row(r: dict) -> str:
+    label = Setting.of_row(r).label
+    if r["status"] != "complete":
+        return f"| {label} | {r['status']}: {r['message']} |" + " |" * (5 + len(QUANTITIES))
+    cells = [f"{fmt_pct(r[f'{q}_rel'])} / {fmt_pct(r[f'{q}_sys'])} / {fmt_cell(r[f'{q}_max_abs_z'], '.1f')}"
+             for q in QUANTITIES]
+    return (f"| {label} | complete | {r['wall_time_s']:.1f} | {r['atom_steps_per_second'] / 1e6:.2f} | "
+            f"{r['timestep']:.3g} | {r['max_overlap']:.3g} | {fmt_pct(r['restitution_relative_error'])} | "
+            + " | ".join(cells) + " |")
+
+
+def _grid_section(m: Measurement, runs: list[dict]) -> list[str]:
+    lines = ["## LAMMPS grid", "",
+             "rel = mean |relative difference| over bins against the reference profile (seed mean); sys = noise-corrected "
+             "rms relative difference (0: not resolved from noise); max|z| (errors from the seed scatter) against the Bonferroni bound "
+             f"{fmt_cell(runs[0]['density_ratio_z_bound'] if runs else math.nan, '.2f')}. e_eff: effective "
+             "restitution, head-on at relative speed 2 sqrt(T_w) at the run's time step, averaged over 16 "
+             "contact phases; (e_eff - r)/(1 - r) beside it.", "",
+             *table_head("setting", "status", "wall [s]", "Matom-steps/s", "dt", "max overlap [d]", "(e_eff-r)/(1-r)",
+                         *(f"{NAMES[q]} rel / sys / max abs z" for q in QUANTITIES))]
+    lines += [_grid_row(r) for r in m.rows if r["engine"] == "lammps"]
+    lines += ["", "`tradeoff.png`: rel against wall time, the Pareto front marked. Points at or below the "
+              "noise floor are ranked by noise, so the front there is not a ranking of the settings.", ""]
+    return lines
+
+
+def _settings_cell(runs: list[dict], quantities, threshold: float, resolvable: dict) -> tuple[str, dict | None]:
+    """One cell of the settings table and its JSON entry."""
+    best = cheapest(runs, quantities, threshold)
+    fl = max(resolvable[q] for q in quantities)
+    note = f" *(floor {fmt_pct(fl)})*" if math.isfinite(fl) and fl > threshold else ""
+    if best is None:
+        return "none in the grid" + note, None
+    label = Setting.of_row(best).label
+    return (f"{label}, {best['wall_time_s']:.1f} s{note}",
+            {"setting": label, "key": best["key"], "wall_time_s": best["wall_time_s"], "unresolved": bool(note)})
+
+
+def _settings_section(m: Measurement, runs: list[dict]) -> tuple[list[str], dict]:
+    """The settings for 1% / 3% / 10%, with the note on LAMMPS seed means before it; and its JSON."""
+    cols = [(NAMES[q], (q,)) for q in QUANTITIES] + [("all four", QUANTITIES)]
+    lines, table = [], {}
+    if m.lammps_seeds > 1:
+        lines += [f"Each LAMMPS row is the mean profile of {m.lammps_seeds} LAMMPS runs (seeds scene seed + "
+                  f"{LAMMPS_SEED_OFFSET} + j beside the scene's), its error sigma / sqrt({m.lammps_seeds}); wall time "
+                  "and overlap are those of one run. The noise such a mean shows against the reference mean, "
+                  "sqrt(2/pi) sigma sqrt(1/K_lammps + 1/K_ref): "
+                  + ", ".join(f"{q} {fmt_pct(m.resolvable[q])}" for q in QUANTITIES)
+                  + " (the floor of the table below).", ""]
+    lines += ["## Settings for a required accuracy", "",
+              "Cheapest completed setting (by wall time) whose noise-corrected systematic error `sys` is below "
+              "the threshold, with its wall time. Where the threshold is below the noise floor, the "
+              "measurement cannot certify it at this effort: the entry is marked *(floor X%)* and means "
+              "\"no systematic error was resolved\", not \"the error is below the threshold\".", "",
+              *table_head("error below", *(c for c, _ in cols))]
+    for th in THRESHOLDS:
+        cells = []
+        for name, qs in cols:
+            cell, table[f"{name}@{th:g}"] = _settings_cell(runs, qs, th, m.resolvable)
+            cells.append(cell)
+        lines.append(f"| {th:.0%} | " + " | ".join(cells) + " |")
+    lines.append("")
+    return lines, table
+
+
+def _one_percent_section(m: Measurement, best1: dict | None, default: dict | None, runs_needed: int) -> list[str]:
+    ref = m.rows[0]
+    lines = ["## Wall time for a 1% density profile", "",
+             "From the error bar of one run's density profile at this effort (seed scatter, mean over bins "
+             f"of sigma / rho: {fmt_pct(m.sigma_density)}), assumed the same for both engines (same physics, "
+             "same effort), two ways: a longer run, the error bar scaled as 1/sqrt(sampling time), "
+             "equilibration counted once, wall time proportional to simulated time; or the mean of "
+             f"independent runs like this one, ceil((error bar / 1%)^2) = {runs_needed} runs, each with "
+             "its equilibration. The second holds whatever the correlation time; the first only once "
+             "runs are much longer than it.", "",
+             *table_head("engine", "setting", "one run [s]", "1% by a longer run (1/sqrt(T))",
+                         "1% by independent runs"),
+             f"| reference | tc = {m.scene.reference.tc:g} | {ref['wall_time_s']:.3g} | "
+             f"{ref['wall_for_1pct_density_s']:.3g} s | {runs_needed * ref['wall_time_s']:.3g} s |"]
+    for lab, r in (("cheapest within 1% (density)", best1), ("default", default)):
+        if r is not None:
+            lines.append(f"| LAMMPS, {lab} | {Setting.of_row(r).label} | {r['wall_time_s']:.3g} | "
+                         f"{r['wall_for_1pct_density_s']:.3g} s | {runs_needed * r['wall_time_s']:.3g} s |")
+    ratio_d = m.block_check["density_ratio"]["rms_ratio"]
+    if math.isfinite(ratio_d) and ratio_d > 2:
+        lines += ["", f"Caveat: here the seed scatter is {ratio_d:.1f}x the block errors, so the correlation time "
+                  "of the density is not short against the sampling time; the error of a mean then falls "
+                  "more slowly than 1/sqrt(time) until the run is much longer than the correlation time, "
+                  "and the longer-run wall times are lower bounds (for both engines alike, so their ratio "
+                  "stands); the independent-runs column is the one to use."]
+    lines.append("")
+    return lines
+
+
+def _tc_rows(rows: list[dict]) -> list[dict]:
+    return [r for r in rows if r["key"].startswith("reference_tc")]
+
+
+def _tc_section(m: Measurement) -> list[str]:
+    ref = m.rows[0]
+    lines = ["## Reference engine: the TC time", "",
+             f"Runs at other `reference.tc` (same seed as the default tc = {m.scene.reference.tc:g} run), "
+             "compared with the reference profile (seed mean) like any single run: errors at the noise "
+             "floor mean no effect of tc resolved. With the same seed a run is identical to the default "
+             "one until the first collision the TC rule treats differently (with no TC collision at all, "
+             "identical throughout).", "",
+             *table_head("tc", "status", "wall [s]", "TC collisions / collisions",
+                         *(f"{NAMES[q]} rel / max abs z" for q in QUANTITIES)),
+             f"| {m.scene.reference.tc:g} (default) | {ref['status']} | {ref['wall_time_s']:.2f} | "
+             f"{ref['tc_collision_fraction']:.2e} |" + " |" * len(QUANTITIES)]
+    for r in _tc_rows(m.rows):
+        if r["status"] != "complete":
+            lines.append(f"| {r['tc']:g} | {r['status']}: {r['message']} |" + " |" * (2 + len(QUANTITIES)))
+        else:
+            lines.append(f"| {r['tc']:g} | complete | {r['wall_time_s']:.2f} | {r['tc_collision_fraction']:.2e} | "
+                         + " | ".join(f"{fmt_pct(r[f'{q}_rel'])} / {fmt_cell(r[f'{q}_max_abs_z'], '.1f')}"
+                                      for q in QUANTITIES) + " |")
+    lines.append("")
+    return lines
+
+
+def _tc_json(rows: list[dict]) -> list[dict]:
+    return [{k: r[k] for k in ("tc", "status", "message", "wall_time_s", "tc_collision_fraction")}
+            | {f"{q}_rel": r[f"{q}_rel"] for q in QUANTITIES}
+            | {f"{q}_max_abs_z": r[f"{q}_max_abs_z"] for q in QUANTITIES} for r in _tc_rows(rows)]
+
+
+def _speed_ratio(speed: dict) -> float:
+    """Kernel events per second, compiled over interpreted."""
+    c, i = speed["compiled"], speed["interpreted"]
+    return c["kernel_events_per_second"] / i["kernel_events_per_second"] if i["kernel_events_per_second"] else math.nan
+
+
+def _speed_section(m: Measurement) -> list[str]:
+    speed = m.speed
+    lines = ["## Reference engine: compiled against interpreted", "",
+             f"The same run from t = 0 (no equilibration, {speed['compiled']['simulated_time']:g} time units, about "
+             f"{SPEED_RUN_EVENTS:,} events, {SPEED_RUN_SAMPLES} samples), each in its own process; interpreted = "
+             "`NUMBA_DISABLE_JIT=1` (the same code in the Python interpreter). Wall time includes the start of "
+             "the run (imports, initial state, outputs).", "",
+             *table_head("mode", "wall [s]", "events in the kernel", "kernel events/s", "kernel collisions/s")]
+    for name in ("compiled", "interpreted"):
+        s = speed[name]
+        lines.append(f"| {name} | {s['wall_time_s']:.2f} | {s['events']} | {fmt_cell(s['kernel_events_per_second'])} | "
+                     f"{fmt_cell(s['kernel_collisions_per_second'])} |")
+    lines += ["", f"Compiled is {_speed_ratio(speed):.0f}x faster in the event loop.", ""]
+    return lines
+
+
+def _reference_json(m: Measurement) -> dict:
+    ref = m.rows[0]
+    return {"wall_time_s": ref["wall_time_s"], "wall_for_1pct_density_s": ref["wall_for_1pct_density_s"],
+            "mean_density_error_bar": m.sigma_density, "collisions_per_second": ref["collisions_per_second"]}
+
+
+def _cheapest_json(best1: dict) -> dict:
+    return {"key": best1["key"], "setting": Setting.of_row(best1).label, "wall_time_s": best1["wall_time_s"],
+            "wall_for_1pct_density_s": best1["wall_for_1pct_density_s"],
+            "density_sys": best1["density_ratio_sys"], "density_rel": best1["density_ratio_rel"]}
+
+
+# ----------------------------------------------------------------------------- README of several outputs
+@dataclass
+class _Output:
+    """One ``granlmp tradeoff`` output directory: its name, tradeoff.json and completed LAMMPS rows."""
+
+    dir: str
+    js: dict
+
+    @property
+    def name(self) -> str:
+        return Path(self.dir).name
+
+    @property
+    def lammps_seeds(self) -> int:
+        return self.js.get("lammps_seeds", 1)
+
+    @property
+    def resolvable(self) -> dict:
+        return self.js.get("resolvable", self.js["noise_floor"])
+
+    def lammps_rows(self) -> list[dict]:
+        """The completed LAMMPS rows of tradeoff.csv (text cells), in file order."""
+        with open(Path(self.dir) / "tradeoff.csv", newline="") as fh:
+            return [r for r in csv.DictReader(fh) if r["engine"] == "lammps" and r["status"] == "complete"]
+
+
+def readme(dirs: list[str]) -> str:
+    """The summary README of several ``granlmp tradeoff`` outputs (from their tradeoff.json)."""
+    outputs = [_Output(d, json.loads((Path(d) / "tradeoff.json").read_text())) for d in dirs]
+    resolved = _resolved_errors(outputs)
+    lines = (_readme_head(dirs) + [_summary_row(o) for o in outputs] + ["", _ONE_PERCENT_NOTE]
+             + _noise_scaling(outputs) + _which_engine(outputs) + _defaults_table(outputs)
+             + ["", "Errors resolved (noise-corrected sys above twice what the measurement resolves):", ""]
+             + (resolved or ["- none"]) + _pxx_note(outputs) + _rule(resolved)
+             + ["", "## Commands", ""] + [f"- `{o.js.get('command', '?')}`" for o in outputs])
+    return "\n".join(lines) + "\n"
+
+
+_ONE_PERCENT_NOTE = ("1% density: the number of independent runs like the measured one whose mean has a 1% error "
+                     "bar, ceil((error bar / 1%)^2), times the wall time of one run (each tradeoff.md also gives "
+                     "the 1/sqrt(T) extrapolation of one longer run).")
+
+
+def _readme_head(dirs: list[str]) -> list[str]:
+    return ["# Speed against accuracy: LAMMPS settings measured against the exact engine", "",
+            "Made by `python -m granlmp.workflows.tradeoff_report readme " + " ".join(dirs) + "` from the outputs of "
+            "`granlmp tradeoff` (commands below; each `tradeoff.md` has the full tables, `tradeoff.csv` "
+            "one row per run, `tradeoff.png` error against wall time with the Pareto front).", "",
+            "Errors are against the mean of several reference seeds, with the noise of one run taken "
+            "from the seed scatter; `sys` is the noise-corrected systematic relative error, and the "
+            "noise floor (one reference seed against the others) is the smallest error this effort "
+            "can resolve. Wall times were measured on 2 shared cores (load average in each tradeoff.md).", "",
+            "| scene | rho/rho_c | N | sampling time | one run's density error bar | reference: one run [s], 1% density [s] | "
+            "cheapest LAMMPS with density sys < 1% | its run [s], 1% density [s] | LAMMPS default (hooke 1e5, 15): run [s], "
+            "density rel / sys, 1% density [s] | noise floor density / temperature / mfp / P_xx |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+
+
+def _summary_row(o: _Output) -> str:
+    js = o.js
+    b = js["cheapest_within_1pct_density"] or {}
+    fl = js["noise_floor"]
+    df = js.get("default") or {}
+    k = js["runs_for_1pct_density"]
+    unresolved = o.resolvable["density_ratio"] > TARGET_DENSITY_ERROR
+    ref = js["reference"]
+    return (f"| [{o.name}]({o.name}/tradeoff.md) ({js['scene']}"
+            f"{', ' + str(js['lammps_seeds']) + ' LAMMPS seeds per setting' if o.lammps_seeds > 1 else ''}) | "
+            f"{js['density_ratio']:.3f} | {js['n_particles']} | "
+            f"{js['sampling_time']:g} | {fmt_pct(ref['mean_density_error_bar'])} | "
+            f"{ref['wall_time_s']:.2f}, {k * ref['wall_time_s']:.3g} | "
+            f"{b.get('setting', 'none')}{' (floor above 1%: not certified)' if unresolved and b else ''} | "
+            f"{fmt_cell(b.get('wall_time_s'), '.1f')}, {fmt_cell(k * b['wall_time_s'] if b else None, '.3g')} | "
+            f"{fmt_cell(df.get('wall_time_s'), '.1f')}, {fmt_pct(df.get('density_ratio_rel'))} / "
+            f"{fmt_pct(df.get('density_ratio_sys'))}, {fmt_cell(k * df['wall_time_s'] if df else None, '.3g')} | "
+            + " / ".join(fmt_pct(fl.get(q)) for q in QUANTITIES) + " |")
+
+
+def _choice(o: _Output) -> str | None:
+    """The 1%-density wall time of each engine in one output; None without the default setting."""
+    js = o.js
+    b = js["cheapest_within_1pct_density"] or {}
+    df = js.get("default") or {}
+    k = js["runs_for_1pct_density"]
+    ref = js["reference"]
+    if not df:
+        return None
+    ratio = df["wall_time_s"] / ref["wall_time_s"]
+    return (f"- {o.name} (rho/rho_c {js['density_ratio']:.3f}, sampling {js['sampling_time']:g}): "
+            f"for a 1% density profile, {k} independent runs: the reference engine "
+            f"{k * ref['wall_time_s']:.3g} s, LAMMPS at its default {k * df['wall_time_s']:.3g} s "
+            f"({ratio:.0f}x longer)"
+            + (f", at its cheapest setting with no resolved density error ({b['setting']}) "
+               f"{k * b['wall_time_s']:.3g} s" if b else "") + ".")
+
+
+def _certified(outputs: list[_Output]) -> list[str]:
+    """Per output with several LAMMPS seeds, each setting's sys against what is resolvable."""
+    certified = []
+    for o in outputs:
+        if o.lammps_seeds < 2:
+            continue
+        res = o.resolvable
+        for r in sorted(o.lammps_rows(), key=lambda r: float(r["wall_time_s"])):
+            verdict = ", ".join(f"{q} sys {fmt_pct(float(r[f'{q}_sys']))} (resolvable {fmt_pct(res[q])}, "
+                                f"{'within' if float(r[f'{q}_sys']) <= max(res[q], TARGET_DENSITY_ERROR) else 'OUTSIDE'})"
+                                for q in QUANTITIES)
+            certified.append(f"- {o.name}: {Setting.of_row(r).label} ({float(r['wall_time_s']):.1f} s a run, "
+                             f"e_eff - r = {fmt_pct(float(r['restitution_relative_error']))} of 1 - r): {verdict}")
+    return certified or ["- no output here has several LAMMPS seeds per setting: no setting is certified at 1%"]
+
+
+def _noise_scaling(outputs: list[_Output]) -> list[str]:
+    """For pairs of outputs of one system at two sampling times: how the density error bar scales."""
+    scaling, seen = [], set()
+    loaded = [o.js for o in outputs]
+    for i, a in enumerate(loaded):
+        for c in loaded[i + 1:]:
+            pair = tuple(sorted((a["scene"], c["scene"])))
+            if (a["n_particles"] == c["n_particles"] and abs(a["density_ratio"] - c["density_ratio"]) < 1e-9
+                    and a["sampling_time"] != c["sampling_time"] and pair not in seen):
+                seen.add(pair)
+                ea, ec = a["reference"]["mean_density_error_bar"], c["reference"]["mean_density_error_bar"]
+                p = math.log(ec / ea) / math.log(c["sampling_time"] / a["sampling_time"])
+                scaling.append(f"- {a['scene']} and {c['scene']}: the density error bar of one run is "
+                               f"{fmt_pct(ea)} at sampling time {a['sampling_time']:g} and {fmt_pct(ec)} at "
+                               f"{c['sampling_time']:g}, so it scales as T^{p:.2f} (1/sqrt(T) would be T^-0.5): "
+                               + ("a longer run does not reduce it at these times, the seed-to-seed differences "
+                                  "are frozen in for longer than the runs; only independent runs average them out."
+                                  if p > -0.25 else "consistent with averaging over the correlation time."))
+    return ["", "## Does the noise fall as 1/sqrt(sampling time)?", ""] + scaling if scaling else []
+
+
+def _which_engine(outputs: list[_Output]) -> list[str]:
+    choice = [line for line in map(_choice, outputs) if line is not None]
+    return ["", "## Which engine", ""] + choice + [
+        "", "At the same statistical error the reference engine is the faster one in every scene here, by "
+        "the factors above (more in the dilute gas, where LAMMPS spends most of its steps on free flight). "
+        "LAMMPS is the choice where the event-driven engine does not go: beyond one machine (MPI), or "
+        "physics outside the hard-disk model. The 1%-profile wall times count independent runs, which "
+        "holds whatever the correlation time. A single LAMMPS run carries the noise of one run (the floor), "
+        "so an error of 1% is resolved only where each setting is the mean of several LAMMPS seeds "
+        "(`--lammps-seeds`):", ""] + _certified(outputs)
+
+
+def _defaults_table(outputs: list[_Output]) -> list[str]:
+    """The default and the cheapest 1%-density setting of each output."""
+    lines = ["", "## What the scene defaults rest on", "",
+             "| scene | setting | (e_eff - r)/(1 - r) | max overlap [d] | "
+             + " | ".join(f"{NAMES[q]} sys" for q in QUANTITIES) + " | wall [s] |",
+             "|" + " --- |" * (5 + len(QUANTITIES))]
+    for o in outputs:
+        for label, r in (("default", o.js.get("default")), ("cheapest, density sys < 1%", o.js.get("cheapest_row"))):
+            if r:
+                lines.append(f"| {o.name} | {label}: {Setting.of_row(r).label} | "
+                             f"{fmt_pct(r['restitution_relative_error'])} | {fmt_cell(r['max_overlap'], '.3g')} | "
+                             + " | ".join(fmt_pct(r.get(f"{q}_sys")) for q in QUANTITIES)
+                             + f" | {fmt_cell(r['wall_time_s'], '.1f')} |")
+    return lines
+
+
+def _resolved_errors(outputs: list[_Output]) -> list[str]:
+    """Every LAMMPS sys above twice what its output resolves (one-number quantities only from seed means)."""
+    resolved = []
+    for o in outputs:
+        res = o.resolvable
+        mean_of = f" (mean of {o.js.get('lammps_seeds')} LAMMPS seeds)" if o.lammps_seeds > 1 else ""
+        for r in o.lammps_rows():
+            label = Setting.of_row(r).label
+            for q in QUANTITIES:
+                if q in ONE_NUMBER and o.lammps_seeds < 2:
+                    continue
+                sys_q = float(r[f"{q}_sys"]) if r[f"{q}_sys"] else math.nan
+                if math.isfinite(sys_q) and sys_q > 2 * res[q]:
+                    resolved.append(f"- {o.name}{mean_of}: {label}: {q} sys {fmt_pct(sys_q)}, twice its "
+                                    f"resolvable error {fmt_pct(res[q])} or more")
+    return resolved
+
+
+def _pxx_note(outputs: list[_Output]) -> list[str]:
+    multi = [o.name for o in outputs if o.lammps_seeds > 1]
+    return ["", "P_xx(x) is one number across the bins (momentum balance makes it the far-wall pressure at "
+            "every x), so the offset of a single run is not averaged down over the bins the way a profile's "
+            "noise is: its errors above count only from the means of several LAMMPS seeds ("
+            + (", ".join(multi) or "none here") + "); a single-seed row's P_xx sys is the offset of one "
+            "run, not a resolved error."]
+
+
+def _rule(resolved: list[str]) -> list[str]:
+    """When a LAMMPS default changes, and where the measured defaults stand."""
+    default_resolved = any(f"{DEFAULT_SETTING.label}:" in line for line in resolved)
+    return ["", "Rule: a default changes only for a setting measured to be more accurate, or as accurate and "
+            "cheaper where the measurement resolves the difference, and it must also meet the LAMMPS "
+            "engine's single-collision requirement (tests/test_lammps_engine.py: mean restitution error "
+            "below 1.5% of (1 - r) and every contact phase within 8% at r = 0.99). The default (hooke, "
+            "k = 1e5, 15 steps per contact) "
+            + ("shows the resolved errors listed above" if default_resolved
+               else "shows no resolved profile error in any output here")
+            + " and meets the requirement (+0.36%, -6.3% .. +6.7% at r = 0.99, docs/lammps_engine.md). "
+            "Cheaper settings that pass the multi-seed check above (where listed: within the resolvable "
+            "errors in all four quantities) are the user's choice when speed matters; they are not the "
+            "default where their single collisions fail the requirement (10 steps: -20% .. +20% of "
+            "(1 - r) at r = 0.99; 5 steps: velocity Verlet near its limit), so the defaults stay "
+            "hooke, 1e5, 15. For tc see each tradeoff.md: in the dense scene tc = 1e-4 shifts the "
+            "temperature and mean free path by ~20%, 1e-5 and below stay at the noise floor; in the "
+            "dilute scene no TC collision happens at any tc."]
+
+
+if __name__ == "__main__":
+    if len(sys.argv) >= 2 and sys.argv[1] == "readme":
+        sys.stdout.write(readme(sys.argv[2:]))
+    else:
+        print("usage: python -m granlmp.workflows.tradeoff_report readme DIR ...  "
+              "(the command is `granlmp tradeoff`)", file=sys.stderr)
+        sys.exit(2)
