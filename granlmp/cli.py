@@ -1,32 +1,38 @@
 """The ``granlmp`` command: one console script with subcommands.
 
-Exit status: 0 success; 2 bad input (a scene key, a parameter: one line, no
-traceback); 3 a run that stopped (LAMMPS error, lost atoms, watchdog: the
-partial output is marked interrupted); 130
-interrupted by the user (the run keeps what it measured; continue with
-``granlmp run --resume DIR``).
+Exit status: 0 success (also a run that is already complete in its directory); 2 bad
+input (a scene key, a parameter, a path that cannot be used: one line, no traceback);
+3 a run that stopped (LAMMPS error, lost atoms, watchdog: the partial output is marked
+interrupted), was refused (its directory is locked by another run or holds another
+run or files granlmp did not write) or could not write (a read-only file system, a
+full disk: one line naming the path); 130 interrupted by the user (the run keeps what
+it measured; continue with ``granlmp run --resume --out DIR``).
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
+import errno
+import shutil
+import signal
 import sys
 from pathlib import Path
 
 from analysis.closures import HydroError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
-from granlmp.rundir import RunStopped
+from granlmp.rundir import PathError, RunDir, RunDirRefused, RunStopped, scene_digest
 from granlmp.scene import SceneError, load_scene, parse_override
 from granlmp.workflows import commands
 
 ENGINES = ("reference", "lammps")
+#: Output a run streams to disk [bytes]: per time-series row, and per disk and frame of
+#: a trajectory (a text line of id, position, velocity); checked against the free space.
+DISK_BYTES_PER_ROW, DISK_BYTES_PER_FRAME_DISK = 160, 100
 
 
 def default_run_dir(scene, engine: str) -> Path:
     """runs/<name>-<engine>-<hash of the resolved scene>: reruns of one scene share it."""
-    digest = hashlib.sha1(scene.to_toml().encode()).hexdigest()[:8]
-    return Path("runs") / f"{scene.name}-{engine}-{digest}"
+    return Path("runs") / f"{scene.name}-{engine}-{scene_digest(scene)[:8]}"
 
 
 def run_engine(scene, engine: str, out: Path, *, resume: bool = False, quiet: bool = False,
@@ -40,25 +46,112 @@ def run_engine(scene, engine: str, out: Path, *, resume: bool = False, quiet: bo
 
 
 # ----------------------------------------------------------------------------- subcommands
+def _check_np(n_procs: int, engine: str) -> None:
+    if n_procs > 1 and engine != "lammps":
+        raise SceneError("--np", f"{n_procs} ranks: --np applies to --engine lammps only (the reference "
+                         "engine is serial; run independent scenes in parallel instead)")
+
+
+def _check_disk(scene, out: Path) -> None:
+    """Refuse a run whose time series and trajectory would not fit the free space of ``out``."""
+    rows = scene.total_time / scene.run.sample_interval
+    interval = scene.measure.trajectory_interval
+    frames = scene.total_time / interval + 1 if interval > 0 else 0.0
+    need = rows * DISK_BYTES_PER_ROW + frames * scene.system.n_particles * DISK_BYTES_PER_FRAME_DISK
+    free = shutil.disk_usage(out).free
+    if need > free:
+        raise RunDirRefused(f"{out}: the run writes ~{need / 1e9:.3g} GB (time series, trajectory: "
+                            f"measure.trajectory_interval = {interval:g}) and its file system has "
+                            f"{free / 1e9:.3g} GB free")
+
+
+def _resume_target(rd: RunDir, engine: str | None):
+    """(scene, engine) of the run to continue in ``rd``, from its manifest; None when complete."""
+    manifest = rd.read_manifest()
+    if manifest is None:
+        raise RunDirRefused(f"{rd.path}: no manifest.json, so not a run started by granlmp run: nothing to "
+                            "resume (start it again: granlmp run SCENE --out DIR --overwrite)")
+    if manifest["engine"] not in ENGINES:
+        raise RunDirRefused(f"{rd.manifest_file}: engine {manifest['engine']!r} is none of {', '.join(ENGINES)}")
+    if engine is not None and engine != manifest["engine"]:
+        raise SceneError("--engine", f"{engine!r}, but {rd.path} holds a {manifest['engine']!r} run "
+                         "(manifest.json); give no --engine with --resume")
+    scene = rd.read_scene()
+    if scene_digest(scene) != manifest["scene_sha256"]:
+        raise RunDirRefused(f"{rd.scene_file}: changed since the run started (its sha256 is not the one of "
+                            "manifest.json); cannot resume")
+    return None if rd.summary_status() == "complete" else (scene, manifest["engine"])
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _on_sigterm(handler):
+    """Install ``handler`` for SIGTERM and return the previous one (None off the main thread)."""
+    if handler is None:
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:
+        return None
+
+
 def cmd_run(args) -> int:
+    """``granlmp run``: lock the run directory, check it may take the run, write the
+    manifest, run the engine; the lock is released however the run ends."""
     if args.resume:
-        if args.out is None:
-            raise SceneError("--out", "--resume needs the run directory: granlmp run --resume --out DIR")
-        scene = load_scene(Path(args.out) / "scene.toml")
-        if args.set:
-            raise SceneError("--set", "cannot change a scene on --resume; start a new run instead")
+        for given, option in ((args.out is None, "--out"), (args.set, "--set"), (args.scene, "SCENE"),
+                              (args.overwrite, "--overwrite")):
+            if given:
+                raise SceneError(option, "--resume takes the run directory alone: granlmp run --resume --out DIR "
+                                 "(its scene and engine are in DIR/manifest.json)" if option == "--out" else
+                                 "not with --resume: the run directory holds the scene and the engine")
+        out = Path(args.out)
+        if not out.is_dir():
+            raise PathError(f"{out}: {'is not a directory' if out.exists() else 'no such run directory'}")
+        scene = None
     else:
         if args.scene is None:
             raise SceneError("SCENE", "give a scene file (see inputs/scenes/), or --resume --out DIR")
-        scene = load_scene(args.scene)
-        if args.set:
-            scene = scene.with_overrides(dict(parse_override(s) for s in args.set))
-    if args.np > 1 and args.engine != "lammps":
-        raise SceneError("--np", f"{args.np} ranks: --np applies to --engine lammps only (the reference "
-                         "engine is serial; run independent scenes in parallel instead)")
-    out = Path(args.out) if args.out else default_run_dir(scene, args.engine)
-    summary = run_engine(scene, args.engine, out, resume=args.resume, quiet=args.quiet,
-                         n_procs=args.np)
+        scene = load_scene(args.scene, dict(parse_override(s) for s in args.set))
+        engine = args.engine or "reference"
+        _check_np(args.np, engine)
+        out = Path(args.out) if args.out else default_run_dir(scene, engine)
+        if out.exists() and not out.is_dir():
+            raise PathError(f"{out}: exists and is not a directory; --out names a run directory")
+    created = not out.exists()
+    rd = RunDir(out)
+    rd.create()
+    previous = _on_sigterm(_raise_interrupt)  # the lock is released on SIGTERM too
+    try:
+        with rd.lock() as lock:
+            if lock.note:
+                print(f"granlmp run: note: {lock.note}", file=sys.stderr)
+            if args.resume:
+                target = _resume_target(rd, args.engine)
+                if target is None:
+                    print(f"complete: {out} (already complete; nothing to resume)")
+                    return 0
+                scene, engine = target
+                _check_np(args.np, engine)
+            else:
+                if rd.claim(scene, engine, overwrite=args.overwrite) == "complete":
+                    print(f"complete: {out} (already complete: this scene on {engine}; --overwrite runs it again)")
+                    return 0
+                _check_disk(scene, out)
+                rd.write_manifest(scene, engine)
+            try:
+                summary = run_engine(scene, engine, out, resume=args.resume, quiet=args.quiet, n_procs=args.np)
+            except BaseException:
+                rd.remove_temporaries()
+                if not args.resume and [e.name for e in rd.entries()] == [rd.manifest_file.name]:
+                    rd.manifest_file.unlink()  # refused before it wrote anything: leave nothing
+                raise
+    finally:
+        _on_sigterm(previous)
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
     if not args.quiet:
         print(f"{summary.get('status', '?')}: {out}")
     if summary.get("steady_state_warning"):
@@ -67,9 +160,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_check(args) -> int:
-    scene = load_scene(args.scene)
-    if args.set:
-        scene = scene.with_overrides(dict(parse_override(s) for s in args.set))
+    scene = load_scene(args.scene, dict(parse_override(s) for s in args.set))
     sys.stdout.write(scene.to_toml())
     print(f"# area fraction {scene.area_fraction:.4f}, rho/rho_c {scene.density_ratio:.4f}, "
           f"{scene.n_samples} samples", file=sys.stderr)
@@ -138,8 +229,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run a scene on one engine into a run directory")
     p.add_argument("scene", nargs="?", help="scene file (TOML)")
-    p.add_argument("--engine", choices=ENGINES, default="reference")
+    p.add_argument("--engine", choices=ENGINES, default=None,
+                   help="default reference; with --resume, the engine of DIR/manifest.json")
     p.add_argument("--out", help="run directory (default runs/NAME-ENGINE-HASH)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run in --out (granlmp's files only; other files are never removed)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, e.g. --set system.restitution=0.95 (repeatable)")
     p.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
@@ -209,7 +303,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (SceneError, HydroError) as err:
+    except (SceneError, HydroError, PathError) as err:
         print(f"granlmp: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -218,6 +312,14 @@ def main(argv=None) -> int:
     except RunStopped as err:
         print(f"granlmp {args.command}: stopped: {err}", file=sys.stderr)
         return 3
+    except RunDirRefused as err:
+        print(f"granlmp {args.command}: refused: {err}", file=sys.stderr)
+        return 3
+    except OSError as err:  # a path that cannot be written: read-only, permission, full disk
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"granlmp {args.command}: error: {where}{err.strerror or err}", file=sys.stderr)
+        full = err.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO)
+        return 3 if args.command == "run" or full else 2
 
 
 if __name__ == "__main__":

@@ -5,20 +5,35 @@ Files are written atomically (a temporary file renamed into place), and
 ``"status": "complete"`` is complete; an interrupted run says
 ``"interrupted"`` and keeps what it measured.  Undefined values (an empty bin)
 are written as empty CSV cells and JSON ``null``, never as NaN.
+
+The directory is also a store that one run owns at a time (README, "Run
+directory"): ``granlmp run`` takes :meth:`RunDir.lock` (``run.lock``, created
+with O_CREAT | O_EXCL, holding pid, host and start time) before it writes
+anything, writes ``manifest.json`` (engine, sha256 of the resolved scene, granlmp
+version, creation time) when the run starts, and lets :meth:`RunDir.claim` decide
+whether the directory may take the run.  The engines themselves know nothing of
+either: the command line takes them around the engine call.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
 import os
+import socket
+import stat
+import sys
+import time
+from fnmatch import fnmatch
 from pathlib import Path
 
 import numpy as np
 
-from granlmp.scene import Scene, load_scene
+from granlmp import __version__
+from granlmp.scene import Scene, file_kind, load_scene, read_regular_text
 
 PROFILE_COLUMNS = ("x", "area_fraction", "density_ratio", "temperature", "temperature_x",
                    "temperature_y", "temperature_plus", "temperature_minus", "mean_speed",
@@ -28,6 +43,18 @@ TIMESERIES_COLUMNS = ("time", "temperature", "kinetic_energy", "collisions",
 SUMMARY_KEYS = ("engine", "engine_version", "seed", "status", "wall_time_s", "simulated_time",
                 "sampling_time", "n_particles", "collisions_sampled", "wall_hits_sampled",
                 "energy_injected", "energy_dissipated", "pressure_far_wall", "pressure_side_walls")
+MANIFEST_NAME = "manifest.json"
+LOCK_NAME = "run.lock"
+#: Names of the files granlmp writes into a run directory (fnmatch patterns): the
+#: contract's files, the engines' checkpoints, the LAMMPS engine's own files
+#: (``lammps.*``: log, restart, event dumps, stress and virial, trajectory;
+#: ``initial.data``, ``lammps_command.txt``, ``.stop``) and temporaries.  Anything
+#: else in a directory is not ours, and ``granlmp run`` never writes beside it.
+OWN_FILES = ("scene.toml", "summary.json", "profiles.csv", "timeseries.csv", "velocity_hist.npz",
+             "trajectory.lammpstrj", MANIFEST_NAME, LOCK_NAME, "checkpoint.*", "lammps.*",
+             "lammps_command.txt", "initial.data", ".stop", ".*.tmp")
+#: A CSV of the run directory larger than this is refused before it is read [bytes].
+MAX_CSV_BYTES = 1 << 30
 
 
 class RunStopped(RuntimeError):
@@ -36,14 +63,62 @@ class RunStopped(RuntimeError):
     raises its own subclass; the command line exits 3 on any of them."""
 
 
+class RunDirRefused(RuntimeError):
+    """A run directory that cannot take this run now: locked by a live run, holding
+    another run or files granlmp did not write, or not resumable.  ``str(err)`` is one
+    line naming the directory; the command line exits 3."""
+
+
+class PathError(ValueError):
+    """An input or output path that cannot be used: a run file that is not what the
+    contract says (empty, binary, truncated, non-numeric), or an output that is not a
+    regular file.  ``str(err)`` is one line naming the path; the command line exits 2."""
+
+
+def check_output_path(path) -> Path:
+    """``path`` as an output file: absent, or a regular file (never a device, a directory,
+    a FIFO or a symbolic link, which a rename would replace); raise :class:`PathError`."""
+    path = Path(path)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as err:
+        raise PathError(f"{path}: {err.strerror}") from None
+    if mode is not None and not stat.S_ISREG(mode):
+        raise PathError(f"{path}: is {file_kind(mode)}; an output is written only as a new or a regular file")
+    parent = path.parent
+    if parent.exists() and not parent.is_dir():
+        raise PathError(f"{path}: {parent} is not a directory")
+    return path
+
+
 def _atomic_write(path: Path, data: bytes | str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    mode = "wb" if isinstance(data, bytes) else "w"
-    with open(tmp, mode) as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    """Write ``data`` to a temporary file beside ``path`` and rename it into place.
+
+    The temporary file is named for this process (two writers never share one) and
+    removed when the write fails (a full disk leaves no 0-byte ``.NAME.tmp``)."""
+    path = check_output_path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    raw = data if isinstance(data, bytes) else data.encode()
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o666)
+        with open(fd, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_text(path, text: str) -> None:
+    """A text file written atomically (see :func:`_atomic_write`)."""
+    _atomic_write(Path(path), text)
 
 
 def _clean(value):
@@ -64,7 +139,7 @@ def _clean(value):
 
 def write_json(path, data) -> None:
     """JSON file written atomically, NaN and inf as null (every JSON output of the project)."""
-    _atomic_write(Path(path), json.dumps(_clean(data), indent=2) + "\n")
+    write_text(path, json.dumps(_clean(data), indent=2) + "\n")
 
 
 def _cell(value) -> str:
@@ -96,6 +171,8 @@ class RunDir:
     histograms_file = property(lambda self: self.path / "velocity_hist.npz")
     checkpoint_file = property(lambda self: self.path / "checkpoint.pkl")
     trajectory_file = property(lambda self: self.path / "trajectory.lammpstrj")
+    manifest_file = property(lambda self: self.path / MANIFEST_NAME)
+    lock_file = property(lambda self: self.path / LOCK_NAME)
 
     def create(self) -> "RunDir":
         self.path.mkdir(parents=True, exist_ok=True)
@@ -116,7 +193,119 @@ class RunDir:
         write_json(self.summary_file, dict(summary, **(steady_state or {})))
 
     def read_summary(self) -> dict:
-        return json.loads(self.summary_file.read_text())
+        """summary.json; :class:`PathError` when it is not a JSON object."""
+        return _read_json_object(self.summary_file)
+
+    def summary_status(self) -> str | None:
+        """The summary's ``status`` ('complete', 'interrupted'), or None when there is no
+        readable summary."""
+        try:
+            return self.read_summary().get("status")
+        except (OSError, PathError):
+            return None
+
+    # ----- the store: manifest, lock, claim ---------------------------------------
+    def write_manifest(self, scene: Scene, engine: str) -> dict:
+        """manifest.json: which run this directory holds (written when a run starts)."""
+        manifest = {"engine": engine, "scene_sha256": scene_digest(scene), "granlmp_version": __version__,
+                    "created": _now_text()}
+        write_json(self.manifest_file, manifest)
+        return manifest
+
+    def read_manifest(self) -> dict | None:
+        """manifest.json, or None when there is none; :class:`PathError` when unreadable."""
+        if not self.manifest_file.exists():
+            return None
+        manifest = _read_json_object(self.manifest_file)
+        for key, kind in (("engine", str), ("scene_sha256", str)):
+            if not isinstance(manifest.get(key), kind):
+                raise PathError(f"{self.manifest_file}: no {key}; not a granlmp manifest")
+        return manifest
+
+    def lock(self) -> "RunLock":
+        """``run.lock``, as a context manager: ``with rd.lock(): ...`` (see :class:`RunLock`)."""
+        return RunLock(self.lock_file)
+
+    def live_lock(self) -> dict | None:
+        """The holder of ``run.lock`` when a live process on this host (or any process on
+        another host, which cannot be checked) holds it, else None."""
+        if not self.lock_file.exists():
+            return None
+        holder = _read_lock(self.lock_file)
+        return None if holder is not None and _stale_reason(holder) else (holder or {})
+
+    def entries(self) -> list[os.DirEntry]:
+        """What the directory holds, but for its lock and the lock's temporaries."""
+        with os.scandir(self.path) as it:
+            return sorted((e for e in it if e.name != LOCK_NAME and not e.name.startswith(f".{LOCK_NAME}.")),
+                          key=lambda e: e.name)
+
+    def foreign(self) -> list[str]:
+        """Entries granlmp did not write: any name outside :data:`OWN_FILES`, any directory
+        or symbolic link (granlmp writes regular files only)."""
+        return [e.name + ("/" if e.is_dir(follow_symlinks=False) else "") for e in self.entries()
+                if not e.is_file(follow_symlinks=False) or not any(fnmatch(e.name, p) for p in OWN_FILES)]
+
+    def clear(self) -> list[str]:
+        """Remove granlmp's files (never the lock, never anything else); returns their names."""
+        if self.foreign():
+            raise RunDirRefused(f"{self.path}: holds files granlmp did not write; not cleared")
+        names = [e.name for e in self.entries()]
+        for name in names:
+            (self.path / name).unlink(missing_ok=True)
+        return names
+
+    def remove_temporaries(self) -> None:
+        """Remove ``.NAME.tmp`` files a failed write left (a full disk, a kill)."""
+        for e in self.entries():
+            if fnmatch(e.name, ".*.tmp"):
+                Path(e.path).unlink(missing_ok=True)
+
+    def claim(self, scene: Scene, engine: str, overwrite: bool = False) -> str:
+        """May this directory take a fresh run of ``scene`` on ``engine``?  Call it holding the lock.
+
+        Returns 'new' (empty, or granlmp's files removed with ``overwrite``) or 'complete'
+        (it holds this very run, complete: nothing to do).  Raises :class:`RunDirRefused`
+        (one line) when it holds files granlmp did not write (``overwrite`` or not: those
+        are never removed), or without ``overwrite`` when it holds another run (another
+        engine or scene hash, or files without a manifest) or an unfinished run of this
+        scene (continue it with ``--resume``).
+        """
+        if not self.entries():
+            return "new"
+        foreign = self.foreign()
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise RunDirRefused(f"{self.path}: holds files granlmp did not write ({shown}); choose another "
+                                "--out, or empty it yourself (--overwrite removes only granlmp's own files)")
+        try:
+            manifest = self.read_manifest()
+        except PathError:
+            manifest, held = None, "an unreadable manifest.json"
+        else:
+            held = "run files without a manifest.json (a run of the Python API or of an older granlmp)"
+        digest = scene_digest(scene)
+        if manifest is not None:
+            if manifest["engine"] != engine:
+                held = f"a run on engine {manifest['engine']!r}, not {engine!r}"
+            elif manifest["scene_sha256"] != digest:
+                held = (f"a run of another scene (sha256 {manifest['scene_sha256'][:12]}, this one "
+                        f"{digest[:12]})")
+            elif self.summary_status() == "complete":
+                held = None
+                if not overwrite:
+                    return "complete"
+            elif not overwrite:
+                raise RunDirRefused(f"{self.path}: holds an unfinished run of this scene on {engine}; continue "
+                                    f"it with granlmp run --resume --out {self.path}, or start it again with "
+                                    "--overwrite")
+            else:
+                held = None
+        if held is not None and not overwrite:
+            raise RunDirRefused(f"{self.path}: holds {held}; choose another --out, or give --overwrite to "
+                                "replace it")
+        self.clear()
+        return "new"
 
     def write_profiles(self, columns: dict[str, np.ndarray]) -> None:
         """profiles.csv: the contract columns, each followed by ``_err``, then any extra columns."""
@@ -150,14 +339,194 @@ class RunDir:
 
 
 def read_csv_columns(path) -> dict[str, np.ndarray]:
-    """A numeric CSV as columns; empty cells are NaN."""
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    """A numeric CSV as columns; empty cells are NaN.
+
+    Raises :class:`PathError` (one line naming the file) for anything else: not a
+    regular file, larger than :data:`MAX_CSV_BYTES`, empty, not text, a row with
+    another number of cells than the header or a last line cut short (truncated), a
+    cell that is not a number.  A header alone gives empty columns.
+    """
+    path = Path(path)
+    text = _read_text(path, MAX_CSV_BYTES)
+    if not text:
+        raise PathError(f"{path}: empty; expected a CSV header and numeric rows")
+    if "\x00" in text:
+        raise PathError(f"{path}: not text (binary); expected a numeric CSV")
+    if not text.endswith("\n"):
+        raise PathError(f"{path}: truncated (the last line has no end)")
+    rows = list(csv.reader(io.StringIO(text, newline="")))
     header, body = rows[0], rows[1:]
-    out = {}
-    for j, name in enumerate(header):
-        out[name] = np.array([float(r[j]) if r[j] != "" else np.nan for r in body])
-    return out
+    if not header or any(not name for name in header) or len(set(header)) != len(header):
+        raise PathError(f"{path}: line 1 is not a header of distinct column names")
+    columns: list[list[float]] = [[] for _ in header]
+    for i, row in enumerate(body, start=2):
+        if len(row) != len(header):
+            raise PathError(f"{path}: line {i} has {len(row)} cells, the header {len(header)} (truncated?)")
+        for j, cell in enumerate(row):
+            try:
+                columns[j].append(float(cell) if cell != "" else math.nan)
+            except ValueError:
+                raise PathError(f"{path}: line {i}, column {header[j]!r}: {cell[:40]!r} is not a number") from None
+    return {name: np.array(col, dtype=float) for name, col in zip(header, columns)}
+
+
+def _read_text(path: Path, limit: int) -> str:
+    """A regular file's text; :class:`PathError` naming the file for anything else."""
+    try:
+        return read_regular_text(path, limit)
+    except OSError as err:
+        raise PathError(f"{path}: {err.strerror}") from None
+    except ValueError as err:
+        raise PathError(f"{path}: {err}") from None
+
+
+def _read_json_object(path: Path) -> dict:
+    text = _read_text(path, MAX_CSV_BYTES)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise PathError(f"{path}: not JSON ({err.msg} at line {err.lineno})") from None
+    if not isinstance(data, dict):
+        raise PathError(f"{path}: not a JSON object")
+    return data
+
+
+def scene_digest(scene: Scene) -> str:
+    """sha256 of the resolved scene's TOML (:meth:`Scene.to_toml`): the scene's identity."""
+    return hashlib.sha256(scene.to_toml().encode()).hexdigest()
+
+
+def _now_text() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+# ----------------------------------------------------------------------------- the lock
+def _read_lock(path: Path) -> dict | None:
+    """The lock's holder (pid, host, started), or None when the file is unreadable."""
+    try:
+        holder = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return holder if isinstance(holder, dict) else None
+
+
+def _process_start(pid: int) -> tuple[float, str] | None:
+    """(start time [s since the epoch], state letter) of a process, from /proc (Linux); else None."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        boot = next(float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
+                    if line.startswith("btime "))
+        return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK"), fields[0]
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+
+
+def _stale_reason(holder: dict) -> str | None:
+    """Why the lock of ``holder`` is stale (its process is gone), or None when it may be live.
+
+    Only a holder on this host can be checked: its pid does not exist, is a zombie, or
+    belongs to a process started after the lock was taken (the pid was reused)."""
+    pid = holder.get("pid")
+    if holder.get("host") != socket.gethostname() or not isinstance(pid, int) or pid <= 0:
+        return None
+    if pid == os.getpid():
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return f"pid {pid} is not running"
+    except PermissionError:
+        pass
+    info = _process_start(pid)
+    if info is not None:
+        started, state = info
+        if state in ("Z", "X"):
+            return f"pid {pid} has exited"
+        if isinstance(holder.get("started_epoch"), (int, float)) and started > holder["started_epoch"] + 2.0:
+            return f"pid {pid} is now another process"
+    return None
+
+
+class RunLock:
+    """``run.lock`` of a run directory: one writer at a time.
+
+    Created with O_CREAT | O_EXCL and holding JSON (pid, host, start time, command
+    line).  A lock whose process is gone (:func:`_stale_reason`) is taken over, and
+    :attr:`note` says so; any other held lock raises :class:`RunDirRefused`.  Released
+    (removed, if it is still this process's) on exit of the ``with`` block, whatever
+    ended it.
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.note: str | None = None
+        self.info: dict | None = None
+
+    def acquire(self) -> "RunLock":
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "started": _now_text(),
+                "started_epoch": time.time(), "command": " ".join(sys.argv)[:500]}
+        for _ in range(5):
+            try:
+                fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+            except FileExistsError:
+                holder = _read_lock(self.path)
+                reason = _stale_reason(holder) if holder is not None else None
+                if reason is None:
+                    raise RunDirRefused(self._held_text(holder)) from None
+                if self._take_over(holder):
+                    self.note = (f"took over the stale lock {self.path} of pid {holder.get('pid')} "
+                                 f"(started {holder.get('started', '?')}: {reason})")
+                continue
+            try:
+                with open(fd, "w") as fh:
+                    fh.write(json.dumps(info) + "\n")
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            except BaseException:
+                self.path.unlink(missing_ok=True)
+                raise
+            self.info = info
+            return self
+        raise RunDirRefused(f"{self.path}: could not take the lock (others kept taking it)")
+
+    def _held_text(self, holder: dict | None) -> str:
+        if holder is None:
+            return (f"{self.path.parent}: locked ({self.path} is unreadable); if no run is writing this "
+                    f"directory, remove {self.path}")
+        here = holder.get("host") == socket.gethostname()
+        return (f"{self.path.parent}: in use by granlmp pid {holder.get('pid')} on "
+                f"{'this host' if here else repr(holder.get('host'))} since {holder.get('started', '?')}; "
+                f"wait for it, or choose another --out" + ("" if here else
+                f" (if no run is going there, remove {self.path})"))
+
+    def _take_over(self, holder: dict) -> bool:
+        """Move the stale lock aside and check it was that one (not a lock a faster
+        process has just taken over); put back what is not."""
+        aside = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        try:
+            os.rename(self.path, aside)
+        except FileNotFoundError:
+            return False
+        if _read_lock(aside) == holder:
+            aside.unlink()
+            return True
+        try:
+            os.link(aside, self.path)
+        except OSError:
+            pass
+        aside.unlink()
+        return False
+
+    def release(self) -> None:
+        if self.info is not None and _read_lock(self.path) == self.info:
+            self.path.unlink(missing_ok=True)
+        self.info = None
+
+    def __enter__(self) -> "RunLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
 
 
 class TimeseriesWriter:

@@ -21,6 +21,9 @@ import dataclasses
 import difflib
 import json
 import math
+import os
+import re
+import stat
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -36,6 +39,25 @@ AREA_FRACTION_CLOSE = math.pi / (2.0 * math.sqrt(3.0))
 #: & Jossang, J. Stat. Phys. 44, 793 (1986)); insertion slows long before, so
 #: a random start is offered only up to this area fraction.
 RANDOM_START_MAX_AREA_FRACTION = 0.45
+
+#: A scene's name: ASCII letters, digits and ``._-+``, 1-64 characters, starting with a
+#: letter or a digit.  The name enters file headers (the LAMMPS data file) and run
+#: directory names, so nothing that could end a line or a path, or read as an option.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,63}")
+#: A scene file larger than this is refused before it is read [bytes].
+MAX_SCENE_BYTES = 1 << 20
+
+#: Share of :func:`machine_memory` that one run may plan for (validation refuses more).
+MEMORY_SHARE = 0.5
+#: What a run allocates [bytes] per disk (measured: LAMMPS 2.9 kB at N = 1e5 and 2e5, atoms,
+#: ghosts, neighbour lists, event-dump buffers; the reference engine 0.43 kB); per d^2 of box
+#: (the lattice start builds every site, measured 65; LAMMPS's neighbour bins 18; the
+#: reference cell list 8 per cell of >= 1 d, held twice); per time-series row (the reference
+#: stop schedule ~300, timeseries.csv read back as text); per profile bin and block (~20 sums
+#: and their stacked copy), per bin (profiles.csv, ~40 columns as text, written and read
+#: back), and per velocity-histogram bin, slab and block.
+BYTES_PER_DISK, BYTES_PER_AREA, BYTES_PER_ROW = 4096, 80, 1024
+BYTES_PER_BIN_BLOCK, BYTES_PER_BIN, BYTES_PER_HISTOGRAM_BIN = 512, 4096, 32
 
 HEATED_WALL_KINDS = ("thermal", "specular", "maxwell")
 NORMAL_MODELS = ("hooke", "hertz")
@@ -239,19 +261,7 @@ class Scene:
     def with_overrides(self, overrides: dict[str, Any], source: str = "--set") -> "Scene":
         """A new scene with dotted keys replaced, e.g. ``{"system.restitution": 0.95}``."""
         data = self.to_dict()
-        for dotted, value in overrides.items():
-            parts = dotted.split(".")
-            if len(parts) == 1 and parts[0] in _TOP_KEYS:
-                data[parts[0]] = value
-                continue
-            if len(parts) != 2 or parts[0] not in _TABLES:
-                raise SceneError(dotted, "not a scene key; use table.key with table one of "
-                                 + ", ".join(_TABLES), source)
-            table, key = parts
-            if key not in {f.name for f in fields(_TABLES[table])}:
-                raise SceneError(dotted, f"unknown key{_suggest(key, [f.name for f in fields(_TABLES[table])])}",
-                                 source)
-            data[table][key] = value
+        _apply_overrides(data, overrides, source)
         return scene_from_dict(data, source)
 
 
@@ -341,8 +351,67 @@ def _build_table(table: str, raw: Any):
     return cls(**kwargs)
 
 
+def machine_memory() -> int:
+    """Memory of this machine [bytes]: ``SC_PHYS_PAGES * SC_PAGE_SIZE``, or a lower cgroup v2
+    limit (a container's); 8 GiB when neither is known."""
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        total = 8 << 30
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+    except OSError:
+        limit = ""
+    return min(total, int(limit)) if limit.isdigit() else total
+
+
+def _bytes_text(n: float) -> str:
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1e3:.3g} kB"
+
+
+def memory_plan(scene: Scene) -> dict[str, tuple[float, float, str]]:
+    """What a run of ``scene`` allocates that grows with the scene, by the key that sets it:
+    ``{key: (units, bytes per unit, what the units are)}``, as floats (no size overflows)."""
+    s, run, meas = scene.system, scene.run, scene.measure
+    rows = (run.equilibration_time + run.sampling_time) / run.sample_interval
+    plan = {"system.n_particles": (float(s.n_particles), float(BYTES_PER_DISK), "disks"),
+            "system.length": (s.length * s.width, float(BYTES_PER_AREA),
+                              f"d^2 of box (length * width = {s.length:g} x {s.width:g})"),
+            "run.sampling_time" if run.sampling_time >= run.equilibration_time else "run.equilibration_time":
+                (rows, float(BYTES_PER_ROW), "time-series rows ((equilibration_time + sampling_time) / "
+                 f"sample_interval, sample_interval = {run.sample_interval:g})"),
+            "measure.bins": (float(meas.bins), float(run.blocks * BYTES_PER_BIN_BLOCK + BYTES_PER_BIN),
+                             f"bins (with {run.blocks} blocks)")}
+    if meas.velocity_histograms:
+        slabs = len(meas.histogram_positions)
+        plan["measure.velocity_bins"] = (float(meas.velocity_bins + 2), float(slabs * run.blocks * BYTES_PER_HISTOGRAM_BIN),
+                                         f"velocity bins + 2 (in {slabs} slabs, {run.blocks} blocks)")
+    return plan
+
+
+def _check_memory(scene: Scene) -> None:
+    """Refuse, before anything is allocated, a scene whose run would take more than
+    :data:`MEMORY_SHARE` of :func:`machine_memory`, naming the key that takes the most."""
+    memory = machine_memory()
+    budget = MEMORY_SHARE * memory
+    plan = memory_plan(scene)
+    need = {key: units * per for key, (units, per, _) in plan.items()}
+    total = sum(need.values())
+    if total > budget:
+        key = max(need, key=need.get)
+        units, per, what = plan[key]
+        allowed = max(0.0, budget - (total - need[key])) / per
+        raise SceneError(key, f"{units:.4g} {what} need ~{_bytes_text(need[key])} at {per:g} bytes each; allowed "
+                         f"<= {allowed:.4g} on this machine ({_bytes_text(budget)}: half of its "
+                         f"{_bytes_text(memory)} memory)")
+
+
 def _check_consistency(scene: Scene) -> None:
     s, run, meas = scene.system, scene.run, scene.measure
+    _check_memory(scene)
     if s.length <= 1.0:
         raise SceneError("system.length", f"{s.length!r} leaves no room for a disk of diameter 1; allowed > 1")
     if s.width <= 1.0:
@@ -388,8 +457,9 @@ def scene_from_dict(data: dict, source: str | None = None) -> Scene:
             if key not in valid:
                 raise SceneError(key, f"unknown key{_suggest(key, valid)}")
         name = data.get("name")
-        if not isinstance(name, str) or not name.strip():
-            raise SceneError("name", f"expected a non-empty string, got {name!r}")
+        if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+            raise SceneError("name", f"{name!r} is not allowed; allowed 1-64 characters of A-Z a-z 0-9 . _ - +, "
+                             "starting with a letter or a digit")
         description = data.get("description", "")
         if not isinstance(description, str):
             raise SceneError("description", f"expected a string, got {description!r}")
@@ -404,21 +474,79 @@ def scene_from_dict(data: dict, source: str | None = None) -> Scene:
 
 
 def scene_from_toml(text: str, source: str | None = None) -> Scene:
+    return scene_from_dict(_parse_toml(text, source), source)
+
+
+def _parse_toml(text: str, source: str | None) -> dict:
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SceneError("(toml)", f"not valid TOML: {err}", source) from None
-    return scene_from_dict(data, source)
 
 
-def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene file."""
-    path = Path(path)
+def file_kind(mode: int) -> str:
+    """What a file that is not a regular one is, from its ``st_mode``, in words ("a FIFO")."""
+    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+             (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"), (stat.S_ISLNK, "a symbolic link"))
+    return next((name for test, name in kinds if test(mode)), "not a regular file")
+
+
+def read_regular_text(path: str | Path, limit: int) -> str:
+    """The text of a regular file of at most ``limit`` bytes, checked before it is read.
+
+    Raises ValueError (the reason, one line, without the path) when it is not a regular
+    file (a directory, a device such as /dev/zero, a FIFO: opened without blocking), is
+    larger than ``limit`` or is not UTF-8 text; OSError when it cannot be opened."""
+    with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC), "rb") as fh:
+        info = os.fstat(fh.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"is {file_kind(info.st_mode)}, not a regular file")
+        raw = fh.read(limit + 1) if info.st_size <= limit else b""
+    if info.st_size > limit or len(raw) > limit:
+        raise ValueError(f"larger than {limit} bytes; allowed <= {limit}")
     try:
-        text = path.read_text()
+        return raw.decode()
+    except UnicodeDecodeError:
+        raise ValueError("not text (binary: not UTF-8)") from None
+
+
+def load_scene(path: str | Path, overrides: dict[str, Any] | None = None) -> Scene:
+    """Read a scene file, apply ``overrides`` (dotted keys, as :meth:`Scene.with_overrides`)
+    and validate the result once: a file that is invalid alone but valid with its
+    overrides is accepted.  An error in an overridden key names ``--set``, any other the
+    file.  The file is refused before it is read when it is not a regular file or is
+    larger than :data:`MAX_SCENE_BYTES`."""
+    try:
+        text = read_regular_text(path, MAX_SCENE_BYTES)
     except OSError as err:
         raise SceneError("(file)", f"cannot read: {err.strerror}", str(path)) from None
-    return scene_from_toml(text, str(path))
+    except ValueError as err:
+        raise SceneError("(file)", f"{err}; expected a scene file (TOML)", str(path)) from None
+    data = _parse_toml(text, str(path))
+    overridden = _apply_overrides(data, overrides or {})
+    try:
+        return scene_from_dict(data)
+    except SceneError as err:
+        raise err.with_source("--set" if err.key in overridden else str(path)) from None
+
+
+def _apply_overrides(data: dict, overrides: dict[str, Any], source: str = "--set") -> set[str]:
+    """Set dotted keys in a scene dictionary (checked to be scene keys); returns them."""
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        if len(parts) == 1 and parts[0] in _TOP_KEYS:
+            data[parts[0]] = value
+            continue
+        if len(parts) != 2 or parts[0] not in _TABLES:
+            raise SceneError(dotted, "not a scene key; use table.key with table one of " + ", ".join(_TABLES),
+                             source)
+        names = [f.name for f in fields(_TABLES[parts[0]])]
+        if parts[1] not in names:
+            raise SceneError(dotted, f"unknown key{_suggest(parts[1], names)}", source)
+        table = data.setdefault(parts[0], {})
+        if isinstance(table, dict):  # else validation names the table
+            table[parts[1]] = value
+    return set(overrides)
 
 
 def parse_override(text: str) -> tuple[str, Any]:

@@ -121,12 +121,17 @@ def test_joint_fit_with_other_eos_runs():
 
 
 def _write_rundir(path, n, w, length, r, cols):
+    """A complete run directory of synthetic profiles: scene.toml (one bin per row),
+    summary.json (status complete, the scene's N and seed) and profiles.csv."""
     from granlmp.scene import scene_from_dict
 
     path.mkdir()
     scene = scene_from_dict({"name": "synthetic", "system": {"n_particles": n, "length": length, "width": w,
-                                                             "restitution": r, "placement": "lattice"}})
+                                                             "restitution": r, "placement": "lattice"},
+                             "measure": {"bins": len(cols["x"])}})
     (path / "scene.toml").write_text(scene.to_toml())
+    (path / "summary.json").write_text(json.dumps({"engine": "reference", "status": "complete", "n_particles": n,
+                                                   "seed": scene.run.seed}))
     names = ["x", "density_ratio", "density_ratio_err", "reachable_fraction", "temperature", "temperature_err"]
     t = np.ones_like(cols["x"])
     data = dict(cols, temperature=t, temperature_err=0.01 * t)

@@ -9,16 +9,24 @@ the parameter and its allowed range); the CLI prints it and exits 2.
 
 from __future__ import annotations
 
-import csv
 import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from analysis import fits, hydro
 from analysis.closures import HydroError
 from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
-from granlmp.rundir import RunDir, write_json
+from granlmp.rundir import PathError, RunDir, check_output_path, scene_digest, write_json, write_text
 from granlmp.workflows.rundata import run_profile
+
+#: Largest ``granlmp solve --grid``: the grid is only where the solution is written (the ODE
+#: solver chooses its own steps), and 1e6 points (1e-3 d apart at L = 1330) take ~90 MB and
+#: a 100 MB CSV; 1e8 took 8.7 GB.
+MAX_GRID = 10**6
+#: Columns of profiles.csv that ``granlmp fit`` reads.
+FIT_COLUMNS = ("x", "density_ratio", "density_ratio_err", "temperature", "temperature_err")
 
 
 def add_solve_arguments(parser) -> None:
@@ -32,7 +40,7 @@ def add_solve_arguments(parser) -> None:
     parser.add_argument("--closure", choices=hydro.CLOSURES, default="paper",
                         help="paper: eq. zgen; enskog: Enskog kinetic theory (analysis.kinetic)")
     parser.add_argument("--eos", default="pressgen", help="EOS of the paper closure: pressgen, tonks, henderson, luding")
-    parser.add_argument("--grid", type=int, default=201, help="points on [0, L]")
+    parser.add_argument("--grid", type=int, default=201, help=f"points on [0, L] (2 to {MAX_GRID})")
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--pressure", type=float, default=None, help="P [energy/d^2] for the temperature column")
     group.add_argument("--temperature-far-wall", type=float, default=None, help="T(L) for the temperature column")
@@ -59,10 +67,15 @@ def solve_main(args) -> int:
     --temperature-heated-wall T(0); default T(0) = 1 (the heated wall's temperature;
     the measured T(0) is lower, the paper's Sec. III).
     """
+    check_output_path(args.out)
+    grid = getattr(args, "grid", 201)
+    if not 2 <= grid <= MAX_GRID:
+        raise HydroError(f"--grid: {grid} is out of range; allowed [2, {MAX_GRID}] (the points where the "
+                         "solution is written; the solver chooses its own steps)")
     sol = hydro.solve(args.n_particles, args.width, args.length, args.restitution,
                       getattr(args, "gamma", GAMMA_PAPER), getattr(args, "alpha", ALPHA_PAPER),
                       closure=getattr(args, "closure", "paper"), eos=getattr(args, "eos", "pressgen") or "pressgen",
-                      grid=getattr(args, "grid", 201))
+                      grid=grid)
     pressure = getattr(args, "pressure", None)
     t_far = getattr(args, "temperature_far_wall", None)
     t_heated = getattr(args, "temperature_heated_wall", None)
@@ -77,15 +90,56 @@ def solve_main(args) -> int:
     else:
         temp = sol.temperature(reference=(0.0, 1.0 if t_heated is None else t_heated))
     out = Path(args.out)
-    if out.parent and not out.parent.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "w", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(["x", "z", "density_ratio", "temperature", "z_minus_one"])
-        for row in zip(sol.x, sol.z, sol.density_ratio, temp, sol.z_minus_one):
-            w.writerow([repr(float(v)) for v in row])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    lines = ["x,z,density_ratio,temperature,z_minus_one"]
+    lines += [",".join(repr(float(v)) for v in row)
+              for row in zip(sol.x, sol.z, sol.density_ratio, temp, sol.z_minus_one)]
+    write_text(out, "\n".join(lines) + "\n")
     return 0 if sol.success else 1
 
+
+def check_run_for_fit(path) -> None:
+    """Refuse (:class:`PathError`, one line naming the file) a run directory that ``granlmp
+    fit`` cannot trust: not a directory, being written (a live run.lock), not complete
+    (summary.json's status), its summary disagreeing with its scene (n_particles, seed) or
+    its manifest (engine, scene hash), or a profiles.csv that is not numeric, lacks a
+    column the fit reads, or has not one row per bin of the scene."""
+    rd = RunDir(path)
+    if not rd.path.is_dir():
+        raise PathError(f"{rd.path}: {'not a directory' if rd.path.exists() else 'no such run directory'}")
+    for f in (rd.scene_file, rd.summary_file, rd.profiles_file):
+        if not f.exists():
+            raise PathError(f"{f}: missing; {rd.path} is not a run directory")
+    holder = rd.live_lock()
+    if holder is not None:
+        raise PathError(f"{rd.lock_file}: the run is being written (pid {holder.get('pid', '?')}); fit it when it is done")
+    summary = rd.read_summary()
+    if summary.get("status") != "complete":
+        raise PathError(f"{rd.summary_file}: status {summary.get('status')!r}: the run is not complete "
+                        f"(continue it with granlmp run --resume --out {rd.path})")
+    scene = rd.read_scene()
+    for key, value in (("n_particles", scene.system.n_particles), ("seed", scene.run.seed)):
+        if summary.get(key) != value:
+            raise PathError(f"{rd.summary_file}: {key} = {summary.get(key)!r}, but scene.toml says {value!r}: "
+                            "not the summary of this scene")
+    manifest = rd.read_manifest()
+    if manifest is not None:
+        if summary.get("engine") != manifest["engine"]:
+            raise PathError(f"{rd.summary_file}: engine {summary.get('engine')!r}, but manifest.json says "
+                            f"{manifest['engine']!r}")
+        if scene_digest(scene) != manifest["scene_sha256"]:
+            raise PathError(f"{rd.scene_file}: not the scene of manifest.json (its sha256 differs)")
+    columns = rd.read_profiles()
+    missing = [c for c in FIT_COLUMNS if c not in columns]
+    if missing:
+        raise PathError(f"{rd.profiles_file}: no column {', '.join(missing)}; expected a run's profiles")
+    rows = len(columns["x"])
+    if rows != scene.measure.bins:
+        raise PathError(f"{rd.profiles_file}: {rows} rows, but the scene has {scene.measure.bins} bins "
+                        f"({'header only' if rows == 0 else 'truncated?'})")
+    x = columns["x"]
+    if not (np.all(np.isfinite(x)) and np.all(np.diff(x) > 0)):
+        raise PathError(f"{rd.profiles_file}: column x is not finite and increasing")
 
 
 def fit_main(args) -> int:
@@ -95,11 +149,12 @@ def fit_main(args) -> int:
     gamma_err_unscaled, alpha_err_unscaled, chi2, dof, closure, eos, walls, and per
     run the decay length that applies (xi for mean density_ratio >= 0.5, eta below).
     """
+    check_output_path(getattr(args, "out", "fit.json"))
+    for path in args.rundirs:
+        check_run_for_fit(path)
     runs, per_run = [], []
     for path in args.rundirs:
         p = Path(path)
-        if not (p / "profiles.csv").exists() or not (p / "scene.toml").exists():
-            raise HydroError(f"rundirs: {path} is not a run directory (needs profiles.csv and scene.toml)")
         run = run_profile(p)
         runs.append(run)
         entry = {"rundir": str(p)}

@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from granlmp.rundir import RunDir
+from granlmp.rundir import PathError, RunDir, scene_digest
 from granlmp.scene import Scene, SceneError, load_scene
 
 
@@ -30,30 +30,37 @@ class RunTask:
 
 
 def run_state(task: RunTask) -> str:
-    """'complete', 'interrupted' (same scene, can resume), 'stale' (other scene) or 'new'."""
+    """'complete', 'interrupted' (same scene, can resume), 'stale' (another scene, or a
+    manifest of another engine or scene) or 'new'."""
     rd = RunDir(task.out)
     if not rd.scene_file.exists():
         return "new"
     try:
         same = rd.read_scene() == task.scene
-    except SceneError:
+        manifest = rd.read_manifest()
+    except (SceneError, PathError):
+        return "stale"
+    if manifest is not None and (manifest["engine"], manifest["scene_sha256"]) != (task.engine, scene_digest(task.scene)):
         return "stale"
     if not same:
         return "stale"
-    if rd.summary_file.exists() and rd.read_summary().get("status") == "complete":
+    if rd.summary_status() == "complete":
         return "complete"
-    return "interrupted" if (rd.summary_file.exists() or rd.path.exists()) else "new"
+    return "interrupted"
 
 
 def command_for(task: RunTask, state: str) -> list[str]:
+    """The ``granlmp run`` command of a task: ``--resume`` for an interrupted run with a
+    checkpoint and a manifest, else the scene with ``--overwrite`` (what the directory
+    holds was checked by :func:`run_state` to be this scene's: it is started again)."""
     base = [sys.executable, "-m", "granlmp.cli", "run", "--engine", task.engine, "--out",
             str(task.out), "--quiet", "--np", str(task.n_procs)]
-    if state == "interrupted" and _has_checkpoint(task):
+    if state == "interrupted" and _has_checkpoint(task) and RunDir(task.out).manifest_file.exists():
         return base + ["--resume"]
     scene_path = task.out.parent / f".{task.out.name}.scene.toml"
     scene_path.parent.mkdir(parents=True, exist_ok=True)
     scene_path.write_text(task.scene.to_toml())
-    return base + [str(scene_path)]
+    return base + [str(scene_path), "--overwrite"]
 
 
 def _has_checkpoint(task: RunTask) -> bool:
@@ -106,5 +113,5 @@ def run_tasks(tasks: list[RunTask], jobs: int = 2, log=print) -> dict[str, dict]
 
 
 def load_task_scene(path, overrides: dict | None = None) -> Scene:
-    scene = load_scene(path)
-    return scene.with_overrides(overrides) if overrides else scene
+    """A scene file with its overrides, validated once (see :func:`granlmp.scene.load_scene`)."""
+    return load_scene(path, overrides)
