@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
 
-.PHONY: demo test test-slow install bench reproduce clean
+.PHONY: demo test test-slow install bench reproduce reliability-doc clean
 
 $(BIN)/.granlmp-installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -31,6 +31,12 @@ bench: install
 
 reproduce: install
 	$(BIN)/granlmp reproduce --out docs/reproduction --jobs 2
+
+# docs/reliability.md: the reliability matrix, regenerated from tests/test_reliability.py
+reliability-doc: install
+	mkdir -p runs
+	GRANLMP_RELIABILITY_REPORT=runs/reliability.json $(BIN)/python -m pytest -q tests/test_reliability.py
+	$(BIN)/python -m granlmp.workflows.reliability_doc runs/reliability.json > docs/reliability.md
 
 clean:
 	rm -rf runs .pytest_cache

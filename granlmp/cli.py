@@ -21,7 +21,7 @@ from pathlib import Path
 from analysis.closures import HydroError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
 from granlmp.rundir import PathError, RunDir, RunDirRefused, RunStopped, scene_digest
-from granlmp.scene import SceneError, load_scene, parse_override
+from granlmp.scene import SceneError, bytes_text, load_scene, parse_override
 from granlmp.workflows import commands
 
 ENGINES = ("reference", "lammps")
@@ -60,9 +60,9 @@ def _check_disk(scene, out: Path) -> None:
     need = rows * DISK_BYTES_PER_ROW + frames * scene.system.n_particles * DISK_BYTES_PER_FRAME_DISK
     free = shutil.disk_usage(out).free
     if need > free:
-        raise RunDirRefused(f"{out}: the run writes ~{need / 1e9:.3g} GB (time series, trajectory: "
+        raise RunDirRefused(f"{out}: the run writes ~{bytes_text(need)} (time series, trajectory: "
                             f"measure.trajectory_interval = {interval:g}) and its file system has "
-                            f"{free / 1e9:.3g} GB free")
+                            f"{bytes_text(free)} free")
 
 
 def _resume_target(rd: RunDir, engine: str | None):
@@ -143,7 +143,9 @@ def cmd_run(args) -> int:
                 rd.write_manifest(scene, engine)
             try:
                 summary = run_engine(scene, engine, out, resume=args.resume, quiet=args.quiet, n_procs=args.np)
-            except BaseException:
+            except BaseException as err:
+                if isinstance(err, OSError) and not err.filename:
+                    err.filename = str(out)  # a failed write names no file: name the run directory
                 rd.remove_temporaries()
                 if not args.resume and [e.name for e in rd.entries()] == [rd.manifest_file.name]:
                     rd.manifest_file.unlink()  # refused before it wrote anything: leave nothing

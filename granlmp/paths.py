@@ -1,4 +1,5 @@
-"""Where the project's bundled inputs live: the repository's ``inputs/`` folder.
+"""Where the project's bundled inputs live (the repository's ``inputs/`` folder), and how
+a path that must be a small regular file is read (:func:`read_regular_text`).
 
 The wheel ships that folder as the package data of ``granlmp_inputs`` (``scenes/**/*.toml``,
 ``lammps/heated_box.in``; pyproject.toml maps the package to ``inputs/``).  Run from a
@@ -12,11 +13,41 @@ from __future__ import annotations
 
 import atexit
 import importlib.resources
+import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
 INPUTS_PACKAGE = "granlmp_inputs"
+
+
+def file_kind(mode: int) -> str:
+    """What a file that is not a regular one is, from its ``st_mode``, in words ("a FIFO")."""
+    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+             (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"), (stat.S_ISLNK, "a symbolic link"))
+    return next((name for test, name in kinds if test(mode)), "not a regular file")
+
+
+def read_regular_text(path: str | Path, limit: int) -> str:
+    """The text of a regular file of at most ``limit`` bytes, checked before it is read.
+
+    Raises ValueError (the reason, one line, without the path) when it is not a regular
+    file (a directory, a device such as /dev/zero, a FIFO: opened without blocking), is
+    larger than ``limit`` or is not UTF-8 text; OSError when it cannot be opened."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(fd)
+        raise ValueError(f"is {file_kind(info.st_mode)}, not a regular file")
+    with open(fd, "rb") as fh:
+        raw = fh.read(limit + 1) if info.st_size <= limit else b""
+    if info.st_size > limit or len(raw) > limit:
+        raise ValueError(f"larger than {limit} bytes; allowed <= {limit}")
+    try:
+        return raw.decode()
+    except UnicodeDecodeError:
+        raise ValueError("not text (binary: not UTF-8)") from None
 
 
 def _materialise(node, dest: Path) -> Path:

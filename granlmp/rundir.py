@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from granlmp import __version__
-from granlmp.scene import Scene, file_kind, load_scene, read_regular_text
+from granlmp.paths import file_kind, read_regular_text
+from granlmp.scene import Scene, load_scene
 
 PROFILE_COLUMNS = ("x", "area_fraction", "density_ratio", "temperature", "temperature_x",
                    "temperature_y", "temperature_plus", "temperature_minus", "mean_speed",
@@ -108,11 +109,10 @@ def _atomic_write(path: Path, data: bytes | str) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
+    except BaseException as err:
+        tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.filename in (None, str(tmp)):
+            err.filename = str(path)  # name what was being written, not its temporary
         raise
 
 

@@ -23,13 +23,13 @@ import json
 import math
 import os
 import re
-import stat
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from granlmp.lattice import lattice_capacity
+from granlmp.paths import read_regular_text
 
 #: Close-packing density of disks of diameter 1, rho_c = 2 / (sqrt(3) d^2).
 RHO_CLOSE = 2.0 / math.sqrt(3.0)
@@ -365,7 +365,8 @@ def machine_memory() -> int:
     return min(total, int(limit)) if limit.isdigit() else total
 
 
-def _bytes_text(n: float) -> str:
+def bytes_text(n: float) -> str:
+    """A size [bytes] in words: '12.6 GB'."""
     for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
         if n >= size:
             return f"{n / size:.3g} {unit}"
@@ -394,7 +395,8 @@ def memory_plan(scene: Scene) -> dict[str, tuple[float, float, str]]:
 
 def _check_memory(scene: Scene) -> None:
     """Refuse, before anything is allocated, a scene whose run would take more than
-    :data:`MEMORY_SHARE` of :func:`machine_memory`, naming the key that takes the most."""
+    :data:`MEMORY_SHARE` of :func:`machine_memory`, naming the key that takes the most and
+    its limit with the rest of the scene as it is (alone, when the rest exceeds it by itself)."""
     memory = machine_memory()
     budget = MEMORY_SHARE * memory
     plan = memory_plan(scene)
@@ -403,10 +405,15 @@ def _check_memory(scene: Scene) -> None:
     if total > budget:
         key = max(need, key=need.get)
         units, per, what = plan[key]
-        allowed = max(0.0, budget - (total - need[key])) / per
-        raise SceneError(key, f"{units:.4g} {what} need ~{_bytes_text(need[key])} at {per:g} bytes each; allowed "
-                         f"<= {allowed:.4g} on this machine ({_bytes_text(budget)}: half of its "
-                         f"{_bytes_text(memory)} memory)")
+        rest = total - need[key]
+        allowed, where = (budget - rest) / per, " with the rest of this scene"
+        if allowed < 1:
+            allowed, where = budget / per, f" alone (the rest of this scene needs ~{bytes_text(rest)} by itself)"
+        text = (f"{units:.4g} {what} need ~{bytes_text(need[key])} at {per:g} bytes each; allowed <= {allowed:.4g}"
+                f"{where} on this machine ({bytes_text(budget)}: half of its {bytes_text(memory)} memory)")
+        if key.startswith("run.") and scene.total_time <= allowed:  # the interval, not the times, is at fault
+            key = "run.sample_interval"
+        raise SceneError(key, text)
 
 
 def _check_consistency(scene: Scene) -> None:
@@ -482,32 +489,6 @@ def _parse_toml(text: str, source: str | None) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SceneError("(toml)", f"not valid TOML: {err}", source) from None
-
-
-def file_kind(mode: int) -> str:
-    """What a file that is not a regular one is, from its ``st_mode``, in words ("a FIFO")."""
-    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-             (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"), (stat.S_ISLNK, "a symbolic link"))
-    return next((name for test, name in kinds if test(mode)), "not a regular file")
-
-
-def read_regular_text(path: str | Path, limit: int) -> str:
-    """The text of a regular file of at most ``limit`` bytes, checked before it is read.
-
-    Raises ValueError (the reason, one line, without the path) when it is not a regular
-    file (a directory, a device such as /dev/zero, a FIFO: opened without blocking), is
-    larger than ``limit`` or is not UTF-8 text; OSError when it cannot be opened."""
-    with open(os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC), "rb") as fh:
-        info = os.fstat(fh.fileno())
-        if not stat.S_ISREG(info.st_mode):
-            raise ValueError(f"is {file_kind(info.st_mode)}, not a regular file")
-        raw = fh.read(limit + 1) if info.st_size <= limit else b""
-    if info.st_size > limit or len(raw) > limit:
-        raise ValueError(f"larger than {limit} bytes; allowed <= {limit}")
-    try:
-        return raw.decode()
-    except UnicodeDecodeError:
-        raise ValueError("not text (binary: not UTF-8)") from None
 
 
 def load_scene(path: str | Path, overrides: dict[str, Any] | None = None) -> Scene:

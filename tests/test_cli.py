@@ -1,5 +1,6 @@
 """The command line: help, one-line errors with exit status 2, no traceback."""
 
+import json
 import subprocess
 import sys
 
@@ -92,3 +93,30 @@ def test_bad_counts_exit_2(tmp_path, args, message):
     assert out.returncode == 2
     assert message in out.stderr and "Traceback" not in out.stderr
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("extra, option", [([str(DEFAULT_SCENE)], "SCENE"), (["--set", "run.seed=2"], "--set"),
+                                           (["--overwrite"], "--overwrite")])
+def test_resume_takes_the_run_directory_alone(tmp_path, capsys, extra, option):
+    """--resume reads scene and engine from DIR: a scene, an override or --overwrite beside it is bad input."""
+    assert main(["run", "--resume", "--out", str(tmp_path), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"granlmp: error: {option}: not with --resume: the run directory holds the scene and the engine"
+    assert not any(tmp_path.iterdir())
+
+
+def test_resume_needs_out(capsys):
+    assert main(["run", "--resume"]) == 2
+    assert "--out: --resume takes the run directory alone: granlmp run --resume --out DIR" in capsys.readouterr().err
+
+
+def test_run_engine_defaults_to_reference(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text('name = "s"\n[system]\nn_particles = 10\nlength = 10.0\nwidth = 10.0\nrestitution = 0.9\n'
+                     '[run]\nequilibration_time = 0.0\nsampling_time = 4.0\nsample_interval = 0.5\nblocks = 2\n'
+                     '[measure]\nbins = 4\nvelocity_histograms = false\n')
+    res = run_cli("run", str(scene), "--out", str(tmp_path / "run"), "--quiet")
+    assert res.returncode == 0, res.stderr
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert manifest["engine"] == "reference"
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["engine"] == "reference"

@@ -205,3 +205,68 @@ def test_lattice_capacity_counts_the_sites_without_building_them(length, width):
 def test_the_contract_copy_of_the_close_packing_density_equals_the_analysis_one():
     from analysis.constants import RHO_CLOSE as rho_close_analysis
     assert RHO_CLOSE == rho_close_analysis
+
+
+@pytest.mark.parametrize("name", ["a\nb", "a b", "../x", ".hidden", "-opt", "", "x" * 65, "naïve", "a;b"])
+def test_name_outside_the_safe_set(name):
+    err = error_of(dict(BASE, name=name))
+    assert err.key == "name" and "allowed 1-64 characters of A-Z a-z 0-9 . _ - +" in err.message
+    assert "\n" not in str(err)
+
+
+@pytest.mark.parametrize("name", ["demo", "fig2_r0.995", "tc-scan-1e-06", "a+b", "0", "x" * 64])
+def test_safe_names(name):
+    assert scene_from_dict(dict(BASE, name=name)).name == name
+
+
+def test_memory_bound_is_derived_from_the_machine(monkeypatch):
+    """With 1 GiB of memory half is the budget: 100 disks in 20 x 10 fit; 2e5 and 1.2e5 disks
+    (4096 bytes each) in an 800 x 800 box do not, and the limit named is what the budget
+    leaves for them with the rest of the scene: that many fit."""
+    import granlmp.scene as scene_module
+    monkeypatch.setattr(scene_module, "machine_memory", lambda: 1 << 30)
+    budget = (1 << 30) / 2
+    assert scene_from_dict(BASE).system.n_particles == 100
+    for n in (200_000, 120_000):
+        system = {"n_particles": n, "length": 800.0, "width": 800.0, "restitution": 0.9, "placement": "lattice"}
+        err = error_of({"name": "t", "system": system})
+        plan = scene_module.memory_plan(scene_from_dict({"name": "t", "system": dict(system, n_particles=1)}))
+        others = sum(u * b for k, (u, b, _) in plan.items() if k != "system.n_particles")
+        limit = (budget - others) / scene_module.BYTES_PER_DISK
+        assert err.key == "system.n_particles"
+        assert f"allowed <= {limit:.4g} with the rest of this scene on this machine" in err.message
+        assert "(537 MB: half of its 1.07 GB memory)" in err.message
+        assert scene_from_dict({"name": "t", "system": dict(system, n_particles=int(limit))})
+        error_of({"name": "t", "system": dict(system, n_particles=int(limit) + 1)})
+
+
+@pytest.mark.parametrize("key,value,field", [("system.length", 1e7, "system.length"),
+                                             ("run.sampling_time", 1e300, "run.sampling_time"),
+                                             ("run.sample_interval", 1e-300, "run.sample_interval"),
+                                             ("measure.bins", 10**9, "measure.bins"),
+                                             ("measure.velocity_bins", 10**9, "measure.velocity_bins")])
+def test_sizes_beyond_the_machine_name_their_key(key, value, field):
+    table, name = key.split(".")
+    data = with_(table, name, value)
+    if table == "system":
+        data = with_("system", "width", value)
+        data["system"]["length"] = value
+        data["system"]["n_particles"] = 10
+    err = error_of(data)
+    assert err.key == field and "allowed <=" in err.message and "on this machine" in err.message
+
+
+def test_load_scene_validates_once_after_the_overrides(tmp_path):
+    """A file invalid alone (a box beyond the machine) is accepted with overrides that fix it;
+    an error in an overridden key names --set, one of the file names the file."""
+    path = tmp_path / "s.toml"
+    path.write_text('name = "s"\n[system]\nn_particles = 10\nlength = 1e7\nwidth = 1e7\nrestitution = 0.9\n')
+    with pytest.raises(SceneError, match=r"s\.toml: system\.length: "):
+        load_scene(path)
+    scene = load_scene(path, {"system.length": 20.0, "system.width": 10.0})
+    assert (scene.system.length, scene.system.width) == (20.0, 10.0)
+    assert scene == scene_from_dict(dict(BASE, name="s", system=dict(BASE["system"], n_particles=10)))
+    with pytest.raises(SceneError, match=r"^--set: system\.restitution: 2\.0 is out of range"):
+        load_scene(path, {"system.length": 20.0, "system.width": 10.0, "system.restitution": 2.0})
+    with pytest.raises(SceneError, match=r"^--set: run\.sed: unknown key \(did you mean 'seed'\?\)"):
+        load_scene(path, {"run.sed": 3})

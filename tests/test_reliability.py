@@ -1,0 +1,653 @@
+"""Reliability: what a hostile but fair user tries, and what each attempt gets.
+
+Every case goes through the real command line (``python -m granlmp.cli`` as a subprocess,
+or :func:`granlmp.cli.main` where a failure of the machine is simulated) and checks the
+exit status, that stderr is exactly one line without a traceback, the message, and what
+the run directory holds afterwards.  Groups:
+
+1. two writers into one run directory (``run.lock``), stale and foreign locks, the lock
+   released on an error and on Ctrl-C;
+2. what a run directory holds (``manifest.json``), another run or foreign files in
+   ``--out``, ``--overwrite``, a rerun of a complete run, the workflows' runner;
+3. ``--resume`` taking the engine and scene from the manifest;
+4. ``granlmp fit`` on directories that are not complete or not consistent, profiles.csv
+   empty, header-only, binary, truncated or non-numeric; ``--out`` of fit and solve on
+   what is not a regular file;
+5. bounds before allocation (box, samples, bins, velocity bins, disks, the solver's
+   grid), scene paths that are not regular files or too large, overrides validated with
+   the file;
+6. scene names;
+7. file-system errors: --out an existing file, a read-only file system, permission
+   denied, a full disk (no temporary file left);
+8. the wheel installed into a clean venv, run from outside the checkout.
+
+Outcomes go to the JSON file named by ``GRANLMP_RELIABILITY_REPORT`` (if set), from which
+``python -m granlmp.workflows.reliability_doc FILE > docs/reliability.md`` writes the
+documented matrix (``make reliability-doc``).
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import resource
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from granlmp.cli import main
+from granlmp.paths import DEFAULT_SCENE, INPUTS
+from granlmp.rundir import RunDir, scene_digest
+from granlmp.scene import load_scene
+
+REPO = Path(__file__).resolve().parents[1]
+TIMEOUT_S = 180
+#: Address-space cap of a subprocess that must refuse before allocating [bytes]: a
+#: regression fails with a MemoryError instead of taking the machine's memory.
+CAPPED_MEMORY = 3 << 30
+TINY = """name = "tiny"
+[system]
+n_particles = 30
+length = 10.0
+width = 10.0
+restitution = 0.9
+[run]
+equilibration_time = 5.0
+sampling_time = 20.0
+sample_interval = 0.5
+blocks = 4
+[measure]
+bins = 5
+"""
+
+_RECORDS: list[dict] = []
+
+
+@pytest.fixture(scope="module", autouse=True)
+def reliability_report():
+    """Write every case's outcome to $GRANLMP_RELIABILITY_REPORT at the end of the module."""
+    yield
+    path = os.environ.get("GRANLMP_RELIABILITY_REPORT")
+    if path:
+        Path(path).write_text(json.dumps({"records": _RECORDS}, indent=1) + "\n")
+
+
+# ----------------------------------------------------------------------------- helpers
+def _cap_memory():
+    resource.setrlimit(resource.RLIMIT_AS, (CAPPED_MEMORY, CAPPED_MEMORY))
+
+
+def cli(*args, cwd=None, timeout=TIMEOUT_S, capped=False, env=None):
+    """``python -m granlmp.cli ARGS`` (a hang is a failure)."""
+    try:
+        return subprocess.run([sys.executable, "-m", "granlmp.cli", *map(str, args)], capture_output=True,
+                              text=True, timeout=timeout, cwd=cwd, env=env,
+                              preexec_fn=_cap_memory if capped else None)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"granlmp {' '.join(map(str, args))}: no exit within {timeout} s")
+
+
+def one_line(stderr: str) -> str:
+    """The single line of ``stderr`` (asserting there is one and no traceback)."""
+    assert "Traceback" not in stderr, stderr
+    lines = [ln for ln in stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, stderr
+    return lines[0]
+
+
+def record(group: int, case: str, command: str, status: int, message: str, where: dict | None = None) -> None:
+    """One row of docs/reliability.md; ``where`` maps real paths to their names in the doc."""
+    for real, shown in sorted((where or {}).items(), key=lambda kv: -len(str(kv[0]))):
+        message = message.replace(str(real), shown)
+        command = command.replace(str(real), shown)
+    _RECORDS.append({"group": group, "case": case, "command": command, "exit": status, "message": message})
+
+
+def refused(proc, status: int, *needles: str) -> str:
+    """Assert exit ``status`` and one line holding every needle; return the line."""
+    line = one_line(proc.stderr)
+    assert proc.returncode == status, (proc.returncode, proc.stderr)
+    for needle in needles:
+        assert needle in line, line
+    return line
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("scenes") / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def complete_run(tiny, tmp_path_factory) -> Path:
+    """A complete reference run of the tiny scene (copy it before changing it)."""
+    out = tmp_path_factory.mktemp("runs") / "ref"
+    proc = cli("run", tiny, "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _copy_run(src: Path, dest: Path) -> Path:
+    shutil.copytree(src, dest)
+    return dest
+
+
+def _wait_for(predicate, timeout=TIMEOUT_S, proc=None):
+    t0 = time.monotonic()
+    while not predicate():
+        if proc is not None and proc.poll() is not None:
+            pytest.fail(f"the run ended (exit {proc.returncode}) before the test could act: {proc.stderr.read()}")
+        if time.monotonic() - t0 > timeout:
+            pytest.fail("timed out waiting")
+        time.sleep(0.05)
+
+
+def _rows(path: Path) -> int:
+    try:
+        return path.read_text().count("\n")
+    except OSError:
+        return 0
+
+
+def _start_run(scene: Path, out: Path, *extra) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "granlmp.cli", "run", str(scene), "--out", str(out), "--quiet",
+                             *map(str, extra)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+# ----------------------------------------------------------------------------- 1. the lock
+def test_second_writer_is_refused_while_the_first_writes(tiny, tmp_path):
+    out = tmp_path / "run"
+    first = _start_run(tiny, out, "--set", "run.sampling_time=3000")
+    try:
+        _wait_for(lambda: (out / "run.lock").exists(), proc=first)
+        second = cli("run", tiny, "--engine", "lammps", "--out", out, "--quiet")
+        line = refused(second, 3, "refused", f"in use by granlmp pid {first.pid} on this host")
+        record(1, "a second run (other engine) into a directory being written",
+               f"granlmp run tiny.toml --engine lammps --out {out}", second.returncode, line, {out: "DIR"})
+        assert first.wait(timeout=TIMEOUT_S) == 0, first.stderr.read()
+    finally:
+        if first.poll() is None:
+            first.kill()
+    rd = RunDir(out)
+    assert rd.read_summary()["engine"] == "reference" and rd.read_summary()["status"] == "complete"
+    assert rd.read_manifest()["engine"] == "reference"
+    assert not rd.lock_file.exists(), "the lock outlived its run"
+    assert not any(p.name.startswith("lammps") for p in out.iterdir()), "the refused run wrote into DIR"
+
+
+def test_stale_lock_is_taken_over_with_a_note(tiny, tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "run.lock").write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname(),
+                                              "started": "2020-01-01T00:00:00+0000", "started_epoch": 1.0}))
+    proc = cli("run", tiny, "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    line = one_line(proc.stderr)
+    assert f"note: took over the stale lock {out / 'run.lock'} of pid {dead.pid}" in line
+    assert "is not running" in line
+    record(1, "a stale lock (its pid is dead on this host)", f"granlmp run tiny.toml --out {out}", 0, line,
+           {out: "DIR", str(dead.pid): "PID"})
+    assert RunDir(out).summary_status() == "complete" and not (out / "run.lock").exists()
+
+
+def test_lock_of_another_host_is_refused(tiny, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    lock = out / "run.lock"
+    lock.write_text(json.dumps({"pid": 4242, "host": "elsewhere.example", "started": "2020-01-01T00:00:00+0000",
+                                "started_epoch": 1.0}))
+    proc = cli("run", tiny, "--out", out, "--quiet")
+    line = refused(proc, 3, "in use by granlmp pid 4242 on 'elsewhere.example'", f"remove {lock}")
+    record(1, "a lock taken on another host (cannot be checked)", f"granlmp run tiny.toml --out {out}",
+           proc.returncode, line, {out: "DIR"})
+    assert [p.name for p in out.iterdir()] == ["run.lock"], "the refused run wrote into DIR"
+
+
+def test_lock_released_on_a_stopped_run_and_nothing_left(tiny, tmp_path):
+    """LAMMPS refuses r = 0 before it writes anything: exit 3, no lock, no manifest, no directory."""
+    out = tmp_path / "run"
+    proc = cli("run", tiny, "--engine", "lammps", "--set", "system.restitution=0", "--out", out, "--quiet")
+    line = refused(proc, 3, "stopped", "restitution")
+    record(1, "a run the engine refuses (LAMMPS at r = 0)",
+           f"granlmp run tiny.toml --engine lammps --set system.restitution=0 --out {out}",
+           proc.returncode, line, {out: "DIR"})
+    assert not out.exists(), list(out.iterdir())
+
+
+def test_ctrl_c_releases_the_lock_and_resume_takes_the_engine_from_the_manifest(tiny, tmp_path):
+    out = tmp_path / "run"
+    run = _start_run(tiny, out, "--engine", "lammps", "--set", "run.sampling_time=200")
+    try:
+        _wait_for(lambda: _rows(out / "timeseries.csv") > 20, proc=run)
+        run.send_signal(signal.SIGINT)
+        status = run.wait(timeout=TIMEOUT_S)
+        stderr = run.stderr.read()
+    finally:
+        if run.poll() is None:
+            run.kill()
+    assert status == 130 and "Traceback" not in stderr, stderr
+    rd = RunDir(out)
+    assert rd.summary_status() == "interrupted"
+    assert not rd.lock_file.exists(), "Ctrl-C left the lock behind"
+    record(1, "Ctrl-C (SIGINT) during a run: summary.json says interrupted, run.lock is gone",
+           f"granlmp run tiny.toml --engine lammps --out {out} --quiet", status, stderr.strip() or "(none)",
+           {out: "DIR"})
+    rerun = cli("run", tiny, "--engine", "lammps", "--set", "run.sampling_time=200", "--out", out, "--quiet")
+    line = refused(rerun, 3, "holds an unfinished run of this scene", "--resume --out")
+    record(2, "a fresh run of the same scene into its unfinished directory",
+           f"granlmp run tiny.toml --engine lammps --out {out}", rerun.returncode, line, {out: "DIR"})
+    resumed = cli("run", "--resume", "--out", out, "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert rd.summary_status() == "complete" and rd.read_summary()["engine"] == "lammps"
+    record(3, "--resume without --engine (the manifest says lammps): the LAMMPS run completes",
+           f"granlmp run --resume --out {out} --quiet", resumed.returncode, resumed.stderr.strip() or "(none)",
+           {out: "DIR"})
+
+
+# ----------------------------------------------------------------------------- 2. the manifest
+def test_manifest_names_engine_scene_and_version(complete_run):
+    import granlmp
+    manifest = RunDir(complete_run).read_manifest()
+    assert manifest["engine"] == "reference"
+    assert manifest["scene_sha256"] == scene_digest(load_scene(complete_run / "scene.toml"))
+    assert manifest["granlmp_version"] == granlmp.__version__ and manifest["created"]
+
+
+@pytest.mark.parametrize("case", ["other scene", "other engine", "foreign file", "foreign file --overwrite",
+                                  "no manifest"])
+def test_out_holding_something_else_is_refused(case, tiny, complete_run, tmp_path):
+    out = _copy_run(complete_run, tmp_path / "run")
+    args = ["run", tiny, "--out", out, "--quiet"]
+    expect = {"other scene": "holds a run of another scene", "other engine": "holds a run on engine 'reference'",
+              "foreign file": "holds files granlmp did not write (notes.txt)",
+              "foreign file --overwrite": "holds files granlmp did not write (notes.txt)",
+              "no manifest": "holds run files without a manifest.json"}[case]
+    if case == "other scene":
+        args += ["--set", "run.seed=2"]
+    elif case == "other engine":
+        args += ["--engine", "lammps"]
+    elif case.startswith("foreign file"):
+        (out / "notes.txt").write_text("mine\n")
+        args += ["--overwrite"] if case.endswith("--overwrite") else []
+    else:
+        (out / "manifest.json").unlink()
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir())
+    proc = cli(*args)
+    line = refused(proc, 3, "refused", expect)
+    record(2, f"--out holding {case}", "granlmp " + " ".join(map(str, args)), proc.returncode, line,
+           {out: "DIR", tiny: "tiny.toml"})
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before, "a refused run changed DIR"
+
+
+def test_overwrite_replaces_only_granlmp_files(tiny, complete_run, tmp_path):
+    out = _copy_run(complete_run, tmp_path / "run")
+    proc = cli("run", tiny, "--set", "run.seed=2", "--out", out, "--quiet", "--overwrite")
+    assert proc.returncode == 0, proc.stderr
+    rd = RunDir(out)
+    assert rd.read_summary()["seed"] == 2
+    assert rd.read_manifest()["scene_sha256"] == scene_digest(rd.read_scene())
+    record(2, "--overwrite on a directory holding another run: granlmp's files replaced, the run completes",
+           f"granlmp run tiny.toml --set run.seed=2 --out {out} --quiet --overwrite", 0,
+           proc.stderr.strip() or "(none)", {out: "DIR"})
+
+
+def test_rerun_of_a_complete_run_says_so_and_runs_nothing(tiny, complete_run, tmp_path):
+    out = _copy_run(complete_run, tmp_path / "run")
+    before = (out / "summary.json").stat().st_mtime_ns
+    proc = cli("run", tiny, "--out", out)
+    assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
+    assert f"complete: {out} (already complete" in proc.stdout
+    assert (out / "summary.json").stat().st_mtime_ns == before
+    record(2, "the same scene into its own complete directory", f"granlmp run tiny.toml --out {out}", 0,
+           proc.stdout.strip(), {out: "DIR"})
+
+
+def test_runner_reuses_complete_runs_and_refuses_another_engines(tiny, complete_run, tmp_path):
+    from granlmp.scene import SceneError
+    from granlmp.workflows.runner import RunTask, run_state, run_tasks
+    out = _copy_run(complete_run, tmp_path / "run")
+    scene = load_scene(tiny)
+    task = RunTask("ref", scene, "reference", out)
+    assert run_state(task) == "complete"
+    assert run_tasks([task], jobs=1, log=lambda *_: None)["ref"]["status"] == "complete"
+    wrong = RunTask("lmp", scene, "lammps", out)
+    assert run_state(wrong) == "stale"
+    with pytest.raises(SceneError, match="holds a run of another scene"):
+        run_tasks([wrong], jobs=1, log=lambda *_: None)
+
+
+# ----------------------------------------------------------------------------- 3. --resume
+def test_resume_refusals(tiny, complete_run, tmp_path):
+    out = _copy_run(complete_run, tmp_path / "run")
+    proc = cli("run", "--resume", "--out", out, "--engine", "lammps")
+    line = refused(proc, 2, "--engine: 'lammps', but", "holds a 'reference' run")
+    record(3, "--resume with an --engine that disagrees with the manifest",
+           f"granlmp run --resume --out {out} --engine lammps", proc.returncode, line, {out: "DIR"})
+    proc = cli("run", "--resume", "--out", out)
+    assert proc.returncode == 0 and "already complete; nothing to resume" in proc.stdout
+    record(3, "--resume of a complete run", f"granlmp run --resume --out {out}", 0, proc.stdout.strip(), {out: "DIR"})
+    (out / "manifest.json").unlink()
+    proc = cli("run", "--resume", "--out", out)
+    line = refused(proc, 3, "no manifest.json")
+    record(3, "--resume of a directory without manifest.json", f"granlmp run --resume --out {out}",
+           proc.returncode, line, {out: "DIR"})
+    proc = cli("run", "--resume", "--out", tmp_path / "nothing")
+    line = refused(proc, 2, "no such run directory")
+    record(3, "--resume of a directory that does not exist", "granlmp run --resume --out DIR", proc.returncode, line,
+           {tmp_path / "nothing": "DIR"})
+    assert not (tmp_path / "nothing").exists()
+
+
+# ----------------------------------------------------------------------------- 4. fit and solve
+def _spoil(out: Path, case: str) -> str:
+    """Damage a copy of a complete run as ``case`` says; return the file the refusal must name."""
+    prof = out / "profiles.csv"
+    text = prof.read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    if case == "interrupted":
+        summary["status"] = "interrupted"
+    elif case == "n_particles":
+        summary["n_particles"] += 1
+    elif case == "seed":
+        summary["seed"] += 1
+    elif case == "engine":
+        summary["engine"] = "lammps"
+    (out / "summary.json").write_text(json.dumps(summary))
+    if case in ("interrupted", "n_particles", "seed", "engine"):
+        return "summary.json"
+    prof.write_bytes({"empty": b"", "header only": text.splitlines(True)[0].encode(),
+                      "binary": bytes(range(256)) * 4, "truncated": text[: len(text) // 2].encode(),
+                      "truncated at a line": "".join(text.splitlines(True)[:3]).encode(),
+                      "non-numeric": _first_cell(text, "abc").encode()}[case])
+    return "profiles.csv"
+
+
+FIT_CASES = {"interrupted": "status 'interrupted': the run is not complete",
+             "n_particles": "n_particles = 31, but scene.toml says 30",
+             "seed": "seed = 2, but scene.toml says 1",
+             "engine": "engine 'lammps', but manifest.json says 'reference'",
+             "empty": "empty", "header only": "0 rows, but the scene has 5 bins",
+             "binary": "not text", "truncated": "truncated", "truncated at a line": "2 rows, but the scene has 5 bins",
+             "non-numeric": "line 2, column 'x': 'abc' is not a number"}
+
+
+def _first_cell(text: str, value: str) -> str:
+    lines = text.splitlines(True)
+    lines[1] = value + lines[1][lines[1].index(","):]
+    return "".join(lines)
+
+
+@pytest.mark.parametrize("case", list(FIT_CASES))
+def test_fit_refuses_a_run_it_cannot_trust(case, complete_run, tmp_path):
+    out = _copy_run(complete_run, tmp_path / "run")
+    name = _spoil(out, case)
+    proc = cli("fit", out, "--out", tmp_path / "fit.json")
+    line = refused(proc, 2, f"{out / name}: ", FIT_CASES[case])
+    record(4, f"granlmp fit: {name} {case}", f"granlmp fit {out} --out fit.json", proc.returncode, line,
+           {out: "DIR"})
+    assert not (tmp_path / "fit.json").exists()
+
+
+def test_fit_and_solve_never_replace_what_is_not_a_regular_file(complete_run, tmp_path):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    solve = ["solve", "--n-particles", "100", "--width", "10", "--length", "20", "--restitution", "0.9", "--out"]
+    for command, target, kind in ((["fit", complete_run, "--out"], "/dev/null", "a character device"),
+                                  (["fit", complete_run, "--out"], tmp_path, "a directory"),
+                                  (solve, "/dev/null", "a character device"), (solve, fifo, "a FIFO")):
+        proc = cli(*command, target, timeout=60)
+        line = refused(proc, 2, f"{target}: is {kind}")
+        record(4, f"granlmp {command[0]} --out {kind}", f"granlmp {command[0]} ... --out {target}", proc.returncode,
+               line, {tmp_path: "DIR", complete_run: "RUN"})
+    assert Path("/dev/null").is_char_device() and fifo.is_fifo()
+
+
+# ----------------------------------------------------------------------------- 5. bounds
+BOUNDS = {
+    "box 1e5 x 1e5": (["--set", "system.length=1e5", "--set", "system.width=1e5", "--set", "system.n_particles=10"],
+                      "system.length: 1e+10 d^2 of box"),
+    "box 1e7 x 1e7": (["--set", "system.length=1e7", "--set", "system.width=1e7", "--set", "system.n_particles=10"],
+                      "system.length: 1e+14 d^2 of box"),
+    "sampling_time 1e300": (["--set", "run.sampling_time=1e300"], "run.sampling_time: 2e+300 time-series rows"),
+    "sample_interval 1e-300": (["--set", "run.sample_interval=1e-300"], "run.sample_interval: 2.5e+301 time-series rows"),
+    "equilibration_time 1e300": (["--set", "run.equilibration_time=1e300"], "run.equilibration_time: 2e+300 time-series rows"),
+    "bins 1e9": (["--set", "measure.bins=1000000000"], "measure.bins: 1e+09 bins (with 4 blocks)"),
+    "velocity_bins 1e9": (["--set", "measure.velocity_bins=1000000000"], "measure.velocity_bins: 1e+09 velocity bins"),
+    "n_particles 1e8 in 2e4 x 2e4": (["--set", "system.n_particles=100000000", "--set", "system.length=20000",
+                                      "--set", "system.width=20000", "--set", "system.placement=\"lattice\""],
+                                     "system.n_particles: 1e+08 disks"),
+    "n_particles 2e6 in 1e4 x 1e4 (together too much)": (
+        ["--set", "system.n_particles=2000000", "--set", "system.length=10000", "--set", "system.width=10000"],
+        "with the rest of this scene"),
+}
+
+
+@pytest.mark.parametrize("case, command", [(case, "check") for case in BOUNDS] +
+                         [("box 1e7 x 1e7", "run"), ("sampling_time 1e300", "run")])
+def test_bounds_refuse_before_allocating(case, command, tiny, tmp_path):
+    overrides, expected = BOUNDS[case]
+    out = tmp_path / "run"
+    args = [command, tiny, *overrides] + (["--out", out] if command == "run" else [])
+    proc = cli(*args, capped=True, timeout=60)
+    line = refused(proc, 2, expected, "allowed <=", "on this machine")
+    if command == "check":
+        record(5, case, f"granlmp check tiny.toml {' '.join(overrides)}", proc.returncode, line, {tiny: "tiny.toml"})
+    assert not out.exists()
+
+
+def test_solve_grid_is_bounded(tmp_path):
+    proc = cli("solve", "--n-particles", "100", "--width", "10", "--length", "20", "--restitution", "0.9",
+               "--grid", "100000000", "--out", tmp_path / "z.csv", capped=True, timeout=60)
+    line = refused(proc, 2, "--grid: 100000000 is out of range; allowed [2, 1000000]")
+    record(5, "solver grid 1e8", "granlmp solve ... --grid 100000000", proc.returncode, line)
+    assert not (tmp_path / "z.csv").exists()
+
+
+@pytest.mark.parametrize("case", ["/dev/zero", "a directory", "a FIFO", "2 MB file"])
+def test_scene_path_that_is_not_a_small_regular_file(case, tmp_path):
+    if case == "/dev/zero":
+        path, expected = Path("/dev/zero"), "is a character device, not a regular file"
+    elif case == "a directory":
+        path, expected = tmp_path, "is a directory, not a regular file"
+    elif case == "a FIFO":
+        path, expected = tmp_path / "fifo", "is a FIFO, not a regular file"
+        os.mkfifo(path)
+    else:
+        path, expected = tmp_path / "big.toml", "larger than 1048576 bytes"
+        path.write_text('name = "big"\n' + "# padding\n" * 200_000)
+    for command in ("check", "run"):
+        proc = cli(command, path, *(["--out", tmp_path / "run"] if command == "run" else []), capped=True, timeout=30)
+        line = refused(proc, 2, f"{path}: (file): {expected}")
+        if command == "check":
+            record(5, f"scene path: {case}", f"granlmp check {path}", proc.returncode, line, {tmp_path: "DIR"})
+    assert not (tmp_path / "run").exists()
+
+
+def test_file_invalid_alone_is_accepted_with_its_overrides(tiny, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.replace("length = 10.0", "length = 1e7").replace("width = 10.0", "width = 1e7"))
+    assert refused(cli("check", bad, capped=True), 2, "system.length: 1e+14 d^2 of box")
+    fixed = ["--set", "system.length=10.0", "--set", "system.width=10.0"]
+    proc = cli("check", bad, *fixed, capped=True)
+    assert proc.returncode == 0, proc.stderr
+    assert load_scene(bad, {"system.length": 10.0, "system.width": 10.0}) == load_scene(tiny)
+    run = cli("run", bad, *fixed, "--out", tmp_path / "run", "--quiet")
+    assert run.returncode == 0, run.stderr
+    record(5, "a file invalid alone (box 1e7 x 1e7), valid with its overrides: accepted by check and run",
+           "granlmp check bad.toml --set system.length=10.0 --set system.width=10.0", 0,
+           proc.stderr.strip(), {bad: "bad.toml"})
+
+
+# ----------------------------------------------------------------------------- 6. names
+@pytest.mark.parametrize("name", ["a\\nb", "../up", "-x", "", "n" * 65, "spaced name"])
+def test_scene_name_outside_the_safe_set(name, tiny, tmp_path):
+    out = tmp_path / "run"
+    for command in ("check", "run") if name == "a\\nb" else ("check",):
+        proc = cli(command, tiny, "--set", f'name="{name}"', *(["--out", out] if command == "run" else []))
+        line = refused(proc, 2, "name: ", "is not allowed; allowed 1-64 characters of A-Z a-z 0-9 . _ - +")
+        if command == "check":
+            record(6, f"name {name!r}", f"granlmp check tiny.toml --set 'name=\"{name}\"'", proc.returncode, line)
+    assert not out.exists()
+
+
+def test_safe_names_still_pass(tiny):
+    for name in ("fig2_r0.995", "tc-scan-1e-06", "a+b", "x" * 64):
+        assert cli("check", tiny, "--set", f'name="{name}"').returncode == 0
+
+
+# ----------------------------------------------------------------------------- 7. file system
+def test_out_is_an_existing_file(tiny, tmp_path):
+    out = tmp_path / "afile"
+    out.write_text("keep me\n")
+    proc = cli("run", tiny, "--out", out, "--quiet")
+    line = refused(proc, 2, f"{out}: exists and is not a directory")
+    record(7, "--out is an existing file", f"granlmp run tiny.toml --out {out}", proc.returncode, line,
+           {tmp_path: "DIR"})
+    assert out.read_text() == "keep me\n"
+
+
+def _in_private_mount(tmp_path: Path, options: str, command: list) -> tuple[int, str, list[str]]:
+    """Run ``command`` with a tmpfs (``options``) mounted on tmp_path/mnt in a private mount
+    namespace (gone with the process); returns (exit status, stderr, what the mount holds)."""
+    if shutil.which("unshare") is None:
+        pytest.skip("no unshare")
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    err, listing = tmp_path / "stderr.txt", tmp_path / "listing.txt"
+    cmd = " ".join(f"'{c}'" for c in command)
+    script = (f"mount -t tmpfs -o {options} tmpfs '{mnt}' || exit 99; {cmd} 2>'{err}'; rc=$?; "
+              f"find '{mnt}' -mindepth 1 -printf '%P %s\\n' >'{listing}'; exit $rc")
+    for prefix in (["unshare", "-m"], ["unshare", "-r", "-m"]):
+        proc = subprocess.run(prefix + ["sh", "-c", script], capture_output=True, text=True, timeout=TIMEOUT_S)
+        if proc.returncode != 99 and "unshare:" not in proc.stderr:
+            return proc.returncode, err.read_text(), listing.read_text().splitlines()
+    pytest.skip(f"cannot mount a tmpfs in a private namespace: {proc.stderr.strip()}")
+
+
+def test_read_only_file_system(tiny, tmp_path):
+    out = tmp_path / "mnt" / "run"
+    status, stderr, held = _in_private_mount(tmp_path, "ro", [sys.executable, "-m", "granlmp.cli", "run", str(tiny),
+                                                              "--out", str(out), "--quiet"])
+    line = one_line(stderr)
+    assert status == 3 and f"{out}: Read-only file system" in line, stderr
+    record(7, "--out on a read-only file system", f"granlmp run tiny.toml --out {out}", status, line,
+           {tmp_path / "mnt": "RO"})
+    assert held == []
+
+
+def test_disk_full_leaves_no_temporary_file(tiny, tmp_path):
+    out = tmp_path / "mnt" / "run"
+    status, stderr, held = _in_private_mount(tmp_path, "size=64k", [sys.executable, "-m", "granlmp.cli", "run",
+                                                                     str(tiny), "--out", str(out), "--quiet"])
+    line = one_line(stderr)
+    assert status == 3 and "No space left on device" in line and str(out) in line, stderr
+    record(7, "a full disk during a run (a 64 kB tmpfs)", f"granlmp run tiny.toml --out {out}", status, line,
+           {tmp_path / "mnt": "FULL"})
+    assert not [h for h in held if h.split("/")[-1].split()[0].startswith(".")], held
+    assert not any(h.startswith("run/run.lock") for h in held), held
+    assert not any(h.startswith("run/summary.json") for h in held), held
+
+
+def test_trajectory_larger_than_the_free_space_is_refused_before_running(tiny, tmp_path):
+    out = tmp_path / "mnt" / "run"
+    status, stderr, held = _in_private_mount(tmp_path, "size=64k", [sys.executable, "-m", "granlmp.cli", "run",
+                                                                     str(tiny), "--out", str(out), "--quiet", "--set",
+                                                                     "measure.trajectory_interval=0.5"])
+    line = one_line(stderr)
+    assert status == 3 and "refused" in line and "GB free" in line and "trajectory_interval = 0.5" in line, stderr
+    record(5, "trajectory frames beyond the free space (a 64 kB tmpfs)",
+           f"granlmp run tiny.toml --out {out} --set measure.trajectory_interval=0.5", status, line,
+           {tmp_path / "mnt": "SMALL"})
+    assert held == [], held
+
+
+def test_permission_denied_is_one_line(tiny, tmp_path, monkeypatch, capsys):
+    """Simulated (root ignores permissions): the run directory cannot be created."""
+    def denied(self):
+        raise PermissionError(errno.EACCES, "Permission denied", str(self.path))
+    monkeypatch.setattr(RunDir, "create", denied)
+    out = tmp_path / "run"
+    assert main(["run", str(tiny), "--out", str(out), "--quiet"]) == 3
+    line = one_line(capsys.readouterr().err)
+    assert line == f"granlmp run: error: {out}: Permission denied"
+    record(7, "permission denied on --out (simulated: EACCES from mkdir)", f"granlmp run tiny.toml --out {out}", 3,
+           line, {tmp_path: "DIR"})
+
+
+def test_full_disk_on_fit_output_leaves_no_temporary(complete_run, tmp_path, monkeypatch, capsys):
+    """Simulated ENOSPC at the fsync of fit.json: exit 3, one line naming fit.json, no .tmp left."""
+    import granlmp.rundir as rundir
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    monkeypatch.setattr(rundir.os, "fsync", full)
+    target = tmp_path / "fit.json"
+    assert main(["fit", str(complete_run), "--out", str(target)]) == 3
+    line = one_line("\n".join(ln for ln in capsys.readouterr().err.splitlines() if "warning" not in ln))
+    assert line == f"granlmp fit: error: {target}: No space left on device"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "a temporary or partial fit.json was left"
+    record(7, "a full disk writing fit.json (simulated: ENOSPC from fsync)", f"granlmp fit RUN --out {target}", 3,
+           line, {tmp_path: "DIR"})
+
+
+# ----------------------------------------------------------------------------- 8. the wheel
+def test_wheel_installs_into_a_clean_venv_and_runs_outside_the_checkout(tmp_path):
+    """pip wheel, python -m venv (no system site packages), pip install, then granlmp check and a
+    short LAMMPS run from a directory outside the checkout, with nothing of the checkout on the path."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    t0 = time.monotonic()
+    source = tmp_path / "source"  # a copy, so that the build leaves nothing in the checkout
+    source.mkdir()
+    for name in ("pyproject.toml", "README.md", "granlmp", "reference_sim", "analysis", "benchmarks", "inputs"):
+        if (REPO / name).is_dir():
+            shutil.copytree(REPO / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy(REPO / name, source / name)
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(source)],
+                   check=True, capture_output=True, env=env, timeout=600, cwd=tmp_path)
+    (wheel,) = (tmp_path / "dist").glob("granlmp-*.whl")
+    shipped = {n.split("/", 1)[1] for n in zipfile.ZipFile(wheel).namelist() if n.startswith("granlmp_inputs/")}
+    bundled = {str(p.relative_to(INPUTS)) for p in INPUTS.rglob("*") if p.is_file() and "__pycache__" not in p.parts}
+    assert bundled <= shipped, f"inputs/ files missing from the wheel: {sorted(bundled - shipped)}"
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, env=env, timeout=300)
+    assert "include-system-site-packages = false" in (venv / "pyvenv.cfg").read_text()
+    py = venv / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "-q", str(wheel)], check=True, capture_output=True, env=env,
+                   timeout=1200)
+    install_s = time.monotonic() - t0
+    away = tmp_path / "elsewhere"
+    away.mkdir()
+    where = subprocess.run([str(py), "-c", "import granlmp, granlmp.paths as p; print(granlmp.__file__); "
+                            "print(p.DEFAULT_SCENE); print(p.LAMMPS_INPUTS / 'heated_box.in')"],
+                           capture_output=True, text=True, env=env, cwd=away, check=True).stdout.split()
+    assert all(str(venv) in w and str(REPO) not in w for w in where), where
+    granlmp = str(venv / "bin" / "granlmp")
+    check = subprocess.run([granlmp, "check", where[1]], capture_output=True, text=True, env=env, cwd=away,
+                           timeout=TIMEOUT_S)
+    assert check.returncode == 0 and 'name = "demo"' in check.stdout, check.stderr
+    run = subprocess.run([granlmp, "run", where[1], "--engine", "lammps", "--set", "run.sampling_time=20",
+                          "--set", "run.equilibration_time=10", "--out", "lmp", "--quiet"],
+                         capture_output=True, text=True, env=env, cwd=away, timeout=TIMEOUT_S)
+    assert run.returncode == 0, run.stderr
+    assert RunDir(away / "lmp").summary_status() == "complete"
+    assert where[2] in (away / "lmp" / "lammps_command.txt").read_text()
+    record(8, f"the wheel in a clean venv (build and install {install_s:.0f} s), run from elsewhere",
+           "granlmp check SITE/granlmp_inputs/scenes/demo.toml; granlmp run ... --engine lammps --out lmp", 0,
+           "(none) both complete, reading the bundled scene and LAMMPS input from site-packages")
+
+
+def test_checkout_reads_its_own_inputs():
+    """From a checkout (editable or PYTHONPATH) the inputs are the tree's own inputs/."""
+    assert INPUTS == REPO / "inputs" and DEFAULT_SCENE.is_file()
