@@ -97,9 +97,9 @@ def _on_sigterm(handler):
         return None
 
 
-def cmd_run(args) -> int:
-    """``granlmp run``: lock the run directory, check it may take the run, write the
-    manifest, run the engine; the lock is released however the run ends."""
+def _run_target(args):
+    """(scene, engine, out) of ``granlmp run`` from its arguments, checked before anything is
+    written; scene and engine are None with --resume (the run directory holds them)."""
     if args.resume:
         for given, option in ((args.out is None, "--out"), (args.set, "--set"), (args.scene, "SCENE"),
                               (args.overwrite, "--overwrite")):
@@ -110,19 +110,25 @@ def cmd_run(args) -> int:
         out = Path(args.out)
         if not out.is_dir():
             raise PathError(f"{out}: {'is not a directory' if out.exists() else 'no such run directory'}")
-        scene = None
-    else:
-        if args.scene is None:
-            raise SceneError("SCENE", "give a scene file (see inputs/scenes/), or --resume --out DIR")
-        scene = load_scene(args.scene, dict(parse_override(s) for s in args.set))
-        engine = args.engine or "reference"
-        _check_np(args.np, engine)
-        out = Path(args.out) if args.out else default_run_dir(scene, engine)
-        if out.exists() and not out.is_dir():
-            raise PathError(f"{out}: exists and is not a directory; --out names a run directory")
+        return None, None, out
+    if args.scene is None:
+        raise SceneError("SCENE", "give a scene file (see inputs/scenes/), or --resume --out DIR")
+    scene = load_scene(args.scene, dict(parse_override(s) for s in args.set))
+    engine = args.engine or "reference"
+    _check_np(args.np, engine)
+    out = Path(args.out) if args.out else default_run_dir(scene, engine)
+    if out.exists() and not out.is_dir():
+        raise PathError(f"{out}: exists and is not a directory; --out names a run directory")
+    return scene, engine, out
+
+
+def cmd_run(args) -> int:
+    """``granlmp run``: lock the run directory, check it may take the run, write the
+    manifest, run the engine; the lock is released however the run ends, and a run
+    refused before it wrote anything leaves nothing behind."""
+    scene, engine, out = _run_target(args)
     created = not out.exists()
-    rd = RunDir(out)
-    rd.create()
+    rd = RunDir(out).create()
     previous = _on_sigterm(_raise_interrupt)  # the lock is released on SIGTERM too
     try:
         with rd.lock() as lock:
@@ -148,7 +154,7 @@ def cmd_run(args) -> int:
                     err.filename = str(out)  # a failed write names no file: name the run directory
                 rd.remove_temporaries()
                 if not args.resume and [e.name for e in rd.entries()] == [rd.manifest_file.name]:
-                    rd.manifest_file.unlink()  # refused before it wrote anything: leave nothing
+                    rd.manifest_file.unlink()
                 raise
     finally:
         _on_sigterm(previous)

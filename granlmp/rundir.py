@@ -279,29 +279,22 @@ class RunDir:
             raise RunDirRefused(f"{self.path}: holds files granlmp did not write ({shown}); choose another "
                                 "--out, or empty it yourself (--overwrite removes only granlmp's own files)")
         try:
-            manifest = self.read_manifest()
+            manifest, held = self.read_manifest(), "run files without a manifest.json (a run of the Python API)"
         except PathError:
             manifest, held = None, "an unreadable manifest.json"
-        else:
-            held = "run files without a manifest.json (a run of the Python API or of an older granlmp)"
         digest = scene_digest(scene)
-        if manifest is not None:
-            if manifest["engine"] != engine:
-                held = f"a run on engine {manifest['engine']!r}, not {engine!r}"
-            elif manifest["scene_sha256"] != digest:
-                held = (f"a run of another scene (sha256 {manifest['scene_sha256'][:12]}, this one "
-                        f"{digest[:12]})")
-            elif self.summary_status() == "complete":
-                held = None
-                if not overwrite:
-                    return "complete"
-            elif not overwrite:
+        if manifest is not None and (manifest["engine"], manifest["scene_sha256"]) == (engine, digest):
+            if not overwrite and self.summary_status() == "complete":
+                return "complete"
+            if not overwrite:
                 raise RunDirRefused(f"{self.path}: holds an unfinished run of this scene on {engine}; continue "
                                     f"it with granlmp run --resume --out {self.path}, or start it again with "
                                     "--overwrite")
-            else:
-                held = None
-        if held is not None and not overwrite:
+        elif not overwrite:
+            if manifest is not None and manifest["engine"] != engine:
+                held = f"a run on engine {manifest['engine']!r}, not {engine!r}"
+            elif manifest is not None:
+                held = f"a run of another scene (sha256 {manifest['scene_sha256'][:12]}, this one {digest[:12]})"
             raise RunDirRefused(f"{self.path}: holds {held}; choose another --out, or give --overwrite to "
                                 "replace it")
         self.clear()

@@ -565,7 +565,7 @@ def test_trajectory_larger_than_the_free_space_is_refused_before_running(tiny, t
                                                                      str(tiny), "--out", str(out), "--quiet", "--set",
                                                                      "measure.trajectory_interval=0.5"])
     line = one_line(stderr)
-    assert status == 3 and "refused" in line and "GB free" in line and "trajectory_interval = 0.5" in line, stderr
+    assert status == 3 and "refused" in line and "kB free" in line and "trajectory_interval = 0.5" in line, stderr
     record(5, "trajectory frames beyond the free space (a 64 kB tmpfs)",
            f"granlmp run tiny.toml --out {out} --set measure.trajectory_interval=0.5", status, line,
            {tmp_path / "mnt": "SMALL"})
