@@ -181,7 +181,8 @@ def _speed_run(scene: Scene, out: Path, interpreted: bool) -> dict:
     scene_path.parent.mkdir(parents=True, exist_ok=True)
     scene_path.write_text(scene.to_toml())
     proc = subprocess.run([sys.executable, "-m", "granlmp.cli", "run", str(scene_path), "--engine",
-                           "reference", "--out", str(out), "--quiet"], env=env, capture_output=True,
+                           "reference", "--out", str(out), "--quiet", "--overwrite"], env=env,
+                          capture_output=True,
                           text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"speed run failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")
