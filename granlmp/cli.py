@@ -20,7 +20,8 @@ from pathlib import Path
 
 from analysis.closures import HydroError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
-from granlmp.rundir import PathError, RunDir, RunDirRefused, RunStopped, scene_digest
+from granlmp.checkpoint import scene_digest
+from granlmp.rundir import PathError, RunDir, RunDirRefused, RunStopped
 from granlmp.scene import SceneError, bytes_text, load_scene, parse_override
 from granlmp.workflows import commands
 

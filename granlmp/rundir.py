@@ -18,7 +18,6 @@ either: the command line takes them around the engine call.
 from __future__ import annotations
 
 import csv
-import hashlib
 import io
 import json
 import math
@@ -33,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from granlmp import __version__
+from granlmp.checkpoint import scene_digest
 from granlmp.paths import file_kind, read_regular_text
 from granlmp.scene import Scene, load_scene
 
@@ -383,11 +383,6 @@ def _read_json_object(path: Path) -> dict:
     if not isinstance(data, dict):
         raise PathError(f"{path}: not a JSON object")
     return data
-
-
-def scene_digest(scene: Scene) -> str:
-    """sha256 of the resolved scene's TOML (:meth:`Scene.to_toml`): the scene's identity."""
-    return hashlib.sha256(scene.to_toml().encode()).hexdigest()
 
 
 def _now_text() -> str:

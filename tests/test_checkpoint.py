@@ -134,6 +134,7 @@ def interrupted(tmp_path_factory):
     part = tmp_path_factory.mktemp("part")
     stopped = reference_sim.run_scene(_scene(), part, quiet=True, _stop_requested=lambda sim: sim.time > 17.3)
     assert stopped["status"] == "interrupted"
+    RunDir(part).write_manifest(_scene(), "reference")  # as `granlmp run` writes it when a run starts
     return whole, part
 
 

@@ -45,7 +45,8 @@ import pytest
 
 from granlmp.cli import main
 from granlmp.paths import DEFAULT_SCENE, INPUTS
-from granlmp.rundir import RunDir, scene_digest
+from granlmp.checkpoint import scene_digest
+from granlmp.rundir import RunDir
 from granlmp.scene import load_scene
 
 REPO = Path(__file__).resolve().parents[1]

@@ -18,7 +18,8 @@ import numpy as np
 from analysis import fits, hydro
 from analysis.closures import HydroError
 from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
-from granlmp.rundir import PathError, RunDir, check_output_path, scene_digest, write_json, write_text
+from granlmp.checkpoint import scene_digest
+from granlmp.rundir import PathError, RunDir, check_output_path, write_json, write_text
 from granlmp.workflows.rundata import run_profile
 
 #: Largest ``granlmp solve --grid``: the grid is only where the solution is written (the ODE

@@ -13,7 +13,8 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from granlmp.rundir import PathError, RunDir, scene_digest
+from granlmp.checkpoint import scene_digest
+from granlmp.rundir import PathError, RunDir
 from granlmp.scene import Scene, SceneError, load_scene
 
 
