@@ -40,7 +40,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 from analysis.blocks import NotComputedError
 from analysis.state import StateError, read_fields, read_state, state_array
@@ -51,6 +50,32 @@ ALPHA = 0.01
 EXTRA_LEVELS = 2
 #: fewest blocks an error is read from
 MIN_BLOCKS = 8
+#: scipy.stats.chi2.ppf(1 - ALPHA, df) for df = 1 .. 64 (a series of at most 2^64 samples has
+#: no more levels), written out so that a run need not import scipy.stats (tests check them)
+CHI2_QUANTILES = (
+    6.6348966010212145, 9.21034037197618, 11.344866730144373, 13.276704135987622,
+    15.08627246938899, 16.811893829770927, 18.475306906582357, 20.090235029663233,
+    21.665994333461924, 23.209251158954356, 24.724970311318277, 26.216967305535853,
+    27.68824961045705, 29.141237740672796, 30.57791416689249, 31.999926908815176,
+    33.40866360500461, 34.805305734705065, 36.19086912927004, 37.56623478662507, 38.93217268351607,
+    40.289360437593864, 41.638398118858476, 42.97982013935165, 44.31410489621915,
+    45.64168266628317, 46.962942124751436, 48.27823577031548, 49.58788447289881, 50.89218131151707,
+    52.19139483319193, 53.48577183623535, 54.77553976011035, 56.06090874778906, 57.3420734338592,
+    58.61921450168706, 59.89250004508689, 61.1620867636897, 62.4281210161849, 63.690739751564465,
+    64.9500713352112, 66.20623628399322, 67.45934792232582, 68.7095129693454, 69.95683206583814,
+    71.20140024831149, 72.44330737654823, 73.68263852010573, 74.91947430847816, 76.1538912490127,
+    77.38596201613736, 78.6157557150025, 79.84333812225145, 81.0687719062971, 82.29211682919967,
+    83.51342993198946, 84.73276570506393, 85.95017624510335, 87.16571139978757, 88.37941890144937,
+    89.59134449068712, 90.80153203083871, 92.01002361413214, 93.21685966023843,
+)
+
+
+def chi2_quantile(df: int) -> float:
+    """The chi-square quantile at 1 - ALPHA for ``df`` degrees of freedom."""
+    if ALPHA == 0.01 and 1 <= df <= len(CHI2_QUANTILES):
+        return CHI2_QUANTILES[df - 1]
+    from scipy import stats  # heavy to import: only for another ALPHA
+    return float(stats.chi2.ppf(1.0 - ALPHA, df))
 
 
 class Blocking:
@@ -98,6 +123,31 @@ class Blocking:
             if lv["n"] % 2:  # the first of a pair waits (it is the level's last value) for the second
                 return
             x = 0.5 * (previous + x)
+            k += 1
+
+    def update_many(self, values) -> None:
+        """Samples in order, shape (k, m): the same state, bit for bit, as k calls of :meth:`update`.
+
+        Each level takes its new values at once: the sums run over them in order (np.cumsum
+        adds one after the other, as the calls do), and the completed pairs go up a level.
+        """
+        x = np.array(values, dtype=float).reshape(-1, self.m)
+        k = 0
+        while len(x):
+            lv = self._level(k)
+            waiting = lv["last"] if lv["n"] % 2 else None  # the first of a pair, waiting for its second
+            earlier = x[:-1] if lv["last"] is None else np.concatenate([lv["last"][None, :], x[:-1]])
+            later = x[1:] if lv["last"] is None else x
+            for key, terms in (("s1", x), ("s2", x[:, :, None] * x[:, None, :]),
+                               ("lag", earlier[:, :, None] * later[:, None, :])):
+                lv[key] = np.cumsum(np.concatenate([lv[key][None], terms]), axis=0)[-1]
+            if lv["first"] is None:
+                lv["first"] = x[0].copy()
+            lv["last"] = x[-1].copy()
+            lv["n"] += len(x)
+            seq = x if waiting is None else np.concatenate([waiting[None, :], x])
+            pairs = len(seq) // 2
+            x = 0.5 * (seq[0:2 * pairs:2] + seq[1:2 * pairs:2])
             k += 1
 
     @property
@@ -182,7 +232,7 @@ class Blocking:
             terms.append(n * (lag / var) ** 2 if var > 0 else 0.0)
         tail = np.cumsum(terms[::-1])[::-1]  # M_j
         for j, k in enumerate(usable):
-            if tail[j] < stats.chi2.ppf(1.0 - ALPHA, len(usable) - j):
+            if tail[j] < chi2_quantile(len(usable) - j):
                 return k
         return -1
 

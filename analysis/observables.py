@@ -54,6 +54,10 @@ class ProfileObservable(BinnedState):
         self.acc = BlockAccumulator(self.QUANTITIES, (self.bins,), block_time, t_start, tag)
 
     def update(self, frame: Frame) -> None:
+        self.update_binned(self.binned(frame), frame.time)
+
+    def binned(self, frame: Frame) -> np.ndarray:
+        """The sums of one frame per bin, shape (len(QUANTITIES), bins): what :meth:`update` adds."""
         x = frame.positions[:, 0]
         vx, vy = frame.velocities[:, 0], frame.velocities[:, 1]
         idx = bin_index(x, self.length, self.bins)
@@ -72,7 +76,20 @@ class ProfileObservable(BinnedState):
         sums[7] = np.bincount(idx[plus], v2[plus], minlength=b)
         sums[8] = np.bincount(idx[minus], minlength=b)
         sums[9] = np.bincount(idx[minus], v2[minus], minlength=b)
-        self.acc.update(frame.time, sums)
+        return sums
+
+    def update_binned(self, sums: np.ndarray, time: float) -> None:
+        """Add sums already binned by an engine, of one frame or of several of one block.
+
+        Parameters
+        ----------
+        sums : ndarray, shape (len(QUANTITIES), bins)
+            Per bin: frames, disks, sum v_x^2, sum v_y^2, sum |v|, sum v_x, disks and sum v^2
+            with v_x > 0, the same with v_x < 0 (as :meth:`binned`).
+        time : float [time]
+            A time in the block the frames belong to.
+        """
+        self.acc.update(time, _checked(sums, (len(self.QUANTITIES), self.bins), "profile"))
 
     def merge(self, other: "ProfileObservable") -> "ProfileObservable":
         if not np.allclose(other.edges, self.edges):
@@ -113,6 +130,14 @@ class ProfileObservable(BinnedState):
         out["pressure_eos_err"] = p_blocks
         out["reachable_fraction"] = reachable_fraction(self.edges, self.length)
         return out
+
+
+def _checked(sums, shape: tuple, what: str) -> np.ndarray:
+    """``sums`` as a float array of ``shape``; ValueError naming ``what`` otherwise."""
+    sums = np.asarray(sums, dtype=float)
+    if sums.shape != shape:
+        raise ValueError(f"binned {what} sums have shape {sums.shape}, expected {shape}")
+    return sums
 
 
 def pressure_pressgen(rho, temperature):
@@ -198,6 +223,17 @@ class FlightObservable(BinnedState):
                              np.bincount(idx, lengths[sel], minlength=self.bins)])
             self.acc.update(t, sums)
 
+    def update_binned(self, sums: np.ndarray, time: float) -> None:
+        """Add flights already binned by an engine, all ending in the block of ``time``.
+
+        Parameters
+        ----------
+        sums : ndarray, shape (2, bins)
+            Per bin of the start x: the number of flights and the sum of their lengths [length].
+        time : float [time]
+        """
+        self.acc.update(time, _checked(sums, (2, self.bins), "flight"))
+
     def merge(self, other: "FlightObservable") -> "FlightObservable":
         self.acc.merge(other.acc)
         return self
@@ -243,6 +279,11 @@ class VelocityHistogramObservable:
                                         (len(self.centres),), block_time, t_start, tag)
 
     def update(self, frame: Frame) -> None:
+        self.update_binned(*self.binned(frame), frame.time)
+
+    def binned(self, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+        """The histograms and moments of one frame (what :meth:`update` adds): counts, shape
+        (2, slabs, n_bins + 2), and moments, shape (len(MOMENTS), slabs)."""
         x = frame.positions[:, 0]
         vx, vy = frame.velocities[:, 0], frame.velocities[:, 1]
         nb = len(self.v_edges) - 1
@@ -258,8 +299,24 @@ class VelocityHistogramObservable:
             a, bvy = vx[sel], vy[sel]
             mom[:, k] = (a.size, a.sum(), (a * a).sum(), (a ** 3).sum(), (bvy * bvy).sum(),
                          np.sqrt(a * a + bvy * bvy).sum())
-        self.acc.update(frame.time, sums)
-        self.moments.update(frame.time, mom)
+        return sums, mom
+
+    def update_binned(self, counts: np.ndarray, moments: np.ndarray, time: float) -> None:
+        """Add histograms and moments already binned by an engine (as :meth:`binned`, summed
+        over the frames of one block).
+
+        Parameters
+        ----------
+        counts : ndarray, shape (2, slabs, n_bins + 2)
+            Counts of v_x and v_y per slab and velocity bin; columns 0 and n_bins + 1 count
+            the values below -v_max and at or above v_max.
+        moments : ndarray, shape (len(MOMENTS), slabs)
+            Per slab: disks, sum v_x, sum v_x^2, sum v_x^3, sum v_y^2, sum |v|.
+        time : float [time]
+        """
+        slabs = len(self.centres)
+        self.acc.update(time, _checked(counts, (2, slabs, self.n_bins + 2), "histogram"))
+        self.moments.update(time, _checked(moments, (len(self.MOMENTS), slabs), "moment"))
 
     def merge(self, other: "VelocityHistogramObservable") -> "VelocityHistogramObservable":
         self.acc.merge(other.acc)

@@ -84,6 +84,47 @@ class SceneSampler:
             update = self.walls.update_cumulative if cumulative else self.walls.update
             update(time, duration, momenta, self.bulk_now)
 
+    def add_binned(self, time: float, profiles: np.ndarray | None, histograms=None, bulk=None, flights=None,
+                   stress=None) -> None:
+        """Sums already binned by an engine, of the frames (and flights, and collisions) of the
+        block of ``time`` [time]: what :meth:`sample`, :meth:`add_flights` and
+        :meth:`add_collisional_stress_bins` would have added for them.
+
+        Parameters
+        ----------
+        profiles : ndarray, shape (len(ProfileObservable.QUANTITIES), bins), or None (no frame)
+        histograms : (counts, moments), as :meth:`VelocityHistogramObservable.update_binned`
+        bulk : ndarray, shape (3, 1): frames, disks in the bulk, their sum of v^2
+        flights : ndarray, shape (2, bins): flights and their summed length per bin
+        stress : ndarray, shape (bins,): collisional transfer per bin
+        """
+        if profiles is not None:
+            self.profiles.update_binned(profiles, time)
+        if self.bulk is not None and bulk is not None:
+            self.bulk.update_binned(bulk, time)
+        if self.histograms is not None and histograms is not None:
+            self.histograms.update_binned(*histograms, time)
+        if self.flights is not None and flights is not None:
+            self.flights.update_binned(flights, time)
+        if stress is not None:
+            self.add_collisional_stress_bins(stress, time)
+
+    def add_series(self, times, duration: float, bulk_counts, bulk_v2, momenta, cumulative: bool = False) -> None:
+        """The per-sample series, F samples in order (their block sums go to :meth:`add_binned`):
+        the disks in the bulk and their sum of v^2 at each sample, shape (F,), and the momenta
+        received by (far wall, its middle half, side walls) in the ``duration`` [time] before
+        it, shape (F, 3) (with ``cumulative``, since the start of the sampling window).  The
+        same as :meth:`sample` and :meth:`add_wall_momentum` sample by sample."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        if not len(times):
+            return
+        bulk = np.full((len(times), 2), np.nan)
+        if self.bulk is not None:
+            bulk = np.column_stack(self.bulk.update_series(bulk_counts, bulk_v2))
+            self.bulk_now = (float(bulk[-1, 0]), float(bulk[-1, 1]))
+        if self.walls is not None:
+            self.walls.update_many(times, np.full(len(times), float(duration)), momenta, bulk, cumulative)
+
     def add_collisional_transfer(self, x_a: np.ndarray, x_b: np.ndarray, transfer: np.ndarray,
                                  time: float) -> None:
         """Collisions of the sampling window: centres' x and J |n_x| (see :mod:`analysis.stress`)."""

@@ -69,14 +69,37 @@ class BulkObservable:
 
     def update(self, frame: Frame) -> tuple[float, float]:
         """Add the frame; return its bulk density and rho T [energy/length^2]."""
+        count, v2 = self.binned(frame)
+        self.update_binned(np.array([[1.0], [count], [v2]]), frame.time)
+        rho, rho_t = self.update_series([count], [v2])
+        return float(rho[0]), float(rho_t[0])
+
+    def binned(self, frame: Frame) -> tuple[float, float]:
+        """The number of disks in the bulk and their sum of v^2 [energy] in one frame."""
         x, y = frame.positions[:, 0], frame.positions[:, 1]
         m = self.margin
         inside = (x >= m) & (x <= self.length - m) & (y >= m) & (y <= self.width - m)
         v = frame.velocities[inside]
-        count, v2 = float(inside.sum()), float((v * v).sum())
-        self.acc.update(frame.time, np.array([[1.0], [count], [v2]]))
-        self.series.setdefault(self.acc.tag, Blocking(2)).update([count, v2])
-        return (count / self.area, 0.5 * v2 / self.area) if self.area > 0 else (math.nan, math.nan)
+        return float(inside.sum()), float((v * v).sum())
+
+    def update_binned(self, sums: np.ndarray, time: float) -> None:
+        """Add block sums already made by an engine: frames, disks in the bulk and their sum of
+        v^2, shape (3, 1), of the frames of the block of ``time`` [time].  The per-frame series
+        the errors come from is :meth:`update_series`."""
+        sums = np.asarray(sums, dtype=float)
+        if sums.shape != (3, 1):
+            raise ValueError(f"binned bulk sums have shape {sums.shape}, expected (3, 1)")
+        self.acc.update(time, sums)
+
+    def update_series(self, counts, v2) -> tuple[np.ndarray, np.ndarray]:
+        """Add frames, in order, to this run's series: disks in the bulk and their sum of v^2,
+        each shape (F,); return each frame's bulk density [1/length^2] and rho T
+        [energy/length^2] (NaN without a bulk)."""
+        counts, v2 = np.asarray(counts, dtype=float), np.asarray(v2, dtype=float)
+        self.series.setdefault(self.acc.tag, Blocking(2)).update_many(np.column_stack([counts, v2]))
+        if self.area > 0:
+            return counts / self.area, 0.5 * v2 / self.area
+        return np.full(counts.shape, math.nan), np.full(counts.shape, math.nan)
 
     def merge(self, other: "BulkObservable") -> "BulkObservable":
         _merge_series(self.series, other.series)
@@ -174,6 +197,36 @@ class WallObservable:
         momenta = np.asarray(momenta, dtype=float)
         self.update(time, duration, momenta - self.last, bulk)
         self.last = momenta.copy()
+
+    def update_many(self, times, durations, momenta, bulk, cumulative: bool = False) -> None:
+        """As :meth:`update` (or :meth:`update_cumulative`) for F intervals in order, with the same
+        sums bit for bit.
+
+        Parameters
+        ----------
+        times, durations : ndarray, shape (F,) [time]
+        momenta : ndarray, shape (F, 3) [momentum]
+        bulk : ndarray, shape (F, 2): (rho, rho T) of the frame at the end of each interval
+        cumulative : bool
+            ``momenta`` summed since the start of the sampling window.
+        """
+        durations = np.asarray(durations, dtype=float).reshape(-1)
+        momenta = np.asarray(momenta, dtype=float).reshape(len(durations), len(self.WALLS))
+        bulk = np.asarray(bulk, dtype=float).reshape(len(durations), 2)
+        if not len(durations):
+            return
+        if not np.all(durations > 0):
+            raise ValueError(f"durations must be > 0, got {durations[~(durations > 0)][0]!r}")
+        if cumulative:
+            received = np.diff(np.concatenate([self.last[None, :], momenta]), axis=0)
+            self.last = momenta[-1].copy()
+        else:
+            received = momenta
+        series = self.series.setdefault(self.tag, Blocking(len(self.WALLS) + 2))
+        series.update_many(np.concatenate([received / (self.spans[None, :] * durations[:, None]), bulk], axis=1))
+        # running sums in the order of the intervals, as the calls of update add them
+        self.total_momentum = np.cumsum(np.concatenate([self.total_momentum[None, :], received]), axis=0)[-1]
+        self.total_duration = float(np.cumsum(np.concatenate([[self.total_duration], durations]))[-1])
 
     def merge(self, other: "WallObservable") -> "WallObservable":
         if not np.array_equal(other.spans, self.spans):

@@ -18,7 +18,6 @@ from analysis.closures import HydroError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
 from granlmp.rundir import RunStopped
 from granlmp.scene import SceneError, load_scene, parse_override
-from granlmp.workflows import commands
 
 ENGINES = ("reference", "lammps")
 
@@ -77,10 +76,12 @@ def cmd_check(args) -> int:
 
 
 def cmd_solve(args) -> int:
+    from granlmp.workflows import commands
     return commands.solve_main(args)
 
 
 def cmd_fit(args) -> int:
+    from granlmp.workflows import commands
     return commands.fit_main(args)
 
 
@@ -129,7 +130,9 @@ def _count(text: str) -> int:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser; ``command``, the subcommand to be parsed (None: any), spares the others the
+    options that need granlmp.workflows.commands (it imports scipy)."""
     parser = argparse.ArgumentParser(
         prog="granlmp",
         description="Granular hydrodynamics in 2D: the exact event-driven model, LAMMPS, and the "
@@ -153,11 +156,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("solve", help="solve the hydrodynamic density equation (eq. zgen) to CSV")
-    commands.add_solve_arguments(p)
+    if command in (None, "solve"):
+        from granlmp.workflows import commands
+        commands.add_solve_arguments(p)
     p.set_defaults(func=cmd_solve)
 
     p = sub.add_parser("fit", help="fit gamma and alpha to run directories")
-    commands.add_fit_arguments(p)
+    if command in (None, "fit"):
+        from granlmp.workflows import commands
+        commands.add_fit_arguments(p)
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("analyse", help="profiles of a run directory from a LAMMPS dump alone")
@@ -205,7 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(next((a for a in argv if not a.startswith("-")), None))
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -1,13 +1,15 @@
-"""The run driver: a scene in, a run directory out (DESIGN.md, "Run directory contract").
+"""The run driver: a scene in, a run directory out (README.md, "Run directory").
 
 :func:`run_scene` advances a :class:`~reference_sim.simulation.Simulation` from
 stop to stop.  Stops are the union of the time-series grid (every
 ``sample_interval`` from t = 0), the sample grid (``equilibration_time + k
 sample_interval``, k = 1..n_samples), the trajectory grid, the start of the
-sampling window and the end.  Between stops the kernel runs in chunks of
-events, so that a signal, the progress line and the periodic checkpoint are
-served within a fraction of a second; the chunking never changes the
-trajectory.
+sampling window and the end.  The stops run in compiled code
+(:mod:`reference_sim.sampling`: time-series rows and samples binned into block
+sums); the driver takes over in chunks of events, so that a signal, the
+progress line and the periodic checkpoint are served within a fraction of a
+second, and at the stops that need it (the start of the sampling window, a
+trajectory frame).  The chunking never changes the trajectory.
 
 Counters are cumulative since t = 0; the summary's window quantities are the
 differences from their values at the start of the sampling window.
@@ -34,13 +36,15 @@ from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, w
 from granlmp.placement import initial_state
 from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter
 from granlmp.scene import Scene
-from reference_sim import core
+from reference_sim import core, sampling
+from reference_sim.sampling import StopLoop
 from reference_sim.simulation import JIT_ENABLED, Simulation
 
 ENGINE_NAME = "reference"
 ENGINE_VERSION = "0.1.0"
-#: Version of the checkpoint's state (:meth:`_Run.checkpoint_state`); 1 was a pickle.
-CHECKPOINT_VERSION = 2
+#: Version of the checkpoint's state (:meth:`_Run.checkpoint_state`); 1 was a pickle, 2 had
+#: no block sums of the stop loop.
+CHECKPOINT_VERSION = 3
 #: LAMMPS dumps need integer steps: a frame at time t is written as step round(t / DUMP_TIME_UNIT).
 DUMP_TIME_UNIT = 1.0e-3
 #: Wall seconds between progress lines and between periodic checkpoints.
@@ -48,6 +52,8 @@ PROGRESS_SECONDS = 2.0
 CHECKPOINT_SECONDS = 300.0
 #: Wall seconds one kernel call should take (the chunk adapts to the event rate).
 CHUNK_SECONDS = 0.2
+#: the walls' cumulative momentum counters, in the order of the sampler's WallObservable
+WALL_MOMENTA = ("momentum_far_wall", "momentum_far_wall_mid", "momentum_side_walls")
 
 
 class RunError(RunStopped):
@@ -67,25 +73,31 @@ def stop_schedule(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     run = scene.run
     total = scene.total_time
     dt = run.sample_interval
-    stops: dict[int, tuple[float, int]] = {}
-
-    def add(t: float, flag: int) -> None:
-        k = round(t * 1e9)  # times equal to 1e-9 are one stop
-        t0, f0 = stops.get(k, (t, 0))
-        stops[k] = (t0, f0 | flag)
-
-    for k in range(int(math.floor(total / dt + 1e-9)) + 1):
-        add(k * dt, 1)
-    for k in range(1, scene.n_samples + 1):
-        add(scene.sample_time(k), 2)
+    parts = [(np.arange(int(math.floor(total / dt + 1e-9)) + 1) * dt, 1),
+             (np.array([scene.sample_time(k) for k in range(1, scene.n_samples + 1)]), 2)]
     if scene.measure.trajectory_interval > 0:
         ti = scene.measure.trajectory_interval
-        for k in range(int(math.floor(total / ti + 1e-9)) + 1):
-            add(k * ti, 4)
-    add(run.equilibration_time, 8)
-    add(total, 16)
-    keys = sorted(stops)
-    return (np.array([stops[k][0] for k in keys]), np.array([stops[k][1] for k in keys], dtype=np.int64))
+        parts.append((np.arange(int(math.floor(total / ti + 1e-9)) + 1) * ti, 4))
+    parts += [(np.array([run.equilibration_time]), 8), (np.array([total]), 16)]
+    times = np.concatenate([t for t, _ in parts])
+    flags = np.concatenate([np.full(len(t), f, dtype=np.int64) for t, f in parts])
+    # times equal to 1e-9 are one stop, at the time of its first entry, with every flag
+    keys, first, which = np.unique(np.round(times * 1e9), return_index=True, return_inverse=True)
+    merged = np.zeros(len(keys), dtype=np.int64)
+    np.bitwise_or.at(merged, which.reshape(-1), flags)
+    return times[first], merged
+
+
+class _Timeseries(TimeseriesWriter):
+    """timeseries.csv, taking many rows at once: the text of :meth:`TimeseriesWriter.write`, one
+    flush per call."""
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        """Rows of (time, temperature, kinetic energy, collisions, injected, dissipated), shape (k, 6)."""
+        if len(rows):
+            self._fh.write("".join(f"{t!r},{temp!r},{ke!r},{int(c)},{inj!r},{dis!r}\n"
+                                   for t, temp, ke, c, inj, dis in rows.tolist()))
+            self._fh.flush()
 
 
 # ----- the run -----------------------------------------------------------------
@@ -93,11 +105,13 @@ class _Run:
     """One run directory being written (fresh or resumed)."""
 
     def __init__(self, scene: Scene, out_dir, *, resume: bool, quiet: bool, debug_overlaps: bool):
+        start = _time.perf_counter()
         self.rd = RunDir(out_dir)
         self.quiet = quiet
         if resume:
-            self._load_checkpoint()
+            ck = self._load_checkpoint()
         else:
+            ck = None
             self.scene = scene
             self.rd.create()
             self.rd.write_scene(scene)
@@ -115,8 +129,14 @@ class _Run:
         if resume and not (0 <= self.stop_index <= len(self.times) and self.traj_offset >= 0):
             raise RunError(f"cannot resume from {self.rd.path}: checkpoint keys 'stop_index', "
                            "'trajectory_offset' out of range")
-        self.ts_writer = TimeseriesWriter(self.rd.timeseries_file,
-                                          resume_after=self.last_stop_time if resume else None)
+        self.loop = StopLoop(self.sim, self.sampler, self.times, self.flags, self.stop_index)
+        if ck is not None:
+            try:
+                self.loop.restore(ck["stop_loop"])
+            except StateError as err:
+                raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
+        self.loop.warm_up()  # the compiled loop loaded before the clock of the run starts
+        self.ts_writer = _Timeseries(self.rd.timeseries_file, resume_after=self.last_stop_time if resume else None)
         self.traj = None
         if self.scene.measure.trajectory_interval > 0:
             path = self.rd.trajectory_file
@@ -127,11 +147,13 @@ class _Run:
             else:
                 self.traj = open(path, "wb")
                 self.traj_offset = 0
+        self.setup_seconds = _time.perf_counter() - start
+        self.checkpoint_seconds = 0.0
 
     # ----- checkpoint ----------------------------------------------------------
-    def _load_checkpoint(self) -> None:
+    def _load_checkpoint(self) -> dict:
         """The run's state from ``checkpoint.npz`` (:mod:`granlmp.checkpoint`): data only,
-        checked against the engine, the version, the scene and its checksum."""
+        checked against the engine, the version, the scene and its checksum; returns it."""
         try:
             self.scene = self.rd.read_scene()
         except OSError as err:
@@ -140,9 +162,9 @@ class _Run:
             ck = read_checkpoint(self.rd.checkpoint_file, engine=ENGINE_NAME, version=CHECKPOINT_VERSION,
                                  scene_sha256=scene_digest(self.scene))
             read_state(ck, "checkpoint", CHECKPOINT_VERSION, {
-                "simulation": dict, "sampler": dict, "stop_index": int, "last_stop_time": float,
-                "window_start": (dict, type(None)), "wall_time_s": float, "kernel_seconds": float,
-                "trajectory_offset": int})
+                "simulation": dict, "sampler": dict, "stop_loop": dict, "stop_index": int,
+                "last_stop_time": float, "window_start": (dict, type(None)), "wall_time_s": float,
+                "kernel_seconds": float, "trajectory_offset": int})
             self.sim = Simulation.restore(self.scene, ck["simulation"])
             self.sampler = SceneSampler.from_state(ck["sampler"])
             if ck["window_start"] is not None:
@@ -157,97 +179,94 @@ class _Run:
         self.kernel_seconds = float(ck["kernel_seconds"])
         self.traj_offset = ck["trajectory_offset"]
         self.status_reason = None
+        return ck
 
     def checkpoint_state(self, wall_time: float) -> dict:
-        """The run's state as plain data: the simulation's snapshot, the sampler's state, where
-        the run is in its stops, the counters at the start of the sampling window, the time
-        spent and the trajectory file's length."""
+        """The run's state as plain data: the simulation's snapshot, the sampler's state, the
+        stop loop's block sums not yet handed to the sampler, where the run is in its stops,
+        the counters at the start of the sampling window, the time spent and the trajectory
+        file's length."""
         return {"version": CHECKPOINT_VERSION, "simulation": self.sim.snapshot(),
-                "sampler": self.sampler.state(), "stop_index": self.stop_index,
+                "sampler": self.sampler.state(), "stop_loop": self.loop.state(), "stop_index": self.stop_index,
                 "last_stop_time": float(self.last_stop_time), "window_start": self.window_start,
                 "wall_time_s": float(wall_time), "kernel_seconds": float(self.kernel_seconds),
                 "trajectory_offset": self.traj_offset}
 
     def write_checkpoint(self, wall_time: float) -> None:
+        start = _time.perf_counter()
         write_checkpoint(self.rd.checkpoint_file, self.checkpoint_state(wall_time), engine=ENGINE_NAME,
                          version=CHECKPOINT_VERSION, scene_sha256=scene_digest(self.scene))
+        self.checkpoint_seconds += _time.perf_counter() - start
 
-    # ----- stop actions ----------------------------------------------------------
-    def flush_flights(self) -> None:
-        start_x, lengths, end_t = self.sim.take_flights()
-        if len(start_x) == 0:
-            return
-        self.sampler.add_flights(start_x, lengths, end_t)  # each flight in its end time's block
+    # ----- the interpreter's part of the stops -------------------------------------------
+    def take_rows(self) -> None:
+        """The loop's buffered time-series rows to timeseries.csv, its series rows to the sampler."""
+        self.ts_writer.write_rows(self.loop.take_timeseries())
+        self.loop.feed_series(self.sampler, self.scene.run.sample_interval)
 
-    def at_stop(self, t: float, flags: int) -> None:
-        sim = self.sim
-        c = sim.counters()  # the kernel is stopped: the same at every action below
+    def python_stop(self) -> None:
+        """The stop the loop is at, whose flags need the interpreter: the start of the sampling
+        window (bit 8), then the compiled actions (bits 1, 2), then a trajectory frame (bit 4)."""
+        sim, k = self.sim, self.loop.stop_index
+        t, flags = float(self.times[k]), int(self.flags[k])
         if flags & 8:
-            self.window_start = dict(c, time=t)
-        if flags & 1:
-            ke = sim.kinetic_energy()
-            self.ts_writer.write(t, ke / sim.n, ke, c["collisions"], c["energy_injected"],
-                                 c["energy_dissipated"])
-        if flags & (2 | 4):
+            self.window_start = dict(sim.counters(), time=t)
+            self.loop.set_window([self.window_start[key] for key in WALL_MOMENTA])
+        self.loop.stop_actions(flags, t)
+        if flags & 4:
             frame = Frame(time=t, length=self.scene.system.length, width=self.scene.system.width,
                           positions=sim.positions_at(t), velocities=sim.velocities())
-            if flags & 2:
-                self.sampler.sample(frame)
-                self.sampler.add_collisional_stress_bins(sim.take_stress(), t)
-                w0 = self.window_start
-                self.sampler.add_wall_momentum(
-                    t, self.scene.run.sample_interval,
-                    [c[k] - w0[k] for k in ("momentum_far_wall", "momentum_far_wall_mid", "momentum_side_walls")],
-                    cumulative=True)
-            if flags & 4:
-                self.traj_offset += write_dump_frame(self.traj, frame)
+            self.traj_offset += write_dump_frame(self.traj, frame)
+        self.loop.stop_index = k + 1
 
     # ----- main loop -------------------------------------------------------------
-    def run(self, stop_requested) -> str:
-        """Advance to the end or until ``stop_requested()``; return 'complete' or 'interrupted'."""
-        sim = self.sim
+    def run(self, stop_requested, every_stop: bool = False) -> str:
+        """Advance to the end or until ``stop_requested()``; return 'complete' or 'interrupted'.
+
+        ``stop_requested`` is asked at least every CHUNK_SECONDS, and with ``every_stop`` after
+        every stop."""
+        sim, loop = self.sim, self.loop
         start = _time.perf_counter()
         last_progress = last_ckpt = start
         chunk = 20_000
         c_start = sim.counters()["collisions"]
         total = self.scene.total_time
-        while self.stop_index < len(self.times):
-            t_stop = float(self.times[self.stop_index])
-            while True:
-                t_call = _time.perf_counter()
-                code = sim.advance(t_stop, chunk)
-                spent = _time.perf_counter() - t_call
-                self.kernel_seconds += spent
-                if code == core.FLUSH_FLIGHTS:
-                    self.flush_flights()
-                    continue
-                if code == core.WATCHDOG:
-                    self.flush_flights()
-                    self.status_reason = "watchdog"
-                    return "interrupted"
-                if code == core.MAX_EVENTS:
-                    # aim at CHUNK_SECONDS per call, within [1e3, 1e7] events
-                    chunk = int(min(max(chunk * CHUNK_SECONDS / max(spent, 1e-4), 1e3), 1e7))
-                now = _time.perf_counter()
-                if not self.quiet and now - last_progress > PROGRESS_SECONDS:
-                    rate = (sim.counters()["collisions"] - c_start) / (now - start)
-                    self.progress(sim.time, total, rate)
-                    last_progress = now
-                if stop_requested():
-                    self.flush_flights()
-                    self.status_reason = "signal"
-                    return "interrupted"
-                if now - last_ckpt > CHECKPOINT_SECONDS:
-                    self.flush_flights()
-                    self.write_checkpoint(self.wall_time_before + now - start)
-                    last_ckpt = now
-                if code == core.DONE:
-                    break
-            self.flush_flights()
-            self.at_stop(t_stop, int(self.flags[self.stop_index]))
-            self.last_stop_time = t_stop
-            self.stop_index += 1
-        return "complete"
+        status = None
+        while status is None:
+            t_call = _time.perf_counter()
+            code = loop.run(chunk, 1 if every_stop else 0)
+            spent = _time.perf_counter() - t_call
+            self.kernel_seconds += spent
+            if code == sampling.PYTHON_STOP:
+                self.python_stop()
+            elif code == core.WATCHDOG:
+                self.status_reason = "watchdog"
+                status = "interrupted"
+            elif code == core.MAX_EVENTS:
+                # aim at CHUNK_SECONDS per call, within [1e3, 1e7] events
+                chunk = int(min(max(chunk * CHUNK_SECONDS / max(spent, 1e-4), 1e3), 1e7))
+            self.take_rows()
+            self._sync_stops()
+            if code == sampling.ALL_DONE:
+                return "complete"
+            now = _time.perf_counter()
+            if not self.quiet and now - last_progress > PROGRESS_SECONDS:
+                rate = (sim.counters()["collisions"] - c_start) / (now - start)
+                self.progress(sim.time, total, rate)
+                last_progress = now
+            if status is None and stop_requested():
+                self.status_reason = "signal"
+                status = "interrupted"
+            if status is None and now - last_ckpt > CHECKPOINT_SECONDS:
+                self.write_checkpoint(self.wall_time_before + now - start)
+                last_ckpt = _time.perf_counter()
+        return status
+
+    def _sync_stops(self) -> None:
+        """The stop index and the time of the last stop done, from the loop."""
+        self.stop_index = self.loop.stop_index
+        if self.stop_index > 0:
+            self.last_stop_time = float(self.times[self.stop_index - 1])
 
     def progress(self, t: float, total: float, rate: float) -> None:
         elapsed_rate = None
@@ -304,10 +323,15 @@ class _Run:
             "pressure_side_walls_mid": p_side_mid,
             "collisions_per_second": c["collisions"] / wall_time if wall_time > 0 else math.nan,
             "events_per_second": c["events"] / wall_time if wall_time > 0 else math.nan,
-            # the same over the time spent in the event loop only (no sampling, no output)
+            # the same over the time spent in the compiled loop only (events and the stops'
+            # compiled sampling; no output)
             "kernel_seconds": self.kernel_seconds,
             "kernel_collisions_per_second": (c["collisions"] / self.kernel_seconds
                                              if self.kernel_seconds > 0 else math.nan),
+            # this process's time before the loop (placement, the compiled code loaded) and
+            # writing checkpoints (inside wall_time_s) and outputs (after it)
+            "setup_seconds": self.setup_seconds,
+            "checkpoint_seconds": self.checkpoint_seconds,
             "tc": scene.reference.tc,
             "tc_collisions": c["tc_collisions"],
             "tc_collisions_sampled": window("tc_collisions"),
@@ -331,6 +355,9 @@ class _Run:
         return out
 
     def write_results(self, status: str, wall_time: float) -> dict:
+        start = _time.perf_counter()
+        self.take_rows()
+        self.loop.hand_over(self.sampler)
         self.ts_writer.close()
         if self.traj is not None:
             self.traj.close()
@@ -348,8 +375,10 @@ class _Run:
         self.write_checkpoint(wall_time)
         summary = self.summary(status, wall_time)
         summary.update(self.sampler.scalars())
-        self.rd.write_summary(summary, steady_state_fields(
-            self.rd.read_timeseries(), self.scene.run.equilibration_time, self.scene.run.blocks))
+        steady = steady_state_fields(self.rd.read_timeseries(), self.scene.run.equilibration_time,
+                                     self.scene.run.blocks)
+        summary["output_seconds"] = _time.perf_counter() - start
+        self.rd.write_summary(summary, steady)
         return summary
 
 
@@ -434,7 +463,7 @@ def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool
 
     start = _time.perf_counter()
     try:
-        status = run.run(stop_requested)
+        status = run.run(stop_requested, every_stop=_stop_requested is not None)
         wall = run.wall_time_before + _time.perf_counter() - start
         summary = run.write_results(status, wall)
     finally:

@@ -201,15 +201,26 @@ class Simulation:
     # ----- kernel -------------------------------------------------------------
     def advance(self, t_stop: float, max_events: int) -> int:
         """Run the kernel; refill randoms itself; return DONE, MAX_EVENTS, WATCHDOG or FLUSH_FLIGHTS."""
+        return self.call(core.advance, float(t_stop), int(max_events))
+
+    def call(self, kernel, *extra) -> int:
+        """``kernel(*arrays, *extra)``: a compiled function of the kernel's arrays (in the order of
+        :func:`reference_sim.core.advance`) and more; refill randoms itself while it returns
+        NEED_RANDOM, and return its code."""
         st = self._state
         args = [st[k] for k in _KERNEL_ORDER]
         while True:
             with np.errstate(all="ignore"):
-                code = core.advance(*args, float(t_stop), int(max_events))
+                code = kernel(*args, *extra)
             if code != core.NEED_RANDOM:
                 return code
             self._refill()
             args[_KERNEL_ORDER.index("urand")] = st["urand"]
+
+    def kernel_arrays(self) -> dict:
+        """The kernel's arrays by name (numpy arrays when compiled, lists in the interpreter): the
+        same objects the kernels change."""
+        return self._state
 
     def _refill(self) -> None:
         """Keep the unread uniforms, append fresh ones: the stream is read in order, whatever the chunking."""
