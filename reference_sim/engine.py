@@ -121,7 +121,7 @@ class _Run:
             self.stop_index = 0
             self.last_stop_time = -math.inf
             self.window_start: dict | None = None
-            self.wall_time_before = 0.0
+            self.wall_time_before = self.cpu_time_before = 0.0
             self.kernel_seconds = 0.0
             self.traj_offset = 0
             self.status_reason = None
@@ -164,7 +164,7 @@ class _Run:
             read_state(ck, "checkpoint", CHECKPOINT_VERSION, {
                 "simulation": dict, "sampler": dict, "stop_loop": dict, "stop_index": int,
                 "last_stop_time": float, "window_start": (dict, type(None)), "wall_time_s": float,
-                "kernel_seconds": float, "trajectory_offset": int})
+                "cpu_time_s": float, "kernel_seconds": float, "trajectory_offset": int})
             self.sim = Simulation.restore(self.scene, ck["simulation"])
             self.sampler = SceneSampler.from_state(ck["sampler"])
             if ck["window_start"] is not None:
@@ -176,12 +176,13 @@ class _Run:
         self.last_stop_time = float(ck["last_stop_time"])
         self.window_start = ck["window_start"]
         self.wall_time_before = float(ck["wall_time_s"])
+        self.cpu_time_before = float(ck["cpu_time_s"])
         self.kernel_seconds = float(ck["kernel_seconds"])
         self.traj_offset = ck["trajectory_offset"]
         self.status_reason = None
         return ck
 
-    def checkpoint_state(self, wall_time: float) -> dict:
+    def checkpoint_state(self, wall_time: float, cpu_time: float) -> dict:
         """The run's state as plain data: the simulation's snapshot, the sampler's state, the
         stop loop's block sums not yet handed to the sampler, where the run is in its stops,
         the counters at the start of the sampling window, the time spent and the trajectory
@@ -189,12 +190,13 @@ class _Run:
         return {"version": CHECKPOINT_VERSION, "simulation": self.sim.snapshot(),
                 "sampler": self.sampler.state(), "stop_loop": self.loop.state(), "stop_index": self.stop_index,
                 "last_stop_time": float(self.last_stop_time), "window_start": self.window_start,
-                "wall_time_s": float(wall_time), "kernel_seconds": float(self.kernel_seconds),
+                "wall_time_s": float(wall_time), "cpu_time_s": float(cpu_time),
+                "kernel_seconds": float(self.kernel_seconds),
                 "trajectory_offset": self.traj_offset}
 
-    def write_checkpoint(self, wall_time: float) -> None:
+    def write_checkpoint(self, wall_time: float, cpu_time: float) -> None:
         start = _time.perf_counter()
-        write_checkpoint(self.rd.checkpoint_file, self.checkpoint_state(wall_time), engine=ENGINE_NAME,
+        write_checkpoint(self.rd.checkpoint_file, self.checkpoint_state(wall_time, cpu_time), engine=ENGINE_NAME,
                          version=CHECKPOINT_VERSION, scene_sha256=scene_digest(self.scene))
         self.checkpoint_seconds += _time.perf_counter() - start
 
@@ -226,7 +228,8 @@ class _Run:
         ``stop_requested`` is asked at least every CHUNK_SECONDS, and with ``every_stop`` after
         every stop."""
         sim, loop = self.sim, self.loop
-        start = _time.perf_counter()
+        self._clock = (_time.perf_counter(), _time.process_time())
+        start = self._clock[0]
         last_progress = last_ckpt = start
         chunk = 20_000
         c_start = sim.counters()["collisions"]
@@ -258,9 +261,15 @@ class _Run:
                 self.status_reason = "signal"
                 status = "interrupted"
             if status is None and now - last_ckpt > CHECKPOINT_SECONDS:
-                self.write_checkpoint(self.wall_time_before + now - start)
+                self.write_checkpoint(*self.elapsed())
                 last_ckpt = _time.perf_counter()
         return status
+
+    def elapsed(self) -> tuple[float, float]:
+        """Wall and CPU seconds [s] of the run loop, through every segment of the run."""
+        wall, cpu = self._clock
+        return (self.wall_time_before + _time.perf_counter() - wall,
+                self.cpu_time_before + _time.process_time() - cpu)
 
     def _sync_stops(self) -> None:
         """The stop index and the time of the last stop done, from the loop."""
@@ -282,7 +291,7 @@ class _Run:
         print(line, file=sys.stderr, flush=True)
 
     # ----- outputs ---------------------------------------------------------------
-    def summary(self, status: str, wall_time: float) -> dict:
+    def summary(self, status: str, wall_time: float, cpu_time: float) -> dict:
         sim, scene = self.sim, self.scene
         c = sim.counters()
         t_now = float(self.times[self.stop_index - 1]) if status == "complete" else sim.time
@@ -323,6 +332,10 @@ class _Run:
             "pressure_side_walls_mid": p_side_mid,
             "collisions_per_second": c["collisions"] / wall_time if wall_time > 0 else math.nan,
             "events_per_second": c["events"] / wall_time if wall_time > 0 else math.nan,
+            # the same per CPU second of the run loop (on a loaded machine, the wall clock also
+            # measures the load)
+            "cpu_time_s": cpu_time,
+            "collisions_per_cpu_second": c["collisions"] / cpu_time if cpu_time > 0 else math.nan,
             # the same over the time spent in the compiled loop only (events and the stops'
             # compiled sampling; no output)
             "kernel_seconds": self.kernel_seconds,
@@ -354,7 +367,7 @@ class _Run:
             out["trajectory_time_unit"] = DUMP_TIME_UNIT
         return out
 
-    def write_results(self, status: str, wall_time: float) -> dict:
+    def write_results(self, status: str, wall_time: float, cpu_time: float) -> dict:
         start = _time.perf_counter()
         self.take_rows()
         self.loop.hand_over(self.sampler)
@@ -372,8 +385,8 @@ class _Run:
                 arrays = None
             if arrays is not None:
                 self.rd.write_histograms(arrays)
-        self.write_checkpoint(wall_time)
-        summary = self.summary(status, wall_time)
+        self.write_checkpoint(wall_time, cpu_time)
+        summary = self.summary(status, wall_time, cpu_time)
         summary.update(self.sampler.scalars())
         steady = steady_state_fields(self.rd.read_timeseries(), self.scene.run.equilibration_time,
                                      self.scene.run.blocks)
@@ -461,11 +474,9 @@ def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool
     def stop_requested() -> bool:
         return bool(received) or (_stop_requested is not None and _stop_requested(run.sim))
 
-    start = _time.perf_counter()
     try:
         status = run.run(stop_requested, every_stop=_stop_requested is not None)
-        wall = run.wall_time_before + _time.perf_counter() - start
-        summary = run.write_results(status, wall)
+        summary = run.write_results(status, *run.elapsed())
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)

@@ -26,7 +26,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: summary entries that depend on the wall clock or the execution mode
 WALL_CLOCK_KEYS = {"wall_time_s", "collisions_per_second", "events_per_second", "engine_version",
                    "compiled", "kernel_seconds", "kernel_collisions_per_second", "setup_seconds",
-                   "checkpoint_seconds", "output_seconds"}
+                   "checkpoint_seconds", "output_seconds", "cpu_time_s", "collisions_per_cpu_second"}
 
 
 def scene_dict(n=120, length=20.0, width=12.0, restitution=0.9, total=40.0, **tables):
