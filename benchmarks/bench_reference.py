@@ -1,4 +1,4 @@
-"""Benchmark of the event-driven reference engine (see reference_sim/bench.py).
+"""Benchmark of the event-driven reference engine (see benchmarks/reference.py).
 
     python benchmarks/bench_reference.py [--sizes 1000 10000 100000] [--out FILE.json]
     python benchmarks/bench_reference.py --tc-scan      # the measurement behind the default tc

@@ -303,12 +303,13 @@ def real_run(scene_file: Path, out_dir: Path) -> dict:
     return {"process_wall_s": wall, "process_cpu_s": cpu, **{k: s[k] for k in keys}}
 
 
-def start_up() -> dict:
+def start_up(repeat: int = 3) -> dict:
     """Interpreter start alone, and with the imports of ``granlmp run`` (granlmp.cli, reference_sim,
-    the observables) [s]; the heavy modules a run loads, after a real run of a tiny scene."""
+    the observables) [s], each the fastest of ``repeat``; the heavy modules a run loads, after a
+    real run of a tiny scene."""
     repo = Path(__file__).resolve().parents[1]
-    bare = min(_child(["-c", "pass"], repo)[0] for _ in range(3))
-    imports = min(_child(["-c", "import granlmp.cli, reference_sim"], repo)[0] for _ in range(3))
+    bare = min(_child(["-c", "pass"], repo)[0] for _ in range(repeat))
+    imports = min(_child(["-c", "import granlmp.cli, reference_sim"], repo)[0] for _ in range(repeat))
     with tempfile.TemporaryDirectory() as tmp:
         code = ("import sys, json\nfrom granlmp import cli\n"
                 f"cli.main(['run', {str(DEFAULT_SCENE)!r}, '--quiet', '--out', {tmp + '/run'!r}, "
@@ -323,7 +324,7 @@ def run_speed(args) -> dict:
     """Each scene's kernel rate and ``granlmp run`` rate, measured alternately ``--run-repeat``
     times; medians, and where the process's time goes."""
     report = {"machine_before": machine(), "run_repeat": args.run_repeat, "time_scale": args.run_time_scale,
-              "start_up": start_up(), "scenes": {}}
+              "start_up": start_up(args.run_repeat), "scenes": {}}
     scenes = {"n1000": run_speed_scene(args.run_time_scale), "demo": scaled(load_scene(DEFAULT_SCENE),
                                                                              args.run_time_scale)}
     with tempfile.TemporaryDirectory() as tmp:

@@ -386,3 +386,90 @@ def test_blocking_joins_no_two_filled_series():
         a.merge(b)
     with pytest.raises(NotComputedError):
         Blocking(2).results()
+
+
+# ----- batches and pre-binned sums: the same state as the updates they stand for -------------
+@pytest.mark.parametrize("m", [1, 2, 5])
+def test_blocking_update_many_is_bit_identical_to_updates(m):
+    # values over six decades, so that a sum in another order would differ in its last bits
+    rng = np.random.default_rng(m)
+    values = rng.standard_normal((1001, m)) * 10.0 ** rng.uniform(-3, 3, (1001, 1))
+    one = Blocking(m)
+    for v in values:
+        one.update(v)
+    for splits in ([1001], [1, 2, 3, 500, 495], [7] * 143):
+        batch, i = Blocking(m), 0
+        for k in splits:
+            batch.update_many(values[i:i + k])
+            i += k
+        _assert_identical(batch.state(), one.state(), f"state, batches {splits[:3]}")
+
+
+def test_wall_update_many_is_bit_identical_to_updates():
+    rng = np.random.default_rng(3)
+    momenta = np.cumsum(rng.exponential(1.0, (60, 3)) * 10.0 ** rng.uniform(-2, 2, (60, 1)), axis=0)
+    bulk = rng.uniform(0.1, 0.5, (60, 2))
+    durations = rng.uniform(0.5, 1.5, 60)
+    one, batch = WallObservable(L, W, 2), WallObservable(L, W, 2)
+    for k in range(60):
+        one.update_cumulative(float(k), durations[k], momenta[k], bulk[k])
+    batch.update_many(np.arange(25.0), durations[:25], momenta[:25], bulk[:25], cumulative=True)
+    batch.update_many(np.arange(25.0, 60.0), durations[25:], momenta[25:], bulk[25:], cumulative=True)
+    _assert_identical(batch.state(), one.state(), "state")
+    plain = WallObservable(L, W, 2)
+    plain.update_many(np.arange(60.0), durations, np.diff(momenta, axis=0, prepend=0.0), bulk)
+    assert plain.total_momentum == pytest.approx(one.total_momentum, rel=1e-14)
+    with pytest.raises(ValueError, match="durations must be > 0"):
+        plain.update_many([1.0], [0.0], [[1.0, 1.0, 1.0]], [[0.1, 0.1]])
+
+
+def test_update_binned_of_a_block_equals_the_updates_of_its_frames():
+    # an engine sums each frame's sums, from zero, in the order of the frames, and adds the
+    # block once: the observable's block is the one of frame-by-frame updates, bit for bit
+    frames = list(_frames(10, n=200, seed=4, t0=0.5))
+    prof, hist, bulk = (ProfileObservable(L, W, 10, 5.0), VelocityHistogramObservable(L, [4.0, 10.0], 2.0, 3.0, 12, 5.0),
+                        BulkObservable(L, W, 3.0, 5.0))
+    returned = []
+    for f in frames:
+        prof.update(f)
+        hist.update(f)
+        returned.append(bulk.update(f))
+    for block in (frames[:5], frames[5:]):
+        p, h = ProfileObservable(L, W, 10, 5.0), VelocityHistogramObservable(L, [4.0, 10.0], 2.0, 3.0, 12, 5.0)
+        sums, counts, moments = 0.0, 0.0, 0.0
+        for f in block:
+            sums = sums + p.binned(f)
+            c, m = h.binned(f)
+            counts, moments = counts + c, moments + m
+        key = prof.acc.block_key(block[0].time)
+        np.testing.assert_array_equal(sums, prof.acc.blocks[key])
+        np.testing.assert_array_equal(counts, hist.acc.blocks[key])
+        np.testing.assert_array_equal(moments, hist.moments.blocks[key])
+    # the bulk: block sums apart from the per-frame series
+    sampled = BulkObservable(L, W, 3.0, 5.0)
+    per_frame = [sampled.binned(f) for f in frames]
+    for first in (0, 5):
+        block = per_frame[first:first + 5]
+        sampled.update_binned(np.array([[5.0], [sum(c for c, _ in block)], [sum(v for _, v in block)]]),
+                              frames[first].time)
+    rho, rho_t = sampled.update_series(*np.array(per_frame).T)
+    _assert_identical(sampled.state(), bulk.state(), "bulk state")
+    _assert_identical([(float(a), float(b)) for a, b in zip(rho, rho_t)], returned, "bulk returned")
+    with pytest.raises(ValueError, match="binned profile sums have shape"):
+        prof.update_binned(np.zeros((10, 9)), 1.0)
+    with pytest.raises(ValueError, match="binned histogram sums have shape"):
+        hist.update_binned(np.zeros((2, 2, 13)), np.zeros((6, 2)), 1.0)
+    with pytest.raises(ValueError, match="binned flight sums have shape"):
+        FlightObservable(L, 10, 5.0).update_binned(np.zeros((3, 10)), 1.0)
+    with pytest.raises(ValueError, match="binned bulk sums have shape"):
+        bulk.update_binned(np.zeros(3), 1.0)
+
+
+def test_the_written_chi_square_quantiles_are_scipys():
+    from scipy import stats
+
+    from analysis.blocking import ALPHA, CHI2_QUANTILES, chi2_quantile
+    assert len(CHI2_QUANTILES) == 64
+    for df, q in enumerate(CHI2_QUANTILES, start=1):
+        assert q == float(stats.chi2.ppf(1.0 - ALPHA, df)), df  # bit for bit
+    assert chi2_quantile(65) == float(stats.chi2.ppf(1.0 - ALPHA, 65))

@@ -221,3 +221,25 @@ def test_wall_pressures_equal_the_engine_counters(tmp_path):
     for key, span in (("far_wall", width), ("far_wall_mid", 0.5 * width), ("side_walls", 2.0 * length)):
         assert summary[f"pressure_{key}"] > 0
         assert summary[f"pressure_{key}"] == pytest.approx(c[f"momentum_{key}"] / (span * sampling), rel=1e-12), key
+
+
+def test_granlmp_run_imports_no_workflow_fit_or_plot(tmp_path):
+    # a run loads what it runs: not the workflows (whose fits import scipy.optimize), not
+    # scipy.stats (the M-test's quantiles are written out), matplotlib or MDAnalysis; numba
+    # itself imports scipy.linalg for its BLAS check
+    data = scene_dict(n=40, total=20.0, measure={"trajectory_interval": 0.0})
+    code = textwrap.dedent(f"""
+        import sys
+        from pathlib import Path
+        from granlmp import cli
+        from granlmp.scene import scene_from_dict
+        Path(sys.argv[1], "scene.toml").write_text(scene_from_dict({data!r}).to_toml())
+        assert cli.main(["run", str(Path(sys.argv[1], "scene.toml")), "--out", sys.argv[1] + "/run", "--quiet"]) == 0
+        print(" ".join(sorted(sys.modules)))
+    """)
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, cwd=REPO,
+                         timeout=300, check=True)
+    loaded = set(out.stdout.split())
+    assert "reference_sim.sampling" in loaded and (tmp_path / "run" / "summary.json").exists()
+    for name in ("granlmp.workflows", "analysis.fits", "scipy.stats", "scipy.optimize", "matplotlib", "MDAnalysis"):
+        assert name not in loaded, name
