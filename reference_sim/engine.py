@@ -17,8 +17,6 @@ differences from their values at the start of the sampling window.
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import io
 import math
 import signal
@@ -422,19 +420,6 @@ def write_dump_frame(fh, frame: Frame) -> int:
     return len(data)
 
 
-@contextlib.contextmanager
-def _collection_paused():
-    """No garbage collection inside: loading the compiled code makes some 10^5 objects that live
-    as long as the process, and collecting while they are made cost 0.05 s of the set-up (measured)."""
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
-
-
 def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool = False,
               debug_overlaps: bool = False, _stop_requested=None) -> dict:
     """Run ``scene`` with the exact event-driven engine and write the run directory ``out_dir``.
@@ -473,8 +458,7 @@ def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool
     if resume and not checkpoint.exists():
         older = " (checkpoint.pkl of an older version is not read)" if (out_dir / "checkpoint.pkl").exists() else ""
         raise RunError(f"cannot resume: no {checkpoint.name} in {out_dir}{older}")
-    with _collection_paused():
-        run = _Run(scene, out_dir, resume=resume, quiet=quiet, debug_overlaps=debug_overlaps)
+    run = _Run(scene, out_dir, resume=resume, quiet=quiet, debug_overlaps=debug_overlaps)
     received: list[int] = []
 
     def handler(signum, _frame):
