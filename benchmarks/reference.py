@@ -316,7 +316,8 @@ def start_up(repeat: int = 3) -> dict:
                 "'--set', 'run.equilibration_time=1', '--set', 'run.sampling_time=2', '--set', 'run.blocks=2'])\n"
                 f"print(json.dumps(sorted({{m for m in sys.modules if m.split('.')[0] in {HEAVY_MODULES!r} "
                 "and m.count('.') <= 1})))\n")
-        heavy = json.loads(_child(["-c", code], repo)[2].strip().splitlines()[-1])
+        heavy = [m for m in json.loads(_child(["-c", code], repo)[2].strip().splitlines()[-1])
+                 if not any(part.startswith("_") for part in m.split("."))]
     return {"interpreter_s": bare, "imports_s": imports - bare, "heavy_modules_of_a_run": heavy}
 
 
