@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from analysis.state import StateError, read_state, state_array
+from analysis.state import read_state, state_array
 from reference_sim import core
 from reference_sim.core import jit
 
