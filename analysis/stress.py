@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
 
 from analysis.blocks import BinnedState, BlockAccumulator, bin_edges, ratio_and_error
 
@@ -144,6 +143,16 @@ def momentum_balance(profiles: dict, pressure_far_wall: float | None = None) -> 
     dof = int(ok.sum()) - 1
     far = pressure_far_wall
     return {"available": True, "mean": mean, "mean_err": mean_err, "chi2": chi2, "dof": dof,
-            "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan"),
+            "p_value": _chi2_survival(chi2, dof),
             "pressure_far_wall": far,
             "relative_difference_far_wall": (mean - far) / far if far else float("nan")}
+
+
+def _chi2_survival(chi2: float, dof: int) -> float:
+    """P(chi2 > value) for ``dof`` degrees of freedom; scipy.stats is imported here, not at
+    the top, because the engines' run path imports this module and scipy.stats costs
+    0.3 s of every run's start-up."""
+    if dof <= 0:
+        return float("nan")
+    from scipy import stats
+    return float(stats.chi2.sf(chi2, dof))

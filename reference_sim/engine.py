@@ -114,6 +114,8 @@ class _Run:
             ck = None
             self.scene = scene
             self.rd.create()
+            if not self.rd.manifest_file.exists():  # a run of the Python API (the CLI wrote it already)
+                self.rd.write_manifest(scene, ENGINE_NAME)
             self.rd.write_scene(scene)
             pos, vel = initial_state(scene)
             self.sim = Simulation(scene, pos, vel, debug_overlaps=debug_overlaps)
