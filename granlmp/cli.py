@@ -12,15 +12,19 @@ it measured; continue with ``granlmp run --resume --out DIR``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
+import functools
+import os
 import shutil
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from analysis.closures import HydroError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
-from granlmp.rundir import PathError, RunDir, RunDirRefused, RunStopped, scene_digest
+from granlmp.rundir import HEARTBEAT_SECONDS, PathError, RunDir, RunDirRefused, RunStopped, scene_digest
 from granlmp.scene import SceneError, bytes_text, load_scene, parse_override
 from granlmp.workflows import commands
 
@@ -97,6 +101,39 @@ def _on_sigterm(handler):
         return None
 
 
+@contextlib.contextmanager
+def _heartbeat(lock):
+    """While the block runs, a thread refreshes ``lock``'s heartbeat every ``lock.heartbeat``
+    seconds (a lock of another host whose heartbeat stopped is stale), and, for a run a
+    cluster worker started (``GRANLMP_STOP_WITH_PARENT`` = the worker's pid), stops the run
+    as SIGTERM does (interrupted, resumable) within a second of the worker's end."""
+    parent = os.environ.get("GRANLMP_STOP_WITH_PARENT")
+    stop = threading.Event()
+
+    def beat():
+        last, watching = 0.0, parent is not None
+        while not stop.wait(1.0):
+            if watching and str(os.getppid()) != parent:
+                watching = False
+                os.kill(os.getpid(), signal.SIGTERM)
+                with contextlib.suppress(OSError):  # stderr was the worker's: maybe a broken pipe
+                    print(f"granlmp run: note: the worker that started this run (pid {parent}) is gone; "
+                          "stopping (resume it with --resume)", file=sys.stderr)
+            last += 1.0
+            if last >= lock.heartbeat:
+                last = 0.0
+                with contextlib.suppress(OSError):  # a file system hiccup: the next beat may pass
+                    lock.beat()
+
+    thread = threading.Thread(target=beat, name="run.lock heartbeat", daemon=True)
+    thread.start()
+    try:
+        yield lock
+    finally:
+        stop.set()
+        thread.join()
+
+
 def _run_target(args):
     """(scene, engine, out) of ``granlmp run`` from its arguments, checked before anything is
     written; scene and engine are None with --resume (the run directory holds them)."""
@@ -131,7 +168,7 @@ def cmd_run(args) -> int:
     rd = RunDir(out).create()
     previous = _on_sigterm(_raise_interrupt)  # the lock is released on SIGTERM too
     try:
-        with rd.lock() as lock:
+        with rd.lock(heartbeat=HEARTBEAT_SECONDS) as lock, _heartbeat(lock):
             if lock.note:
                 print(f"granlmp run: note: {lock.note}", file=sys.stderr)
             if args.resume:
@@ -228,6 +265,20 @@ def _count(text: str) -> int:
     return value
 
 
+def add_scheduler_arguments(p: argparse.ArgumentParser) -> None:
+    """--scheduler and --scheduler-file of a sweeping command (after its ``set_defaults(func=...)``):
+    the command then sends its runs where they say (:mod:`granlmp.workflows.executors`)."""
+    from granlmp.workflows import executors
+    p.add_argument("--scheduler", type=executors.parse_scheduler, default="local",
+                   metavar="local|dask|tcp://HOST:PORT|file:PATH",
+                   help="where the runs go: local (this machine's processes, the default), dask (a Dask "
+                        "cluster of --jobs workers on this machine), a running Dask scheduler, or one of a "
+                        "scheduler file; a cluster needs a file system shared at the same path (docs/cluster.md)")
+    p.add_argument("--scheduler-file", metavar="PATH",
+                   help="the Dask scheduler of this scheduler file (dask scheduler --scheduler-file, dask-jobqueue)")
+    p.set_defaults(func=functools.partial(executors.run_command, p.get_default("func")))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="granlmp",
@@ -281,6 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--np", type=_count, default=1, help="MPI ranks for the LAMMPS run")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
+    add_scheduler_arguments(p)
 
     p = sub.add_parser("report", help="report with figures from run directories")
     p.add_argument("rundirs", nargs="+")
@@ -292,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_count, default=2, help="parallel processes (default 2)")
     p.add_argument("--quick", action="store_true", help="reduced version, same report structure")
     p.set_defaults(func=cmd_reproduce)
+    add_scheduler_arguments(p)
 
     p = sub.add_parser("tradeoff", help="LAMMPS speed against accuracy, measured against the reference")
     p.add_argument("scene")
@@ -303,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lammps-seeds", type=int, help="LAMMPS seeds per setting, compared as their mean (default 1)")
     p.add_argument("--settings", help="LAMMPS settings instead of the grid, e.g. hooke:1e5:15,hertz:1e5:5")
     p.set_defaults(func=cmd_tradeoff)
+    add_scheduler_arguments(p)
     return parser
 
 

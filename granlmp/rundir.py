@@ -46,6 +46,10 @@ SUMMARY_KEYS = ("engine", "engine_version", "seed", "status", "wall_time_s", "si
                 "energy_injected", "energy_dissipated", "pressure_far_wall", "pressure_side_walls")
 MANIFEST_NAME = "manifest.json"
 LOCK_NAME = "run.lock"
+#: The lock's heartbeat: its holder refreshes the lock's mtime every HEARTBEAT_SECONDS [s]
+#: (:meth:`RunLock.beat`); a lock of another host not refreshed for HEARTBEAT_STALE_AFTER of
+#: its holder's intervals is stale (the hosts' clocks must agree to well within that).
+HEARTBEAT_SECONDS, HEARTBEAT_STALE_AFTER = 5.0, 10
 #: Names of the files granlmp writes into a run directory (fnmatch patterns): the
 #: contract's files, the engines' checkpoints, the LAMMPS engine's own files
 #: (``lammps.*``: log, restart, event dumps, stress and virial, trajectory;
@@ -223,9 +227,9 @@ class RunDir:
                 raise PathError(f"{self.manifest_file}: no {key}; not a granlmp manifest")
         return manifest
 
-    def lock(self) -> "RunLock":
+    def lock(self, heartbeat: float | None = None) -> "RunLock":
         """``run.lock``, as a context manager: ``with rd.lock(): ...`` (see :class:`RunLock`)."""
-        return RunLock(self.lock_file)
+        return RunLock(self.lock_file, heartbeat)
 
     def live_lock(self) -> dict | None:
         """The holder of ``run.lock`` when a live process on this host (or any process on
@@ -233,7 +237,7 @@ class RunDir:
         if not self.lock_file.exists():
             return None
         holder = _read_lock(self.lock_file)
-        return None if holder is not None and _stale_reason(holder) else (holder or {})
+        return None if holder is not None and _stale_reason(holder, self.lock_file) else (holder or {})
 
     def entries(self) -> list[os.DirEntry]:
         """What the directory holds, but for its lock and the lock's temporaries."""
@@ -415,13 +419,30 @@ def _process_start(pid: int) -> tuple[float, str] | None:
         return None
 
 
-def _stale_reason(holder: dict) -> str | None:
-    """Why the lock of ``holder`` is stale (its process is gone), or None when it may be live.
+def _heartbeat_age(holder: dict, path: Path) -> tuple[float, float] | None:
+    """(seconds since the last heartbeat of ``holder``'s lock at ``path``, seconds after which
+    it is stale), or None when the holder promised no heartbeat (``heartbeat_s``)."""
+    interval = holder.get("heartbeat_s")
+    if not isinstance(interval, (int, float)) or not interval > 0:
+        return None
+    try:
+        return time.time() - path.stat().st_mtime, HEARTBEAT_STALE_AFTER * interval
+    except OSError:
+        return None
 
-    Only a holder on this host can be checked: its pid does not exist, is a zombie, or
-    belongs to a process started after the lock was taken (the pid was reused)."""
+
+def _stale_reason(holder: dict, path: Path) -> str | None:
+    """Why the lock of ``holder`` at ``path`` is stale (its process is gone), or None when it may be live.
+
+    A holder on this host is checked by its pid: it does not exist, is a zombie, or belongs
+    to a process started after the lock was taken (the pid was reused).  A holder on another
+    host is stale when its heartbeat stopped (:data:`HEARTBEAT_STALE_AFTER` intervals)."""
     pid = holder.get("pid")
-    if holder.get("host") != socket.gethostname() or not isinstance(pid, int) or pid <= 0:
+    if holder.get("host") != socket.gethostname():
+        age = _heartbeat_age(holder, path)
+        return (f"no heartbeat from {holder.get('host')!r} for {age[0]:.0f} s, stale after {age[1]:.0f} s"
+                if age is not None and age[0] > age[1] else None)
+    if not isinstance(pid, int) or pid <= 0:
         return None
     if pid == os.getpid():
         return None
@@ -445,26 +466,30 @@ class RunLock:
     """``run.lock`` of a run directory: one writer at a time.
 
     Created with O_CREAT | O_EXCL and holding JSON (pid, host, start time, command
-    line).  A lock whose process is gone (:func:`_stale_reason`) is taken over, and
+    line and, with ``heartbeat`` [s], ``heartbeat_s``: the holder then calls :meth:`beat`
+    that often).  A lock whose process is gone (:func:`_stale_reason`) is taken over, and
     :attr:`note` says so; any other held lock raises :class:`RunDirRefused`.  Released
     (removed, if it is still this process's) on exit of the ``with`` block, whatever
     ended it.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, heartbeat: float | None = None):
         self.path = Path(path)
+        self.heartbeat = heartbeat
         self.note: str | None = None
         self.info: dict | None = None
 
     def acquire(self) -> "RunLock":
         info = {"pid": os.getpid(), "host": socket.gethostname(), "started": _now_text(),
                 "started_epoch": time.time(), "command": " ".join(sys.argv)[:500]}
+        if self.heartbeat:
+            info["heartbeat_s"] = self.heartbeat
         for _ in range(5):
             try:
                 fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
             except FileExistsError:
                 holder = _read_lock(self.path)
-                reason = _stale_reason(holder) if holder is not None else None
+                reason = _stale_reason(holder, self.path) if holder is not None else None
                 if reason is None:
                     raise RunDirRefused(self._held_text(holder)) from None
                 if self._take_over(holder):
@@ -487,11 +512,12 @@ class RunLock:
         if holder is None:
             return (f"{self.path.parent}: locked ({self.path} is unreadable); if no run is writing this "
                     f"directory, remove {self.path}")
-        here = holder.get("host") == socket.gethostname()
+        here, age = holder.get("host") == socket.gethostname(), _heartbeat_age(holder, self.path)
         return (f"{self.path.parent}: in use by granlmp pid {holder.get('pid')} on "
                 f"{'this host' if here else repr(holder.get('host'))} since {holder.get('started', '?')}; "
                 f"wait for it, or choose another --out" + ("" if here else
-                f" (if no run is going there, remove {self.path})"))
+                f" (if no run is going there, remove {self.path})" if age is None else
+                f" (its heartbeat is {age[0]:.0f} s old; stale after {age[1]:.0f} s)"))
 
     def _take_over(self, holder: dict) -> bool:
         """Move the stale lock aside and check it was that one (not a lock a faster
@@ -510,6 +536,14 @@ class RunLock:
             pass
         aside.unlink()
         return False
+
+    def beat(self) -> bool:
+        """The heartbeat: refresh the lock file's mtime; False when the lock is no longer this
+        process's (released, or taken over as stale); OSError when the file system fails."""
+        if self.info is None or _read_lock(self.path) != self.info:
+            return False
+        os.utime(self.path)
+        return True
 
     def release(self) -> None:
         if self.info is not None and _read_lock(self.path) == self.info:

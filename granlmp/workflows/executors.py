@@ -1,0 +1,279 @@
+"""Where the runs of a sweep go: processes of this machine (the default) or a Dask cluster.
+
+An executor takes a function and the tasks of a sweep and yields ``(task, result, error)``
+as each task ends; :func:`granlmp.workflows.runner.run_tasks` hands it the function that
+starts one ``granlmp run`` process (:func:`granlmp.workflows.runner.run_one`), so locking,
+manifest, reuse and resume are the same wherever the process runs.
+
+* :class:`LocalExecutor`: a pool of ``jobs`` threads here, each waiting on its process
+  (``--scheduler local``, the default: nothing to start).
+* :class:`DaskExecutor`: each run is a task of a ``distributed`` cluster; the function runs
+  on a worker and starts the process there.  ``--scheduler dask`` starts a ``LocalCluster``
+  (``--jobs`` worker processes of one thread), ``--scheduler tcp://HOST:PORT`` joins a
+  running scheduler, ``--scheduler-file PATH`` (or ``--scheduler file:PATH``) the scheduler
+  of a scheduler file (``dask scheduler --scheduler-file``, dask-jobqueue).  Worker and
+  client need one file system at the same path: :meth:`DaskExecutor.check_shared` refuses
+  a cluster without (docs/cluster.md).
+
+The sweeping commands take the executor from :func:`run_command` (``--scheduler``), which
+makes it :func:`current` for the command; ``run_tasks`` uses it when given none.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import contextvars
+import os
+import re
+import secrets
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from pathlib import Path
+
+from granlmp.rundir import RunDirRefused
+from granlmp.scene import SceneError
+
+#: The shared file system check's token file, in the sweep's output directory.
+TOKEN_PREFIX = ".granlmp-shared-"
+#: Seconds to wait for a scheduler to answer.
+CONNECT_TIMEOUT_S = 10
+_ADDRESS = re.compile(r"^(tcp|tls)://[^\s:/]+:\d{1,5}$")
+_CURRENT: contextvars.ContextVar = contextvars.ContextVar("granlmp_executor", default=None)
+
+
+class ClusterRefused(RunDirRefused):
+    """A cluster the sweep cannot use (its workers do not see the client's files); exit 3."""
+
+
+class Executor:
+    """The seam: where the tasks of a sweep run.
+
+    ``on_cluster`` says whether tasks run on other processes than this one's children;
+    :meth:`map_unordered` yields ``(task, result, error)`` as each task ends (``error``
+    None, or one line for a task that failed where it ran); :meth:`check_shared` refuses
+    a place that does not see ``directory``; :meth:`describe` is the log's words for it.
+    """
+
+    on_cluster = False
+
+    def describe(self) -> str:
+        raise NotImplementedError
+
+    def check_shared(self, directory, log=print) -> None:
+        """Nothing to check: the runs are processes of this machine."""
+
+    def map_unordered(self, fn, tasks):
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class LocalExecutor(Executor):
+    """``jobs`` threads of this machine, each running one task at a time (``--jobs K``).
+
+    A task's exception is raised here, as it was raised in the thread.
+    """
+
+    def __init__(self, jobs: int = 2):
+        self.jobs = max(1, int(jobs))
+
+    def describe(self) -> str:
+        return f"{self.jobs} at a time"
+
+    def map_unordered(self, fn, tasks):
+        """``(task, fn(task, False), None)`` for each task, as each ends."""
+        with ThreadPoolExecutor(max_workers=self.jobs) as pool:
+            futures = {pool.submit(fn, task, False): task for task in tasks}
+            for fut in as_completed(futures):
+                yield futures[fut], fut.result(), None
+
+
+class DaskExecutor(Executor):
+    """The tasks of a sweep as tasks of a Dask cluster (``distributed.Client``).
+
+    Parameters
+    ----------
+    client : distributed.Client
+    cluster : distributed.LocalCluster, optional
+        A cluster started for this sweep, closed with the executor.
+
+    Each task runs ``fn(task, True)`` on a worker (one task per worker thread).  A task
+    whose worker died is run again by Dask (``distributed.scheduler.allowed-failures``);
+    ``fn`` reads the run directory when it starts, so the retry resumes the run.  A task
+    that failed (its worker died too often, or the worker does not see the client's files)
+    is yielded with ``error``, one line.
+    """
+
+    on_cluster = True
+
+    def __init__(self, client, cluster=None):
+        self.client, self.cluster = client, cluster
+        self.tokens: dict[Path, str] = {}
+
+    @classmethod
+    def connect(cls, scheduler: str, scheduler_file: str | None, jobs: int) -> "DaskExecutor":
+        """The executor of ``--scheduler dask|tcp://HOST:PORT`` or ``--scheduler-file PATH``;
+        :class:`SceneError` (exit 2) when it cannot be had."""
+        option, where = ("--scheduler", scheduler) if scheduler_file is None else ("--scheduler-file", scheduler_file)
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise SceneError(option, f"{where}: needs the distributed package (pip install distributed)") from None
+        if scheduler == "dask":
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
+            return cls(Client(cluster), cluster)
+        if scheduler_file is not None and not Path(scheduler_file).is_file():
+            raise SceneError(option, f"{where}: no such file (a scheduler file, as `dask scheduler "
+                             "--scheduler-file PATH` and dask-jobqueue write it)")
+        try:
+            if scheduler_file is None:
+                return cls(Client(scheduler, timeout=CONNECT_TIMEOUT_S))
+            return cls(Client(scheduler_file=scheduler_file, timeout=CONNECT_TIMEOUT_S))
+        except (OSError, TimeoutError, ValueError, KeyError) as err:
+            raise SceneError(option, f"{where}: cannot reach the scheduler ({one_line(err)})") from None
+
+    def describe(self) -> str:
+        info = self.client.scheduler_info()
+        workers = info.get("workers", {})
+        threads = sum(w.get("nthreads", 0) for w in workers.values())
+        return f"on the Dask cluster at {info.get('address', '?')} ({len(workers)} workers, {threads} threads)"
+
+    def check_shared(self, directory, log=print) -> None:
+        """Write a random token into ``directory`` and read it back on every worker; raise
+        :class:`ClusterRefused` when a worker cannot (the token stays until :meth:`close`,
+        and each task checks it again before it runs, on workers that joined later)."""
+        directory = Path(directory).resolve()
+        if directory in self.tokens:
+            return
+        if not self.client.scheduler_info().get("workers"):
+            log(f"waiting for the first worker of the Dask cluster at {self.client.scheduler.address}")
+            self.client.wait_for_workers(1)
+        token = secrets.token_hex(16)
+        path = directory / f"{TOKEN_PREFIX}{token[:8]}"
+        directory.mkdir(parents=True, exist_ok=True)
+        path.write_text(token)
+        seen = self.client.run(read_token, str(path), on_error="return")
+        blind = [(addr, text) for addr, text in sorted(seen.items()) if text != token]
+        if blind:
+            path.unlink(missing_ok=True)
+            more = f" (and {len(blind) - 1} more of {len(seen)} workers)" if len(blind) > 1 else ""
+            raise ClusterRefused(shared_refusal(directory, blind[0][0], path, blind[0][1]) + more)
+        self.tokens[directory] = token
+
+    def map_unordered(self, fn, tasks):
+        from distributed import as_completed as dask_completed
+
+        futures = {}
+        for task in tasks:
+            check = next(((d / f"{TOKEN_PREFIX}{t[:8]}", t) for d, t in self.tokens.items()
+                          if Path(task.out).resolve().is_relative_to(d)), None)
+            futures[self.client.submit(on_worker, fn, task, check,
+                                       key=f"granlmp-run-{task.key}-{secrets.token_hex(4)}")] = task
+        try:
+            for fut in dask_completed(list(futures)):
+                try:
+                    yield futures[fut], fut.result(), None
+                except Exception as err:  # noqa: BLE001 - a task's failure is that run's, one line
+                    text = one_line(err)
+                    yield futures[fut], None, text if isinstance(err, ClusterRefused) else f"{type(err).__name__}: {text}"
+        finally:
+            self.client.cancel(list(futures))
+
+    def close(self) -> None:
+        """Remove the tokens; close the client, and the cluster started for the sweep."""
+        for directory, token in self.tokens.items():
+            (directory / f"{TOKEN_PREFIX}{token[:8]}").unlink(missing_ok=True)
+        self.tokens = {}
+        with contextlib.suppress(Exception):
+            self.client.close()
+        if self.cluster is not None:
+            with contextlib.suppress(Exception):
+                self.cluster.close()
+
+
+def one_line(err: BaseException) -> str:
+    """An exception's first line, or its type's name when it has no text."""
+    text = str(err).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def read_token(path: str) -> str:
+    """The token file's text, read where this runs (on a worker); an OSError as its one line."""
+    try:
+        return Path(path).read_text()
+    except OSError as err:
+        return f"cannot read it: {err.strerror or err}"
+
+
+def shared_refusal(directory: Path, worker: str, path: Path, seen) -> str:
+    """The one line refusing a cluster whose ``worker`` did not read the token at ``path``
+    (``seen``: what it read, :func:`read_token`'s message, or the exception it raised)."""
+    what = seen if isinstance(seen, str) and seen.startswith("cannot read") else "reads another file there"
+    if isinstance(seen, BaseException):
+        what = f"cannot read it: {type(seen).__name__}: {one_line(seen)}"
+    return (f"{directory}: the cluster needs a file system shared by this machine and its workers at the "
+            f"same path; worker {worker} does not see {path} ({what})")
+
+
+def on_worker(fn, task, check):
+    """``fn(task, True)`` on a worker, once the worker has read the token ``check`` = (path, token)."""
+    if check is not None:
+        seen = read_token(str(check[0]))
+        if seen != check[1]:
+            raise ClusterRefused(shared_refusal(Path(check[0]).parent, os.uname().nodename, check[0], seen))
+    return fn(task, True)
+
+
+# ----------------------------------------------------------------------------- the option
+def parse_scheduler(text: str) -> str:
+    """argparse type of ``--scheduler``: local, dask, tcp://HOST:PORT (or tls://) or file:PATH."""
+    if text in ("local", "dask") or _ADDRESS.match(text) or (text.startswith("file:") and len(text) > 5):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r}: allowed local (this machine's processes, the default), dask "
+                                     "(a Dask cluster on this machine), tcp://HOST:PORT or file:PATH")
+
+
+def open_executor(scheduler: str, scheduler_file: str | None, jobs: int):
+    """The executor ``--scheduler`` and ``--scheduler-file`` name, or None for ``local`` (the runner's
+    :class:`LocalExecutor` of ``--jobs``)."""
+    if scheduler.startswith("file:"):
+        if scheduler_file is not None:
+            raise SceneError("--scheduler-file", "not with --scheduler file:PATH; give one of them")
+        scheduler, scheduler_file = "local", scheduler[5:]
+    if scheduler_file is not None and scheduler != "local":
+        raise SceneError("--scheduler-file", f"not with --scheduler {scheduler}; give one of them")
+    if scheduler == "local" and scheduler_file is None:
+        return None
+    return DaskExecutor.connect(scheduler, scheduler_file, jobs)
+
+
+def current():
+    """The executor of the command running now (:func:`run_command`), or None."""
+    return _CURRENT.get()
+
+
+@contextlib.contextmanager
+def using(executor):
+    """Make ``executor`` :func:`current` inside the block."""
+    reset = _CURRENT.set(executor)
+    try:
+        yield executor
+    finally:
+        _CURRENT.reset(reset)
+
+
+def run_command(command, args) -> int:
+    """Run the sweeping ``command(args)`` with the executor of ``args.scheduler`` and
+    ``args.scheduler_file`` (``--jobs`` workers for ``dask``), closed when it returns."""
+    executor = open_executor(args.scheduler, args.scheduler_file, int(getattr(args, "jobs", None) or 2))
+    if executor is None:
+        return command(args)
+    with executor, using(executor):
+        return command(args)
