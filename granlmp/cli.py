@@ -107,7 +107,8 @@ def _heartbeat(lock):
     seconds (a lock of another host whose heartbeat stopped is stale), and, for a run a
     cluster worker started (``GRANLMP_STOP_WITH_PARENT`` = the worker's pid), stops the run
     as SIGTERM does (interrupted, resumable) within a second of the worker's end."""
-    parent = os.environ.get("GRANLMP_STOP_WITH_PARENT")
+    from granlmp.workflows.runner import STOP_WITH_PARENT
+    parent = os.environ.get(STOP_WITH_PARENT)
     stop = threading.Event()
 
     def beat():

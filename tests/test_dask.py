@@ -28,7 +28,7 @@ from distributed import Client, LocalCluster
 from granlmp.cli import build_parser, main
 from granlmp.rundir import HEARTBEAT_SECONDS, HEARTBEAT_STALE_AFTER, RunDir
 from granlmp.scene import scene_from_dict
-from granlmp.workflows.executors import DaskExecutor
+from granlmp.workflows.executors import ClusterRefused, DaskExecutor, on_worker
 from granlmp.workflows.runner import RunTask, run_tasks
 
 TIMEOUT_S = 300
@@ -178,6 +178,20 @@ def test_a_cluster_without_a_shared_file_system_is_refused(tmp_path):
         rf"{re.escape(str(out / 'validate'))}/\.granlmp-shared-[0-9a-f]{{8}} \(cannot read it: No such file or "
         r"directory\)", lines[0]), lines[0]
     assert sorted(p.name for p in (out / "validate").iterdir()) == [], "the refused sweep ran or left something"
+
+
+def test_a_task_checks_the_token_before_it_runs(tmp_path):
+    """A worker that joined after the check and does not see the token fails the task before
+    it runs anything."""
+    token = tmp_path / ".granlmp-shared-0123abcd"
+
+    def never(task, on_cluster):
+        pytest.fail("the task ran")
+
+    with pytest.raises(ClusterRefused, match=re.escape(f"does not see {token} (cannot read it: No such file")):
+        on_worker(never, None, (token, "0123abcd" * 4))
+    token.write_text("0123abcd" * 4)
+    assert on_worker(lambda task, on_cluster: on_cluster, None, (token, "0123abcd" * 4)) is True
 
 
 # ----------------------------------------------------------------------------- the option

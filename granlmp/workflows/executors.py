@@ -37,7 +37,7 @@ from granlmp.scene import SceneError
 TOKEN_PREFIX = ".granlmp-shared-"
 #: Seconds to wait for a scheduler to answer.
 CONNECT_TIMEOUT_S = 10
-_ADDRESS = re.compile(r"^(tcp|tls)://[^\s:/]+:\d{1,5}$")
+_ADDRESS = re.compile(r"^(tcp|tls)://([^\s:/\[\]]+|\[[0-9a-fA-F:]+\]):\d{1,5}$")
 _CURRENT: contextvars.ContextVar = contextvars.ContextVar("granlmp_executor", default=None)
 
 
@@ -180,7 +180,7 @@ class DaskExecutor(Executor):
             for fut in dask_completed(list(futures)):
                 try:
                     yield futures[fut], fut.result(), None
-                except Exception as err:  # noqa: BLE001 - a task's failure is that run's, one line
+                except Exception as err:  # the task's failure is its run's: one line, the others go on
                     text = one_line(err)
                     yield futures[fut], None, text if isinstance(err, ClusterRefused) else f"{type(err).__name__}: {text}"
         finally:
