@@ -372,24 +372,29 @@ class _Run:
     def write_results(self, status: str, wall_time: float, cpu_time: float) -> dict:
         start = _time.perf_counter()
         self.take_rows()
-        self.loop.hand_over(self.sampler)
+        if status == "complete":
+            self.loop.hand_over(self.sampler)
+            results = self.sampler
+        else:  # the checkpoint keeps the block sums unmerged (see StopLoop.hand_over)
+            results = SceneSampler.from_state(self.sampler.state())
+            self.loop.hand_over(results, keep=True)
         self.ts_writer.close()
         if self.traj is not None:
             self.traj.close()
         try:
-            self.rd.write_profiles(self.sampler.profile_columns())
+            self.rd.write_profiles(results.profile_columns())
         except NotComputedError:
             pass  # interrupted before the first sample: no profiles yet
         if self.scene.measure.velocity_histograms:
             try:
-                arrays = self.sampler.histogram_arrays()
+                arrays = results.histogram_arrays()
             except NotComputedError:
                 arrays = None
             if arrays is not None:
                 self.rd.write_histograms(arrays)
         self.write_checkpoint(wall_time, cpu_time)
         summary = self.summary(status, wall_time, cpu_time)
-        summary.update(self.sampler.scalars())
+        summary.update(results.scalars())
         steady = steady_state_fields(self.rd.read_timeseries(), self.scene.run.equilibration_time,
                                      self.scene.run.blocks)
         summary["output_seconds"] = _time.perf_counter() - start

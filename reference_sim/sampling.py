@@ -377,8 +377,11 @@ class StopLoop:
         if len(rows):
             sampler.add_series(rows[:, 0], sample_interval, rows[:, 1], rows[:, 2], rows[:, 3:6], cumulative=True)
 
-    def hand_over(self, sampler) -> None:
-        """Add every block's sums to ``sampler`` (:meth:`SceneSampler.add_binned`) and zero them."""
+    def hand_over(self, sampler, keep: bool = False) -> None:
+        """Add every block's sums to ``sampler`` (:meth:`SceneSampler.add_binned`) and zero them,
+        or, with ``keep``, leave them here: an interrupted run writes its outputs from a copy of
+        the sampler and checkpoints the sums unmerged, so that a resumed run adds each block's
+        samples in the same order as the uninterrupted run (bit-identical profiles)."""
         a = self.arrays
         slabs = int(a["si"][J_SLABS])
         for b in range(self.blocks):
@@ -391,6 +394,8 @@ class StopLoop:
                                bulk=a["b_bulk"][b][:, None] if sampled else None,
                                flights=a["b_flights"][b] if flown else None,
                                stress=a["b_stress"][b] if sampled else None)
+        if keep:
+            return
         for name in BLOCK_SUMS:
             a[name][:] = 0.0
 

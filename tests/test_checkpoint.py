@@ -123,7 +123,8 @@ def _scene(total=30.0):
                                                              "restitution": 0.9},
                             "run": {"seed": 5, "equilibration_time": 10.0, "sampling_time": total - 10.0,
                                     "sample_interval": 1.0, "blocks": 4},
-                            "measure": {"bins": 8, "trajectory_interval": 5.0}})
+                            "measure": {"bins": 8, "trajectory_interval": 5.0, "mean_free_path": True,
+                                        "velocity_histograms": True}})
 
 
 @pytest.fixture(scope="module")
@@ -160,11 +161,13 @@ def test_resume_is_bit_identical_to_the_uninterrupted_run(interrupted, tmp_path)
     assert all(isinstance(v, str) for v in ck["simulation"]["rng_state"]["state"].values())
     summary = reference_sim.run_scene(None, out, resume=True, quiet=True)
     assert summary["status"] == "complete"
-    for name in ("timeseries.csv", "trajectory.lammpstrj"):
+    for name in ("timeseries.csv", "trajectory.lammpstrj", "profiles.csv", "velocity_hist.npz"):
         assert (out / name).read_bytes() == (whole / name).read_bytes(), name
     resumed, uninterrupted = RunDir(out).read_summary(), RunDir(whole).read_summary()
-    for key in ("collisions", "events", "kinetic_energy", "energy_injected_total", "heated_wall_hits"):
-        assert resumed[key] == uninterrupted[key], key
+    timing = ("wall_time_s", "_seconds", "_second", "cpu_time_s")
+    for key, value in uninterrupted.items():
+        if not key.endswith(timing):
+            assert resumed[key] == value, key
 
 
 def _crafted_pickle(marker: Path) -> bytes:

@@ -36,11 +36,12 @@ TINY = {"name": "tiny",
         "system": {"n_particles": 100, "length": 20.0, "width": 10.0, "restitution": 0.9},
         "run": {"equilibration_time": 10.0, "sampling_time": 30.0, "sample_interval": 0.5, "blocks": 4},
         "measure": {"bins": 5}}
-#: The run a worker is killed in: long enough (2000 time units, ~5 s of kernel alone) that the
-#: kill lands mid-run, however loaded the machine.
-LONG = {"run.seed": 7, "run.sampling_time": 2000.0, "run.sample_interval": 1.0}
+#: The run a worker is killed in: long enough (10000 time units, ~5 s of the compiled run loop
+#: alone; it writes time-series rows in batches every ~0.2 s of events) that the kill lands
+#: mid-run, however loaded the machine.
+LONG = {"run.seed": 7, "run.sampling_time": 10000.0, "run.sample_interval": 1.0}
 #: Summary keys that time the run (differ between two runs of one seed).
-TIMING = re.compile(r"(wall_time_s|_seconds|_per_second)$")
+TIMING = re.compile(r"(_time_s|_seconds|_per_second|_per_cpu_second)$")
 
 
 def tiny_scene(**overrides):
@@ -278,7 +279,7 @@ def test_a_run_refreshes_its_lock_while_the_engine_runs(tiny_file, tmp_path):
     while the engine's kernel runs."""
     out = tmp_path / "run"
     run = subprocess.Popen([sys.executable, "-m", "granlmp.cli", "run", str(tiny_file), "--out", str(out), "--quiet",
-                            "--set", "run.sampling_time=100000"], stderr=subprocess.PIPE, text=True)
+                            "--set", "run.sampling_time=1000000"], stderr=subprocess.PIPE, text=True)
     lock, beats = out / "run.lock", set()
     try:
         t0 = time.monotonic()
