@@ -25,7 +25,7 @@ from pathlib import Path
 from analysis.closures import HydroError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
 from granlmp.checkpoint import scene_digest
-from granlmp.rundir import HEARTBEAT_SECONDS, PathError, RunDir, RunDirRefused, RunStopped
+from granlmp.rundir import HEARTBEAT_SECONDS, STOP_WITH_PARENT, PathError, RunDir, RunDirRefused, RunStopped
 from granlmp.scene import SceneError, bytes_text, load_scene, parse_override
 
 ENGINES = ("reference", "lammps")
@@ -107,7 +107,6 @@ def _heartbeat(lock):
     seconds (a lock of another host whose heartbeat stopped is stale), and, for a run a
     cluster worker started (``GRANLMP_STOP_WITH_PARENT`` = the worker's pid), stops the run
     as SIGTERM does (interrupted, resumable) within a second of the worker's end."""
-    from granlmp.workflows.runner import STOP_WITH_PARENT
     parent = os.environ.get(STOP_WITH_PARENT)
     stop = threading.Event()
 
@@ -341,7 +340,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--np", type=_count, default=1, help="MPI ranks for the LAMMPS run")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
-    add_scheduler_arguments(p)
+    if command in (None, "validate"):  # the run path stays free of the workflows
+        add_scheduler_arguments(p)
 
     p = sub.add_parser("report", help="report with figures from run directories")
     p.add_argument("rundirs", nargs="+")
@@ -353,7 +353,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=_count, default=2, help="parallel processes (default 2)")
     p.add_argument("--quick", action="store_true", help="reduced version, same report structure")
     p.set_defaults(func=cmd_reproduce)
-    add_scheduler_arguments(p)
+    if command in (None, "reproduce"):  # the run path stays free of the workflows
+        add_scheduler_arguments(p)
 
     p = sub.add_parser("tradeoff", help="LAMMPS speed against accuracy, measured against the reference")
     p.add_argument("scene")
@@ -365,7 +366,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--lammps-seeds", type=int, help="LAMMPS seeds per setting, compared as their mean (default 1)")
     p.add_argument("--settings", help="LAMMPS settings instead of the grid, e.g. hooke:1e5:15,hertz:1e5:5")
     p.set_defaults(func=cmd_tradeoff)
-    add_scheduler_arguments(p)
+    if command in (None, "tradeoff"):  # the run path stays free of the workflows
+        add_scheduler_arguments(p)
     return parser
 
 

@@ -50,6 +50,9 @@ LOCK_NAME = "run.lock"
 #: (:meth:`RunLock.beat`); a lock of another host not refreshed for HEARTBEAT_STALE_AFTER of
 #: its holder's intervals is stale (the hosts' clocks must agree to well within that).
 HEARTBEAT_SECONDS, HEARTBEAT_STALE_AFTER = 5.0, 10
+#: Environment variable of a run started on a cluster worker: the worker's pid; the run stops
+#: (interrupted, resumable) when that process is gone.
+STOP_WITH_PARENT = "GRANLMP_STOP_WITH_PARENT"
 #: Names of the files granlmp writes into a run directory (fnmatch patterns): the
 #: contract's files, the engines' checkpoints, the LAMMPS engine's own files
 #: (``lammps.*``: log, restart, event dumps, stress and virial, trajectory;

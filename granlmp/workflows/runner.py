@@ -15,13 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from granlmp.checkpoint import scene_digest
-from granlmp.rundir import HEARTBEAT_SECONDS, HEARTBEAT_STALE_AFTER, PathError, RunDir
+from granlmp.rundir import HEARTBEAT_SECONDS, HEARTBEAT_STALE_AFTER, STOP_WITH_PARENT, PathError, RunDir
 from granlmp.scene import Scene, SceneError, load_scene
 from granlmp.workflows import executors
 
-#: Environment variable of a run started on a cluster worker: the pid of the worker; the run
-#: stops (interrupted, resumable) when that process is gone (``granlmp run``'s heartbeat).
-STOP_WITH_PARENT = "GRANLMP_STOP_WITH_PARENT"
 #: Seconds a task on a cluster waits for a live lock of its directory before it starts: long
 #: enough for the lock of a dead worker's run to go stale (its heartbeat stops).
 LOCK_WAIT_S = 2 * HEARTBEAT_STALE_AFTER * HEARTBEAT_SECONDS
