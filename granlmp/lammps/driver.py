@@ -11,22 +11,32 @@ Times are counted from t = 0 on the grid t = k sample_interval, k = 1, 2, ... (t
 equilibration time is a whole number of intervals, :func:`~granlmp.lammps.contact.time_step`);
 the sampling window is the intervals that end after the equilibration time.
 
-SIGINT, SIGTERM or the file ``.stop`` in the run directory (the MPI launcher's way to
-reach every rank) stop the run at the end of the current interval; a stop on any rank
-stops all.  ``lammps.restart`` and ``checkpoint.pkl`` are written every
-sampling_time / blocks and at the end, for ``resume``.
+LAMMPS runs with the run directory as its working directory and sees only the fixed
+relative names of :mod:`granlmp.lammps.inputs`, so no part of the user's path is ever
+parsed as LAMMPS input (spaces, quotes, ``$`` and non-ASCII names are all safe).
+
+SIGINT, SIGTERM, the file ``.stop`` in the run directory (the MPI launcher's way to
+reach every rank) or the end of the launching process
+(:func:`granlmp.lammps.lifeline.launcher_alive`) stop the run at the end of the current
+interval; a stop on any rank stops all.  ``lammps.restart`` and ``checkpoint.npz`` are
+written every sampling_time / blocks and at the end, for ``resume``: the checkpoint is
+plain data (:mod:`granlmp.checkpoint`, never a pickle) holding the sampler's and the
+flight tracker's states, the tallies and the SHA-256 of the restart file, which is
+checked before LAMMPS reads it (:mod:`granlmp.lammps.runstate`).  The
+heated wall's random stream is re-seeded at every interval (heated_box.in,
+``${heat_fix}``), so a resumed run is the uninterrupted one bit for bit
+(docs/lammps_engine.md, "Checkpoints and resume").
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-import pickle
 import re
 import signal
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,12 +44,16 @@ import numpy as np
 from analysis.frames import Frame
 from analysis.sampler import SceneSampler
 from analysis.steady import steady_state_fields
+from granlmp.checkpoint import scene_digest, write_checkpoint
 from granlmp.lammps.contact import MAX_OVERLAP, RunError, time_step
 from granlmp.lammps.events import (FlightTracker, WallTally, read_events, read_stress, read_virial,
                                    scale_to_total, wall_tally)
-from granlmp.lammps.inputs import (DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, RESTART_NAME, bare_command,
-                                   command_line, input_variables, trajectory_dump_every)
+from granlmp.lammps.inputs import (DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, RESTART_NAME, TRAJECTORY_NAME,
+                                   bare_command, command_line, input_variables, trajectory_dump_every)
+from granlmp.lammps.lifeline import LAUNCHER_ENV, launcher_alive
 from granlmp.lammps.loader import LammpsUnavailable, load_lammps
+from granlmp.lammps.runstate import (CHECKPOINT_VERSION, ENGINE_NAME, RESTART_TMP, RunState, file_sha256,
+                                     load_checkpoint, verified_restart)
 from granlmp.rundir import RunDir, TimeseriesWriter
 from granlmp.scene import Scene
 
@@ -49,26 +63,19 @@ STOP_NAME = ".stop"
 PROGRESS_SECONDS = 2.0
 
 
-@dataclass
-class _State:
-    """What a resumed run needs besides the LAMMPS restart (pickled to checkpoint.pkl)."""
+@contextlib.contextmanager
+def working_directory(path: Path):
+    """Run the block with ``path`` as the process's working directory (restored after).
 
-    sampler: object
-    time: float
-    ke0: float
-    collisions: float = 0.0
-    injected: float = 0.0
-    hits: float = 0.0
-    impulse_far: float = 0.0
-    impulse_side: float = 0.0
-    window: dict = None  # the same tallies over the sampling window
-    max_overlap: float = 0.0
-    atoms_lost: int = 0
-    ke_window_start: float = float("nan")
-    wall_time: float = 0.0
-    atom_steps: float = 0.0
-    loop_time: float = 0.0
-    flights: FlightTracker = None
+    The serial engine drives LAMMPS in this process, so this holds for the run's duration:
+    a serial run is not to share its process with other threads that use relative paths.
+    """
+    before = os.getcwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(before)
 
 
 class _Progress:
@@ -94,12 +101,17 @@ class _Progress:
 def run_interval(lmp, steps: int, reopen: bool, flights: bool = True) -> None:
     """One sample interval of the input's run with one set of event files.
 
+    First the heated wall is re-created with the interval's seed (``${heat_fix}``) and the
+    forces the interval starts with are stored for the wall events (``${event_forces}``),
+    both as a run continued from a restart file at this step does them.
     ``reopen``: open the event dumps anew (heated_box.in opens them for the
     first interval).  ``flights``: the contacts dump is on (``-var flights 1``).
     The dumps are closed at the end, so that the files are complete when read
     (they are not flushed every step).
     """
     dumps = ("walls", "contacts") if flights else ("walls",)
+    lmp.command("${heat_fix}")
+    lmp.command("${event_forces}")
     if reopen:
         for name in dumps:
             lmp.command(f"${{open_{name}}}")
@@ -119,58 +131,57 @@ class _Run:
 
     def __init__(self, scene: Scene, out_dir: Path, *, resume: bool, quiet: bool):
         self.lammps = _load()
-        self.scene, self.out, self.resume, self.quiet = scene, out_dir, resume, quiet
-        self.rd = RunDir(out_dir)
+        self.scene, self.out, self.resume, self.quiet = scene, Path(out_dir), resume, quiet
+        self.rd = RunDir(self.out)
         self.ts = time_step(scene)
-        self.restart = out_dir / RESTART_NAME
-        self.state: _State | None = self._load_checkpoint() if resume else None
-        log = out_dir / (f"lammps.resume{int(time.time())}.log" if resume else LOG_NAME)
-        self.variables = input_variables(scene, str(out_dir / PREFIX),
-                                         start="restart" if resume else "data", data=str(out_dir / DATA_NAME),
-                                         restart_in=str(self.restart),
-                                         dump_every=trajectory_dump_every(scene), events=1)
+        self.scene_sha256 = scene_digest(scene)
+        self.state: RunState | None = None
+        restart_in = RESTART_NAME
+        if resume:
+            self.state, sha256 = load_checkpoint(self.out, scene)
+            restart_in = verified_restart(self.out, sha256).name
+        # LAMMPS runs in the run directory (drive) and is given fixed relative names only
+        log = f"lammps.resume{int(time.time())}.log" if resume else LOG_NAME
+        self.variables = input_variables(scene, PREFIX, start="restart" if resume else "data", data=DATA_NAME,
+                                         restart_in=restart_in, dump_every=trajectory_dump_every(scene),
+                                         events=1, resume=resume)
         try:
-            self.lmp = self.lammps.lammps(cmdargs=["-screen", "none", "-nocite", "-log", str(log)]
+            self.lmp = self.lammps.lammps(cmdargs=["-screen", "none", "-nocite", "-log", log]
                                           + command_line(self.variables))
         except Exception as err:  # LAMMPS raises plain Exceptions
             raise RunError(f"LAMMPS could not start: {err}") from None
         self.rank = self.lmp.extract_setting("world_rank")
-        if self.rank == 0:  # the same physics as a bare lmp command, for users who run LAMMPS themselves
-            (out_dir / "lammps_command.txt").write_text(bare_command(self.variables) + "\n")
+        if self.rank == 0 and not resume:  # the same physics as a bare lmp command, for users who run LAMMPS
+            (self.out / "lammps_command.txt").write_text(bare_command(self.variables, self.out) + "\n")
         self.n = scene.system.n_particles
         self.flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
-        out = self.variables["out"]
-        self.walls_file, self.contacts_file = Path(out + ".walls.events"), Path(out + ".contacts.events")
-        self.stress_file, self.virial_file = Path(out + ".stress"), Path(out + ".virial")
+        self.walls_file = self.out / f"{PREFIX}.walls.events"
+        self.contacts_file = self.out / f"{PREFIX}.contacts.events"
+        self.stress_file, self.virial_file = self.out / f"{PREFIX}.stress", self.out / f"{PREFIX}.virial"
         self.stress_offset = self.virial_offset = 0  # the input (re)creates the files, also on resume
         self.bin_area = (scene.system.length / scene.measure.bins) * scene.system.width
         self.signals: list = []
+        self.launcher = os.environ.get(LAUNCHER_ENV)
         self.writer: TimeseriesWriter | None = None
         self.progress: _Progress | None = None
 
     # ----- checkpoint ----------------------------------------------------------
-    def _load_checkpoint(self) -> _State:
-        if not self.restart.exists() or not self.rd.checkpoint_file.exists():
-            raise RunError(f"{self.out}: no {RESTART_NAME} and checkpoint.pkl to resume from; "
-                           "run without --resume")
-        try:
-            with open(self.rd.checkpoint_file, "rb") as fh:
-                return pickle.load(fh)
-        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError) as err:
-            raise RunError(f"cannot resume from {self.out}: checkpoint.pkl is unreadable ({err}); "
-                           "run without --resume") from None
-
     def checkpoint(self) -> None:
-        """lammps.restart (every rank takes part) and checkpoint.pkl (rank 0), each replaced atomically."""
-        tmp = self.restart.with_name(self.restart.name + ".tmp")
-        self.lmp.command(f"write_restart {tmp}")
+        """The restart file (every rank takes part) and checkpoint.npz (rank 0).
+
+        The restart file is written as lammps.restart.tmp, its SHA-256 goes into
+        checkpoint.npz (written atomically), and only then is it renamed to lammps.restart:
+        at any moment the checkpoint's restart file is one of the two
+        (:func:`verified_restart`).
+        """
+        self.lmp.command(f"write_restart {RESTART_TMP}")
         if self.rank == 0:
-            os.replace(tmp, self.restart)
-            blob = pickle.dumps(self.state)
-            ck = self.rd.checkpoint_file
-            ck_tmp = ck.with_name(ck.name + ".tmp")
-            ck_tmp.write_bytes(blob)
-            os.replace(ck_tmp, ck)
+            tmp = self.out / RESTART_TMP
+            trajectory = self.out / TRAJECTORY_NAME
+            self.state.trajectory_bytes = trajectory.stat().st_size if trajectory.exists() else 0
+            write_checkpoint(self.rd.checkpoint_file, self.state.plain(file_sha256(tmp)), engine=ENGINE_NAME,
+                             version=CHECKPOINT_VERSION, scene_sha256=self.scene_sha256)
+            os.replace(tmp, self.out / RESTART_NAME)
 
     # ----- set-up --------------------------------------------------------------
     def setup(self) -> None:
@@ -188,9 +199,8 @@ class _Run:
             raise RunError(f"LAMMPS rejected the input: {_lammps_message(err)}") from None
         if self.state is None:
             ke0 = _kinetic_energy(_gather(lmp, "v", self.n))
-            self.state = _State(sampler=SceneSampler.for_scene(self.scene) if self.rank == 0 else None,
-                                time=0.0, ke0=ke0,
-                                window={"collisions": 0.0, "injected": 0.0, "hits": 0.0, "far": 0.0, "side": 0.0},
+            self.state = RunState(sampler=SceneSampler.for_scene(self.scene) if self.rank == 0 else None,
+                                flights=FlightTracker(self.n), time=0.0, ke0=ke0,
                                 ke_window_start=ke0 if self.scene.run.equilibration_time == 0 else float("nan"))
         state = self.state
         if self.rank == 0:
@@ -198,8 +208,6 @@ class _Run:
             if not self.resume:
                 self.writer.write(0.0, state.ke0 / self.n, state.ke0, 0 if self.flights else float("nan"), 0.0, 0.0)
         self.progress = _Progress(self.scene.total_time, self.quiet or self.rank != 0, state.time)
-        if state.flights is None:
-            state.flights = FlightTracker(self.n)
 
     # ----- main loop -------------------------------------------------------------
     def run(self) -> str:
@@ -228,7 +236,7 @@ class _Run:
 
     def advance(self, reopen: bool) -> None:
         """One sample interval; this rank's stop request goes to all through the reduction stopred."""
-        stop = int(bool(self.signals) or (self.out / STOP_NAME).exists())
+        stop = int(bool(self.signals) or (self.out / STOP_NAME).exists() or not launcher_alive(self.launcher))
         self.lmp.command(f"variable stopflag equal {stop}")
         loop0 = time.perf_counter()
         try:
@@ -272,8 +280,6 @@ class _Run:
         state.collisions += collisions
         state.injected += tally.energy_injected
         state.hits += tally.heated_hits
-        state.impulse_far += tally.impulse_far
-        state.impulse_side += tally.impulse_side
         ke = _kinetic_energy(vel)
         if abs(t - t_eq) < 1e-9 * max(1.0, t_eq):
             state.ke_window_start = ke
@@ -298,9 +304,6 @@ class _Run:
         w["collisions"] += collisions
         w["injected"] += tally.energy_injected
         w["hits"] += tally.heated_hits
-        w["far"] += tally.impulse_far
-        w["side"] += tally.impulse_side
-        w["far_mid"] = w.get("far_mid", 0.0) + tally.impulse_far_mid
 
     def sample(self, t: float, pos: np.ndarray, vel: np.ndarray, tally: WallTally, flights) -> None:
         """The sample at ``t``: frame, wall momenta, the interval's flights and collisional stress."""
@@ -350,17 +353,13 @@ class _Run:
             "n_particles": scene.system.n_particles, "collisions_sampled": _count_or_none(w["collisions"]),
             "wall_hits_sampled": int(round(w["hits"])), "energy_injected": w["injected"],
             "energy_dissipated": dissipated,
-            "pressure_far_wall": w["far"] / (sampling_done * scene.system.width) if sampling_done > 0 else None,
-            "pressure_side_walls": (w["side"] / (sampling_done * 2.0 * scene.system.length)
-                                    if sampling_done > 0 else None),
             "steps": int(round(state.time / ts.dt)), "timestep": ts.dt, "contact_time": ts.contact_time,
             "steps_per_sample": ts.steps_per_sample,
             "atom_steps_per_second": state.atom_steps / state.loop_time if state.loop_time > 0 else None,
             "max_overlap": state.max_overlap, "atoms_lost": state.atoms_lost,
         }
         summary.update(state.sampler.scalars())
-        summary["pressure_far_wall_mid"] = (w.get("far_mid", float("nan")) / (sampling_done * 0.5 * scene.system.width)
-                                            if sampling_done > 0 else None)
+        summary.update(state.sampler.wall_pressures())
         return summary
 
     def write_results(self, status: str, version) -> dict:
@@ -384,9 +383,16 @@ def drive(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict | None
     Raises
     ------
     RunError
-        after the partial outputs are written (status ``interrupted``).
+        after the partial outputs are written (status ``interrupted``), or before anything
+        is written when the checkpoint or the restart file cannot be used.
     """
-    run = _Run(scene, out_dir, resume=resume, quiet=quiet)
+    out = Path(os.path.abspath(out_dir))
+    with working_directory(out):
+        return _drive(scene, out, resume, quiet)
+
+
+def _drive(scene: Scene, out: Path, resume: bool, quiet: bool) -> dict | None:
+    run = _Run(scene, out, resume=resume, quiet=quiet)
     handlers = {sig: signal.signal(sig, lambda s, f: run.signals.append(s))  # every rank: mpiexec forwards
                 for sig in (signal.SIGINT, signal.SIGTERM)}                  # signals to all
     status, error = "interrupted", None

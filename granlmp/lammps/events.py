@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.state import read_state, state_array
 from granlmp.lammps.contact import RunError
 
 #: |B - A| above this is a wall reflection (A = B to rounding, ~1e-16 |v|, otherwise).
@@ -152,9 +153,27 @@ class FlightTracker:
         Number of disks (ids 1..n).
     """
 
+    STATE_VERSION = 1
+
     def __init__(self, n: int):
+        self.n = int(n)
         self.last = np.zeros((n + 1, 2))
         self.started = np.zeros(n + 1, dtype=bool)
+
+    def state(self) -> dict:
+        """Plain-data state: ``n``, ``last`` (shape (n + 1, 2), [length]) and ``started`` (shape (n + 1,))."""
+        return {"version": self.STATE_VERSION, "n": self.n, "last": self.last.copy(),
+                "started": self.started.copy()}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "FlightTracker":
+        """The tracker of :meth:`state`; StateError (one line naming the key) if it is not one."""
+        kind = cls.__name__
+        read_state(state, kind, cls.STATE_VERSION, {"n": int, "last": np.ndarray, "started": np.ndarray})
+        self = cls(max(0, state["n"]))
+        self.last = state_array(state, kind, "last", float, (self.n + 1, 2))
+        self.started = state_array(state, kind, "started", bool, (self.n + 1,))
+        return self
 
     def update(self, steps: np.ndarray, ids: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Add events; return (start_x, length) of the flights they complete."""

@@ -3,6 +3,10 @@
 The physics lives in that one plain input; this module renders its variables
 from the scene and writes the shared initial state
 (:func:`granlmp.placement.initial_state`) as a LAMMPS data file.
+
+The engine runs LAMMPS in the run directory and gives it only the fixed relative file
+names below (:data:`PREFIX`, :data:`DATA_NAME`, ...): LAMMPS expands ``$`` and splits
+at spaces in its input text, also inside a path, so the user's path must never reach it.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ LOG_NAME = "lammps.log"
 RESTART_NAME = "lammps.restart"
 DATA_NAME = "initial.data"
 PREFIX = "lammps"
+#: The trajectory dump of heated_box.in (``${out}.lammpstrj``) at ``-var out PREFIX``.
+TRAJECTORY_NAME = f"{PREFIX}.lammpstrj"
 #: Target spacing of the collisional-stress samples, in contact times.
 STRESS_SAMPLE_CONTACTS = 6.0
 
@@ -33,8 +39,14 @@ def engine_seed(scene: Scene) -> int:
 
 def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str = "initial.data",
                     restart_in: str = "heated_box.restart",
-                    drive: str = "engine", dump_every: int = 0, events: int = 1) -> dict[str, str]:
-    """The ``-var`` values of heated_box.in for a scene (all as strings)."""
+                    drive: str = "engine", dump_every: int = 0, events: int = 1,
+                    resume: bool = False) -> dict[str, str]:
+    """The ``-var`` values of heated_box.in for a scene (all as strings).
+
+    ``prefix``, ``data`` and ``restart_in`` are given to LAMMPS as input text: plain
+    relative names (the engine's are :data:`PREFIX`, :data:`DATA_NAME`, :data:`RESTART_NAME`).
+    ``resume``: the run continues from ``restart_in`` and appends to its trajectory dump.
+    """
     ts = time_step(scene)
     s, hw, run, lc = scene.system, scene.heated_wall, scene.run, scene.lammps
     return {
@@ -47,7 +59,7 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
         "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "events": str(events),
         "dump_every": str(dump_every), "out": prefix, "drive": drive,
         "flights": str(int(scene.measure.mean_free_path)),
-        "severy": str(stress_every(ts, lc.steps_per_contact)),
+        "severy": str(stress_every(ts, lc.steps_per_contact)), "resume": str(int(resume)),
     }
 
 
@@ -81,7 +93,8 @@ def write_data_file(path, scene: Scene) -> None:
     """The shared initial state (placement.initial_state) as a LAMMPS data file (atom_style sphere)."""
     pos, vel = initial_state(scene)
     s = scene.system
-    lines = ["LAMMPS data file: granlmp initial state, scene " + scene.name, "",
+    # a fixed first line: the scene's name is free text (a newline in it would end the header line)
+    lines = ["LAMMPS data file: granlmp initial state", "",
              f"{s.n_particles} atoms", "1 atom types", "",
              f"0.0 {s.length!r} xlo xhi", f"0.0 {s.width!r} ylo yhi", "-0.5 0.5 zlo zhi", "",
              "Atoms # sphere", ""]
@@ -92,10 +105,12 @@ def write_data_file(path, scene: Scene) -> None:
     Path(path).write_text("\n".join(lines) + "\n")
 
 
-def bare_command(variables: dict[str, str]) -> str:
-    """The ``lmp`` command line that runs the same physics without granlmp (``drive lmp``)."""
-    bare = command_line(dict(variables, drive="lmp"))
-    return "lmp -in " + shlex.quote(str(INPUT_FILE)) + " " + " ".join(shlex.quote(a) for a in bare)
+def bare_command(variables: dict[str, str], run_dir=None) -> str:
+    """The shell command that runs the same physics with ``lmp`` alone (``drive lmp``), in
+    ``run_dir`` when given (the engine's variables name files relative to it)."""
+    bare = command_line(dict(variables, drive="lmp", resume="0"))
+    cd = f"cd {shlex.quote(str(run_dir))} && " if run_dir is not None else ""
+    return cd + "lmp -in " + shlex.quote(str(INPUT_FILE)) + " " + " ".join(shlex.quote(a) for a in bare)
 
 
 def trajectory_dump_every(scene: Scene) -> int:

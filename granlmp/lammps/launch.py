@@ -2,14 +2,17 @@
 
 Serial runs happen in this process (:func:`granlmp.lammps.driver.drive`).
 ``n_procs > 1`` starts ``mpiexec -n K python -m granlmp.lammps --worker OUT`` (the
-mpich wheel's mpiexec, :func:`worker_main` on every rank); every rank drives the same
-LAMMPS instance, rank 0 samples and writes.  A signal to this process becomes the
-file ``OUT/.stop``, which every rank reads at the end of its interval.
+mpich wheel's mpiexec, :func:`worker_main` on every rank) in OUT, in a session of its
+own; every rank drives the same LAMMPS instance, rank 0 samples and writes.  A signal to
+this process becomes the file ``OUT/.stop``, which every rank reads at the end of its
+interval; the ranks stop the same way when this process dies, even by SIGKILL
+(:mod:`granlmp.lammps.lifeline`).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import subprocess
 import sys
@@ -18,7 +21,9 @@ from pathlib import Path
 from granlmp.lammps.contact import RunError, time_step
 from granlmp.lammps.driver import STOP_NAME, drive
 from granlmp.lammps.inputs import DATA_NAME, write_data_file
+from granlmp.lammps.lifeline import LAUNCHER_ENV, die_with_parent, launcher_token, mpiexec_pre_exec
 from granlmp.lammps.loader import mpiexec_path
+from granlmp.lammps.runstate import prepare_resume
 from granlmp.rundir import RunDir
 from granlmp.scene import Scene
 
@@ -35,7 +40,7 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
         Ignored with ``resume=True`` (scene.toml of out_dir is read instead).
     out_dir : path
     resume : bool
-        Continue from ``lammps.restart`` and ``checkpoint.pkl`` of out_dir.
+        Continue from ``lammps.restart`` and ``checkpoint.npz`` of out_dir (both checked first).
     quiet : bool
         No progress on stderr.
     n_procs : int
@@ -47,13 +52,15 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
         lost atoms, a LAMMPS error, a time step too large for the stiffness, an
         overlap above 10% of d; the partial output is marked interrupted.
     """
-    out = Path(out_dir)
+    out = Path(os.path.abspath(out_dir))
     rd = RunDir(out).create()
     if resume:
         scene = rd.read_scene()
     time_step(scene)  # refuse bad settings before writing anything else
     (out / STOP_NAME).unlink(missing_ok=True)  # left by an interrupted MPI run
-    if not resume:
+    if resume:
+        prepare_resume(out, scene)
+    else:
         rd.write_scene(scene)
         write_data_file(out / DATA_NAME, scene)
         rd.summary_file.unlink(missing_ok=True)
@@ -67,7 +74,11 @@ def _run_mpi(out: Path, resume: bool, quiet: bool, n_procs: int) -> dict:
            "--worker", str(out)] + (["--resume"] if resume else []) + (["--quiet"] if quiet else [])
     stop = out / STOP_NAME
     stop.unlink(missing_ok=True)
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, bufsize=1)
+    # in the run directory (LAMMPS is given relative names only), in a session of its own
+    # (terminal signals reach this process, which asks the ranks to stop through .stop),
+    # and sent SIGTERM by the kernel when this process dies (lifeline)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, bufsize=1, cwd=out, start_new_session=True,
+                            preexec_fn=mpiexec_pre_exec(), env=dict(os.environ, **{LAUNCHER_ENV: launcher_token()}))
     old = {s: signal.signal(s, lambda *_: stop.touch()) for s in (signal.SIGINT, signal.SIGTERM)}
     lines = []
     try:
@@ -105,6 +116,7 @@ def worker_main(argv=None) -> int:
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
+    die_with_parent()  # SIGTERM, a stop at the end of the interval, if the MPI proxy dies
     out = Path(args.worker)
     scene = RunDir(out).read_scene()
     try:
