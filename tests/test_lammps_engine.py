@@ -277,8 +277,9 @@ def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
     """The engine's per-interval event files give the same tallies as one continuous bare-lmp dump.
 
     Same data file and -var values give the same trajectory (measured: identical to the last
-    digit), so energy, hits, impulses and collisions over the sampling window must agree to
-    rounding: this checks that no event is lost or counted twice at interval boundaries.
+    digit; both re-seed the heated wall and recompute the forces at every interval), so
+    energy, hits, impulses and collisions over the sampling window must agree to rounding:
+    this checks that no event is lost or counted twice at interval boundaries.
     """
     scene = small_scene()
     bare = tmp_path / "bare"
@@ -292,13 +293,17 @@ def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
     ts = time_step(scene)
     start = round(scene.run.equilibration_time / scene.run.sample_interval) * ts.steps_per_sample
     steps, rows = read_events(bare / "lammps.walls.events", 11)
-    tally = wall_tally(rows[steps > start], 0.5 * ts.dt, scene.system.length)
+    tally = wall_tally(rows[steps > start], 0.5 * ts.dt, scene.system.length, scene.system.width)
     csteps, crows = read_events(bare / "lammps.contacts.events", 3)
     summary = run_scene(scene, tmp_path / "engine", quiet=True)
     assert summary["energy_injected"] == pytest.approx(tally.energy_injected, rel=1e-9)
     assert summary["wall_hits_sampled"] == tally.heated_hits
     assert summary["pressure_far_wall"] * 10.0 * 20.0 == pytest.approx(tally.impulse_far, rel=1e-9)
     assert summary["pressure_side_walls"] * 10.0 * 80.0 == pytest.approx(tally.impulse_side, rel=1e-9)
+    # the summary's pressures are the sampler's (analysis.walls.WallObservable): momentum over
+    # span x sampling time, the far wall's middle half spanning W/2
+    assert summary["pressure_far_wall_mid"] * 10.0 * 10.0 == pytest.approx(tally.impulse_far_mid, rel=1e-9)
+    assert 0 < tally.impulse_far_mid < tally.impulse_far
     assert summary["collisions_sampled"] == len(crows[csteps > start]) // 2
 
 

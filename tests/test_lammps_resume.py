@@ -127,6 +127,16 @@ def test_resume_is_bit_identical_for_every_wall(kind, tmp_path):
     assert_same_run(tmp_path / "whole", tmp_path / "part")
 
 
+def test_two_rank_resume_is_bit_identical(tmp_path):
+    """Under mpiexec -n 2 too (measured: two uninterrupted 2-rank runs are identical, and so is
+    one interrupted by SIGINT to the launcher, through .stop, and resumed on 2 ranks)."""
+    scene = resume_scene(total=10.0)
+    run_scene(scene, tmp_path / "whole", quiet=True, n_procs=2)
+    interrupt(scene, tmp_path / "part", rows=4, n_procs=2)
+    run_scene(None, tmp_path / "part", resume=True, quiet=True, n_procs=2)
+    assert_same_run(tmp_path / "whole", tmp_path / "part")
+
+
 def test_checkpoint_is_data_and_reads_back(runs):
     """checkpoint.npz is granlmp.checkpoint's npz: the engine, its version, the scene and the
     restart file's SHA-256, the sampler's and flight tracker's states as plain data."""

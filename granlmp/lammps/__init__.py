@@ -7,7 +7,9 @@ What users import is named here: :func:`run_scene`, :class:`RunError`,
 * ``inputs``: the ``-var`` values of ``inputs/lammps/heated_box.in``, the data file, the command line;
 * ``events``: readers of the event dumps and stress files, the wall and flight tallies;
 * ``driver``: one run, interval by interval, and its outputs;
+* ``runstate``: what a resume needs: checkpoint.npz as data and the restart file it vouches for;
 * ``launch``: :func:`run_scene`, serial or under mpiexec (``python -m granlmp.lammps`` is one rank);
+* ``lifeline``: MPI ranks that die with the process that launched them;
 * ``loader``: loads the LAMMPS Python module;
 * ``analyse``: profiles from a LAMMPS dump alone.
 
