@@ -4,7 +4,6 @@ with the process that started them, and any output path works (real LAMMPS, no m
 """
 
 import dataclasses
-import json
 import os
 import pickle
 import shutil
@@ -102,10 +101,11 @@ def runs(tmp_path_factory):
 def test_resume_is_bit_identical_to_the_uninterrupted_run(runs, tmp_path):
     """Interrupted by SIGINT at whatever interval it was in, resumed: every file the same.
 
-    Before, 19 summary keys differed: the heated wall's random stream started again from the
-    scene's seed on resume (fix wall/reflect/stochastic keeps no state in the restart
-    file), and the first step after a resume tallied the wall events with the forces
-    recomputed at the run's set-up where the uninterrupted run used the previous step's.
+    Before, the runs differed from the first heated-wall hit after the resume point: the
+    heated wall's random stream started again from the scene's seed on resume (fix
+    wall/reflect/stochastic keeps no state in the restart file), and the first step after a
+    resume tallied the wall events with the forces recomputed at the run's set-up where the
+    uninterrupted run used the previous step's.
     Now the wall is re-seeded at every interval and the forces are recomputed at every
     interval start in both runs (heated_box.in ${heat_fix}, ${event_forces}).
     """

@@ -2,7 +2,7 @@
 
 Serial runs happen in this process (:func:`granlmp.lammps.driver.drive`).
 ``n_procs > 1`` starts ``mpiexec -n K python -m granlmp.lammps --worker OUT`` (the
-mpich wheel's mpiexec, :func:`worker_main` on every rank) in OUT, in a session of its
+mpich wheel's mpiexec, :func:`worker_main` on every rank) in OUT, in a process group of its
 own; every rank drives the same LAMMPS instance, rank 0 samples and writes.  A signal to
 this process becomes the file ``OUT/.stop``, which every rank reads at the end of its
 interval; the ranks stop the same way when this process dies, even by SIGKILL
@@ -74,7 +74,7 @@ def _run_mpi(out: Path, resume: bool, quiet: bool, n_procs: int) -> dict:
            "--worker", str(out)] + (["--resume"] if resume else []) + (["--quiet"] if quiet else [])
     stop = out / STOP_NAME
     stop.unlink(missing_ok=True)
-    # in the run directory (LAMMPS is given relative names only), in a session of its own
+    # in the run directory (LAMMPS is given relative names only), in a process group of its own (setsid)
     # (terminal signals reach this process, which asks the ranks to stop through .stop),
     # and sent SIGTERM by the kernel when this process dies (lifeline)
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, bufsize=1, cwd=out, start_new_session=True,

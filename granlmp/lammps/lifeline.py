@@ -1,6 +1,6 @@
 """MPI ranks that die with the process that launched them.
 
-:func:`granlmp.lammps.launch.run_scene` starts ``mpiexec`` in a session of its own (a
+:func:`granlmp.lammps.launch.run_scene` starts ``mpiexec`` in a process group of its own (a
 signal from the terminal reaches only the launcher, which asks the ranks to stop through
 the file ``.stop``) with :func:`die_with_parent` as its pre-exec hook: on Linux the kernel
 sends mpiexec SIGTERM when the launcher dies, even by SIGKILL, and mpiexec forwards it to
