@@ -23,7 +23,7 @@ from granlmp.lammps.driver import STOP_NAME, drive
 from granlmp.lammps.inputs import DATA_NAME, write_data_file
 from granlmp.lammps.lifeline import LAUNCHER_ENV, die_with_parent, launcher_token, mpiexec_pre_exec
 from granlmp.lammps.loader import mpiexec_path
-from granlmp.lammps.runstate import prepare_resume
+from granlmp.lammps.runstate import ENGINE_NAME, prepare_resume
 from granlmp.rundir import RunDir
 from granlmp.scene import Scene
 
@@ -61,6 +61,8 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
     if resume:
         prepare_resume(out, scene)
     else:
+        if not rd.manifest_file.exists():  # a run of the Python API (the CLI wrote it already)
+            rd.write_manifest(scene, ENGINE_NAME)
         rd.write_scene(scene)
         write_data_file(out / DATA_NAME, scene)
         rd.summary_file.unlink(missing_ok=True)
