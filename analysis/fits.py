@@ -101,25 +101,39 @@ def _wall_mask(profile, walls: str):
 
 
 # ----------------------------------------------------------------------------- single runs
+#: forms of :func:`fit_dense_decay_length`
+DENSE_FORMS = ("cosh2", "cosh2-free", "exp")
+
+
 def fit_dense_decay_length(profile: dict, length: float, form: str = "cosh2",
-                           x_range: tuple[float, float] | None = None, walls: str = "exclude") -> FitResult:
+                           x_range: tuple[float, float] | None = None, walls: str = "exclude",
+                           mask=None) -> FitResult:
     """xi [length] from a dense run's temperature profile.
 
     Parameters
     ----------
     profile : dict of columns (``x``, ``temperature``, ``temperature_err``, ``reachable_fraction``)
     length : float, L [length]
-    form : "cosh2" fits T(L) cosh^2((L - x)/2 xi) (parameters T_far_wall, decay_length);
+    form : "cosh2" fits T(L) cosh^2((L - x)/2 xi) (parameters T_far_wall, decay_length), zero
+        slope at the far wall x = L;
+        "cosh2-free" fits T_m cosh^2((x_m - x)/2 xi) with the position x_m of the minimum free
+        (parameters T_minimum, x_minimum, decay_length): the same dense-limit solution without
+        the far-wall condition, for a fit range that ends before the far wall (e.g. where the
+        disks freeze);
         "exp" fits T(0) exp(-x/xi) (parameters T_heated_wall, decay_length), the paper's
         eq. hdtemp, valid for L - x >> xi: restrict ``x_range`` accordingly.
     x_range : (lo, hi), optional, bins with lo <= x <= hi
     walls : "exclude" (default) drops bins within d/2 of a wall
+    mask : bool array (M,), optional, further bins to use (e.g. the fluid bins)
     """
     x = np.asarray(profile["x"], dtype=float)
     t, terr = np.asarray(profile["temperature"], float), np.asarray(profile["temperature_err"], float)
-    mask, _ = _wall_mask(profile, walls)
+    use, _ = _wall_mask(profile, walls)
     if x_range is not None:
-        mask &= (x >= x_range[0]) & (x <= x_range[1])
+        use &= (x >= x_range[0]) & (x <= x_range[1])
+    if mask is not None:
+        use &= np.asarray(mask, dtype=bool)
+    mask = use
     x, t, terr = x[mask], t[mask], terr[mask]
     good = np.isfinite(t) & (t > 0)
     if good.sum() < 3:
@@ -131,14 +145,22 @@ def fit_dense_decay_length(profile: dict, length: float, form: str = "cosh2",
             return hydro.dense_profile(xx, length, xi, t_far)
         p0 = (float(t[good][-1]), xi0)
         names = ("temperature_far_wall", "decay_length")
+    elif form == "cosh2-free":
+        def model(xx, t_min, x_min, xi):
+            return t_min * np.cosh((x_min - xx) / (2.0 * xi)) ** 2
+        p0 = (float(t[good][-1]), float(length), xi0)
+        names = ("temperature_minimum", "x_minimum", "decay_length")
     elif form == "exp":
         def model(xx, t0, xi):
             return t0 * np.exp(-xx / xi)
         p0 = (float(t[good][0] * math.exp(x[good][0] / xi0)), xi0)
         names = ("temperature_heated_wall", "decay_length")
     else:
-        raise FitError(f"form: must be 'cosh2' or 'exp', got {form!r}")
-    out = _weighted_fit(model, p0, x, t, terr, names, bounds=([0, 1e-9], [np.inf, np.inf]))
+        raise FitError(f"form: must be one of {list(DENSE_FORMS)}, got {form!r}")
+    lower = [0.0] * (len(names) - 1) + [1e-9]
+    if form == "cosh2-free":
+        lower[1] = -np.inf
+    out = _weighted_fit(model, p0, x, t, terr, names, bounds=(lower, [np.inf] * len(names)))
     out.extra.update(form=form, x_range=None if x_range is None else list(x_range))
     return out
 
@@ -257,8 +279,13 @@ class RunProfile:
                    reach, name)
 
 
+#: closures of :func:`fit_constants` with no fitted constant (chi2 only)
+CONSTANT_FREE_CLOSURES = ("enskog", "garzo-dufty")
+
+
 def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER, *,
-                  closure: str = "paper", eos: str = "pressgen", walls: str = "exclude") -> FitResult:
+                  closure: str = "paper", eos: str = "pressgen", walls: str = "exclude",
+                  contact: str = "henderson") -> FitResult:
     """(gamma, alpha) by weighted least squares of eq. zgen + bcnorm to density profiles.
 
     The model of each bin is the bin average of the solver's rho/rho_c (the
@@ -270,14 +297,16 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
     ----------
     runs : sequence of :class:`RunProfile`
     gamma0, alpha0 : starting values
-    closure : "paper" (fits gamma, alpha) or "enskog" (no free constant: returns chi2 only)
+    closure : "paper" (fits gamma, alpha), or one of :data:`CONSTANT_FREE_CLOSURES` ("enskog",
+        "garzo-dufty": no free constant; the result has chi2 and no values)
     eos : EOS of the paper closure (``analysis.eos.EOS_BY_NAME``)
     walls : "exclude" or "correct"
+    contact : the kinetic closures' contact value ("henderson" or "luding")
 
     Returns
     -------
-    FitResult with values gamma, alpha (closure "paper"); extra has per-run chi2
-    and the model profiles.
+    FitResult with values gamma, alpha (closure "paper"); extra has the closure, the points,
+    and (constant-free closures) ``chi2_per_run``.
     """
     runs = list(runs)
     if not runs:
@@ -296,16 +325,18 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
         out = []
         for k, (run, mask, y, err) in enumerate(data):
             sol = hydro.solve(run.n_particles, run.width, run.length, run.restitution, gamma, alpha,
-                              closure=closure, eos=eos, grid=2, s_guess=guesses[k])
+                              closure=closure, eos=eos, contact=contact, grid=2, s_guess=guesses[k])
             guesses[k] = sol.parameters.get("ln_z_far_minus_one")
             model = sol.bin_density_ratio(run.edges)
             out.append(((model - y) / err)[mask])
         return np.concatenate(out)
 
-    if closure == "enskog":
+    if closure in CONSTANT_FREE_CLOSURES:
         res = residuals((gamma0, alpha0))
-        chi2 = float(np.sum(res ** 2))
-        return FitResult({}, {}, {}, np.zeros((0, 0)), chi2, n_points, {"closure": closure, "points": n_points})
+        sizes = np.cumsum([0] + [int(m.sum()) for _, m, _, _ in data])
+        per_run = [float(np.sum(res[a:b] ** 2)) for a, b in zip(sizes[:-1], sizes[1:])]
+        return FitResult({}, {}, {}, np.zeros((0, 0)), float(np.sum(res ** 2)), n_points,
+                         {"closure": closure, "contact": contact, "points": n_points, "chi2_per_run": per_run})
     if n_points <= 2:
         raise FitError(f"fit_constants: needs more than 2 bins with finite errors, got {n_points}")
     lower, upper = 1e-3, 1e3

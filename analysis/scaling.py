@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.stats import chi2 as _chi2_distribution
 
 SPEED_TO_SCALE = math.sqrt(2.0 / math.pi)
 
@@ -180,3 +181,34 @@ def load_histograms(path) -> dict:
     """``velocity_hist.npz`` as a dict of arrays."""
     with np.load(path) as data:
         return {k: data[k] for k in data.files}
+
+
+def temperature_drop_against_start(profile: dict, starts) -> list[dict]:
+    """:func:`temperature_drop_over_mean_free_path` at every start x0 in ``starts`` [length]:
+    the drop depends on x0 because the mean free path and the gradient change near the wall."""
+    return [temperature_drop_over_mean_free_path(profile, float(x0)) for x0 in starts]
+
+
+def linear_range(profile: dict, x_max: float, starts, p_min: float = 0.01) -> dict:
+    """Where <v^2> = 2T is a straight line (the paper's eq. g2linear): the smallest start x_min in
+    ``starts`` (increasing) from which the weighted line over [x_min, x_max] has a chi2 whose
+    probability is at least ``p_min``.
+
+    Returns
+    -------
+    dict with x_min (nan if no start qualifies), the line there (:func:`linear_fit`'s keys) under
+    ``line``, and ``scan``: (start, chi2, dof, probability) for every start tried, in order
+    """
+    scan, chosen = [], None
+    for x0 in starts:
+        try:
+            line = mean_square_velocity_line(profile, x_range=(float(x0), float(x_max)))
+        except ValueError:
+            continue
+        prob = float(_chi2_distribution.sf(line["chi2"], line["dof"]))
+        scan.append((float(x0), line["chi2"], line["dof"], prob))
+        if chosen is None and prob >= p_min:
+            chosen = (float(x0), line)
+    if chosen is None:
+        return {"x_min": math.nan, "line": None, "scan": scan}
+    return {"x_min": chosen[0], "line": chosen[1], "scan": scan}

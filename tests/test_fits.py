@@ -181,3 +181,37 @@ def test_cli_bad_input_exits_2(tmp_path, capsys):
     assert code == 2
     err = capsys.readouterr().err
     assert "n_particles" in err and len(err.strip().splitlines()) == 1
+
+
+def test_dense_decay_length_with_a_free_minimum():
+    """cosh^2 with its minimum at x_m = 30 inside a 40 d box, fitted over x < 25 (the far part left out by
+    ``mask``): the free-minimum form recovers xi and x_m within 3 sigma; the far-wall form (minimum at L)
+    is biased on the same bins."""
+    rng = np.random.default_rng(21)
+    edges = np.linspace(0, 40.0, 81)
+    x = 0.5 * (edges[1:] + edges[:-1])
+    t = 0.05 * np.cosh((30.0 - x) / (2 * 6.0)) ** 2
+    err = 0.01 * t
+    prof = {"x": x, "temperature": t + err * rng.standard_normal(len(x)), "temperature_err": err,
+            "reachable_fraction": _reach(edges, 40.0)}
+    near = x < 25.0
+    free = fits.fit_dense_decay_length(prof, 40.0, form="cosh2-free", mask=near)
+    assert free.extra["points"] == int((near & (prof["reachable_fraction"] >= 1)).sum())
+    assert abs(free.values["decay_length"] - 6.0) < 3 * free.errors_unscaled["decay_length"]
+    assert abs(free.values["x_minimum"] - 30.0) < 3 * free.errors_unscaled["x_minimum"]
+    wall = fits.fit_dense_decay_length(prof, 40.0, form="cosh2", mask=near)
+    assert abs(wall.values["decay_length"] - 6.0) > 5 * wall.errors_unscaled["decay_length"]
+    with pytest.raises(fits.FitError):
+        fits.fit_dense_decay_length(prof, 40.0, form="tanh")
+
+
+def test_constant_free_closures_give_chi2_only():
+    """Garzo-Dufty, like Enskog, has no constant to fit: fit_constants returns the chi2 of the closure as it
+    is, per run and in total, and the same chi2 whatever the starting constants."""
+    runs = [r for r, _ in _synthetic_runs(2.5, 1.3)]
+    a = fits.fit_constants(runs, closure="garzo-dufty")
+    b = fits.fit_constants(runs, 1.0, 2.0, closure="garzo-dufty")
+    assert a.values == {} and a.dof == 2 * 28
+    assert a.chi2 == pytest.approx(b.chi2, rel=1e-12)
+    assert sum(a.extra["chi2_per_run"]) == pytest.approx(a.chi2, rel=1e-12)
+    assert a.chi2 > 0 and "garzo-dufty" in fits.CONSTANT_FREE_CLOSURES

@@ -8,6 +8,7 @@ import json
 
 import pytest
 
+from analysis.constants import RHO_CLOSE
 from granlmp.workflows.reproduce import plan
 from granlmp.workflows.report import write_reproduction_report
 from granlmp.workflows.runner import run_tasks
@@ -28,13 +29,24 @@ def tiny_reproduction(tmp_path_factory):
 
 def test_plan_covers_every_figure(tmp_path):
     groups = {t.extra["group"] for t in plan(tmp_path, quick=False)}
-    assert groups == {"fig2", "fig3", "fig4", "mixed", "fig5to9", "eos"}
+    assert groups == {"fig2", "fig3", "fig4", "mixed", "fig5to9", "eos", "decay"}
     full = plan(tmp_path, quick=False)
     assert sum(t.extra["group"] == "fig2" for t in full) >= 5
     assert sum(t.extra["group"] == "fig3" for t in full) >= 5
     eos = [t for t in full if t.extra["group"] == "eos"]
     assert {t.engine for t in eos} == {"reference", "lammps"} and len(eos) >= 10
     assert {t.engine for t in full if t.extra["group"] == "fig4"} == {"reference", "lammps"}
+    decay = [t for t in full if t.extra["group"] == "decay"]
+    exact = [t for t in decay if t.engine == "reference"]
+    # r = 0.99 and 0.995, boxes 4 xi and 8 xi, two seeds each, and one LAMMPS run
+    assert len(exact) == 8 and sum(t.engine == "lammps" for t in decay) == 1
+    assert {t.scene.system.restitution for t in exact} == {0.99, 0.995}
+    assert len({(t.scene.system.restitution, t.scene.system.length, t.scene.run.seed) for t in exact}) == 8
+    for t in exact:  # mean rho/rho_c = 0.8 and L = 4 or 8 xi_paper, W = 20
+        s = t.scene.system
+        assert s.n_particles / (RHO_CLOSE * s.width * s.length) == pytest.approx(0.8, abs=2e-3)
+        xi = 1.06 / (1 - s.restitution ** 2) ** 0.5
+        assert min(abs(s.length / xi - 4), abs(s.length / xi - 8)) < 0.1 and s.width == 20
 
 
 def test_report_sections_and_figures(tiny_reproduction):
@@ -50,7 +62,12 @@ def test_report_sections_and_figures(tiny_reproduction):
         assert (out / png).stat().st_size > 1000, png
         assert png in text
     results = json.loads((out / "results.json").read_text())
-    assert {"fig2", "fig3", "joint_fit", "fig4", "fig5to9", "eos"} <= set(results)
+    assert {"fig2", "fig3", "joint_fit", "fig4", "fig5to9", "eos", "decay_study", "closures"} <= set(results)
+    for name in ("prefactor", "gamma"):  # every headline constant with both errors
+        assert {name, f"{name}_stat", f"{name}_syst"} <= set(results["fig2"])
+    assert {"prefactor_stat", "prefactor_syst"} <= set(results["fig3"])
+    assert len(results["decay_study"]["c_loc"]) == len(results["decay_study"]["density_ratio"]) >= 1
+    assert "## The headline numbers" in text and "~0.3" not in text
 
 
 def test_finished_runs_are_not_run_again(tiny_reproduction):

@@ -71,3 +71,27 @@ def test_line_fit_and_temperature_drop():
     drop = scaling.temperature_drop_over_mean_free_path(prof)
     assert drop["x0"] == 0.5 and drop["drop"] == pytest.approx(0.04 / (1 - 0.002))
     assert drop["drop_err"] > 0
+
+
+def test_linear_range_finds_where_the_line_starts():
+    """<v^2> = 2T straight beyond x = 40 and curved before it (1% errors, seeded): the first start with an
+    acceptable chi2 is at or just beyond 40, and the whole-range line is rejected."""
+    rng = np.random.default_rng(5)
+    x = np.arange(5.0, 200.0, 5.0)
+    t = 0.5 - 1e-3 * x + np.where(x < 40, 0.1 * (40 - x) ** 2 / 40, 0.0)
+    err = 0.002 * np.ones_like(x)
+    prof = {"x": x, "temperature": t + err * rng.standard_normal(len(x)), "temperature_err": err}
+    found = scaling.linear_range(prof, 195.0, np.arange(5.0, 100.0, 5.0))
+    assert 40.0 <= found["x_min"] <= 50.0
+    assert found["scan"][0][3] < 1e-6 and found["line"]["b"] == pytest.approx(-2e-3, rel=0.05)
+
+
+def test_temperature_drop_against_start():
+    """On T = exp(-x/100) with a constant mean free path 20, the drop from any x0 is 1 - exp(-0.2)."""
+    x = np.arange(5.0, 400.0, 10.0)
+    prof = {"x": x, "temperature": np.exp(-x / 100.0), "temperature_err": 1e-3 * np.ones_like(x),
+            "mean_free_path": 20.0 * np.ones_like(x)}
+    drops = scaling.temperature_drop_against_start(prof, (5.0, 15.0, 45.0))
+    assert [d["x0"] for d in drops] == [5.0, 15.0, 45.0]
+    for d in drops:  # linear interpolation of exp over 10 d bins: error ~ (10/100)^2/8 relative
+        assert d["drop"] == pytest.approx(1 - math.exp(-0.2), abs=3e-3)

@@ -6,18 +6,22 @@ The reproduction's sections, one per figure of the paper, are :mod:`granlmp.work
 
 from __future__ import annotations
 
+import math
 import platform
 from pathlib import Path
 
 import numpy as np
 
-from analysis.constants import (ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER, GAMMA_PAPER,
-                                TEMPERATURE_DROP_PAPER)
+from analysis.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
+                                GAMMA_PAPER, TEMPERATURE_DROP_PAPER)
 from analysis.plots import profile_figure
 from granlmp.rundir import RunDir, write_json
 from granlmp.workflows.markdown import or_not_tracked
-from granlmp.workflows.paper_figures import (Report, decay_section, eos_section, far_section, fig4_section,
-                                             joint_fit_section, pyplot)
+from granlmp.workflows.decay_study import decay_study_section
+from granlmp.workflows.paper_decay import fig2_section, fig3_section
+from granlmp.workflows.paper_figures import eos_section, far_section, fig4_section
+from granlmp.workflows.paper_theory import closures_section, joint_fit_section
+from granlmp.workflows.report_base import Report, pyplot
 
 
 def write_runs_report(rundirs: list[Path], out: Path) -> None:
@@ -47,64 +51,153 @@ def write_runs_report(rundirs: list[Path], out: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- reproduction
-def _difference_dense(f2: dict) -> str | None:
-    c, ce = f2["prefactor"], f2["prefactor_err"]
-    co, coe = f2["prefactor_other_form"], f2["prefactor_other_form_err"]
-    paper = DENSE_PREFACTOR_PAPER
-    if not abs(c - paper) > 3 * ce:
+def _total(value: dict, name: str) -> float:
+    return math.hypot(value[f"{name}_stat"], value[f"{name}_syst"])
+
+
+def _difference_dense(res: dict) -> str | None:
+    f2, study = res.get("fig2", {}), res.get("decay_study", {})
+    if "prefactor" not in f2:
         return None
-    return (f"- **Dense decay length.** c = {c:.3f} ± {ce:.3f} from the cosh^2 form, "
-            f"{co:.3f} ± {coe:.3f} from the paper's pure exponential; the paper's {paper:g} lies "
-            f"{'between them' if min(c, co) < paper < max(c, co) else 'outside both'}. The number depends "
-            "on the fitted form because a box at mean rho/rho_c = 0.8 is not in the dense limit "
-            "everywhere: next to the heated wall rho/rho_c is ~0.3 (see the profiles), where "
-            "T is not proportional to z - 1, and the exponential also ignores the far wall. "
-            f"The spread of xi (1-r^2)^(1/2) over r (chi2/dof = {f2['prefactor_chi2']:.0f}/"
-            f"{f2['prefactor_dof']}) shows the same finite-size bias.")
+    c, tot = f2["prefactor"], _total(f2, "prefactor")
+    text = (f"- **The dense constant is not a constant.** The local decay constant falls with the local density "
+            "(the decay-length study): ")
+    if study.get("c_loc"):
+        rows = zip(study["density_ratio"], study["c_loc"], study["above_freezing"])
+        text += ", ".join(f"{cl:.2f} at {rho:.2f}{' (frozen)' if frozen else ''}" for rho, cl, frozen in rows) \
+            + " rho/rho_c. "
+    at = study.get("density_at_paper_constant")
+    if at:
+        text += (f"The paper's {DENSE_PREFACTOR_PAPER:g} is its value at rho/rho_c = {at['value']:.2f} ± "
+                 f"{at['stat']:.2f} (stat) ± {at['syst']:.2f} (syst). ")
+    text += (f"A fit over a box returns the decay constant averaged over the box's fluid densities: c = {c:.3f} ± "
+             f"{f2['prefactor_stat']:.3f} ± {f2['prefactor_syst']:.3f} from the Fig. 2 boxes, "
+             f"{abs(f2['prefactor_distance_from_paper']):.1f} total errors from the paper's {DENSE_PREFACTOR_PAPER:g}; "
+             f"the defensible extractions span {min(v[0] for v in f2['prefactor_variants'].values()):.3f} to "
+             f"{max(v[0] for v in f2['prefactor_variants'].values()):.3f}, and gamma = 2 c^2 = {f2['gamma']:.2f} ± "
+             f"{f2['gamma_stat']:.2f} ± {f2['gamma_syst']:.2f} ({abs(f2['gamma_distance_from_paper']):.1f} total "
+             f"errors from {GAMMA_PAPER:g}). ")
+    zgen = f2["paper_equation_prefactor"]["fluid"]
+    text += (f"The paper's own eq. zgen with its gamma = {GAMMA_PAPER:g} gives c = {zgen:.3f} by the same fit in the "
+             "same boxes")
+    if abs(zgen - DENSE_PREFACTOR_PAPER) > _total(f2, "prefactor"):
+        text += (f", more than a total error from {DENSE_PREFACTOR_PAPER:g}: the paper's 1.06 and its 2.26 "
+                 "(= 2 x 1.06^2) are not the same statement in boxes of this size.")
+    else:
+        text += "."
+    return text
 
 
-def _difference_dilute(f3: dict) -> str:
-    c, ce = f3["prefactor"], f3["prefactor_err"]
-    verdict = "agrees with" if abs(c - DILUTE_PREFACTOR_PAPER) <= 3 * ce else "differs from"
-    return (f"- **Dilute decay length.** c' = {c:.3f} ± {ce:.3f} {verdict} the paper's {DILUTE_PREFACTOR_PAPER:g}. "
-            f"alpha follows from c' and gamma, so our smaller dense gamma moves alpha to "
-            f"{f3.get('alpha', float('nan')):.2f} (with the paper's gamma: "
-            f"{f3.get('alpha_with_paper_gamma', float('nan')):.2f}).")
+def _difference_dilute(res: dict) -> str | None:
+    f3 = res.get("fig3", {})
+    if "prefactor" not in f3:
+        return None
+    c = f3["prefactor"]
+    d = f3["prefactor_distance_from_paper"]
+    text = (f"- **Dilute decay length.** c' = {c:.3f} ± {f3['prefactor_stat']:.3f} ± {f3['prefactor_syst']:.3f} "
+            f"{'agrees with' if abs(d) < 2 else 'differs from'} the paper's {DILUTE_PREFACTOR_PAPER:g} "
+            f"({abs(d):.1f} total errors).")
+    if "alpha" in f3:
+        text += (f" alpha follows from c' and gamma: {f3['alpha']:.2f} ± {f3['alpha_stat']:.2f} ± "
+                 f"{f3['alpha_syst']:.2f} with our gamma, {f3['alpha_with_paper_gamma']:.2f} with the paper's "
+                 f"(paper {ALPHA_DILUTE_PAPER:g}).")
+    return text
 
 
-def _difference_joint(joint: dict) -> str:
-    return (f"- **Joint fit.** gamma = {joint['gamma']:.2f} ± {joint['gamma_err']:.2f}, alpha = "
-            f"{joint['alpha']:.2f} ± {joint['alpha_err']:.2f} (paper {GAMMA_PAPER:g}, {ALPHA_PAPER:g}), correlation "
-            f"{joint['correlation']:+.2f}, chi2/dof = {joint['chi2']:.0f}/{joint['dof']}. "
-            "The two constants trade against each other along a valley of the chi-square, and no "
-            "pair describes all runs within their errors: the heuristic closure (eqs. pressgen, "
-            "lgen and its kappa) is not exact, and the fit weights the dense far-wall bins, whose "
-            "errors are smallest, most. The paper chose its values by eye from several runs; the "
-            "Fig. 4 table above gives the chi-square of both pairs on the same data.")
+def _difference_joint(res: dict) -> str | None:
+    joint = res.get("joint_fit", {}).get("pressgen")
+    if not joint:
+        return None
+    text = (f"- **Joint fit.** gamma = {joint['gamma']:.2f} ± {joint['gamma_stat']:.2f} ± {joint['gamma_syst']:.2f}, "
+            f"alpha = {joint['alpha']:.2f} ± {joint['alpha_stat']:.2f} ± {joint['alpha_syst']:.2f} (paper "
+            f"{GAMMA_PAPER:g}, {ALPHA_PAPER:g}: {abs(joint['gamma_distance_from_paper']):.1f} and "
+            f"{abs(joint['alpha_distance_from_paper']):.1f} total errors away), correlation "
+            f"{joint['correlation']:+.2f}, chi2/dof = {joint['chi2']:.0f}/{joint['dof']}"
+            + (": no pair describes all runs within their errors." if joint["chi2"] > 2 * joint["dof"] else "."))
+    study = res.get("decay_study", {})
+    for label, curve in study.get("theory", {}).items():
+        if label.endswith("(fitted)") and study.get("density_at_paper_constant"):
+            at = study["density_at_paper_constant"]["value"]
+            c_at = float(np.interp(at, curve["density_ratio"], curve["c_loc"]))
+            text += (f" With the fitted constants the closure's c_loc at rho/rho_c = {at:.2f} is {c_at:.2f}, "
+                     f"against the measured {DENSE_PREFACTOR_PAPER:g}.")
+    return text
 
 
-def _difference_drop(far: dict) -> str:
-    return (f"- **Temperature drop over a mean free path at the heated wall.** "
-            f"{far['drop']:.1%} ± {far['drop_err']:.1%} against the paper's ~{TEMPERATURE_DROP_PAPER:.0%}. "
-            f"The number depends on resolution: our first full bin is centred {far['x0']:.0f} d from the wall "
-            f"and the mean free path there is {far['mean_free_path']:.0f} d, so the Knudsen layer within a few d of "
-            "the wall, where the re-emitted and the returning disks have not mixed, is averaged over; "
-            f"the paper does not say how it measured its {TEMPERATURE_DROP_PAPER:.0%}.")
+def _difference_closures(res: dict) -> str | None:
+    cl = res.get("closures", {}).get("by_group")
+    if not cl:
+        return None
+    parts = [f"{label.split(' (')[0] if 'no fitted' in label else label}: {v['all']['chi2']:.0f}"
+             for label, v in cl.items()]
+    bins = next(iter(cl.values()))["all"]["bins"]
+    return (f"- **Closures.** chi2 on the same {bins} fluid bins of the Fig. 2, Fig. 3, Fig. 4 and mixed runs: "
+            + "; ".join(parts) + ".")
+
+
+def _difference_drop(res: dict) -> str | None:
+    drops = res.get("fig5to9", {}).get("temperature_drop_against_x0")
+    if not drops:
+        return None
+    cells = ", ".join(f"{d['drop']:.1%} ± {d['drop_err']:.1%} from x0 = {d['x0']:g} d" for d in drops)
+    return (f"- **Temperature drop over a mean free path at the heated wall.** {cells}, against the paper's "
+            f"~{TEMPERATURE_DROP_PAPER:.0%}, whose x0 the paper does not give: the drop falls as x0 moves away "
+            "from the wall, and the paper's value is that of a start near it.")
+
+
+def _difference_v2(res: dict) -> str | None:
+    far = res.get("fig5to9", {})
+    rng, whole = far.get("v2_linear_range"), far.get("v2_line_whole_box")
+    if not rng or not whole:
+        return None
+    if rng["line"] is None:
+        return (f"- **Fig. 9.** <v^2> is not linear anywhere we tried (chi2/dof over 0.05-0.95 L = "
+                f"{whole['chi2']:.0f}/{whole['dof']}).")
+    return (f"- **Fig. 9.** <v^2> is linear from x = {rng['x_min']:.0f} d on (chi2/dof = {rng['line']['chi2']:.0f}/"
+            f"{rng['line']['dof']}); the paper's straight line fails within {rng['x_min']:.0f} d of the heated wall "
+            f"(over 0.05-0.95 L: chi2/dof = {whole['chi2']:.0f}/{whole['dof']}).")
+
+
+def _summary(res: dict) -> list[str]:
+    """The headline numbers at the top of the report, each with its statistical and systematic error."""
+    rows = []
+
+    def row(name, d, key, paper, digits=3):
+        if key in d:
+            f = f".{digits}f"
+            rows.append(f"| {name} | {d[key]:{f}} ± {d[key + '_stat']:{f}} ± {d[key + '_syst']:{f}} | {paper:g} | "
+                        f"{d[key + '_distance_from_paper']:+.1f} |")
+
+    f2, f3 = res.get("fig2", {}), res.get("fig3", {})
+    joint = res.get("joint_fit", {}).get("pressgen", {})
+    row("c (Fig. 2, dense decay constant)", f2, "prefactor", DENSE_PREFACTOR_PAPER)
+    row("gamma = 2 c^2 (Fig. 2)", f2, "gamma", GAMMA_PAPER, 2)
+    row("c' (Fig. 3, dilute decay constant)", f3, "prefactor", DILUTE_PREFACTOR_PAPER)
+    row("alpha = c' (64/3 gamma)^(1/2) (Figs. 2, 3)", f3, "alpha", ALPHA_DILUTE_PAPER, 2)
+    row("gamma (joint fit, mixed runs)", joint, "gamma", GAMMA_PAPER, 2)
+    row("alpha (joint fit, mixed runs)", joint, "alpha", ALPHA_PAPER, 2)
+    at = res.get("decay_study", {}).get("density_at_paper_constant")
+    if at:
+        rows.append(f"| rho/rho_c where c_loc = {DENSE_PREFACTOR_PAPER:g} (decay-length study) | {at['value']:.3f} ± "
+                    f"{at['stat']:.3f} ± {at['syst']:.3f} | | |")
+    if not rows:
+        return []
+    return ["## The headline numbers", "",
+            "Each value ± statistical error ± systematic error, the systematic error half the range over a "
+            "declared set of defensible extractions (each section lists them); the distance from the paper in "
+            "units of the total error (the two in quadrature).", "",
+            "| quantity | value ± stat ± syst | paper | (value - paper) / total error |",
+            "| --- | --- | --- | --- |", *rows, ""]
 
 
 def _section_differences(rep: Report) -> None:
     """Where the project's numbers and the paper's differ, with what the data say about why."""
     res = rep.results
-    f2, f3 = res.get("fig2", {}), res.get("fig3", {})
-    joint = res.get("joint_fit", {}).get("pressgen")
-    far = res.get("fig5to9", {}).get("temperature_drop")
-    lines = [_difference_dense(f2) if "prefactor" in f2 else None,
-             _difference_dilute(f3) if "prefactor" in f3 else None,
-             _difference_joint(joint) if joint else None,
-             _difference_drop(far) if far else None]
+    lines = [f(res) for f in (_difference_dense, _difference_dilute, _difference_joint, _difference_closures,
+                              _difference_drop, _difference_v2)]
     lines = [line for line in lines if line is not None]
     if lines:
-        rep.add("## Where the results differ from the paper, and why", "", *lines, "")
+        rep.add("## Where the results differ from the paper, and what the paper's constants mean", "", *lines, "")
 
 
 def _lammps_version(summaries) -> str:
@@ -133,7 +226,7 @@ def _runs_table(tasks, summaries) -> list[str]:
 def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                               command_wall_time: float) -> None:
     """report.md, results.json and the figures of ``granlmp reproduce``."""
-    rep = Report(out)
+    rep = Report(out, quick=quick)
     run_wall = sum(s.get("wall_time_s") or 0.0 for s in summaries.values())
     rep.add("# The paper reproduced: Grossman, Zhou & Ben-Naim, PRE 55, 4200 (1997)", "",
             f"Made by `granlmp reproduce --out {out}{' --quick' if quick else ''} --jobs {jobs}` on "
@@ -142,13 +235,17 @@ def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs:
             f"{run_wall / 60:.1f} min, run {jobs} at a time "
             "(see Runs). Which engine produced each curve is said in each figure and table; the "
             "LAMMPS settings are in the Runs table.", "")
-    decay_section(rep, out, tasks, summaries, "fig2")
-    decay_section(rep, out, tasks, summaries, "fig3")
+    header_end = len(rep.lines)
+    fig2_section(rep, out, tasks, summaries)
+    fig3_section(rep, out, tasks, summaries)
     joint_fit_section(rep, out, tasks, summaries)
+    decay_study_section(rep, out, tasks, summaries)
+    closures_section(rep, out, tasks, summaries)
     fig4_section(rep, out, summaries)
     far_section(rep, out, summaries)
     eos_section(rep, out, tasks, summaries)
     _section_differences(rep)
+    rep.lines[header_end:header_end] = _summary(rep.results)
     rep.add("## Runs", "",
             f"The runs' own wall times add up to {run_wall / 60:.1f} min (run {jobs} at a time); "
             f"this invocation of the command took {command_wall_time / 60:.1f} min (finished runs are "

@@ -23,6 +23,14 @@ EOS_FULL = ("0.05", "0.10", "0.20", "0.30", "0.50", "0.70")
 EOS_QUICK = ("0.05", "0.20", "0.30", "0.50", "0.70")
 #: mixed-density runs of the joint (gamma, alpha) fit: fig4 at several r, and the demo
 MIXED_R = (0.98, 0.99, 0.995)
+#: the decay-length study (scene files inputs/scenes/decay): restitutions, box lengths in units of
+#: xi_paper, the seeds (the scene's own and a second one), and the scene of the one LAMMPS run
+DECAY_R = ("0.990", "0.995")
+DECAY_BOXES = ("4xi", "8xi")
+DECAY_SECOND_SEED = 101
+DECAY_LAMMPS = "r0.990_L4xi"
+#: a trajectory frame every this many time units in the Fig. 2 boxes, for the bond order |psi_6|
+FIG2_TRAJECTORY_INTERVAL = 200.0
 
 
 def _short(eq: float, samp: float, interval: float | None = None, blocks: int = 10) -> dict:
@@ -43,7 +51,8 @@ def plan(out: Path, quick: bool) -> list[RunTask]:
 
     for r in (SWEEP_QUICK if quick else SWEEP_FULL):
         add(f"fig2_r{r}", SCENES_DIR / "fig2" / f"r{r}.toml", "reference",
-            _short(200.0, 500.0) if quick else None, "fig2")
+            dict(_short(200.0, 500.0) if quick else {},
+                 **{"measure.trajectory_interval": FIG2_TRAJECTORY_INTERVAL / (4 if quick else 1)}), "fig2")
         add(f"fig3_r{r}", SCENES_DIR / "fig3" / f"r{r}.toml", "reference",
             _short(500.0, 2000.0) if quick else None, "fig3")
     fig4_quick = _short(150.0, 400.0)
@@ -59,11 +68,28 @@ def plan(out: Path, quick: bool) -> list[RunTask]:
     far = _short(4000.0, 8000.0) if quick else None
     add("fig5to9", SCENES_DIR / "fig5to9.toml", "reference", far, "fig5to9")
     add("fig5to9_maxwell", SCENES_DIR / "fig5to9_maxwell.toml", "reference", far, "fig5to9")
+    _plan_decay(add, quick)
     for phi in (EOS_QUICK if quick else EOS_FULL):
         for engine in ("reference", "lammps"):
             add(f"eos_phi{phi}_{engine}", SCENES_DIR / "eos" / f"phi{phi}.toml", engine,
                 _short(50.0, 200.0) if quick else None, "eos")
     return tasks
+
+
+def _plan_decay(add, quick: bool) -> None:
+    """The decay-length study: each box at two seeds on the exact engine, one box on LAMMPS
+    (--quick: one seed, shorter runs)."""
+    short = _short(200.0, 800.0) if quick else {}
+    for r in DECAY_R:
+        for box in DECAY_BOXES:
+            name = f"r{r}_L{box}"
+            path = SCENES_DIR / "decay" / f"{name}.toml"
+            add(f"decay_{name}_s1", path, "reference", dict(short, **{"measure.trajectory_interval": 100.0})
+                if quick else None, "decay")
+            if not quick:
+                add(f"decay_{name}_s2", path, "reference", {"run.seed": DECAY_SECOND_SEED}, "decay")
+    add(f"decay_{DECAY_LAMMPS}_lammps", SCENES_DIR / "decay" / f"{DECAY_LAMMPS}.toml", "lammps",
+        _short(100.0, 300.0) if quick else None, "decay")
 
 
 def main(args) -> int:
