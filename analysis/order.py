@@ -20,6 +20,7 @@ of the dense fluid and of the crystal at area fractions 0.6-0.9.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,9 +109,10 @@ def psi6_profile(frames, edges, cutoff: float = PSI6_CUTOFF) -> OrderProfile:
     loc, coh = np.array(loc), np.array(coh)
     k = len(loc)
 
-    def mean_err(a):
-        with np.errstate(invalid="ignore"):
-            mean = np.nanmean(a, axis=0) if np.isfinite(a).any() else np.full(m, math.nan)
+    def mean_err(a):  # bins that no disk reaches (within d/2 of a wall) stay nan
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean = np.nanmean(a, axis=0)
             err = np.nanstd(a, axis=0, ddof=1) / math.sqrt(k) if k > 1 else np.full(m, math.nan)
         return mean, err
 

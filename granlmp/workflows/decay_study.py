@@ -219,7 +219,8 @@ def decay_study_section(rep: Report, out: Path, tasks, summaries) -> None:
                                                "syst": crossing.syst, "variants": crossing.variants,
                                                "variants_without_crossing": notes}
         spread = ", ".join(f"{label}: {v:.3f}" for label, v in crossing.variants.items())
-        missing = "".join(f" {label}: none ({note.split(':', 1)[0]} not crossed)." for label, note in notes.items())
+        missing = "".join(f" {label}: none (the table does not reach c_loc = {DENSE_PREFACTOR_PAPER:g})."
+                          for label in notes)
         rep.add(f"**c_loc = {DENSE_PREFACTOR_PAPER:g}, the paper's dense constant, holds at rho/rho_c = "
                 f"{crossing.value:.3f} ± {crossing.stat:.3f} (stat) ± {crossing.syst:.3f} (syst)**; the "
                 f"systematic error is half the range over the analysis variants ({spread}).{missing}", "")

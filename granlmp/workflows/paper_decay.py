@@ -133,6 +133,12 @@ def order_of_run(out: Path, key: str) -> order.OrderProfile | None:
     return order.psi6_profile(frames, edges)
 
 
+def _span(rows, key: str, spec: str = ".2f") -> str:
+    """'lo-hi' of ``key`` over the rows that have it."""
+    vals = [r[key] for r in rows if key in r and np.isfinite(r[key])]
+    return f"{min(vals):{spec}}-{max(vals):{spec}}" if vals else "(not measured)"
+
+
 def _crystal_row(out: Path, key: str) -> tuple[str, dict]:
     """One Fig. 2 box: its freezing front, and the area fraction and bond order beyond it."""
     prof = read_profiles(out, key)
@@ -283,16 +289,21 @@ def fig2_section(rep: Report, out: Path, tasks, summaries) -> None:
         return
     crystal_rows, crystal = zip(*[_crystal_row(out, k) for k in fig2])
     fronts = [c["freezing_front"] / c["length"] for c in crystal]
-    rep.add("**The Fig. 2 boxes are mostly crystal.** At mean rho/rho_c = 0.8 the dense end of every box "
+    ordered = [c.get("psi6_local_beyond", math.nan) for c in crystal]
+    verdict = ("mostly crystal" if max(fronts) < 0.5 and np.nanmin(ordered) > 0.8 else
+               "partly above the freezing density")
+    rep.add(f"**The Fig. 2 boxes are {verdict}.** At mean rho/rho_c = 0.8 the dense end of every box "
             f"is above the hard-disk freezing density ({FREEZING_DENSITY_RATIO:.3f} rho_c, area fraction "
             f"{FREEZING_AREA_FRACTION:.3f}): the freezing front, the first bin {HEATED_WALL_LAYER:g} d or more "
             "from the heated wall that reaches it, lies at "
-            f"{min(fronts):.0%}-{max(fronts):.0%} of the box. Beyond it the disks are hexagonally ordered: the "
-            "bond order psi_6(j) = (1/n_j) sum_k exp(6 i theta_jk) over the neighbours closer than "
-            f"{order.PSI6_CUTOFF:g} d, measured on trajectory frames of the sampling window (analysis.order), "
-            "has a mean local |psi_6| near 1 and a coherent |<psi_6>| over each 0.5 d bin (the bin's shared "
-            "bond orientation) near it too, against ~0.2-0.4 in the fluid bins (a bin of ~20 disks at random "
-            "orientations gives ~0.2).", "",
+            f"{min(fronts):.0%}-{max(fronts):.0%} of the box, and beyond it the mean area fraction is "
+            f"{_span(crystal, 'area_fraction_beyond', '.3f')}. The bond "
+            "order psi_6(j) = (1/n_j) sum_k exp(6 i theta_jk) over the neighbours closer than "
+            f"{order.PSI6_CUTOFF:g} d, measured on trajectory frames of the sampling window (analysis.order), has a "
+            f"mean local |psi_6| of {_span(crystal, 'psi6_local_beyond')} beyond the front against "
+            f"{_span(crystal, 'psi6_local_fluid')} in the fluid bins, and a coherent |<psi_6>| over each 0.5 d bin "
+            f"(the modulus of the bin's mean: its shared bond orientation) of {_span(crystal, 'psi6_coherent_beyond')} "
+            f"against {_span(crystal, 'psi6_coherent_fluid')}.", "",
             "| r | L [d] | freezing front x_f [d] | x_f / L | mean area fraction beyond x_f | |psi_6| local / "
             "coherent beyond x_f | |psi_6| local / coherent in the fluid bins |",
             "| --- | --- | --- | --- | --- | --- | --- |", *crystal_rows, "",

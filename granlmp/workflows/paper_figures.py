@@ -191,6 +191,13 @@ def _far_psi(rep: Report, hist: dict, centres) -> None:
     rep.figure(fig, "fig9_psi.png", "psi(v_y/g): symmetric, nearly Gaussian")
 
 
+def _mean_free_paths(prof: dict, x_max: float) -> float:
+    """int_0^x_max dx / l(x): how many mean free paths lie between the heated wall and x_max."""
+    x, l = np.asarray(prof["x"]), np.asarray(prof["mean_free_path"])
+    ok = np.isfinite(l) & (l > 0) & (x <= x_max)
+    return float(np.trapezoid(1.0 / l[ok], x[ok]) + x[ok][0] / l[ok][0]) if ok.sum() >= 2 else float("nan")
+
+
 def _far_velocity_scale(rep: Report, prof: dict, length: float, result: dict) -> None:
     """Fig. 9: <|v|> and <v^2> against x; a straight line through <v^2> where it is one."""
     x_max = 0.95 * length
@@ -222,8 +229,8 @@ def _far_velocity_scale(rep: Report, prof: dict, length: float, result: dict) ->
         text += (f"<v^2> is linear (chi2 probability >= 1%) from x = {found['x_min']:.0f} d "
                  f"({found['x_min'] / length:.2f} L) to 0.95 L: a = {line['a']:.4f} ± {line['a_err']:.4f}, "
                  f"b = {line['b']:.3e} ± {line['b_err']:.1e} per d, chi2/dof = {line['chi2']:.0f}/{line['dof']}; "
-                 f"nearer the heated wall the law fails (the first {found['x_min']:.0f} d, several mean free "
-                 "paths, where the re-emitted and the returning disks have not mixed).")
+                 f"nearer the heated wall the law fails (the first {found['x_min']:.0f} d, "
+                 f"{_mean_free_paths(prof, found['x_min']):.1f} mean free paths).")
     else:
         text += "No start up to 0.6 L gives a straight line within the errors."
     rep.add(text, "")

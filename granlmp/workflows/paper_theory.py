@@ -28,8 +28,9 @@ JOINT_VARIANTS = {
                                                              "pressgen", "all"),
     "freezing cut bin by bin (no freezing front)": ((FREEZING_DENSITY_RATIO, False, 0.0, "exclude"), "pressgen", "all"),
     "density cut 0.70 rho_c": ((0.70, True, 0.0, "exclude"), "pressgen", "all"),
-    "Luding's hard-disk EOS": ((FREEZING_DENSITY_RATIO, True, 0.0, "exclude"), "luding", "all"),
     "the Fig. 4 run alone": ((FREEZING_DENSITY_RATIO, True, 0.0, "exclude"), "pressgen", "fig4"),
+    # Luding's EOS has no closed-form coefficients: a fit to one run takes minutes, to four ~half an hour
+    "Luding's hard-disk EOS, the Fig. 4 run alone": ((FREEZING_DENSITY_RATIO, True, 0.0, "exclude"), "luding", "fig4"),
 }
 #: density classes of the closures' chi2 (rho/rho_c)
 DENSITY_CLASSES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.65, FREEZING_DENSITY_RATIO)
@@ -134,9 +135,9 @@ def closure_cases(joint: dict | None) -> dict:
     return cases
 
 
-def model_density(out: Path, key: str, closure: str, gamma: float, alpha: float) -> list[float] | None:
-    """Bin averages of rho/rho_c of the closure's solution in run ``key``'s box (cached); None if no
-    solution exists."""
+def model_density(out: Path, key: str, closure: str, gamma: float, alpha: float) -> list[float] | dict:
+    """Bin averages of rho/rho_c of the closure's solution in run ``key``'s box (cached), or
+    {"error": the solver's field} if no solution exists."""
     scene = RunDir(out / "runs" / key).read_scene()
     s = scene.system
 
@@ -145,12 +146,22 @@ def model_density(out: Path, key: str, closure: str, gamma: float, alpha: float)
         try:
             sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, gamma, alpha, closure=closure,
                               contact="henderson", grid=2)
-        except HydroError:
-            return None
+        except HydroError as err:
+            return {"error": str(err).split(":", 1)[0]}
         return sol.bin_density_ratio(edges).tolist()
 
     return cached(out, "model_density", {"run": scene_digest(scene), "closure": closure, "gamma": gamma,
                                          "alpha": alpha, "contact": "henderson"}, compute)
+
+
+def _layer_shift(rep: Report) -> str:
+    """How much leaving the heated-wall layer out moves the joint fit's gamma, as a clause ("" if not fitted)."""
+    found = rep.results.get("joint_fit", {}).get("variants", {})
+    labels = list(JOINT_VARIANTS)
+    nominal, layer = labels[0], labels[2]
+    if nominal in found and layer in found:
+        return f", and leaving it out of the joint fit moves gamma by {found[layer]['gamma'] - found[nominal]['gamma']:+.3f}"
+    return ""
 
 
 def closures_section(rep: Report, out: Path, tasks, summaries) -> None:
@@ -168,25 +179,26 @@ def closures_section(rep: Report, out: Path, tasks, summaries) -> None:
             "of state section finds the measured Z within errors of Henderson's below area fraction 0.7). "
             "Beside them the paper's closure with the paper's constants and with the joint fit's. Every "
             "closure is solved in each run's box (N, W, L, r; eq. bcnorm) and its bin averages compared with "
-            "the measured rho/rho_c on the same bins, the fluid bins of the joint fit; chi2 = sum of the "
-            "squared pulls.", "")
+            "the measured rho/rho_c on the same bins: the fluid bins of the joint fit beyond the heated wall's "
+            f"layer (x >= {HEATED_WALL_LAYER:g} d: no hydrodynamic closure has the wall's layering{_layer_shift(rep)}); "
+            "chi2 = sum of the squared pulls.", "")
     pulls = {label: {g: [] for g in groups} for label in cases}
     dens = {g: [] for g in groups}
     failed = []
     for g, keys in groups.items():
         for k in keys:
+            models = {label: model_density(out, k, *spec) for label, spec in cases.items()}
+            missing = [label for label, m in models.items() if isinstance(m, dict)]
+            if missing:  # the same bins for every closure: a run some closure cannot solve is left out
+                failed.append(f"{k} ({', '.join(lb.split(' (')[0] for lb in missing)}: no solution, "
+                              f"{models[missing[0]]['error']})")
+                continue
             prof = read_profiles(out, k)
-            ok = fluid_mask(prof)
+            ok = fluid_mask(prof, layer=HEATED_WALL_LAYER) & (np.asarray(prof["density_ratio_err"]) > 0)
             rho, err = np.asarray(prof["density_ratio"])[ok], np.asarray(prof["density_ratio_err"])[ok]
-            good = err > 0
-            dens[g].append(rho[good])
-            for label, (closure, gamma, alpha) in cases.items():
-                model = model_density(out, k, closure, gamma, alpha)
-                if model is None:
-                    failed.append(f"{label} in {k}")
-                    pulls[label][g].append(np.full(good.sum(), np.nan))
-                    continue
-                pulls[label][g].append(((np.asarray(model)[ok] - rho) / err)[good])
+            dens[g].append(rho)
+            for label, model in models.items():
+                pulls[label][g].append((np.asarray(model)[ok] - rho) / err)
     head = ["closure", *[f"{g} ({sum(len(d) for d in dens[g])} bins)" for g in groups], "all runs"]
     rows, result = [], {}
     for label in cases:
@@ -237,7 +249,8 @@ def closures_section(rep: Report, out: Path, tasks, summaries) -> None:
                 f"its errors (chi2 per bin < {DESCRIBES_CHI2_PER_BIN:g}) at "
                 f"{', '.join(holds) if holds else 'no density class'} rho/rho_c.", "")
     if failed:
-        rep.add("No solution: " + "; ".join(failed) + ".", "")
+        rep.add("Left out of every closure's chi2, so that all are compared on the same bins: " + "; ".join(failed)
+                + ".", "")
     rep.results["closures"] = {"by_group": result, "by_density_class": by_class,
                                "density_classes": list(DENSITY_CLASSES), "contact": "henderson",
                                "no_solution": failed}

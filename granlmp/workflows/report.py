@@ -140,9 +140,11 @@ def _difference_drop(res: dict) -> str | None:
     if not drops:
         return None
     cells = ", ".join(f"{d['drop']:.1%} ± {d['drop_err']:.1%} from x0 = {d['x0']:g} d" for d in drops)
+    near = min(drops, key=lambda d: abs(d["drop"] - TEMPERATURE_DROP_PAPER))
     return (f"- **Temperature drop over a mean free path at the heated wall.** {cells}, against the paper's "
-            f"~{TEMPERATURE_DROP_PAPER:.0%}, whose x0 the paper does not give: the drop falls as x0 moves away "
-            "from the wall, and the paper's value is that of a start near it.")
+            f"~{TEMPERATURE_DROP_PAPER:.0%}, whose x0 the paper does not give; of these starts, x0 = {near['x0']:g} d "
+            f"gives the drop nearest the paper's ({(near['drop'] - TEMPERATURE_DROP_PAPER) / near['drop_err']:+.1f} "
+            "errors).")
 
 
 def _difference_v2(res: dict) -> str | None:
