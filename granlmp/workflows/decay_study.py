@@ -60,10 +60,23 @@ def run_local_constant(out: Path, key: str, window: float = 1.0, far_wall: str =
                                       density_ratio_err=prof["density_ratio_err"], far_wall=far_wall, mask=mask)
 
 
+def local_constants(out: Path, keys: list[str], settings: dict) -> tuple[dict, dict]:
+    """c_loc of every run of ``keys`` that ``settings`` selects: key -> LocalDecayConstant, and
+    key -> the reason for the runs that give none (too noisy a profile)."""
+    local, skipped = {}, {}
+    for k in keys:
+        if settings["runs"] is None or settings["runs"] in k:
+            try:
+                local[k] = run_local_constant(out, k, settings["window"], settings["far_wall"], settings["layer"])
+            except decay.DecayError as err:
+                skipped[k] = str(err)
+    return local, skipped
+
+
 def _table(out: Path, keys: list[str], settings: dict) -> tuple[decay.DensityTable, dict]:
-    chosen = [k for k in keys if settings["runs"] is None or settings["runs"] in k]
-    local = {k: run_local_constant(out, k, settings["window"], settings["far_wall"], settings["layer"])
-             for k in chosen}
+    local, _ = local_constants(out, keys, settings)
+    if not local:
+        raise decay.DecayError("runs: no run of the variant gives a window")
     return decay.c_loc_against_density(list(local.values()), DENSITY_EDGES), local
 
 
@@ -120,7 +133,7 @@ def _curve(closure: str, r: float, gamma: float, alpha: float) -> dict:
     return {"density_ratio": np.asarray(tc.density_ratio).tolist(), "c_loc": np.asarray(tc.c_loc).tolist()}
 
 
-def _figure(rep: Report, local: dict, lammps: dict, table: decay.DensityTable, curves: dict,
+def _figure(rep: Report, local: dict, lammps: dict, table: decay.DensityTable | None, curves: dict,
             crossing) -> None:
     fig, ax = rep.plt.subplots(figsize=(7, 4.6))
     markers = {"r0.990_L4xi": ("o", "C0"), "r0.990_L8xi": ("s", "C0"), "r0.995_L4xi": ("o", "C1"),
@@ -134,8 +147,9 @@ def _figure(rep: Report, local: dict, lammps: dict, table: decay.DensityTable, c
         ax.errorbar(res.density_ratio, res.c_loc, yerr=res.c_loc_err, fmt=marker, color=colour, mfc=fill,
                     ms=5, capsize=2, alpha=0.8,
                     label=f"{engine}: {tag.replace('_L', ', L = ').replace('r0', 'r = 0')}, {name.rsplit('_', 1)[1]}")
-    ax.errorbar(table.density_ratio, table.c_loc, yerr=table.c_loc_err_scaled, fmt="kD", ms=7, mfc="w",
-                capsize=3, zorder=5, label="exact engine, merged rows")
+    if table is not None:
+        ax.errorbar(table.density_ratio, table.c_loc, yerr=table.c_loc_err_scaled, fmt="kD", ms=7, mfc="w",
+                    capsize=3, zorder=5, label="exact engine, merged rows")
     styles = ["k-", "k--", "r-", "m-", "r:", "m:"]
     for (label, curve), style in zip(curves.items(), styles):
         ax.plot(curve["density_ratio"], curve["c_loc"], style, lw=1.3, label=label)
@@ -175,20 +189,22 @@ def decay_study_section(rep: Report, out: Path, tasks, summaries) -> None:
     if not exact:
         rep.add("The runs of the study failed.", "")
         return
-    table, local = _table(out, exact, STUDY_NOMINAL)
-    lammps = {}
-    for k in keys:
-        if k.endswith("lammps"):
-            try:
-                lammps[k] = run_local_constant(out, k)
-            except decay.DecayError as err:
-                rep.add(f"LAMMPS run {k}: no c_loc ({err}).", "")
-    crossing, notes = study_variants(out, exact)
+    local, skipped = local_constants(out, exact, STUDY_NOMINAL)
+    lammps, skipped_lammps = local_constants(out, [k for k in keys if k.endswith("lammps")], STUDY_NOMINAL)
+    skipped.update(skipped_lammps)
+    if skipped:
+        rep.add("No window in " + "; ".join(f"{k} ({v})" for k, v in skipped.items()) + ".", "")
+    table = decay.c_loc_against_density(list(local.values()), DENSITY_EDGES) if local else None
+    crossing, notes = study_variants(out, exact) if local else (None, {})
     restitutions = sorted({read_scene(out, k).system.restitution for k in exact})
     curves = theory_curves(out, restitutions, rep.results.get("joint_fit", {}).get("pressgen"), rep.quick)
     if rep.quick:
         rep.add("(--quick: the kinetic closures' curves, solves with Luding's contact value, are left out.)", "")
     _figure(rep, local, lammps, table, curves, crossing)
+    rep.results["decay_study"] = {"runs": exact, "skipped": skipped}
+    if table is None:
+        rep.add("No run of the study gives a window.", "")
+        return
     theory_at = {label: np.interp(table.density_ratio, c["density_ratio"], c["c_loc"], left=np.nan,
                                   right=np.nan) for label, c in curves.items()}
     head = ["rho/rho_c", "c_loc (exact engine)", "chi2/dof of the windows", "windows",

@@ -111,9 +111,12 @@ def paper_equation_prefactor(out: Path, fig2: list[str], bins: str) -> float:
         xs = 0.5 * (edges[1:, None] - edges[:-1, None]) * nodes[None, :] + 0.5 * (edges[1:, None] + edges[:-1, None])
         t = (sol.temperature(xs.ravel(), pressure=1.0).reshape(xs.shape) * weights).sum(axis=1) / 2.0
         model = dict(prof, temperature=t, temperature_err=0.01 * t)
-        fit = fits.fit_dense_decay_length(model, s.length, form="cosh2", mask=_mask(prof, bins))
+        try:
+            fit = fits.fit_dense_decay_length(model, s.length, form="cosh2", mask=_mask(prof, bins))
+        except fits.FitError:  # the measured profile has too few such bins
+            continue
         pts.append((s.restitution, fit.values["decay_length"], fit.errors["decay_length"]))
-    return _prefactor(pts)[0]
+    return _prefactor(pts)[0] if len(pts) >= 2 else math.nan
 
 
 def order_of_run(out: Path, key: str) -> order.OrderProfile | None:
@@ -316,6 +319,10 @@ def fig2_section(rep: Report, out: Path, tasks, summaries) -> None:
             "xi, exponential, fluid bins |", "| --- | --- | --- | --- |", *_dense_table(out, fig2), "")
     stats, points = dense_extractions(out, fig2, decay)
     nominal = next(iter(DENSE_VARIANTS))
+    if nominal not in stats:
+        rep.add("The headline fit succeeded in fewer than two runs: no prefactor.", "")
+        rep.results["fig2"] = {"crystal": list(crystal)}
+        return
     c_ext = systematics.extract(stats, nominal=nominal)
     g_ext = gamma_extraction(c_ext, stats)
     zgen_c = paper_equation_prefactor(out, fig2, "fluid")
@@ -390,6 +397,9 @@ def fig3_section(rep: Report, out: Path, tasks, summaries) -> None:
         return
     stats, points = dilute_extractions(out, fig3)
     nominal = next(iter(DILUTE_VARIANTS))
+    if nominal not in stats:
+        rep.add("The headline fit succeeded in fewer than two runs: no prefactor.", "")
+        return
     c_ext = systematics.extract(stats, nominal=nominal)
     rows = [f"| {r:g} | {lam:.3f} ± {err:.3f} | {lam * math.sqrt(1 - r * r):.3f} |"
             for r, lam, err in points[nominal]["points"]]

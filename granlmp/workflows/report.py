@@ -225,6 +225,15 @@ def _runs_table(tasks, summaries) -> list[str]:
     return lines
 
 
+def _guarded(rep: Report, section, *args) -> None:
+    """Run one section; an analysis that these runs cannot support (too short, too noisy) is said in
+    the report, not fatal to the others."""
+    try:
+        section(rep, *args)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
+        rep.add(f"This section could not be made from these runs: {type(err).__name__}: {err}", "")
+
+
 def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                               command_wall_time: float) -> None:
     """report.md, results.json and the figures of ``granlmp reproduce``."""
@@ -238,14 +247,11 @@ def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs:
             "(see Runs). Which engine produced each curve is said in each figure and table; the "
             "LAMMPS settings are in the Runs table.", "")
     header_end = len(rep.lines)
-    fig2_section(rep, out, tasks, summaries)
-    fig3_section(rep, out, tasks, summaries)
-    joint_fit_section(rep, out, tasks, summaries)
-    decay_study_section(rep, out, tasks, summaries)
-    closures_section(rep, out, tasks, summaries)
-    fig4_section(rep, out, summaries)
-    far_section(rep, out, summaries)
-    eos_section(rep, out, tasks, summaries)
+    for section in (fig2_section, fig3_section, joint_fit_section, decay_study_section, closures_section):
+        _guarded(rep, section, out, tasks, summaries)
+    for section in (fig4_section, far_section):
+        _guarded(rep, section, out, summaries)
+    _guarded(rep, eos_section, out, tasks, summaries)
     _section_differences(rep)
     rep.lines[header_end:header_end] = _summary(rep.results)
     rep.add("## Runs", "",
