@@ -194,8 +194,12 @@ def decay_study_section(rep: Report, out: Path, tasks, summaries) -> None:
     skipped.update(skipped_lammps)
     if skipped:
         rep.add("No window in " + "; ".join(f"{k} ({v})" for k, v in skipped.items()) + ".", "")
-    table = decay.c_loc_against_density(list(local.values()), DENSITY_EDGES) if local else None
-    crossing, notes = study_variants(out, exact) if local else (None, {})
+    try:
+        table = decay.c_loc_against_density(list(local.values()), DENSITY_EDGES) if local else None
+        crossing, notes = study_variants(out, exact) if local else (None, {})
+    except np.linalg.LinAlgError as err:  # windows with a singular covariance (runs far too short)
+        rep.add(f"The windows cannot be merged: {err}.", "")
+        table, crossing, notes = None, None, {}
     restitutions = sorted({read_scene(out, k).system.restitution for k in exact})
     curves = theory_curves(out, restitutions, rep.results.get("joint_fit", {}).get("pressgen"), rep.quick)
     if rep.quick:
