@@ -126,9 +126,14 @@ def _curve(closure: str, r: float, gamma: float, alpha: float) -> dict:
     try:
         tc = decay.theory_c_loc(closure, r, THEORY_DENSITIES, gamma=gamma, alpha=alpha, contact="luding")
     except decay.DecayError:  # the solved box does not span every density asked for
-        tc = decay.theory_c_loc(closure, r, [0.5], gamma=gamma, alpha=alpha, contact="luding")
+        try:
+            tc = decay.theory_c_loc(closure, r, [0.6], gamma=gamma, alpha=alpha, contact="luding")
+        except decay.DecayError:  # a nearly uniform profile (constants far from any run's): no curve
+            return {"density_ratio": [], "c_loc": []}
         rho = np.asarray(tc.solution.density_ratio)
         inside = THEORY_DENSITIES[(THEORY_DENSITIES > rho.min()) & (THEORY_DENSITIES < rho.max())]
+        if not inside.size:
+            return {"density_ratio": [], "c_loc": []}
         tc = decay.theory_c_loc(closure, r, inside, gamma=gamma, alpha=alpha, contact="luding")
     return {"density_ratio": np.asarray(tc.density_ratio).tolist(), "c_loc": np.asarray(tc.c_loc).tolist()}
 
