@@ -64,19 +64,38 @@ CONFIDENCE = 0.90
 class Effort:
     """How much more effort would resolve an ``unresolved`` verdict.
 
-    ``factor`` multiplies the number of independent runs per engine (or a per-run error's
-    sampling time); inf when the difference sits on the tolerance, where no effort decides.
+    ``factor`` multiplies the number of independent runs of each engine (or the sampling time
+    of every run, for runs much longer than the correlation time); inf when the difference
+    sits on the tolerance, where no effort decides.  ``runs_needed`` = factor x ``runs_now``
+    (the fewer runs of the two engines).  ``runs_a``, ``runs_b``: the runs now;
+    ``runs_b_alone``: engine B's runs that would resolve it with A's runs as they are (inf
+    when A's error alone is too large; NaN when not computed).  ``sampling_time`` [time]:
+    of one run now, when known.  The estimate keeps today's Student t quantile, which more
+    runs make smaller: it errs on the side of more effort.
     """
 
     factor: float
     runs_now: int
     runs_needed: float
+    runs_a: int = 0
+    runs_b: int = 0
+    runs_b_alone: float = math.nan
+    sampling_time: float | None = None
 
-    def sentence(self) -> str:
+    def sentence(self, labels: tuple[str, str] = ("A", "B")) -> str:
+        """The effort in words, e.g. "needs about 3.1x the effort: 25 reference and 13 LAMMPS
+        independent runs (now 8 and 4), or 12 LAMMPS runs with the 8 reference runs as they are,
+        or runs 3.1x longer (sampling time 4650)"."""
         if not math.isfinite(self.factor):
             return "the difference sits on the tolerance: no finite effort resolves it"
-        return (f"needs about {math.ceil(self.runs_needed)} independent runs per engine "
-                f"(now {self.runs_now}), or {self.factor:.1f}x the sampling time per run")
+        a, b = labels
+        runs_a, runs_b = (self.runs_a, self.runs_b) if self.runs_a else (self.runs_now, self.runs_now)
+        text = (f"needs about {self.factor:.1f}x the effort: {math.ceil(self.factor * runs_a)} {a} and "
+                f"{math.ceil(self.factor * runs_b)} {b} independent runs (now {runs_a} and {runs_b})")
+        if math.isfinite(self.runs_b_alone) and self.runs_b_alone > runs_b:
+            text += f", or {math.ceil(self.runs_b_alone)} {b} runs with the {runs_a} {a} runs as they are"
+        longer = f" (sampling time {self.factor * self.sampling_time:.4g})" if self.sampling_time else ""
+        return text + f", or runs {self.factor:.1f}x longer{longer}"
 
 
 @dataclass
@@ -106,6 +125,8 @@ class Agreement:
     bins : dict or None
         For a profile: ``x``, ``relative_difference``, ``error`` per bin, ``weight``, and
         ``largest_deviation`` (the bin of largest |D_i| / se_i: x, D_i, in errors).
+    labels : tuple of str
+        Names of engines A and B in the sentences.
     """
 
     quantity: str
@@ -124,19 +145,26 @@ class Agreement:
     confidence: float = CONFIDENCE
     effort: Effort | None = None
     bins: dict | None = field(default=None, repr=False)
+    labels: tuple[str, str] = ("A", "B")
 
     def to_dict(self) -> dict:
         out = {"quantity": self.quantity, "relative_difference": self.relative_difference,
                "error": self.error, "dof": self.dof, "interval": list(self.interval),
                "confidence": self.confidence, "tolerance": self.tolerance, "verdict": self.verdict,
                "a": self.a, "a_err": self.a_err, "b": self.b, "b_err": self.b_err,
-               "runs_a": self.runs_a, "runs_b": self.runs_b}
+               "runs_a": self.runs_a, "runs_b": self.runs_b, "half_width": self.half_width,
+               "sentence": self.sentence()}
         if self.effort is not None:
             out["effort"] = {"factor": self.effort.factor, "runs_needed": self.effort.runs_needed,
-                             "sentence": self.effort.sentence()}
+                             "runs_b_alone": self.effort.runs_b_alone, "sentence": self.effort.sentence(self.labels)}
         if self.bins is not None:
             out["bins"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.bins.items()}
         return out
+
+    @property
+    def half_width(self) -> float:
+        """Half the width of the interval [dimensionless]."""
+        return (self.interval[1] - self.interval[0]) / 2
 
     def sentence(self) -> str:
         """The verdict in words, e.g. "off by -4.0% (90% interval -5.1% .. -2.9%), beyond 2%"."""
@@ -147,7 +175,7 @@ class Agreement:
             return f"within {100 * self.tolerance:g}%: {span}"
         if self.verdict == "outside":
             return f"off by {span}, beyond the tolerance of {100 * self.tolerance:g}%"
-        return f"unresolved at {100 * self.tolerance:g}%: {span}; " + self.effort.sentence()
+        return f"unresolved at {100 * self.tolerance:g}%: {span}; " + self.effort.sentence(self.labels)
 
 
 def verdict(lo: float, hi: float, tolerance: float) -> str:
@@ -161,12 +189,23 @@ def verdict(lo: float, hi: float, tolerance: float) -> str:
     return "unresolved"
 
 
-def effort_to_resolve(difference: float, half_width: float, tolerance: float, runs: int) -> Effort:
+def effort_to_resolve(difference: float, half_width: float, tolerance: float, runs: int, *,
+                      runs_a: int = 0, runs_b: int = 0, var_a: float = math.nan, var_b: float = math.nan,
+                      sampling_time: float | None = None) -> Effort:
     """The runs per engine (or the factor on sampling time) after which the interval,
-    shrinking as 1/sqrt(effort), no longer straddles the tolerance."""
+    shrinking as 1/sqrt(effort), no longer straddles the tolerance.
+
+    With the two parts of the variance of D, ``var_a`` and ``var_b`` (falling as 1/runs of
+    each engine), also engine B's runs that resolve it alone: the half-width is
+    t sqrt(var_a + var_b runs_b / n_b), so n_b = runs_b var_b / ((margin / t)^2 - var_a).
+    """
     margin = abs(tolerance - abs(difference))
     factor = (half_width / margin) ** 2 if margin > 0 else math.inf
-    return Effort(factor, runs, runs * factor)
+    b_alone = math.nan
+    if math.isfinite(var_a) and math.isfinite(var_b) and var_a + var_b > 0 and runs_b:
+        room = (margin / half_width) ** 2 * (var_a + var_b) - var_a  # (margin / t)^2 - var_a
+        b_alone = runs_b * var_b / room if room > 0 else math.inf
+    return Effort(factor, runs, runs * factor, runs_a, runs_b, b_alone, sampling_time)
 
 
 def mean_and_error(values) -> tuple[float, float, int]:
@@ -180,24 +219,36 @@ def mean_and_error(values) -> tuple[float, float, int]:
     return float(v.mean()), err, n
 
 
+def _variances(a: float, a_err: float, b: float, b_err: float) -> tuple[float, float]:
+    """The two parts of the delta-method variance of D = (b - a)/a: from a's error, from b's."""
+    return (b * a_err / a ** 2) ** 2, (b_err / a) ** 2
+
+
 def relative_difference(a: float, a_err: float, n_a: int, b: float, b_err: float,
-                        n_b: int) -> tuple[float, float, float]:
-    """D = (b - a)/a, its delta-method error and the Welch-Satterthwaite degrees of freedom."""
+                        n_b: int, dof_b: float | None = None) -> tuple[float, float, float]:
+    """D = (b - a)/a, its delta-method error and the Welch-Satterthwaite degrees of freedom.
+
+    ``dof_b``: the degrees of freedom of b's error when it is not n_b - 1 (an error taken
+    from engine A's scatter, :func:`compare_scalar_runs` with ``borrow_scatter``)."""
     d = (b - a) / a
-    va = (b * a_err / a ** 2) ** 2
-    vb = (b_err / a) ** 2
+    va, vb = _variances(a, a_err, b, b_err)
     se = math.sqrt(va + vb)
-    denom = (va ** 2 / (n_a - 1) if n_a > 1 else math.inf) + (vb ** 2 / (n_b - 1) if n_b > 1 else math.inf)
+    nu_b = (n_b - 1) if dof_b is None else dof_b
+    denom = (va ** 2 / (n_a - 1) if n_a > 1 else math.inf) + (vb ** 2 / nu_b if nu_b > 0 else math.inf)
     dof = (va + vb) ** 2 / denom if denom > 0 else math.inf
     return d, se, dof
 
 
 def agreement(quantity: str, a: float, a_err: float, n_a: int, b: float, b_err: float, n_b: int,
-              tolerance: float, confidence: float = CONFIDENCE, bins: dict | None = None) -> Agreement:
-    """The :class:`Agreement` of two estimates (value, standard error, number of runs)."""
+              tolerance: float, confidence: float = CONFIDENCE, bins: dict | None = None,
+              dof_b: float | None = None, sampling_time: float | None = None) -> Agreement:
+    """The :class:`Agreement` of two estimates (value, standard error, number of runs).
+
+    ``dof_b``: as :func:`relative_difference`; ``sampling_time`` [time] of one run, for the
+    effort sentence of an unresolved verdict."""
     if not tolerance > 0:
         raise ValueError(f"tolerance of {quantity}: must be > 0, got {tolerance!r}")
-    d, se, dof = relative_difference(a, a_err, n_a, b, b_err, n_b)
+    d, se, dof = relative_difference(a, a_err, n_a, b, b_err, n_b, dof_b)
     if math.isfinite(se) and math.isfinite(dof) and dof > 0:
         half = float(stats.t.isf((1 - confidence) / 2, dof)) * se
     elif math.isfinite(se):
@@ -206,22 +257,34 @@ def agreement(quantity: str, a: float, a_err: float, n_a: int, b: float, b_err: 
         half = math.inf
     lo, hi = d - half, d + half
     v = verdict(lo, hi, tolerance)
-    effort = effort_to_resolve(d, half, tolerance, min(n_a, n_b)) if v == "unresolved" else None
+    va, vb = _variances(a, a_err, b, b_err)
+    effort = (effort_to_resolve(d, half, tolerance, min(n_a, n_b), runs_a=n_a, runs_b=n_b, var_a=va, var_b=vb,
+                                sampling_time=sampling_time) if v == "unresolved" else None)
     return Agreement(quantity, d, se, dof, (lo, hi), tolerance, v, a, a_err, b, b_err, n_a, n_b,
                      confidence, effort, bins)
 
 
 def compare_scalar_runs(quantity: str, a_values, b_values, tolerance: float,
-                        confidence: float = CONFIDENCE) -> Agreement:
+                        confidence: float = CONFIDENCE, borrow_scatter: bool = False,
+                        sampling_time: float | None = None) -> Agreement:
     """Agreement of a scalar measured in independent runs of each engine (errors from the
-    scatter between runs)."""
+    scatter between runs).
+
+    ``borrow_scatter``: engine B's scatter between runs is taken to be A's (same scene, same
+    effort), its error s_A / sqrt(n_B) on n_A - 1 degrees of freedom: the one way to give a
+    single run of B an error.  ``sampling_time`` [time]: of one run, for the effort sentence."""
     a, a_err, n_a = mean_and_error(a_values)
     b, b_err, n_b = mean_and_error(b_values)
-    return agreement(quantity, a, a_err, n_a, b, b_err, n_b, tolerance, confidence)
+    dof_b = None
+    if borrow_scatter and n_a > 1 and n_b:
+        b_err, dof_b = a_err * math.sqrt(n_a / n_b), n_a - 1
+    return agreement(quantity, a, a_err, n_a, b, b_err, n_b, tolerance, confidence, dof_b=dof_b,
+                     sampling_time=sampling_time)
 
 
 def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: float,
-                         mask=None, confidence: float = CONFIDENCE) -> Agreement:
+                         mask=None, confidence: float = CONFIDENCE, borrow_scatter: bool = False,
+                         sampling_time: float | None = None) -> Agreement:
     """Agreement of a profile measured in independent runs of each engine.
 
     Parameters
@@ -236,6 +299,11 @@ def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: fl
     mask : array_like of bool, shape (bins,), optional
         Bins to compare (default: every bin measured in at least two runs of each engine
         with a nonzero reference mean).
+    borrow_scatter : bool
+        Take engine B's scatter between runs to be A's (as :func:`compare_scalar_runs`), so
+        that B may be a single run.
+    sampling_time : float [time], optional
+        Of one run, for the effort sentence.
 
     Returns
     -------
@@ -254,8 +322,8 @@ def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: fl
         warnings.simplefilter("ignore", RuntimeWarning)  # bins no run measured: NaN
         ma, mb = np.nanmean(a, axis=0), np.nanmean(b, axis=0)
         sa = np.nanstd(a, axis=0, ddof=1) / np.sqrt(na_bin)
-        sb = np.nanstd(b, axis=0, ddof=1) / np.sqrt(nb_bin)
-    ok = (na_bin >= 2) & (nb_bin >= 2) & np.isfinite(ma) & np.isfinite(mb) & (ma != 0)
+        sb = (sa * np.sqrt(na_bin) if borrow_scatter else np.nanstd(b, axis=0, ddof=1)) / np.sqrt(nb_bin)
+    ok = (na_bin >= 2) & (nb_bin >= (1 if borrow_scatter else 2)) & np.isfinite(ma) & np.isfinite(mb) & (ma != 0)
     if mask is not None:
         ok &= np.asarray(mask, dtype=bool)
     d_bin = np.full(x.shape, np.nan)
@@ -286,11 +354,44 @@ def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: fl
             "largest_relative_difference": float(np.nanmax(np.abs(d_bin[usable])))}
     am, ae, an = mean_and_error(s_a)
     bm, be, bn = mean_and_error(s_b)
+    dof_b = None
+    if borrow_scatter and an > 1 and bn:
+        be, dof_b = ae * math.sqrt(an / bn), an - 1
     # D = mean S_B - mean S_A: the scalar form with a = 1 reproduces it to first order;
     # use the exact difference for the value and the scalar errors
-    out = agreement(quantity, 1.0, ae, an, 1.0 + (bm - am), be, bn, tolerance, confidence, bins)
+    out = agreement(quantity, 1.0, ae, an, 1.0 + (bm - am), be, bn, tolerance, confidence, bins, dof_b,
+                    sampling_time)
     out.a, out.b = am, bm
     return out
+
+
+def error_coverage(values, errors) -> dict:
+    """Do per-run error bars cover the scatter between independent runs?
+
+    Parameters
+    ----------
+    values, errors : array_like, shape (n,)
+        One value per run and the error that run claims for it (blocks, blocking).
+
+    Returns
+    -------
+    dict
+        ``ratio``: the standard deviation of the values over the rms claimed error (1 when the
+        claims are honest; its own relative uncertainty is about 1 / sqrt(2 (n - 1)));
+        ``chi2``, ``dof``: sum_j ((v_j - mean) / e_j)^2 on n - 1 degrees of freedom;
+        ``p_low``, ``p_high``: the chi-square tail probabilities below and above it;
+        ``runs``.  NaN entries where fewer than two runs have both.
+    """
+    v, e = np.asarray(values, dtype=float), np.asarray(errors, dtype=float)
+    ok = np.isfinite(v) & np.isfinite(e) & (e > 0)
+    v, e = v[ok], e[ok]
+    n = int(v.size)
+    if n < 2:
+        nan = math.nan
+        return {"ratio": nan, "chi2": nan, "dof": max(n - 1, 0), "p_low": nan, "p_high": nan, "runs": n}
+    chi2 = float((((v - v.mean()) / e) ** 2).sum())
+    return {"ratio": float(v.std(ddof=1) / math.sqrt(np.mean(e ** 2))), "chi2": chi2, "dof": n - 1,
+            "p_low": float(stats.chi2.cdf(chi2, n - 1)), "p_high": float(stats.chi2.sf(chi2, n - 1)), "runs": n}
 
 
 def resolution_sentence(results: list[Agreement]) -> str:

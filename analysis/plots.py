@@ -42,15 +42,83 @@ def plot_profile(profiles: dict, quantity: str, ax=None, label=None, **style):
     return ax
 
 
-def plot_deviation(x, deviation, ax=None, label=None, **style):
-    """Deviations in units of the combined standard error, with the +-2 band."""
+VERDICT_COLORS = {"within": "tab:green", "outside": "tab:red", "unresolved": "tab:orange"}
+
+
+def plot_relative_difference(agreement, ax=None, **style):
+    """One profile's agreement: D_i = (B - A)/A per bin with one standard error, the weighted
+    mean D with its interval (a band) and the tolerance +-tau (dashed), in percent.
+
+    ``agreement`` is an :class:`analysis.agreement.Agreement` of a profile (``bins`` set).
+    Returns the Axes.
+    """
     ax = _axes(ax)
-    ax.axhspan(-2, 2, color="0.9", zorder=0)
+    b = agreement.bins
+    x, d, e = (np.asarray(b[k], float) for k in ("x", "relative_difference", "error"))
+    ok = np.isfinite(d)
+    color = VERDICT_COLORS.get(agreement.verdict, "k")
     ax.axhline(0, color="0.5", lw=0.8)
-    ax.plot(x, deviation, "o-", ms=3, label=label, **style)
+    tau = 100 * agreement.tolerance
+    for sign in (-1, 1):
+        ax.axhline(sign * tau, color="k", ls="--", lw=1, label="tolerance" if sign > 0 else None)
+    lo, hi = agreement.interval
+    if math.isfinite(lo) and math.isfinite(hi):
+        ax.axhspan(100 * lo, 100 * hi, color=color, alpha=0.25, zorder=0,
+                   label=f"weighted mean, {100 * agreement.confidence:.0f}% interval: {agreement.verdict}")
+    ax.errorbar(x[ok], 100 * d[ok], yerr=100 * np.nan_to_num(e[ok]), fmt="o", ms=3, capsize=2,
+                color=style.pop("color", "tab:blue"), label="bins, one standard error", **style)
     ax.set_xlabel(r"$x$ [$d$]")
-    ax.set_ylabel(r"deviation [$\sigma$]")
+    ax.set_ylabel(f"D of {agreement.quantity} [%]")
     return ax
+
+
+def plot_scalar_agreements(agreements, ax=None):
+    """Scalars' D with their intervals, one row each, the tolerance of each marked (|); in percent.
+
+    ``agreements``: a sequence of :class:`analysis.agreement.Agreement`.  Returns the Axes.
+    """
+    ax = _axes(ax)
+    ax.axvline(0, color="0.5", lw=0.8)
+    for i, r in enumerate(agreements):
+        lo, hi = r.interval
+        color = VERDICT_COLORS.get(r.verdict, "k")
+        if math.isfinite(lo) and math.isfinite(hi):
+            ax.errorbar([100 * r.relative_difference], [i], xerr=[[100 * (r.relative_difference - lo)],
+                                                                  [100 * (hi - r.relative_difference)]],
+                        fmt="o", color=color, capsize=3)
+        ax.plot([-100 * r.tolerance, 100 * r.tolerance], [i, i], "k|", ms=12)
+    ax.set_yticks(range(len(agreements)))
+    ax.set_yticklabels([r.quantity for r in agreements], fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"D [%], {100 * agreements[0].confidence:.0f}% interval; | tolerance" if agreements else "D [%]")
+    return ax
+
+
+def agreement_figure(agreements, labels: tuple[str, str] = ("A", "B")):
+    """Every agreement of one comparison: a panel per profile (:func:`plot_relative_difference`)
+    and one for the scalars (:func:`plot_scalar_agreements`); returns the Figure.
+
+    ``labels``: the names of engines A and B, for the title D = (B - A) / A.
+    """
+    import matplotlib.pyplot as plt
+
+    profiles = [r for r in agreements if r.bins is not None and "largest_deviation" in r.bins]
+    scalars = [r for r in agreements if r.bins is None]
+    n = len(profiles) + bool(scalars)
+    cols = 2 if n > 1 else 1
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.2 * rows), squeeze=False)
+    flat = list(axes.flat)
+    for ax, r in zip(flat, profiles):
+        plot_relative_difference(r, ax=ax)
+        ax.legend(fontsize=6)
+    if scalars:
+        plot_scalar_agreements(scalars, ax=flat[len(profiles)])
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    fig.suptitle(f"D = ({labels[1]} - {labels[0]}) / {labels[0]}, against the tolerance", fontsize=9)
+    fig.tight_layout()
+    return fig
 
 
 def profile_figure(runs: dict[str, dict], quantities, theory: dict | None = None,

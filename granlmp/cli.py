@@ -1,6 +1,9 @@
 """The ``granlmp`` command: one console script with subcommands.
 
-Exit status: 0 success (also a run that is already complete in its directory); 2 bad
+Exit status: 0 success (also a run that is already complete in its directory; for
+``granlmp validate``: every quantity within its tolerance); 1 ``granlmp validate`` only:
+LAMMPS is outside the tolerance in some quantity; 4 ``granlmp validate`` only: none outside,
+some unresolved at this effort (more seeds or longer runs would decide); 2 bad
 input (a scene key, a parameter, a path that cannot be used: one line, no traceback);
 3 a run that stopped (LAMMPS error, lost atoms, watchdog: the partial output is marked
 interrupted), was refused (its directory is locked by another run or holds another
@@ -273,12 +276,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the benchmark (--help)")
     p.set_defaults(func=cmd_bench)
 
-    p = sub.add_parser("validate", help="the main job: demo scene on both engines, cross-check, "
-                                        "fit, short report")
+    p = sub.add_parser(
+        "validate", help="the main job: how far LAMMPS is from the exact engine, quantity by quantity",
+        description="Runs the scene (default: the demo) on both engines, several seeds each, and gives for "
+                    "each quantity D = (LAMMPS - exact) / exact with its 90%% interval (errors from the "
+                    "scatter between seeds) against a relative tolerance: within, outside or unresolved "
+                    "(with the effort that would decide). Report in OUT/report.md. Exit status: 0 every "
+                    "quantity within; 1 any outside; 4 none outside, some unresolved; 2 bad input; 3 a run "
+                    "failed. Tolerances: docs/validation.md.")
     p.add_argument("scene", nargs="?", default=str(DEFAULT_SCENE),
                    help=f"scene file (default {DEFAULT_SCENE.relative_to(SCENES_DIR.parent.parent)})")
     p.add_argument("--out", default="runs/validate", help="output directory (default runs/validate)")
-    p.add_argument("--np", type=_count, default=1, help="MPI ranks for the LAMMPS run")
+    p.add_argument("--seeds", metavar="N", help="seeds per engine, >= 2 (default: 16 reference, 4 LAMMPS)")
+    p.add_argument("--seeds-reference", metavar="N", help="seeds of the exact engine, >= 2 (default 16)")
+    p.add_argument("--seeds-lammps", metavar="M", help="seeds of LAMMPS, >= 2 (default 4)")
+    p.add_argument("--tolerance", action="append", metavar="Q=TOL",
+                   help="relative tolerances, e.g. pressure_far_wall=1%%,density_ratio=0.02 (repeatable; "
+                        "over the scene's [validate] table and the defaults)")
+    p.add_argument("--jobs", type=_count, default=2, help="parallel runs (default 2)")
+    p.add_argument("--np", type=_count, default=1, help="MPI ranks of each LAMMPS run")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
 

@@ -186,6 +186,12 @@ _TABLES = {
     "lammps": LammpsConfig,
 }
 _TOP_KEYS = ("name", "description")
+#: What ``granlmp validate`` compares, each with its default relative tolerance (docs/validation.md).
+VALIDATE_TOLERANCES = {"density_ratio": 0.01, "temperature": 0.05, "temperature_plus": 0.05, "temperature_minus": 0.05,
+                       "pressure_xx": 0.05, "pressure_far_wall": 0.05, "pressure_side_walls": 0.05, "mean_pressure_xx": 0.05,
+                       "compressibility_far_wall_mid": 0.02, "heated_wall_power": 0.05, "mean_temperature": 0.05,
+                       "mean_free_path": 0.03, "collision_rate": 0.03}
+NEEDS_MEAN_FREE_PATH = ("mean_free_path", "collision_rate")  # LAMMPS counts contacts only with measure.mean_free_path
 
 
 @dataclass(frozen=True)
@@ -200,6 +206,7 @@ class Scene:
     measure: MeasureConfig = field(default_factory=MeasureConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     lammps: LammpsConfig = field(default_factory=LammpsConfig)
+    validate: tuple = ()  # [validate]: (quantity, relative tolerance) pairs as set; no part of a run
 
     # ----- derived quantities -------------------------------------------------
     @property
@@ -249,7 +256,7 @@ class Scene:
             sub = getattr(self, table)
             out[table] = {f.name: (list(v) if isinstance(v := getattr(sub, f.name), tuple) else v)
                           for f in fields(sub)}
-        return out
+        return out | ({"validate": dict(self.validate)} if self.validate else {})
 
     def to_toml(self) -> str:
         """The fully resolved scene as TOML; :func:`scene_from_toml` reads it back equal."""
@@ -454,12 +461,29 @@ def _check_consistency(scene: Scene) -> None:
                          f"(area fraction <= {capacity * math.pi / 4 / scene.area:.3f})")
 
 
+def check_tolerance(scene: Scene, key: str, quantity: str, value) -> tuple[str, float]:
+    """(quantity, relative tolerance) of a [validate] or --tolerance entry: a quantity of
+    :data:`VALIDATE_TOLERANCES` that the scene measures, a fraction (0.02) or percentage ("2%") in (0, 1]."""
+    if quantity not in VALIDATE_TOLERANCES:
+        raise SceneError(key, f"unknown quantity{_suggest(quantity, VALIDATE_TOLERANCES)}")
+    if quantity in NEEDS_MEAN_FREE_PATH and not scene.measure.mean_free_path:
+        raise SceneError(key, f"the scene does not measure {quantity} (measure.mean_free_path = false)")
+    text = "" if isinstance(value, bool) else str(value).strip()
+    try:
+        t = float(text[:-1]) / 100 if text.endswith("%") else float(text)
+    except ValueError:
+        t = math.nan
+    if not 0 < t <= 1:  # NaN too
+        raise SceneError(key, f"{value!r} is not a tolerance; allowed a fraction in (0, 1] or a percentage, e.g. 0.02 or 2%")
+    return quantity, t
+
+
 def scene_from_dict(data: dict, source: str | None = None) -> Scene:
     """Validate a parsed scene; raise :class:`SceneError` naming the key and the allowed range."""
     try:
         if not isinstance(data, dict):
             raise SceneError("(scene)", "expected a TOML table")
-        valid = list(_TOP_KEYS) + list(_TABLES)
+        valid = list(_TOP_KEYS) + list(_TABLES) + ["validate"]
         for key in data:
             if key not in valid:
                 raise SceneError(key, f"unknown key{_suggest(key, valid)}")
@@ -475,7 +499,9 @@ def scene_from_dict(data: dict, source: str | None = None) -> Scene:
         tables = {t: _build_table(t, data.get(t, {})) for t in _TABLES}
         scene = Scene(name=name, description=description, **tables)
         _check_consistency(scene)
-        return scene
+        if not isinstance(raw := data.get("validate", {}), dict):
+            raise SceneError("validate", f"expected a table [validate] of quantity = tolerance, got {raw!r}")
+        return scene.replace(validate=tuple(check_tolerance(scene, f"validate.{q}", q, v) for q, v in raw.items()))
     except SceneError as err:
         raise (err.with_source(source) if source else err) from None
 

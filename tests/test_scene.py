@@ -270,3 +270,46 @@ def test_load_scene_validates_once_after_the_overrides(tmp_path):
         load_scene(path, {"system.length": 20.0, "system.width": 10.0, "system.restitution": 2.0})
     with pytest.raises(SceneError, match=r"^--set: run\.sed: unknown key \(did you mean 'seed'\?\)"):
         load_scene(path, {"run.sed": 3})
+
+
+# ----------------------------------------------------------------------------- the [validate] table
+def test_validate_table_reads_fractions_and_percentages_and_round_trips():
+    data = dict(BASE, validate={"pressure_far_wall": "1%", "density_ratio": 0.02})
+    s = scene_from_dict(data)
+    assert dict(s.validate) == {"pressure_far_wall": 0.01, "density_ratio": 0.02}
+    text = s.to_toml()
+    assert "[validate]" in text and "pressure_far_wall = 0.01" in text
+    assert scene_from_toml(text) == s
+
+
+def test_a_scene_without_validate_table_writes_none():
+    # the runs' scene.toml, and so every run directory's identity, are unchanged by the table
+    text = scene_from_dict(BASE).to_toml()
+    assert "[validate]" not in text and "validate" not in text
+
+
+@pytest.mark.parametrize("key, value, expected", [
+    ("pressure_far_wal", 0.01, "validate.pressure_far_wal: unknown quantity (did you mean 'pressure_far_wall'?)"),
+    ("pressure_far_wall", -0.01, "validate.pressure_far_wall: -0.01 is not a tolerance; allowed a fraction in (0, 1]"),
+    ("pressure_far_wall", 0, "validate.pressure_far_wall: 0 is not a tolerance"),
+    ("pressure_far_wall", "one percent", "validate.pressure_far_wall: 'one percent' is not a tolerance"),
+    ("pressure_far_wall", "150%", "validate.pressure_far_wall: '150%' is not a tolerance"),
+    ("pressure_far_wall", True, "validate.pressure_far_wall: True is not a tolerance"),
+    ("pressure_far_wall", float("nan"), "is not a tolerance"),
+])
+def test_bad_validate_entries_name_the_key(key, value, expected):
+    err = error_of(dict(BASE, validate={key: value}))
+    assert expected in str(err) and str(err).startswith("x.toml: validate.")
+    assert "\n" not in str(err)
+
+
+def test_a_tolerance_on_what_the_scene_does_not_measure_is_refused():
+    data = dict(BASE, measure={"mean_free_path": False}, validate={"collision_rate": 0.05})
+    err = error_of(data)
+    assert err.key == "validate.collision_rate" and "does not measure collision_rate" in str(err)
+    assert "measure.mean_free_path = false" in str(err)
+
+
+def test_validate_must_be_a_table():
+    err = error_of(dict(BASE, validate=0.01))
+    assert err.key == "validate" and "expected a table [validate]" in str(err)

@@ -30,9 +30,14 @@ quantity q and bin i, a LAMMPS run a_i against the reference mean b_i:
   difference with the expected noise variance subtracted.  Zero means "not resolved from
   noise"; values much below the noise floor are not resolved either.
 
-The settings table ("for an error below 1% / 3% / 10%") picks, per quantity, the cheapest
-completed setting (by wall time) whose ``sys`` is below the threshold, and says where the
-threshold is below the noise floor (there the answer is limited by the statistics).
+The settings table ("within 1% / 3% / 10%") uses the verdicts of ``granlmp validate``
+(:mod:`analysis.agreement`): per quantity, D = (run - reference) / reference, the weighted
+mean over the bins formed in each run, with its 90% interval against the reference seeds
+(columns ``D``, ``D_lo``, ``D_hi``; a single LAMMPS run takes the reference seeds' scatter
+as its error), and the cheapest completed setting whose whole interval lies within the
+tolerance.  Where none is within and some setting is not outside, the interval is too wide
+for that tolerance at this effort, and the table says "unresolved at this effort" rather
+than naming a setting.
 
 Also measured: the reference engine's TC time against its effect on the profiles (runs at
 other ``reference.tc``, compared with the default one and with the seed floor); compiled
@@ -63,6 +68,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.agreement import compare_profile_runs
 from analysis.ensemble import Ensemble, wall_time_for_error
 from analysis.plots import tradeoff_figure
 from granlmp.lammps import RunError, effective_restitution, time_step
@@ -77,6 +83,9 @@ from granlmp.workflows.tradeoff_report import Measurement, tables
 
 #: the error columns of every row, per quantity
 ERROR_COLUMNS = ("max_abs_z", "chi2_dof", "rel", "sys")
+#: the agreement columns, per quantity: D = (run - reference) / reference, the per-run weighted
+#: mean over bins (analysis.agreement.compare_profile_runs), and its 90% interval
+AGREEMENT_COLUMNS = ("D", "D_lo", "D_hi")
 
 
 # ----------------------------------------------------------------------------- the plan
@@ -214,10 +223,23 @@ def _row(key: str, engine: str, scene: Scene, **extra) -> dict:
            "restitution_effective": math.nan, "restitution_relative_error": math.nan,
            "tc_collision_fraction": math.nan, "wall_for_1pct_density_s": math.nan, "lammps_seeds": 0}
     for q in QUANTITIES:
-        for m in ERROR_COLUMNS:
+        for m in ERROR_COLUMNS + AGREEMENT_COLUMNS:
             row[f"{q}_{m}"] = math.nan
     row.update(extra)
     return row
+
+
+def _fill_agreement(row: dict, reference: list[dict], members: list[dict], sampling_time: float) -> None:
+    """D of each quantity of ``members`` (one run, or a setting's seeds) against the reference
+    seeds, with its 90% interval: the verdicts of ``granlmp validate`` (analysis.agreement).
+    A single run takes the reference seeds' scatter between runs as its own (same scene, same
+    effort).  P_xx is compared d/2 or more from the walls."""
+    reach = np.asarray(reference[0]["reachable_fraction"], float) >= 1
+    for q in QUANTITIES:
+        ag = compare_profile_runs(q, reference[0]["x"], [p[q] for p in reference], [m[q] for m in members],
+                                  tolerance=1.0, mask=reach if q == "pressure_xx" else None,
+                                  borrow_scatter=len(members) < 2, sampling_time=sampling_time)
+        row[f"{q}_D"], (row[f"{q}_D_lo"], row[f"{q}_D_hi"]) = ag.relative_difference, ag.interval
 
 
 def _fill_errors(row: dict, profiles: dict, ens: Ensemble, leave_out: int | None = None,
@@ -275,11 +297,12 @@ def _reference_rows(done: _Done, scene: Scene, n_seeds: int) -> tuple[list[dict]
         row = _row(key, "reference", done.scenes[key], status=s["status"], wall_time_s=s["wall_time_s"],
                    tc=scene.reference.tc, collisions_per_second=s.get("collisions_per_second", math.nan))
         _fill_errors(row, seed_profiles[j], ens, leave_out=j)
+        _fill_agreement(row, seed_profiles[:j] + seed_profiles[j + 1:], [seed_profiles[j]], scene.run.sampling_time)
         if j:
             rows.append(row)
         else:  # the reference row itself carries its leave-one-out errors too
             for k in row:
-                if k.endswith(("_rel", "_sys", "_max_abs_z", "_chi2_dof", "_z_bound")):
+                if k.endswith(("_rel", "_sys", "_max_abs_z", "_chi2_dof", "_z_bound", "_D", "_D_lo", "_D_hi")):
                     ref_row[k] = row[k]
         for q in QUANTITIES:
             floor[q].append(row[f"{q}_rel"])
@@ -310,8 +333,8 @@ def _lammps_row(done: _Done, s: Setting, lammps_seeds: int, ens: Ensemble, sigma
     sm = done.summaries[s.key]
     prof = done.profiles(s.key)
     extra = [f"{s.key}_seed{j + 1}" for j in range(1, lammps_seeds) if f"{s.key}_seed{j + 1}" in done.summaries]
+    members = [prof] + [done.profiles(k) for k in extra]
     if extra:  # the mean profile of the setting's seeds, compared as a mean of len(extra) + 1 runs
-        members = [prof] + [done.profiles(k) for k in extra]
         prof = {q: np.mean([m[q] for m in members], axis=0) for q in ("x",) + QUANTITIES}
     eff = effective_restitution(sc)
     row = _row(s.key, "lammps", sc, status=sm["status"], wall_time_s=sm["wall_time_s"],
@@ -322,6 +345,7 @@ def _lammps_row(done: _Done, s: Setting, lammps_seeds: int, ens: Ensemble, sigma
                wall_for_1pct_density_s=_wall_for_1pct_density(sm, sc, sigma_density),
                normal_model=s.model, stiffness=float(s.stiffness), steps_per_contact=float(s.steps))
     _fill_errors(row, prof, ens, n_runs=1 + len(extra))
+    _fill_agreement(row, ens.profiles, members, sc.run.sampling_time)
     return row
 
 

@@ -16,6 +16,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from analysis.agreement import verdict
 from analysis.ensemble import runs_for_error
 from granlmp.scene import Scene
 from granlmp.workflows.markdown import fmt_cell, fmt_pct, table_head
@@ -59,10 +60,24 @@ class Measurement:
         return [r for r in self.rows if r["engine"] == "lammps" and r["status"] == "complete"]
 
 
+def _number(value) -> float:
+    """A row cell as a float (rows are numbers, or the text of tradeoff.csv); NaN when empty."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def verdict_at(row: dict, quantity: str, threshold: float) -> str:
+    """The verdict (:func:`analysis.agreement.verdict`) of one row's interval of D for one
+    quantity against a relative tolerance; ``unresolved`` where the row has no interval."""
+    return verdict(_number(row.get(f"{quantity}_D_lo")), _number(row.get(f"{quantity}_D_hi")), threshold)
+
+
 def cheapest(runs: list[dict], quantities, threshold: float) -> dict | None:
-    """The run of least wall time whose ``sys`` is below ``threshold`` in every quantity."""
-    ok = [r for r in runs if all(math.isfinite(r[f"{q}_sys"]) and r[f"{q}_sys"] < threshold for q in quantities)]
-    return min(ok, key=lambda r: r["wall_time_s"]) if ok else None
+    """The run of least wall time that is ``within`` ``threshold`` in every quantity."""
+    ok = [r for r in runs if all(verdict_at(r, q, threshold) == "within" for q in quantities)]
+    return min(ok, key=lambda r: _number(r["wall_time_s"])) if ok else None
 
 
 # ----------------------------------------------------------------------------- one output
@@ -151,16 +166,29 @@ def _grid_section(m: Measurement, runs: list[dict]) -> list[str]:
     return lines
 
 
-def _settings_cell(runs: list[dict], quantities, threshold: float, resolvable: dict) -> tuple[str, dict | None]:
-    """One cell of the settings table and its JSON entry."""
+def _half_width(row: dict, quantities) -> float:
+    """The largest half-width of the rows' intervals of D over ``quantities``."""
+    return max((_number(row.get(f"{q}_D_hi")) - _number(row.get(f"{q}_D_lo"))) / 2 for q in quantities)
+
+
+def _settings_cell(runs: list[dict], quantities, threshold: float) -> tuple[str, dict | None]:
+    """One cell of the settings table and its JSON entry: the cheapest setting within the
+    threshold; else, where some setting is not outside, "unresolved at this effort" with the
+    cheapest such setting and its interval's half-width; else "none in the grid"."""
     best = cheapest(runs, quantities, threshold)
-    fl = max(resolvable[q] for q in quantities)
-    note = f" *(floor {fmt_pct(fl)})*" if math.isfinite(fl) and fl > threshold else ""
-    if best is None:
-        return "none in the grid" + note, None
-    label = Setting.of_row(best).label
-    return (f"{label}, {best['wall_time_s']:.1f} s{note}",
-            {"setting": label, "key": best["key"], "wall_time_s": best["wall_time_s"], "unresolved": bool(note)})
+    if best is not None:
+        label = Setting.of_row(best).label
+        return (f"{label}, {best['wall_time_s']:.1f} s",
+                {"setting": label, "key": best["key"], "wall_time_s": best["wall_time_s"], "verdict": "within"})
+    open_ = [r for r in runs if not any(verdict_at(r, q, threshold) == "outside" for q in quantities)]
+    if not open_:
+        return "none in the grid: every setting outside", {"verdict": "outside"}
+    r = min(open_, key=lambda r: _number(r["wall_time_s"]))
+    label = Setting.of_row(r).label
+    return (f"*unresolved at this effort* (cheapest not outside: {label}, interval half-width "
+            f"{fmt_pct(_half_width(r, quantities))})",
+            {"setting": label, "key": r["key"], "wall_time_s": r["wall_time_s"], "verdict": "unresolved",
+             "half_width": _half_width(r, quantities)})
 
 
 def _settings_section(m: Measurement, runs: list[dict]) -> tuple[list[str], dict]:
@@ -175,15 +203,18 @@ def _settings_section(m: Measurement, runs: list[dict]) -> tuple[list[str], dict
                   + ", ".join(f"{q} {fmt_pct(m.resolvable[q])}" for q in QUANTITIES)
                   + " (the floor of the table below).", ""]
     lines += ["## Settings for a required accuracy", "",
-              "Cheapest completed setting (by wall time) whose noise-corrected systematic error `sys` is below "
-              "the threshold, with its wall time. Where the threshold is below the noise floor, the "
-              "measurement cannot certify it at this effort: the entry is marked *(floor X%)* and means "
-              "\"no systematic error was resolved\", not \"the error is below the threshold\".", "",
-              *table_head("error below", *(c for c, _ in cols))]
+              "Cheapest completed setting (by wall time) that is *within* the tolerance, with its wall time: the "
+              "verdict of `granlmp validate` (analysis.agreement): D = (LAMMPS - reference) / reference, the "
+              "per-run weighted mean over the bins, with its 90% interval against the reference seeds (a single "
+              "LAMMPS run takes the reference seeds' scatter as its error), whose whole interval lies inside "
+              "± the tolerance. Where no setting is within and some are not outside, the interval is wider than "
+              "the tolerance allows at this effort: the entry says *unresolved at this effort*, not agreement. "
+              "Columns D, D_lo, D_hi of tradeoff.csv hold each row's difference and interval.", "",
+              *table_head("tolerance", *(c for c, _ in cols))]
     for th in THRESHOLDS:
         cells = []
         for name, qs in cols:
-            cell, table[f"{name}@{th:g}"] = _settings_cell(runs, qs, th, m.resolvable)
+            cell, table[f"{name}@{th:g}"] = _settings_cell(runs, qs, th)
             cells.append(cell)
         lines.append(f"| {th:.0%} | " + " | ".join(cells) + " |")
     lines.append("")
@@ -339,7 +370,7 @@ def _readme_head(dirs: list[str]) -> list[str]:
             "noise floor (one reference seed against the others) is the smallest error this effort "
             "can resolve. Wall times were measured on 2 shared cores (load average in each tradeoff.md).", "",
             "| scene | rho/rho_c | N | sampling time | one run's density error bar | reference: one run [s], 1% density [s] | "
-            "cheapest LAMMPS with density sys < 1% | its run [s], 1% density [s] | LAMMPS default (hooke 1e5, 15): run [s], "
+            "cheapest LAMMPS within 1% in density | its run [s], 1% density [s] | LAMMPS default (hooke 1e5, 15): run [s], "
             "density rel / sys, 1% density [s] | noise floor density / temperature / mfp / P_xx |",
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 
@@ -350,14 +381,15 @@ def _summary_row(o: _Output) -> str:
     fl = js["noise_floor"]
     df = js.get("default") or {}
     k = js["runs_for_1pct_density"]
-    unresolved = o.resolvable["density_ratio"] > TARGET_DENSITY_ERROR
+    cell = js.get("settings_table", {}).get(f"{NAMES['density_ratio']}@{TARGET_DENSITY_ERROR:g}") or {}
+    best = b.get("setting") or ("unresolved at this effort" if cell.get("verdict") == "unresolved" else "none")
     ref = js["reference"]
     return (f"| [{o.name}]({o.name}/tradeoff.md) ({js['scene']}"
             f"{', ' + str(js['lammps_seeds']) + ' LAMMPS seeds per setting' if o.lammps_seeds > 1 else ''}) | "
             f"{js['density_ratio']:.3f} | {js['n_particles']} | "
             f"{js['sampling_time']:g} | {fmt_pct(ref['mean_density_error_bar'])} | "
             f"{ref['wall_time_s']:.2f}, {k * ref['wall_time_s']:.3g} | "
-            f"{b.get('setting', 'none')}{' (floor above 1%: not certified)' if unresolved and b else ''} | "
+            f"{best} | "
             f"{fmt_cell(b.get('wall_time_s'), '.1f')}, {fmt_cell(k * b['wall_time_s'] if b else None, '.3g')} | "
             f"{fmt_cell(df.get('wall_time_s'), '.1f')}, {fmt_pct(df.get('density_ratio_rel'))} / "
             f"{fmt_pct(df.get('density_ratio_sys'))}, {fmt_cell(k * df['wall_time_s'] if df else None, '.3g')} | "
@@ -378,20 +410,29 @@ def _choice(o: _Output) -> str | None:
             f"for a 1% density profile, {k} independent runs: the reference engine "
             f"{k * ref['wall_time_s']:.3g} s, LAMMPS at its default {k * df['wall_time_s']:.3g} s "
             f"({ratio:.0f}x longer)"
-            + (f", at its cheapest setting with no resolved density error ({b['setting']}) "
+            + (f", at its cheapest setting within 1% in density ({b['setting']}) "
                f"{k * b['wall_time_s']:.3g} s" if b else "") + ".")
 
 
+def tightest_verdict(row: dict, quantity: str) -> str:
+    """"within 1%" at the tightest of :data:`THRESHOLDS` the row is within; else its verdict
+    at the loosest ("outside 10%", "unresolved at 10%")."""
+    for th in THRESHOLDS:
+        if verdict_at(row, quantity, th) == "within":
+            return f"within {th:.0%}"
+    v = verdict_at(row, quantity, THRESHOLDS[-1])
+    return f"{v} {'at ' if v == 'unresolved' else ''}{THRESHOLDS[-1]:.0%}"
+
+
 def _certified(outputs: list[_Output]) -> list[str]:
-    """Per output with several LAMMPS seeds, each setting's sys against what is resolvable."""
+    """Per output with several LAMMPS seeds, each setting's D with its interval and verdict."""
     certified = []
     for o in outputs:
         if o.lammps_seeds < 2:
             continue
-        res = o.resolvable
         for r in sorted(o.lammps_rows(), key=lambda r: float(r["wall_time_s"])):
-            verdict = ", ".join(f"{q} sys {fmt_pct(float(r[f'{q}_sys']))} (resolvable {fmt_pct(res[q])}, "
-                                f"{'within' if float(r[f'{q}_sys']) <= max(res[q], TARGET_DENSITY_ERROR) else 'OUTSIDE'})"
+            verdict = ", ".join(f"{q} D {fmt_pct(_number(r.get(f'{q}_D')))} ({fmt_pct(_number(r.get(f'{q}_D_lo')))} .. "
+                                f"{fmt_pct(_number(r.get(f'{q}_D_hi')))}): {tightest_verdict(r, q)}"
                                 for q in QUANTITIES)
             certified.append(f"- {o.name}: {Setting.of_row(r).label} ({float(r['wall_time_s']):.1f} s a run, "
                              f"e_eff - r = {fmt_pct(float(r['restitution_relative_error']))} of 1 - r): {verdict}")
@@ -438,7 +479,7 @@ def _defaults_table(outputs: list[_Output]) -> list[str]:
              + " | ".join(f"{NAMES[q]} sys" for q in QUANTITIES) + " | wall [s] |",
              "|" + " --- |" * (5 + len(QUANTITIES))]
     for o in outputs:
-        for label, r in (("default", o.js.get("default")), ("cheapest, density sys < 1%", o.js.get("cheapest_row"))):
+        for label, r in (("default", o.js.get("default")), ("cheapest within 1% in density", o.js.get("cheapest_row"))):
             if r:
                 lines.append(f"| {o.name} | {label}: {Setting.of_row(r).label} | "
                              f"{fmt_pct(r['restitution_relative_error'])} | {fmt_cell(r['max_overlap'], '.3g')} | "
@@ -485,8 +526,8 @@ def _rule(resolved: list[str]) -> list[str]:
             + ("shows the resolved errors listed above" if default_resolved
                else "shows no resolved profile error in any output here")
             + " and meets the requirement (+0.36%, -6.3% .. +6.7% at r = 0.99, docs/lammps_engine.md). "
-            "Cheaper settings that pass the multi-seed check above (where listed: within the resolvable "
-            "errors in all four quantities) are the user's choice when speed matters; they are not the "
+            "Cheaper settings that are within the tolerance in the multi-seed check above (where listed: in "
+            "all four quantities) are the user's choice when speed matters; they are not the "
             "default where their single collisions fail the requirement (10 steps: -20% .. +20% of "
             "(1 - r) at r = 0.99; 5 steps: velocity Verlet near its limit), so the defaults stay "
             "hooke, 1e5, 15. For tc see each tradeoff.md: in the dense scene tc = 1e-4 shifts the "
