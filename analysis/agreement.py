@@ -284,7 +284,7 @@ def compare_scalar_runs(quantity: str, a_values, b_values, tolerance: float,
 
 def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: float,
                          mask=None, confidence: float = CONFIDENCE, borrow_scatter: bool = False,
-                         sampling_time: float | None = None) -> Agreement:
+                         sampling_time: float | None = None, tilt: bool = False) -> Agreement:
     """Agreement of a profile measured in independent runs of each engine.
 
     Parameters
@@ -304,6 +304,13 @@ def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: fl
         that B may be a single run.
     sampling_time : float [time], optional
         Of one run, for the effort sentence.
+    tilt : bool
+        Compare the shape instead of the level: each run's statistic is the weighted
+        least-squares slope of its relative profile q_ij / qbar_A,i against x, times the span
+        of the compared bins, so D is how much more the relative difference grows from the
+        first compared bin to the last (zero for a profile that differs by a constant
+        factor).  A profile whose level is fixed (the density, normalised to N) shows a
+        difference in its tilt, not in its level.
 
     Returns
     -------
@@ -340,10 +347,14 @@ def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: fl
                          {"x": x, "relative_difference": d_bin, "error": e_bin, "weight": weight})
     weight[usable] = 1.0 / e_bin[usable] ** 2
     weight /= weight.sum()
-    # per-run weighted means normalised by the reference mean profile; a run missing a used
-    # bin is left out of this quantity
-    s_a = (np.where(usable, a, 0.0) / np.where(usable, ma, 1.0)) @ weight
-    s_b = (np.where(usable, b, 0.0) / np.where(usable, ma, 1.0)) @ weight
+    coef = weight
+    if tilt:  # the weighted slope against x, times the span: sum_i coef_i = 0
+        dx = np.where(usable, x - weight @ np.where(usable, x, 0.0), 0.0)
+        coef = weight * dx / (weight @ dx ** 2) * (x[usable].max() - x[usable].min())
+    # per-run weighted means (or slopes) normalised by the reference mean profile; a run
+    # missing a used bin is left out of this quantity
+    s_a = (np.where(usable, a, 0.0) / np.where(usable, ma, 1.0)) @ coef
+    s_b = (np.where(usable, b, 0.0) / np.where(usable, ma, 1.0)) @ coef
     s_a = np.where(np.isfinite(a[:, usable]).all(axis=1), s_a, np.nan)
     s_b = np.where(np.isfinite(b[:, usable]).all(axis=1), s_b, np.nan)
     pulls = np.where(usable, np.abs(d_bin) / np.where(usable, e_bin, 1.0), -np.inf)

@@ -1,5 +1,12 @@
 """Engine against engine, and the energy balance of one run, in units of the statistical error.
 
+Whether two engines *agree* is decided elsewhere, against a tolerance, with errors from
+independent runs (:mod:`analysis.agreement`, used by ``granlmp validate``, ``granlmp
+tradeoff`` and the cross-check test).  This module keeps the significance statistics of
+one pair of profiles (deviations in units of the combined block error; the trade-off's
+``max_abs_z`` and ``chi2_dof`` columns describe its runs with them), the mean of a
+time-series column with its block error, and the energy balance of a run.
+
 Cross-check criterion
 ---------------------
 For a quantity q and bin i, the two runs give q_a ± s_a and q_b ± s_b, each error from

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from analysis.agreement import (CONFIDENCE, compare_profile_runs, compare_scalar_runs, effort_to_resolve,
-                                exit_status, verdict)
+                                error_coverage, exit_status, verdict)
 
 
 def _runs(rng, mean, spread, n):
@@ -139,3 +139,86 @@ def test_profile_with_unmeasured_bins_and_too_few_runs():
     assert one.verdict == "unresolved"
     with pytest.raises(ValueError, match="bins"):
         compare_profile_runs("mean_free_path", x, a, b[:, :3], tolerance=0.05)
+
+
+def test_tilt_sees_a_shape_change_the_level_does_not():
+    # B's profile tilts by +3% from the first bin to the last around an unchanged mean: the
+    # weighted mean level stays within 1%, the tilt is resolved near +3% and outside 1%
+    rng = np.random.default_rng(21)
+    bins = 16
+    x = np.arange(bins) + 0.5
+    a = _correlated_profiles(rng, 10, bins, 0.0, common=0.01, local=0.003)
+    shape = 1.0 + 0.03 * (x - x.mean()) / (x[-1] - x[0])
+    b = _correlated_profiles(rng, 10, bins, 0.0, common=0.01, local=0.003) * shape
+    level = compare_profile_runs("density_ratio", x, a, b, tolerance=0.01)
+    tilt = compare_profile_runs("density_tilt", x, a, b, tolerance=0.01, tilt=True)
+    assert level.verdict == "within"
+    assert tilt.verdict == "outside" and tilt.relative_difference == pytest.approx(0.03, abs=0.006)
+    # a common factor (the gas's slow wander) moves the level, never the tilt
+    flat = compare_profile_runs("density_tilt", x, a, 1.05 * a[::-1], tolerance=0.01, tilt=True)
+    assert flat.verdict == "within" and abs(flat.relative_difference) < 0.003
+
+
+def test_tilt_interval_has_its_nominal_coverage():
+    rng = np.random.default_rng(23)
+    bins, reps, true = 12, 1500, 0.02
+    x = np.arange(bins) + 0.5
+    shape = 1.0 + true * (x - x.mean()) / (x[-1] - x[0])
+    hits = 0
+    for _ in range(reps):
+        a = _correlated_profiles(rng, 8, bins, 0.0)
+        b = _correlated_profiles(rng, 8, bins, 0.0) * shape
+        r = compare_profile_runs("t", x, a, b, tolerance=0.05, tilt=True)
+        hits += r.interval[0] <= true <= r.interval[1]
+    sd = math.sqrt(CONFIDENCE * (1 - CONFIDENCE) / reps)
+    assert abs(hits / reps - CONFIDENCE) < 4 * sd
+
+
+@pytest.mark.parametrize("kind", ["scalar", "profile"])
+def test_a_single_run_with_the_scatter_of_the_other_engine_covers(kind):
+    # one B run, its error the A runs' scatter (same scene, same effort): nominal coverage
+    rng = np.random.default_rng(31)
+    reps, hits = 2000, 0
+    bins = 10
+    x = np.arange(bins) + 0.5
+    for _ in range(reps):
+        if kind == "scalar":
+            r = compare_scalar_runs("p", _runs(rng, 1.0, 0.02, 8), _runs(rng, 0.98, 0.02, 1), 0.05,
+                                    borrow_scatter=True)
+            true = -0.02
+        else:
+            r = compare_profile_runs("p", x, _correlated_profiles(rng, 8, bins, 0.0),
+                                     _correlated_profiles(rng, 1, bins, -0.02), 0.05, borrow_scatter=True)
+            true = -0.02
+        hits += r.interval[0] <= true <= r.interval[1]
+    sd = math.sqrt(CONFIDENCE * (1 - CONFIDENCE) / reps)
+    assert abs(hits / reps - CONFIDENCE) < 4 * sd
+    # without borrowing, one run has no error: unresolved
+    one = compare_scalar_runs("p", _runs(rng, 1.0, 0.02, 8), _runs(rng, 1.0, 0.02, 1), 0.05)
+    assert one.verdict == "unresolved"
+
+
+def test_more_runs_of_b_alone_resolve_when_b_dominates_the_error():
+    rng = np.random.default_rng(41)
+    a, b = _runs(rng, 1.0, 0.01, 16), _runs(rng, 1.0, 0.04, 3)
+    first = compare_scalar_runs("p", a, b, tolerance=0.03, sampling_time=1500.0)
+    assert first.verdict == "unresolved"
+    e = first.effort
+    assert 3 < e.runs_b_alone < math.inf and e.runs_a == 16 and e.runs_b == 3
+    assert "with the 16 A runs as they are" in first.sentence() and "sampling time" in first.sentence()
+    n = int(math.ceil(2 * e.runs_b_alone))
+    resolved = sum(compare_scalar_runs("p", a, _runs(rng, 1.0, 0.04, n), 0.03).verdict == "within"
+                   for _ in range(200))
+    assert resolved > 150
+    # when A's error alone exceeds the margin, B's runs alone cannot resolve it
+    assert effort_to_resolve(0.0, 0.05, 0.02, 4, runs_a=4, runs_b=4, var_a=1e-3, var_b=1e-4).runs_b_alone == math.inf
+
+
+def test_error_coverage_of_honest_and_of_underestimated_errors():
+    rng = np.random.default_rng(51)
+    values = rng.normal(1.0, 0.02, 16)
+    honest = error_coverage(values, np.full(16, 0.02))
+    assert 0.7 < honest["ratio"] < 1.3 and honest["dof"] == 15 and 0.01 < honest["p_high"] < 0.99
+    low = error_coverage(values, np.full(16, 0.02 / 6))
+    assert low["ratio"] > 4 and low["p_high"] < 1e-6
+    assert math.isnan(error_coverage([1.0], [0.1])["ratio"])

@@ -1,13 +1,21 @@
-"""The cross-check of the two engines on the demo scene.
+"""The cross-check of the two engines on the demo scene, with the verdicts of ``granlmp validate``.
 
-Both engines run inputs/scenes/demo.toml (110 disks, r = 0.99, mixed densities) from the same
-initial state (granlmp.placement, same seed), side by side in two processes.  Criterion
-(analysis.compare): per quantity, Bonferroni's bound on max |z| over bins at family-wise
-level 1e-3, valid whatever the correlation between bins; plus the mean temperature and the
-heated-wall power as scalars (Welch t, level 1e-3).  With seven comparisons, correct engines
-fail by chance with probability below 0.7%; the seeds are fixed, so the outcome is
-deterministic.
+Both engines run inputs/scenes/demo.toml (110 disks, r = 0.99, mixed densities) with a
+shorter sampling window (500 instead of 1500, so that the default test run stays short),
+8 seeds of the exact engine and 3 of LAMMPS, through validate's own plan and comparison
+(:func:`granlmp.workflows.validate.compare_runs`; errors from the scatter between seeds).
+
+A pass is a real ``within``: for every quantity checked the whole 90% interval of
+D = (LAMMPS - exact) / exact lies inside the tolerance, and the interval's half-width is
+asserted to be below the tolerance, so wide error bars cannot pass.  The tolerances are
+those this effort resolves (:data:`TOLERANCES`); the demo's full effort and its default
+tolerances are tested in tests/test_validate_demo.py (slow).  A deliberately wrong engine
+(the exact engine at restitution 0.97 instead of 0.99) is caught: outside, with the sign
+of its colder gas.  The seeds are fixed, so the outcome is deterministic.
 """
+
+import argparse
+import json
 
 import numpy as np
 import pytest
@@ -17,91 +25,108 @@ from analysis.stress import momentum_balance
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.rundir import RunDir
 from granlmp.scene import load_scene
+from granlmp.workflows import validate
 from granlmp.workflows.runner import RunTask, run_tasks
-from granlmp.workflows.validate import cross_check_runs
+
+SEEDS_REFERENCE, SEEDS_LAMMPS, SEEDS_WRONG = 8, 3, 4
+#: What 8 + 3 seeds of 500 time units resolve (half-widths measured: docs/validation.md, "the
+#: cross-check"), each tolerance above |D| + half-width with room for another platform's
+#: realisation of the same seeds.
+TOLERANCES = {"density_ratio": 0.01, "density_tilt": 0.05, "mean_free_path": 0.03,
+              "compressibility_far_wall_mid": 0.04, "collision_rate": 0.06, "temperature": 0.08,
+              "pressure_far_wall": 0.10, "mean_pressure_xx": 0.10}
 
 
 @pytest.fixture(scope="module")
 def demo_runs(tmp_path_factory):
     out = tmp_path_factory.mktemp("crosscheck")
-    scene = load_scene(DEFAULT_SCENE)
+    scene = load_scene(DEFAULT_SCENE).with_overrides({"run.sampling_time": 500.0}, source="crosscheck")
+    scene_file = out / "crosscheck.toml"
+    scene_file.write_text(scene.to_toml())
+    plan = validate.plan(scene, out, SEEDS_REFERENCE, SEEDS_LAMMPS)
     # the deliberately wrong engine: restitution changed by 0.02
-    wrong = scene.with_overrides({"system.restitution": scene.system.restitution - 0.02})
-    tasks = [RunTask("reference", scene, "reference", out / "reference"),
-             RunTask("lammps", scene, "lammps", out / "lammps"),
-             RunTask("wrong", wrong, "reference", out / "wrong")]
-    summaries = run_tasks(tasks, jobs=2, log=lambda *a: None)
-    assert set(summaries) == {"reference", "lammps", "wrong"}
-    return out, scene, summaries
+    wrong = [RunTask(f"wrong{k}", scene.with_overrides({"system.restitution": scene.system.restitution - 0.02,
+                                                        "run.seed": scene.run.seed + k}), "reference",
+                     out / f"wrong{k}") for k in range(SEEDS_WRONG)]
+    summaries = run_tasks(plan["lammps"] + plan["reference"] + wrong, jobs=2, log=lambda *a: None)
+    assert len(summaries) == SEEDS_REFERENCE + SEEDS_LAMMPS + SEEDS_WRONG
+    values = {e: [validate.run_values(t.out) for t in ts] for e, ts in plan.items()}
+    values["wrong"] = [validate.run_values(t.out) for t in wrong]
+    return out, scene, scene_file, plan, summaries, values
 
 
-def test_engines_agree_bin_by_bin(demo_runs):
-    out, _, _ = demo_runs
-    cc = cross_check_runs(out / "reference", out / "lammps")
-    assert set(cc.comparisons) == {"density_ratio", "temperature", "temperature_plus",
-                                   "temperature_minus", "mean_free_path"}
-    for c in cc.comparisons.values():
-        assert c.dof == 20, c.quantity  # every bin compared, mean free path included
-    assert cc.passed, "\n" + cc.table()
+def test_engines_agree_within_tolerances_they_resolve(demo_runs):
+    _, scene, _, _, _, values = demo_runs
+    results = validate.compare_runs(values["reference"], values["lammps"], TOLERANCES, scene.run.sampling_time)
+    assert [r.quantity for r in results] == [q for q in validate.PROFILES + tuple(validate.TILTS) + validate.SCALARS
+                                             if q in TOLERANCES]
+    for r in results:
+        assert r.runs_a == SEEDS_REFERENCE and r.runs_b == SEEDS_LAMMPS, r.quantity
+        assert r.half_width < r.tolerance, r.sentence()  # error bars that could not tell are no pass
+        assert r.verdict == "within", f"{r.quantity}: {r.sentence()}"
+    profile = next(r for r in results if r.quantity == "mean_free_path")
+    assert np.count_nonzero(profile.bins["weight"]) == 20  # every bin compared, mean free path included
 
 
 def test_a_restitution_changed_by_002_is_caught(demo_runs):
-    out, _, _ = demo_runs
-    cc = cross_check_runs(out / "wrong", out / "lammps")
-    assert not cc.passed
-    assert not cc.comparisons["temperature"].passed, "\n" + cc.table()
+    _, scene, _, _, _, values = demo_runs
+    results = {r.quantity: r for r in validate.compare_runs(values["reference"], values["wrong"], TOLERANCES,
+                                                            scene.run.sampling_time)}
+    # more dissipation: a colder gas, by far more than the tolerance
+    for q in ("temperature", "pressure_far_wall"):
+        assert results[q].verdict == "outside" and results[q].relative_difference < 0, results[q].sentence()
 
 
-@pytest.mark.parametrize("engine", ["reference", "lammps"])
-def test_energy_balance_in_steady_state(demo_runs, engine):
-    out, scene, summaries = demo_runs
-    ts = RunDir(out / engine).read_timeseries()
-    eb = energy_balance(ts, scene.run.equilibration_time, scene.run.blocks)
-    # steady state: injected = dissipated within 4 block standard errors
-    assert abs(eb.deviation) < 4, vars(eb)
-    # bookkeeping: injected - dissipated = Delta KE; exact in the reference engine, and
-    # exact by construction in the LAMMPS engine (dissipated is defined from it)
-    assert abs(eb.bookkeeping_error) < 1e-9
-    # the summary's sampling-window totals are the timeseries' differences
-    t = ts["time"]
-    sel = t >= scene.run.equilibration_time - 1e-9
-    assert np.isclose(summaries[engine]["energy_injected"],
-                      ts["energy_injected"][sel][-1] - ts["energy_injected"][sel][0], rtol=1e-6)
+def test_energy_balance_in_steady_state(demo_runs):
+    _, scene, _, plan, summaries, _ = demo_runs
+    for engine in ("reference", "lammps"):
+        task = plan[engine][0]
+        ts = RunDir(task.out).read_timeseries()
+        eb = energy_balance(ts, scene.run.equilibration_time, scene.run.blocks)
+        # steady state: injected = dissipated within 4 block standard errors
+        assert abs(eb.deviation) < 4, vars(eb)
+        # bookkeeping: injected - dissipated = Delta KE; exact in the reference engine, and
+        # exact by construction in the LAMMPS engine (dissipated is defined from it)
+        assert abs(eb.bookkeeping_error) < 1e-9
+        # the summary's sampling-window totals are the timeseries' differences
+        t = ts["time"]
+        sel = t >= scene.run.equilibration_time - 1e-9
+        assert np.isclose(summaries[task.key]["energy_injected"],
+                          ts["energy_injected"][sel][-1] - ts["energy_injected"][sel][0], rtol=1e-6)
 
 
-def test_pressure_is_the_same_on_the_walls_and_between_engines(demo_runs):
-    out, _, summaries = demo_runs
-    ref, lmp = summaries["reference"], summaries["lammps"]
-    for s in (ref, lmp):
-        assert s["pressure_far_wall"] > 0 and s["pressure_side_walls"] > 0
-    # momentum balance, in both engines: P_xx(x) (kinetic + collisional) is flat and equals
-    # the far-wall pressure.  Both spread each contact's transfer along the segment between
-    # the centres: the reference engine bins every collision's impulse, LAMMPS samples compute
-    # stress/cartesian every ~6 contact times, scaled to the exact pair virial.  Measured on
-    # this scene: -0.13% (reference, chi2 1.3 / 17), -0.42% (LAMMPS, mean P_xx 0.8005 +- 0.004,
-    # chi2 10.4 / 17; -0.13% and -0.02% in runs 4x longer).  The bound, 3%, is about 3 errors
-    # of the difference: the wall pressure's own noise is ~1% (heated-wall power and mean T
-    # differ by 1-1.4 sigma between the engines).
-    for engine, s in summaries.items():
-        mb = momentum_balance(RunDir(out / engine).read_profiles(), s["pressure_far_wall"])
-        assert mb["available"], engine
-        assert mb["p_value"] > 1e-3 and abs(mb["relative_difference_far_wall"]) < 0.03, mb
+def test_momentum_balance_over_the_seeds(demo_runs):
+    # P_xx(x) (kinetic + collisional) is flat and equals the far-wall pressure, in both
+    # engines; the mean over the seeds of the relative difference, with the seed scatter as
+    # its error, is zero within 3 errors and below 2%
+    _, _, _, plan, summaries, _ = demo_runs
+    for engine, tasks in plan.items():
+        diffs = []
+        for t in tasks:
+            mb = momentum_balance(RunDir(t.out).read_profiles(), summaries[t.key]["pressure_far_wall"])
+            assert mb["available"], engine
+            diffs.append(mb["relative_difference_far_wall"])
+        mean, err = np.mean(diffs), np.std(diffs, ddof=1) / np.sqrt(len(diffs))
+        assert abs(mean) < 3 * err + 1e-3 and abs(mean) < 0.02, (engine, diffs)
 
 
 def test_validate_reports_on_the_same_runs(demo_runs):
     """`granlmp validate` (the main job) reuses the finished runs and writes its report."""
-    import argparse
-    import json
-
-    from granlmp.workflows import validate
-    out, _, _ = demo_runs
-    args = argparse.Namespace(scene=str(DEFAULT_SCENE), out=str(out), np=1, quiet=True)
-    assert validate.main(args) == 0
+    out, _, scene_file, _, _, _ = demo_runs
+    spec = ",".join(f"{q}={t}" for q, t in TOLERANCES.items())
+    args = argparse.Namespace(scene=str(scene_file), out=str(out), np=1, quiet=True, jobs=2,
+                              seeds=None, seeds_reference=SEEDS_REFERENCE, seeds_lammps=SEEDS_LAMMPS, tolerance=[spec])
+    status = validate.main(args)
     text = (out / "report.md").read_text()
-    assert "the engines agree" in text and "Momentum balance" in text
+    results = json.loads((out / "validate.json").read_text())
+    verdicts = {a["quantity"]: a["verdict"] for a in results["agreements"]}
+    assert all(verdicts[q] == "within" for q in TOLERANCES), verdicts
+    # the quantities left at their default tolerances are reported too; none is outside
+    assert set(verdicts) == set(validate.scene_tolerances(load_scene(scene_file)))
+    assert status in (0, 4) and status == (0 if set(verdicts.values()) == {"within"} else 4)
+    assert results["status"] == status and "Energy and momentum balance" in text
+    assert "| `density_tilt` | ±5% | --tolerance |" in text
     for png in ("profiles.png", "deviations.png"):
         assert (out / png).stat().st_size > 1000
-    results = json.loads((out / "validate.json").read_text())
-    assert results["verdict"] == "pass"
-    assert results["momentum_balance"]["reference"]["available"]
-    assert results["momentum_balance"]["lammps"]["available"]
+    assert results["balances"]["reference"]["momentum_runs"] == SEEDS_REFERENCE
+    assert results["balances"]["lammps"]["momentum_runs"] == SEEDS_LAMMPS

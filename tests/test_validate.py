@@ -10,7 +10,7 @@ import pytest
 
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.scene import VALIDATE_TOLERANCES, SceneError, load_scene, scene_from_dict
-from granlmp.workflows.validate import PROFILES, SCALARS, parse_tolerances
+from granlmp.workflows.validate import PROFILES, SCALARS, TILTS, parse_tolerances
 
 SMALL = {"name": "small", "system": {"n_particles": 40, "length": 10.0, "width": 6.0, "restitution": 0.9}}
 
@@ -20,7 +20,7 @@ def run_cli(*args):
 
 
 def test_every_quantity_with_a_default_is_compared():
-    assert set(VALIDATE_TOLERANCES) == set(PROFILES) | set(SCALARS)
+    assert set(VALIDATE_TOLERANCES) == set(PROFILES) | set(TILTS) | set(SCALARS)
 
 
 def test_tolerances_defaults_scene_table_and_command_line_in_that_order():

@@ -27,6 +27,7 @@ unresolved at this effort; 2 bad input; 3 a run failed (the report covers the re
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import platform
 import time
@@ -57,11 +58,15 @@ DEFAULT_SEEDS_LAMMPS = 4
 #: Profiles compared (profiles.csv columns), as a per-run weighted mean over the bins.
 PROFILES = ("density_ratio", "temperature", "temperature_plus", "temperature_minus", "mean_free_path",
             "pressure_xx")
+#: Profiles compared by their tilt (:func:`analysis.agreement.compare_profile_runs` with
+#: ``tilt``): the density is normalised to N, so its level hardly moves and its shape is the test.
+TILTS = {"density_tilt": "density_ratio"}
 #: Scalars compared, one number per run (:func:`run_values`).
 SCALARS = ("pressure_far_wall", "pressure_side_walls", "mean_pressure_xx", "compressibility_far_wall_mid",
            "heated_wall_power", "mean_temperature", "collision_rate")
 DESCRIPTIONS = {
-    "density_ratio": "density profile rho/rho_c", "temperature": "temperature profile T",
+    "density_ratio": "density profile rho/rho_c", "density_tilt": "tilt of the density profile across the box",
+    "temperature": "temperature profile T",
     "temperature_plus": "T+ profile (v_x > 0)", "temperature_minus": "T- profile (v_x < 0)",
     "mean_free_path": "mean free path profile", "pressure_xx": "P_xx(x) profile (kinetic + collisional)",
     "pressure_far_wall": "far-wall pressure", "pressure_side_walls": "side-wall pressure",
@@ -126,15 +131,17 @@ def compare_runs(a: list[RunValues], b: list[RunValues], tolerances: dict, sampl
     order of :data:`PROFILES` then :data:`SCALARS`) between the runs of engine A (exact)
     and of engine B (LAMMPS)."""
     out = []
-    for q in PROFILES + SCALARS:
+    for q in PROFILES + tuple(TILTS) + SCALARS:
         if q not in tolerances:
             continue
-        if q in PROFILES:
-            if not all(q in r.profiles for r in a + b):
+        if q in PROFILES or q in TILTS:
+            col = TILTS.get(q, q)
+            if not all(col in r.profiles for r in a + b):
                 raise SceneError(f"validate.{q}", "not in the profiles of every run; leave it out")
             mask = a[0].reachable if q == "pressure_xx" else None  # P_xx's kinetic part needs d/2 from a wall
-            ag = compare_profile_runs(q, a[0].x, [r.profiles[q] for r in a], [r.profiles[q] for r in b],
-                                      tolerances[q], mask=mask, confidence=confidence, sampling_time=sampling_time)
+            ag = compare_profile_runs(q, a[0].x, [r.profiles[col] for r in a], [r.profiles[col] for r in b],
+                                      tolerances[q], mask=mask, confidence=confidence, sampling_time=sampling_time,
+                                      tilt=q in TILTS)
         else:
             ag = compare_scalar_runs(q, [r.scalars[q] for r in a], [r.scalars[q] for r in b], tolerances[q],
                                      confidence, sampling_time=sampling_time)
@@ -308,7 +315,9 @@ def _write_figures(out: Path, values: dict, results: list[Agreement], theory: di
         fig = profile_figure(means, quantities, theory, theory_label=f"eq. zgen, gamma={GAMMA_PAPER}, alpha={ALPHA_PAPER}")
     fig.savefig(out / "profiles.png", dpi=110)
     plt.close(fig)
-    fig = agreement_figure(results, labels=SHORT_LABELS)
+    # a tilt is one number: drawn with the scalars
+    fig = agreement_figure([dataclasses.replace(r, bins=None) if r.quantity in TILTS else r for r in results],
+                           labels=SHORT_LABELS)
     fig.savefig(out / "deviations.png", dpi=110)
     plt.close(fig)
 
@@ -350,7 +359,9 @@ class Report:
             lo, hi = r.interval
             value = lambda v, e: "" if not math.isfinite(v) else f"{v:.4g} ± {fmt_cell(e, '.2g')}"  # noqa: E731
             what = f"{DESCRIPTIONS.get(r.quantity, r.quantity)} (`{r.quantity}`)"
-            if r.bins is not None:  # a profile: the per-run weighted mean over bins, about 1 for the exact engine
+            if r.quantity in TILTS:  # a slope: about 0 for the exact engine
+                what += ", change of D from the first bin to the last"
+            elif r.bins is not None:  # a profile: the per-run weighted mean over bins, about 1 for the exact engine
                 what += ", weighted mean over bins"
             verdict = f"**{r.verdict}**" + ("" if r.verdict != "unresolved" else f": {r.effort.sentence(r.labels)}")
             lines.append(f"| {what} | {value(r.a, r.a_err)} | {value(r.b, r.b_err)} | "
@@ -405,7 +416,7 @@ class Report:
                  "uncertain, so a few errors in one of 20 bins is no finding).", "",
                  *table_head("profile", "bins compared", "largest abs D of a bin", "furthest bin: x, D, in errors")]
         for r in self.results:
-            if r.bins is None or "largest_deviation" not in r.bins:
+            if r.bins is None or "largest_deviation" not in r.bins or r.quantity in TILTS:
                 continue
             ld = r.bins["largest_deviation"]
             lines.append(f"| `{r.quantity}` | {int(np.count_nonzero(r.bins['weight']))} | "
