@@ -29,12 +29,12 @@ from granlmp.workflows import validate
 from granlmp.workflows.runner import RunTask, run_tasks
 
 SEEDS_REFERENCE, SEEDS_LAMMPS, SEEDS_WRONG = 8, 3, 4
-#: What 8 + 3 seeds of 500 time units resolve (half-widths measured: docs/validation.md, "the
-#: cross-check"), each tolerance above |D| + half-width with room for another platform's
-#: realisation of the same seeds.
-TOLERANCES = {"density_ratio": 0.01, "density_tilt": 0.05, "mean_free_path": 0.03,
-              "compressibility_far_wall_mid": 0.04, "collision_rate": 0.06, "temperature": 0.08,
-              "pressure_far_wall": 0.10, "mean_pressure_xx": 0.10}
+#: What 8 + 3 seeds of 500 time units resolve: each tolerance is above |D| + half-width as
+#: measured (docs/validation.md, "The cross-check test"), with room for another platform's
+#: realisation of the same seeds.  The bulk Z is left to the slow test: 3 short LAMMPS runs
+#: resolve it only to 3.5%.
+TOLERANCES = {"density_ratio": 0.01, "density_tilt": 0.05, "mean_free_path": 0.03, "temperature": 0.05,
+              "collision_rate": 0.06, "pressure_far_wall": 0.10, "mean_pressure_xx": 0.10}
 
 
 @pytest.fixture(scope="module")

@@ -99,6 +99,8 @@ def test_tradeoff_command_quick(tmp_path):
     assert abs(float(ran["restitution_relative_error"])) < 0.015
     for q in ("density_ratio", "temperature", "mean_free_path", "pressure_xx"):
         assert float(ran[f"{q}_rel"]) >= 0 and float(ran[f"{q}_sys"]) >= 0
+        # the verdicts' interval of D (one LAMMPS run, the reference seeds' scatter as its error)
+        assert float(ran[f"{q}_D_lo"]) < float(ran[f"{q}_D"]) < float(ran[f"{q}_D_hi"])
     assert "reference_seed2" in by_key and "reference_tc0.0001" in by_key
     text = (out / "tradeoff.csv").read_text() + (out / "tradeoff.md").read_text()
     assert "nan" not in text.lower().replace("mean_free_path", "")
@@ -114,3 +116,31 @@ def test_parse_settings():
         parse_settings("soft:1e5:15")
     with pytest.raises(SceneError, match="model:stiffness:steps"):
         parse_settings("hooke:1e5")
+
+
+def test_settings_cells_use_the_verdicts():
+    """The cheapest setting *within* a tolerance; "unresolved at this effort" where the intervals
+    are too wide to tell, never a setting that merely shows no resolved error."""
+    from granlmp.workflows.tradeoff_report import _settings_cell, cheapest, tightest_verdict
+
+    def row(key, model, wall, lo, hi):
+        r = {"key": key, "normal_model": model, "stiffness": 1e5, "steps_per_contact": 15.0, "wall_time_s": wall}
+        r.update({"density_ratio_D": (lo + hi) / 2, "density_ratio_D_lo": lo, "density_ratio_D_hi": hi})
+        return r
+
+    precise = row("precise", "hooke", 10.0, -0.004, 0.006)   # within 1%
+    cheap_noisy = row("noisy", "hertz", 2.0, -0.02, 0.03)    # straddles 1% and 3%
+    off = row("off", "hooke", 1.0, 0.04, 0.06)               # outside 3%
+    runs = [precise, cheap_noisy, off]
+    assert cheapest(runs, ("density_ratio",), 0.01) is precise
+    assert cheapest(runs, ("density_ratio",), 0.10) is off  # within 10% and the cheapest
+    cell, js = _settings_cell([cheap_noisy, off], ("density_ratio",), 0.01)
+    assert "unresolved at this effort" in cell and js["verdict"] == "unresolved" and js["key"] == "noisy"
+    assert "2.50%" in cell  # the interval's half-width that could not tell
+    cell, js = _settings_cell([off], ("density_ratio",), 0.03)
+    assert cell.startswith("none in the grid") and js["verdict"] == "outside"
+    # rows as read back from tradeoff.csv are text
+    text_row = {k: str(v) for k, v in precise.items()}
+    assert tightest_verdict(text_row, "density_ratio") == "within 1%"
+    assert tightest_verdict(off, "density_ratio") == "within 10%"
+    assert tightest_verdict({"density_ratio_D_lo": "", "density_ratio_D_hi": ""}, "density_ratio") == "unresolved at 10%"

@@ -337,6 +337,12 @@ class _Output:
     def resolvable(self) -> dict:
         return self.js.get("resolvable", self.js["noise_floor"])
 
+    @property
+    def has_verdicts(self) -> bool:
+        """Whether the output was made with the verdicts (its settings table says within /
+        outside / unresolved); an older one picked settings by ``sys`` below the threshold."""
+        return any(isinstance(c, dict) and "verdict" in c for c in self.js.get("settings_table", {}).values())
+
     def lammps_rows(self) -> list[dict]:
         """The completed LAMMPS rows of tradeoff.csv (text cells), in file order."""
         with open(Path(self.dir) / "tradeoff.csv", newline="") as fh:
@@ -383,6 +389,8 @@ def _summary_row(o: _Output) -> str:
     k = js["runs_for_1pct_density"]
     cell = js.get("settings_table", {}).get(f"{NAMES['density_ratio']}@{TARGET_DENSITY_ERROR:g}") or {}
     best = b.get("setting") or ("unresolved at this effort" if cell.get("verdict") == "unresolved" else "none")
+    if not o.has_verdicts:
+        best += " (sys below 1%, an output made before the verdicts: regenerate it)"
     ref = js["reference"]
     return (f"| [{o.name}]({o.name}/tradeoff.md) ({js['scene']}"
             f"{', ' + str(js['lammps_seeds']) + ' LAMMPS seeds per setting' if o.lammps_seeds > 1 else ''}) | "
@@ -410,7 +418,8 @@ def _choice(o: _Output) -> str | None:
             f"for a 1% density profile, {k} independent runs: the reference engine "
             f"{k * ref['wall_time_s']:.3g} s, LAMMPS at its default {k * df['wall_time_s']:.3g} s "
             f"({ratio:.0f}x longer)"
-            + (f", at its cheapest setting within 1% in density ({b['setting']}) "
+            + (f", at its cheapest setting {'within 1% in density' if o.has_verdicts else 'with density sys below 1%'}"
+               f" ({b['setting']}) "
                f"{k * b['wall_time_s']:.3g} s" if b else "") + ".")
 
 
@@ -429,6 +438,10 @@ def _certified(outputs: list[_Output]) -> list[str]:
     certified = []
     for o in outputs:
         if o.lammps_seeds < 2:
+            continue
+        if not o.has_verdicts:
+            certified.append(f"- {o.name}: no verdicts in this output (made before granlmp tradeoff compared by "
+                             "them): regenerate it")
             continue
         for r in sorted(o.lammps_rows(), key=lambda r: float(r["wall_time_s"])):
             verdict = ", ".join(f"{q} D {fmt_pct(_number(r.get(f'{q}_D')))} ({fmt_pct(_number(r.get(f'{q}_D_lo')))} .. "

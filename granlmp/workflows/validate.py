@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import platform
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,7 +111,9 @@ def run_values(path) -> RunValues:
     temp, temp_err = timeseries_mean(ts, "temperature", t_eq, blocks)
     eb = energy_balance(ts, t_eq, blocks)
     mb = momentum_balance(prof, s.get("pressure_far_wall"))
-    number = lambda key: math.nan if s.get(key) is None else float(s[key])  # noqa: E731
+    def number(key: str) -> float:
+        return math.nan if s.get(key) is None else float(s[key])
+
     scalars = {"pressure_far_wall": number("pressure_far_wall"), "pressure_side_walls": number("pressure_side_walls"),
                "mean_pressure_xx": float(np.mean(pxx[reach])) if reach.any() else math.nan,
                "compressibility_far_wall_mid": number("compressibility_far_wall_mid"),
@@ -128,8 +131,9 @@ def run_values(path) -> RunValues:
 def compare_runs(a: list[RunValues], b: list[RunValues], tolerances: dict, sampling_time: float | None = None,
                  confidence: float = CONFIDENCE) -> list[Agreement]:
     """The :class:`~analysis.agreement.Agreement` of each quantity in ``tolerances`` (in the
-    order of :data:`PROFILES` then :data:`SCALARS`) between the runs of engine A (exact)
-    and of engine B (LAMMPS)."""
+    order of :data:`PROFILES`, :data:`TILTS`, :data:`SCALARS`) between the runs of engine A
+    (exact) and of engine B (LAMMPS), each a :class:`RunValues`; ``sampling_time`` [time] of
+    one run, for the effort sentences."""
     out = []
     for q in PROFILES + tuple(TILTS) + SCALARS:
         if q not in tolerances:
@@ -221,10 +225,11 @@ def main(args) -> int:
     log(f"granlmp validate: scene {scene.name!r} ({args.scene}): {n_ref} reference and {n_lmp} LAMMPS seeds")
     summaries = run_tasks(tasks["lammps"] + tasks["reference"], jobs=getattr(args, "jobs", None) or 2, log=log)
     failed = [t.key for ts in tasks.values() for t in ts if t.key not in summaries]
-    done = {e: [t for t in ts if t.key in summaries] for e, ts in tasks.items()}
+    done = {e: [t for t in tasks[e] if t.key in summaries] for e in ("reference", "lammps")}
+    if failed:
+        print(f"granlmp validate: runs failed: {', '.join(failed)} (see their run directories)", file=sys.stderr)
     if any(len(ts) < 2 for ts in done.values()):
-        log(f"granlmp validate: runs failed ({', '.join(failed)}); fewer than 2 complete runs of an engine, "
-            "no comparison; see their run directories")
+        print("granlmp validate: fewer than 2 complete runs of an engine: no comparison", file=sys.stderr)
         return 3
     values = {e: [run_values(t.out) for t in ts] for e, ts in done.items()}
     results = compare_runs(values["reference"], values["lammps"], tolerances, scene.run.sampling_time)
@@ -388,7 +393,9 @@ class Report:
                  f"tests at {100 * (1 - CONFIDENCE) / 2:.0f}%); *outside*: the whole interval beyond it; *unresolved*: "
                  "the interval straddles it, and the effort that would decide is given. A profile is compared by "
                  "the weighted mean over its bins formed in each run (bins of one run are correlated, so they "
-                 "count once); bin by bin below. docs/validation.md says what each tolerance rests on.", "",
+                 "count once), so its engine columns hold that mean of q / (the exact engine's mean profile), 1 for "
+                 "the exact engine, and the tilt's the slope of that ratio across the box, 0 for the exact engine; "
+                 "bin by bin below. docs/validation.md says what each tolerance rests on.", "",
                  self.verdict_table(), "", "![deviations](deviations.png)", "",
                  "deviations.png: D per bin of each profile (error bars: the 90% interval of the bin), its "
                  "weighted mean with its interval (band), the tolerance (dashed); last panel the scalars.", ""]
