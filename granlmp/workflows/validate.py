@@ -328,6 +328,18 @@ def _write_figures(out: Path, values: dict, results: list[Agreement], theory: di
 
 
 # ----------------------------------------------------------------------------- the report
+def _value(v: float, err: float | None = None) -> str:
+    """A mean and its error for a table cell ("0.8338 ± 0.0048"); empty when not measured."""
+    return "" if not math.isfinite(v) else f"{v:.4g}" + ("" if err is None else f" ± {fmt_cell(err, '.2g')}")
+
+
+def _signed_pct(v: float, err: float | None = None) -> str:
+    """A fraction as a signed percentage ("+0.85%"), with its error ("± 0.44%"); empty for NaN."""
+    if not math.isfinite(v):
+        return ""
+    return f"{100 * v:+.2f}%" + ("" if err is None or not math.isfinite(err) else f" ± {100 * err:.2f}%")
+
+
 STATUS_WORDS = {0: "every quantity is within its tolerance", 1: "LAMMPS is outside the tolerance in at least one quantity",
                 4: "nothing is outside, but this effort cannot tell for some quantities",
                 3: "a run failed; the verdicts cover the runs that completed"}
@@ -362,7 +374,7 @@ class Report:
                            "tolerance", "verdict")
         for r in self.results:
             lo, hi = r.interval
-            value = lambda v, e: "" if not math.isfinite(v) else f"{v:.4g} ± {fmt_cell(e, '.2g')}"  # noqa: E731
+            value = _signed_pct if r.quantity in TILTS else _value
             what = f"{DESCRIPTIONS.get(r.quantity, r.quantity)} (`{r.quantity}`)"
             if r.quantity in TILTS:  # a slope: about 0 for the exact engine
                 what += ", change of D from the first bin to the last"
@@ -370,7 +382,7 @@ class Report:
                 what += ", weighted mean over bins"
             verdict = f"**{r.verdict}**" + ("" if r.verdict != "unresolved" else f": {r.effort.sentence(r.labels)}")
             lines.append(f"| {what} | {value(r.a, r.a_err)} | {value(r.b, r.b_err)} | "
-                         f"{fmt_pct(r.relative_difference)} ({fmt_pct(lo)} .. {fmt_pct(hi)}) | "
+                         f"{_signed_pct(r.relative_difference)} ({_signed_pct(lo)} .. {_signed_pct(hi)}) | "
                          f"±{100 * r.tolerance:g}% | {verdict} |")
         return "\n".join(lines)
 
@@ -382,7 +394,7 @@ class Report:
                  f"W = {sc.system.width:g}, r = {sc.system.restitution:g}, area fraction {sc.area_fraction:.3f}, "
                  f"heated wall `{sc.heated_wall.kind}`; every run samples {sc.run.sampling_time:g} after "
                  f"{sc.run.equilibration_time:g} of equilibration. LAMMPS: {sc.lammps.normal_model}, stiffness "
-                 f"{sc.lammps.stiffness:g}, {sc.lammps.steps_per_contact:g} steps per contact. "
+                 f"{sc.lammps.stiffness:.3g}, {sc.lammps.steps_per_contact:g} steps per contact. "
                  f"{n_ref} runs of the exact engine and {n_lmp} of LAMMPS, seeds {sc.run.seed} .. "
                  f"{sc.run.seed + max(n_ref, n_lmp) - 1}.", "",
                  f"**Verdict: {STATUS_WORDS[self.status]}** ({resolution_sentence(self.results)}; exit status "
@@ -397,7 +409,7 @@ class Report:
                  "the exact engine, and the tilt's the slope of that ratio across the box, 0 for the exact engine; "
                  "bin by bin below. docs/validation.md says what each tolerance rests on.", "",
                  self.verdict_table(), "", "![deviations](deviations.png)", "",
-                 "deviations.png: D per bin of each profile (error bars: the 90% interval of the bin), its "
+                 "deviations.png: D per bin of each profile (error bars: one standard error of the bin), its "
                  "weighted mean with its interval (band), the tolerance (dashed); last panel the scalars.", ""]
         lines += self._tolerances() + self._bins() + ["![profiles](profiles.png)", ""]
         lines += self._coverage() + self._balances() + self._runs()
@@ -428,7 +440,7 @@ class Report:
             ld = r.bins["largest_deviation"]
             lines.append(f"| `{r.quantity}` | {int(np.count_nonzero(r.bins['weight']))} | "
                          f"{fmt_pct(r.bins['largest_relative_difference'])} | x = {ld['x']:g}: "
-                         f"{fmt_pct(ld['relative_difference'])}, {ld['in_errors']:.1f} |")
+                         f"{_signed_pct(ld['relative_difference'])}, {ld['in_errors']:.1f} |")
         return lines + [""]
 
     def _coverage(self) -> list[str]:
@@ -453,9 +465,9 @@ class Report:
                  *table_head("engine", "energy imbalance", "largest run, in block errors", "bookkeeping",
                              "mean P_xx against the far wall", "P_xx(x) chi2 / dof")]
         for e, b in self.balances.items():
-            lines.append(f"| {e} | {fmt_pct(b['energy_relative_imbalance'])} ± {fmt_pct(b['energy_relative_imbalance_err'])} | "
+            lines.append(f"| {e} | {_signed_pct(b['energy_relative_imbalance'], b['energy_relative_imbalance_err'])} | "
                          f"{b['energy_largest_block_deviation']:.2f} | {b['bookkeeping_largest']:.1e} | "
-                         f"{fmt_pct(b['momentum_relative_difference'])} ± {fmt_pct(b['momentum_relative_difference_err'])} | "
+                         f"{_signed_pct(b['momentum_relative_difference'], b['momentum_relative_difference_err'])} | "
                          f"{fmt_cell(b['momentum_chi2_dof_mean'], '.2f')} |")
         lines += ["", "Both engines spread each contact's momentum transfer along the segment between the two centres: "
                   "the exact engine bins each collision's impulse, LAMMPS samples compute stress/cartesian every few "
