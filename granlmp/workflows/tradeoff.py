@@ -32,7 +32,8 @@ quantity q and bin i, a LAMMPS run a_i against the reference mean b_i:
 
 The settings table ("within 1% / 3% / 10%") uses the verdicts of ``granlmp validate``
 (:mod:`analysis.agreement`): per quantity, D = (run - reference) / reference, the weighted
-mean over the bins formed in each run, with its 90% interval against the reference seeds
+mean over the bins formed in each run (for the density, whose level is fixed by N, its tilt
+across the box), with its 90% interval against the reference seeds
 (columns ``D``, ``D_lo``, ``D_hi``; a single LAMMPS run takes the reference seeds' scatter
 as its error), and the cheapest completed setting whose whole interval lies within the
 tolerance.  Where none is within and some setting is not outside, the interval is too wide
@@ -84,7 +85,7 @@ from granlmp.workflows.tradeoff_report import Measurement, tables
 #: the error columns of every row, per quantity
 ERROR_COLUMNS = ("max_abs_z", "chi2_dof", "rel", "sys")
 #: the agreement columns, per quantity: D = (run - reference) / reference, the per-run weighted
-#: mean over bins (analysis.agreement.compare_profile_runs), and its 90% interval
+#: mean over bins (the density: its tilt; analysis.agreement.compare_profile_runs), and its 90% interval
 AGREEMENT_COLUMNS = ("D", "D_lo", "D_hi")
 
 
@@ -233,12 +234,14 @@ def _fill_agreement(row: dict, reference: list[dict], members: list[dict], sampl
     """D of each quantity of ``members`` (one run, or a setting's seeds) against the reference
     seeds, with its 90% interval: the verdicts of ``granlmp validate`` (analysis.agreement).
     A single run takes the reference seeds' scatter between runs as its own (same scene, same
-    effort).  P_xx is compared d/2 or more from the walls."""
+    effort).  P_xx is compared d/2 or more from the walls; the density, whose level the
+    normalisation to N fixes, by its tilt across the box (validate's ``density_tilt``)."""
     reach = np.asarray(reference[0]["reachable_fraction"], float) >= 1
     for q in QUANTITIES:
         ag = compare_profile_runs(q, reference[0]["x"], [p[q] for p in reference], [m[q] for m in members],
                                   tolerance=1.0, mask=reach if q == "pressure_xx" else None,
-                                  borrow_scatter=len(members) < 2, sampling_time=sampling_time)
+                                  borrow_scatter=len(members) < 2, sampling_time=sampling_time,
+                                  tilt=q == "density_ratio")
         row[f"{q}_D"], (row[f"{q}_D_lo"], row[f"{q}_D_hi"]) = ag.relative_difference, ag.interval
 
 

@@ -205,7 +205,8 @@ def _settings_section(m: Measurement, runs: list[dict]) -> tuple[list[str], dict
     lines += ["## Settings for a required accuracy", "",
               "Cheapest completed setting (by wall time) that is *within* the tolerance, with its wall time: the "
               "verdict of `granlmp validate` (analysis.agreement): D = (LAMMPS - reference) / reference, the "
-              "per-run weighted mean over the bins, with its 90% interval against the reference seeds (a single "
+              "per-run weighted mean over the bins (for the density, whose level N fixes, its tilt across the "
+              "box), with its 90% interval against the reference seeds (a single "
               "LAMMPS run takes the reference seeds' scatter as its error), whose whole interval lies inside "
               "± the tolerance. Where no setting is within and some are not outside, the interval is wider than "
               "the tolerance allows at this effort: the entry says *unresolved at this effort*, not agreement. "
