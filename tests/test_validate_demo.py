@@ -53,4 +53,5 @@ def test_the_soft_example_is_outside_in_the_pressure_and_low(tmp_path):
         a = agreements[q]
         assert a["verdict"] == "outside" and a["relative_difference"] < 0 and a["interval"][1] < -a["tolerance"], a
     assert agreements["pressure_far_wall"]["tolerance"] == 0.02  # from the scene's [validate] table
-    assert "off by -" in (tmp_path / "report.md").read_text()
+    row = next(line for line in (tmp_path / "report.md").read_text().splitlines() if "(`pressure_far_wall`) |" in line)
+    assert "**outside**" in row and "| ±2% |" in row
