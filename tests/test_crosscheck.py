@@ -33,8 +33,13 @@ SEEDS_REFERENCE, SEEDS_LAMMPS, SEEDS_WRONG = 8, 3, 4
 #: measured (docs/validation.md, "The cross-check test"), with room for another platform's
 #: realisation of the same seeds.  The bulk Z is left to the slow test: 3 short LAMMPS runs
 #: resolve it only to 3.5%.
-TOLERANCES = {"density_ratio": 0.01, "density_tilt": 0.05, "mean_free_path": 0.03, "temperature": 0.05,
+TOLERANCES = {"density_ratio": 0.01, "mean_free_path": 0.03, "temperature": 0.05,
               "collision_rate": 0.06, "pressure_far_wall": 0.10, "mean_pressure_xx": 0.10}
+#: Compared at this effort but only required not to be outside: the density tilt's error from
+#: 3 short LAMMPS runs (about 2 degrees of freedom) is itself too uncertain for a stable
+#: within.  Two realisations of the same effort gave |D| + half-width of 3.3% and 5.6%; the
+#: demo's full effort resolves it (+0.85% +- 1.06% against 3%, tests/test_validate_demo.py).
+NOT_OUTSIDE = {"density_tilt": 0.05}
 
 
 @pytest.fixture(scope="module")
@@ -57,13 +62,17 @@ def demo_runs(tmp_path_factory):
 
 def test_engines_agree_within_tolerances_they_resolve(demo_runs):
     _, scene, _, _, _, values = demo_runs
-    results = validate.compare_runs(values["reference"], values["lammps"], TOLERANCES, scene.run.sampling_time)
+    results = validate.compare_runs(values["reference"], values["lammps"], TOLERANCES | NOT_OUTSIDE,
+                                    scene.run.sampling_time)
     assert [r.quantity for r in results] == [q for q in validate.PROFILES + tuple(validate.TILTS) + validate.SCALARS
-                                             if q in TOLERANCES]
+                                             if q in TOLERANCES | NOT_OUTSIDE]
     for r in results:
         assert r.runs_a == SEEDS_REFERENCE and r.runs_b == SEEDS_LAMMPS, r.quantity
         assert r.half_width < r.tolerance, r.sentence()  # error bars that could not tell are no pass
-        assert r.verdict == "within", f"{r.quantity}: {r.sentence()}"
+        if r.quantity in NOT_OUTSIDE:
+            assert r.verdict != "outside", f"{r.quantity}: {r.sentence()}"
+        else:
+            assert r.verdict == "within", f"{r.quantity}: {r.sentence()}"
     profile = next(r for r in results if r.quantity == "mean_free_path")
     assert np.count_nonzero(profile.bins["weight"]) == 20  # every bin compared, mean free path included
 
@@ -113,7 +122,7 @@ def test_momentum_balance_over_the_seeds(demo_runs):
 def test_validate_reports_on_the_same_runs(demo_runs):
     """`granlmp validate` (the main job) reuses the finished runs and writes its report."""
     out, _, scene_file, _, _, _ = demo_runs
-    spec = ",".join(f"{q}={t}" for q, t in TOLERANCES.items())
+    spec = ",".join(f"{q}={t}" for q, t in (TOLERANCES | NOT_OUTSIDE).items())
     args = argparse.Namespace(scene=str(scene_file), out=str(out), np=1, quiet=True, jobs=2,
                               seeds=None, seeds_reference=SEEDS_REFERENCE, seeds_lammps=SEEDS_LAMMPS, tolerance=[spec])
     status = validate.main(args)
