@@ -50,6 +50,11 @@ DUMP_TIME_UNIT = 1.0e-3
 #: Wall seconds between progress lines and between periodic checkpoints.
 PROGRESS_SECONDS = 2.0
 CHECKPOINT_SECONDS = 300.0
+#: A checkpoint is also written when the simulated time has advanced by one block of the
+#: sampling window (``sampling_time / blocks``) since the last one, but never sooner than this
+#: many wall seconds after it: a crash loses at most min(CHECKPOINT_SECONDS, max(one block,
+#: CHECKPOINT_MIN_SECONDS)) of work, plus one kernel call.
+CHECKPOINT_MIN_SECONDS = 2.0
 #: Wall seconds one kernel call should take (the chunk adapts to the event rate).
 CHUNK_SECONDS = 0.2
 #: the walls' cumulative momentum counters, in the order of the sampler's WallObservable
@@ -237,6 +242,8 @@ class _Run:
         c_start = sim.counters()["collisions"]
         total = self.scene.total_time
         status = None
+        block = self.scene.run.sampling_time / self.scene.run.blocks  # [time] of work per checkpoint
+        ckpt_time = sim.time
         while status is None:
             t_call = _time.perf_counter()
             code = loop.run(chunk, 1 if every_stop else 0)
@@ -262,9 +269,10 @@ class _Run:
             if status is None and stop_requested():
                 self.status_reason = "signal"
                 status = "interrupted"
-            if status is None and now - last_ckpt > CHECKPOINT_SECONDS:
+            if status is None and (now - last_ckpt > CHECKPOINT_SECONDS or (
+                    sim.time - ckpt_time >= block and now - last_ckpt > CHECKPOINT_MIN_SECONDS)):
                 self.write_checkpoint(*self.elapsed())
-                last_ckpt = _time.perf_counter()
+                last_ckpt, ckpt_time = _time.perf_counter(), sim.time
         return status
 
     def elapsed(self) -> tuple[float, float]:
