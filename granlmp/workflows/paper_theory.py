@@ -150,8 +150,9 @@ def model_density(out: Path, key: str, closure: str, gamma: float, alpha: float)
             return {"error": str(err).split(":", 1)[0]}
         return sol.bin_density_ratio(edges).tolist()
 
+    # "format": 2 -- the result is a list or {"error": ...}; entries cached in an older form are solved again
     return cached(out, "model_density", {"run": scene_digest(scene), "closure": closure, "gamma": gamma,
-                                         "alpha": alpha, "contact": "henderson"}, compute)
+                                         "alpha": alpha, "contact": "henderson", "format": 2}, compute)
 
 
 def _layer_shift(rep: Report) -> str:
@@ -188,10 +189,11 @@ def closures_section(rep: Report, out: Path, tasks, summaries) -> None:
     for g, keys in groups.items():
         for k in keys:
             models = {label: model_density(out, k, *spec) for label, spec in cases.items()}
-            missing = [label for label, m in models.items() if isinstance(m, dict)]
+            missing = [label for label, m in models.items() if not isinstance(m, list)]
             if missing:  # the same bins for every closure: a run some closure cannot solve is left out
+                first = models[missing[0]]
                 failed.append(f"{k} ({', '.join(lb.split(' (')[0] for lb in missing)}: no solution, "
-                              f"{models[missing[0]]['error']})")
+                              f"{first.get('error', 'no solution') if isinstance(first, dict) else 'no solution'})")
                 continue
             prof = read_profiles(out, k)
             ok = fluid_mask(prof, layer=HEATED_WALL_LAYER) & (np.asarray(prof["density_ratio_err"]) > 0)
