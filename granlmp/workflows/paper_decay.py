@@ -276,7 +276,8 @@ def _profile_figure(rep: Report, out: Path, key: str) -> None:
     for ax in axes:
         if math.isfinite(front):
             ax.axvspan(front, s.length, color="0.9", zorder=0)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     rep.figure(fig, "fig2_profile.png", f"A Fig. 2 box, r = {s.restitution:g}, L = {s.length:g} d: density, "
                "temperature with three fits, and the bond order; grey: beyond the freezing front (crystal, "
                "left out of the headline fit)")
@@ -293,7 +294,8 @@ def fig2_section(rep: Report, out: Path, tasks, summaries) -> None:
     crystal_rows, crystal = zip(*[_crystal_row(out, k) for k in fig2])
     fronts = [c["freezing_front"] / c["length"] for c in crystal]
     ordered = [c.get("psi6_local_beyond", math.nan) for c in crystal]
-    verdict = ("mostly crystal" if max(fronts) < 0.5 and np.nanmin(ordered) > 0.8 else
+    measured = [v for v in ordered if math.isfinite(v)]  # no trajectory frames: no bond order
+    verdict = ("mostly crystal" if max(fronts) < 0.5 and measured and min(measured) > 0.8 else
                "partly above the freezing density")
     rep.add(f"**The Fig. 2 boxes are {verdict}.** At mean rho/rho_c = 0.8 the dense end of every box "
             f"is above the hard-disk freezing density ({FREEZING_DENSITY_RATIO:.3f} rho_c, area fraction "
