@@ -7,10 +7,6 @@ what was written, and a resumed run is bit for bit the uninterrupted one.
 
 import math
 import pickle
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -248,35 +244,3 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_with_one_line(interrupted, t
         code, err = _resume_cli(out, capsys)
         assert code == 3 and err.count("\n") == 1 and name in err, err
 
-
-def test_a_sigkill_after_one_block_loses_at_most_that_block(tmp_path):
-    """A checkpoint is written by work done as well as by time (reference_sim.engine:
-    CHECKPOINT_MIN_SECONDS, one block of the sampling window): a ``granlmp run`` killed with
-    SIGKILL as soon as its first checkpoint appears, long before the 300 s periodic one,
-    resumes from it to the uninterrupted run's files, bit for bit."""
-    scene = scene_from_dict({"name": "killed", "system": {"n_particles": 400, "length": 40.0, "width": 40.0,
-                                                          "restitution": 0.95},
-                             "run": {"seed": 3, "equilibration_time": 20.0, "sampling_time": 40000.0,
-                                     "sample_interval": 1.0, "blocks": 10},
-                             "measure": {"bins": 10, "mean_free_path": True, "velocity_histograms": True}})
-    scene_file = tmp_path / "killed.toml"
-    scene_file.write_text(scene.to_toml())
-    whole, part = tmp_path / "whole", tmp_path / "part"
-    command = [sys.executable, "-m", "granlmp.cli", "run", str(scene_file), "--quiet", "--out"]
-    subprocess.run(command + [str(whole)], check=True)
-    proc = subprocess.Popen(command + [str(part)])
-    try:
-        deadline = time.monotonic() + 240
-        while not RunDir(part).checkpoint_file.exists() and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.02)
-        proc.send_signal(signal.SIGKILL)
-    finally:
-        proc.wait()
-    assert proc.returncode == -signal.SIGKILL  # killed, not finished
-    assert RunDir(part).checkpoint_file.exists() and not RunDir(part).summary_file.exists()
-    done = subprocess.run([sys.executable, "-m", "granlmp.cli", "run", "--resume", "--quiet", "--out", str(part)],
-                          capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    assert "stale lock" in done.stderr
-    for name in ("timeseries.csv", "profiles.csv", "velocity_hist.npz"):
-        assert (part / name).read_bytes() == (whole / name).read_bytes(), name

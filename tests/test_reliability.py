@@ -47,7 +47,7 @@ from granlmp.cli import main
 from granlmp.paths import DEFAULT_SCENE, INPUTS
 from granlmp.checkpoint import scene_digest
 from granlmp.rundir import RunDir
-from granlmp.scene import load_scene
+from granlmp.scene import load_scene, scene_from_dict
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 180
@@ -387,6 +387,43 @@ def _first_cell(text: str, value: str) -> str:
     lines = text.splitlines(True)
     lines[1] = value + lines[1][lines[1].index(","):]
     return "".join(lines)
+
+
+def test_a_sigkill_after_one_block_loses_at_most_that_block(tmp_path):
+    """A checkpoint is written by work done as well as by time (reference_sim.engine:
+    CHECKPOINT_MIN_SECONDS, one block of the sampling window): a ``granlmp run`` killed with
+    SIGKILL as soon as its first checkpoint appears, long before the 300 s periodic one,
+    resumes from it to the uninterrupted run's files, bit for bit."""
+    scene = scene_from_dict({"name": "killed", "system": {"n_particles": 400, "length": 40.0, "width": 40.0,
+                                                          "restitution": 0.95},
+                             "run": {"seed": 3, "equilibration_time": 20.0, "sampling_time": 40000.0,
+                                     "sample_interval": 1.0, "blocks": 10},
+                             "measure": {"bins": 10, "mean_free_path": True, "velocity_histograms": True}})
+    scene_file = tmp_path / "killed.toml"
+    scene_file.write_text(scene.to_toml())
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    command = [sys.executable, "-m", "granlmp.cli", "run", str(scene_file), "--quiet", "--out"]
+    subprocess.run(command + [str(whole)], check=True)
+    proc = subprocess.Popen(command + [str(part)])
+    try:
+        deadline = time.monotonic() + 240
+        while not RunDir(part).checkpoint_file.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL  # killed, not finished
+    assert RunDir(part).checkpoint_file.exists() and not RunDir(part).summary_file.exists()
+    done = subprocess.run([sys.executable, "-m", "granlmp.cli", "run", "--resume", "--quiet", "--out", str(part)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    line = one_line(done.stderr)
+    assert "took over the stale lock" in line
+    record(3, "SIGKILL at the first checkpoint by work done (one block of the sampling window), then --resume: "
+              "timeseries, profiles and histograms equal the uninterrupted run's", "granlmp run --resume --out DIR",
+           done.returncode, line, {part: "DIR", proc.pid: "PID"})
+    for name in ("timeseries.csv", "profiles.csv", "velocity_hist.npz"):
+        assert (part / name).read_bytes() == (whole / name).read_bytes(), name
 
 
 @pytest.mark.parametrize("case", list(FIT_CASES))
