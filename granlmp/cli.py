@@ -40,19 +40,27 @@ def default_run_dir(scene, engine: str) -> Path:
 
 
 def run_engine(scene, engine: str, out: Path, *, resume: bool = False, quiet: bool = False,
-               n_procs: int = 1) -> dict:
-    """Run ``scene`` on ``engine`` into ``out``; returns the summary."""
+               n_procs: int = 1, launcher=None) -> dict:
+    """Run ``scene`` on ``engine`` into ``out``; returns the summary (``launcher``: LAMMPS only)."""
     if engine == "reference":
         import reference_sim
         return reference_sim.run_scene(scene, out, resume=resume, quiet=quiet)
     from granlmp.lammps import run_scene
-    return run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs)
+    return run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs, launcher=launcher)
 
 
 # ----------------------------------------------------------------------------- subcommands
-def _check_np(n_procs: int, engine: str) -> None:
-    if n_procs > 1 and engine != "lammps":
-        raise SceneError("--np", f"{n_procs} ranks: --np applies to --engine lammps only (the reference "
+def _check_np(args, engine: str) -> None:
+    """--np and --launcher of ``granlmp run`` against the engine and each other."""
+    if args.launcher is not None:
+        if engine != "lammps":
+            raise SceneError("--launcher", "applies to --engine lammps only (the reference engine is serial; "
+                             "run independent scenes in parallel instead: docs/cluster.md)")
+        if args.np is not None:
+            raise SceneError("--np", f"{args.np}, and --launcher {args.launcher!r}: the launcher sets the rank "
+                             "count (its -n); give one of the two")
+    if (args.np or 1) > 1 and engine != "lammps":
+        raise SceneError("--np", f"{args.np} ranks: --np applies to --engine lammps only (the reference "
                          "engine is serial; run independent scenes in parallel instead)")
 
 
@@ -152,7 +160,7 @@ def _run_target(args):
         raise SceneError("SCENE", "give a scene file (see inputs/scenes/), or --resume --out DIR")
     scene = load_scene(args.scene, dict(parse_override(s) for s in args.set))
     engine = args.engine or "reference"
-    _check_np(args.np, engine)
+    _check_np(args, engine)
     out = Path(args.out) if args.out else default_run_dir(scene, engine)
     if out.exists() and not out.is_dir():
         raise PathError(f"{out}: exists and is not a directory; --out names a run directory")
@@ -177,7 +185,7 @@ def cmd_run(args) -> int:
                     print(f"complete: {out} (already complete; nothing to resume)")
                     return 0
                 scene, engine = target
-                _check_np(args.np, engine)
+                _check_np(args, engine)
             else:
                 if rd.claim(scene, engine, overwrite=args.overwrite) == "complete":
                     print(f"complete: {out} (already complete: this scene on {engine}; --overwrite runs it again)")
@@ -185,7 +193,8 @@ def cmd_run(args) -> int:
                 _check_disk(scene, out)
                 rd.write_manifest(scene, engine)
             try:
-                summary = run_engine(scene, engine, out, resume=args.resume, quiet=args.quiet, n_procs=args.np)
+                summary = run_engine(scene, engine, out, resume=args.resume, quiet=args.quiet,
+                                     n_procs=args.np or 1, launcher=args.launcher)
             except BaseException as err:
                 if isinstance(err, OSError) and not err.filename:
                     err.filename = str(out)  # a failed write names no file: name the run directory
@@ -300,7 +309,11 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, e.g. --set system.restitution=0.95 (repeatable)")
     p.add_argument("--resume", action="store_true", help="continue the interrupted run in --out")
-    p.add_argument("--np", type=_count, default=1, help="MPI ranks for the LAMMPS engine (default 1)")
+    p.add_argument("--np", type=_count, default=None, help="MPI ranks for the LAMMPS engine, under the mpich "
+                                                           "wheel's mpiexec (default 1)")
+    p.add_argument("--launcher", metavar="COMMAND",
+                   help="start the LAMMPS engine's ranks with this command instead, e.g. 'srun -n 64' or "
+                        "'mpiexec -f hosts -n 8' (it sets the rank count: not with --np; docs/cluster.md)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.set_defaults(func=cmd_run)
 
@@ -322,8 +335,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("analyse", help="profiles of a run directory from a LAMMPS dump alone")
-    p.add_argument("dump", help="LAMMPS text dump (id type x y z vx vy vz)")
-    p.add_argument("--scene", required=True, help="the scene the dump belongs to")
+    p.add_argument("dump", help="LAMMPS text dump (id type x y z vx vy vz), or a run directory holding "
+                                "lammps.lammpstrj (a direct lmp run of its lammps_command.txt)")
+    p.add_argument("--scene", help="the scene the dump belongs to (default: the run directory's scene.toml)")
     p.add_argument("--out", required=True, help="directory for profiles.csv and friends")
     p.set_defaults(func=cmd_analyse)
 

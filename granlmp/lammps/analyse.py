@@ -1,5 +1,11 @@
 """``granlmp analyse DUMP --scene SCENE --out DIR``: the run directory's profiles from a LAMMPS dump alone.
 
+``granlmp analyse RUNDIR --out DIR`` does the same for a run directory: its trajectory dump
+(``lammps.lammpstrj``) with its ``scene.toml`` (``--scene`` may name another).  That is
+how a direct ``lmp`` run is analysed, under any launcher: the command of the engine's
+``lammps_command.txt`` (``cd RUNDIR && lmp -in heated_box.in -var ...``, with the launcher
+before ``lmp``) writes the dump into the run directory (docs/cluster.md).
+
 Frames are streamed from the dump through MDAnalysis
 (:func:`analysis.frames.frames_from_lammps_dump`) into the same
 :class:`analysis.sampler.SceneSampler` the engines use, at the sample
@@ -13,18 +19,51 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from analysis.frames import frames_from_lammps_dump
 from analysis.sampler import SceneSampler
 from granlmp.lammps.contact import time_step
+from granlmp.lammps.inputs import TRAJECTORY_NAME
 from granlmp.rundir import RunDir
 from granlmp.scene import SceneError, load_scene
 
 
 def main(dump, scene_path, out_dir) -> int:
-    """``granlmp analyse``: write profiles.csv and velocity_hist.npz of ``dump`` into ``out_dir``; returns 0."""
-    analyse_dump(dump, scene_path, out_dir)
+    """``granlmp analyse``: write profiles.csv and velocity_hist.npz of ``dump`` (a dump file or
+    a run directory, :func:`dump_and_scene`) into ``out_dir``; returns 0."""
+    analyse_dump(*dump_and_scene(dump, scene_path), out_dir)
     return 0
+
+
+def dump_and_scene(source, scene_path=None) -> tuple[Path, Path]:
+    """(dump, scene file) of ``granlmp analyse SOURCE [--scene SCENE]``.
+
+    A directory ``source`` is a run directory: its ``lammps.lammpstrj`` and, without
+    ``scene_path``, its ``scene.toml``.  A file ``source`` is the dump itself and needs
+    ``scene_path``.
+
+    Raises
+    ------
+    SceneError
+        key ``DUMP`` or ``--scene``: a path that is missing, or a run directory without its dump.
+    """
+    source = Path(source)
+    if source.is_dir():
+        dump = source / TRAJECTORY_NAME
+        scene_file = Path(scene_path) if scene_path is not None else RunDir(source).scene_file
+        if not scene_file.is_file():
+            raise SceneError("--scene", f"{source} holds no {scene_file.name}: name the run's scene with --scene")
+        if not dump.is_file():
+            raise SceneError("DUMP", f"{source} holds no {TRAJECTORY_NAME}: the run wrote no trajectory "
+                             "(its scene's measure.trajectory_interval is 0; set it > 0 to dump frames)")
+        return dump, scene_file
+    if not source.is_file():
+        raise SceneError("DUMP", f"{source}: no such dump file or run directory")
+    if scene_path is None:
+        raise SceneError("--scene", f"{source} is a dump file: name its scene with --scene "
+                         "(only a run directory holds its own)")
+    return source, Path(scene_path)
 
 
 def analyse_dump(dump, scene_path, out_dir) -> dict:
@@ -57,7 +96,7 @@ def analyse_dump(dump, scene_path, out_dir) -> dict:
 def cli(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granlmp analyse", description=__doc__.splitlines()[0])
     ap.add_argument("dump")
-    ap.add_argument("--scene", required=True)
+    ap.add_argument("--scene")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     try:

@@ -9,6 +9,14 @@ status ``interrupted``).  The ranks also watch the launcher themselves
 (:func:`launcher_alive`, at the end of every interval, from :data:`LAUNCHER_ENV`) and stop
 the same way when it is gone, and each rank asks for SIGTERM when its own parent (the MPI
 proxy) dies (:func:`die_with_parent` again).
+
+Under another launcher (``srun``, a site's ``mpiexec``) on several nodes the same holds
+where it can: the launcher gets SIGTERM when this process dies and forwards it to the ranks
+(srun and Hydra do), a rank's parent is its node's proxy (slurmstepd, hydra_pmi_proxy), and
+only ranks on this host watch this process by its pid (a pid means nothing on another
+host; :data:`LAUNCHER_ENV` names the host too).  A stop on one rank stops all.
+:func:`declared_world` reads what the launcher says it started, for the check that the
+ranks form one MPI world.
 """
 
 from __future__ import annotations
@@ -16,12 +24,18 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
+import socket
 import sys
 
-#: Environment variable that names the launching process to the ranks: ``PID:START``,
+#: Environment variable that names the launching process to the ranks: ``PID:START:HOST``,
 #: START its start time in clock ticks since boot (``/proc/PID/stat`` field 22), so that a
-#: later process given the same PID is not taken for it.
+#: later process given the same PID is not taken for it, HOST the host it runs on.
 LAUNCHER_ENV = "GRANLMP_LAUNCHER"
+#: What launchers tell each process they start: (size variable, rank variable), first found
+#: first: Open MPI's mpirun, the PMI of MPICH's Hydra, Intel MPI and srun --mpi=pmi2, then
+#: srun's own step (srun --mpi=pmix or none sets no PMI_SIZE).
+WORLD_ENV = (("OMPI_COMM_WORLD_SIZE", "OMPI_COMM_WORLD_RANK"), ("PMI_SIZE", "PMI_RANK"),
+             ("SLURM_STEP_NUM_TASKS", "SLURM_PROCID"))
 #: prctl(2) option: the signal this process receives when its parent dies.
 _PR_SET_PDEATHSIG = 1
 
@@ -41,14 +55,18 @@ def _start_time(pid: int) -> str | None:
 def launcher_token() -> str:
     """The value of :data:`LAUNCHER_ENV` that names this process."""
     pid = os.getpid()
-    return f"{pid}:{_start_time(pid) or ''}"
+    return f"{pid}:{_start_time(pid) or ''}:{socket.gethostname()}"
 
 
 def launcher_alive(token: str | None) -> bool:
-    """False once the process named by ``token`` (:func:`launcher_token`) has ended; True without a token."""
+    """False once the process named by ``token`` (:func:`launcher_token`) has ended; True without a
+    token, or when it names a process of another host (which cannot be looked at from here)."""
     if not token:
         return True
-    pid_text, _, start = token.partition(":")
+    pid_text, _, rest = token.partition(":")
+    start, _, host = rest.partition(":")
+    if host and host != socket.gethostname():
+        return True
     try:
         pid = int(pid_text)
     except ValueError:
@@ -101,3 +119,20 @@ def mpiexec_pre_exec():
     def hook():
         die_with_parent(parent)
     return hook
+
+
+def declared_world(environ=None) -> tuple[int | None, int | None, str]:
+    """(size, rank, variable) that the launcher of this process declares (:data:`WORLD_ENV`),
+    (None, None, '') when it declares none; an unreadable value counts as none."""
+    env = os.environ if environ is None else environ
+    for size_name, rank_name in WORLD_ENV:
+        try:
+            size = int(env[size_name])
+        except (KeyError, ValueError):
+            continue
+        try:
+            rank = int(env.get(rank_name, ""))
+        except ValueError:
+            rank = None
+        return size, rank, f"{size_name}={size}"
+    return None, None, ""

@@ -4,19 +4,33 @@
 PyPI ``lammps[mpi]`` wheel links ``liblammps.so`` against ``libmpi.so.12``
 from the ``mpich`` wheel, which the dynamic loader does not find by itself, so
 it is preloaded by absolute path with ``RTLD_GLOBAL`` first.
+
+On a cluster, the environment variable :data:`MPI_LIBRARY_ENV` names another
+``libmpi.so.12`` to preload instead: a site's MPI of the MPICH ABI (MPICH, Intel MPI,
+Cray MPICH, MVAPICH), whose launcher and network the ranks then use; the value
+``system`` preloads the ``libmpi.so.12`` that the dynamic loader finds
+(``LD_LIBRARY_PATH``, after ``module load``).  An MPI of another ABI (Open MPI)
+cannot stand in: build LAMMPS against it and run ``inputs/lammps/heated_box.in``
+directly (docs/cluster.md).
 """
 
 from __future__ import annotations
 
 import ctypes
 import importlib.metadata
+import os
 import shutil
 import sys
 from pathlib import Path
 
 INSTALL_HINT = "pip install 'lammps[mpi]>=2025.7.22.4.0'"
+#: Environment variable: the libmpi.so.12 to preload instead of the mpich wheel's (a path, or ``system``).
+MPI_LIBRARY_ENV = "GRANLMP_MPI_LIBRARY"
+#: The soname liblammps of the wheel needs (the MPICH ABI).
+MPI_SONAME = "libmpi.so.12"
 
 _module = None
+_world: tuple[int, int] | None = None
 
 
 class LammpsUnavailable(ImportError):
@@ -33,6 +47,27 @@ def mpich_library() -> str | None:
         if str(f).endswith("libmpi.so.12"):
             return str(dist.locate_file(f).resolve())
     return None
+
+
+def mpi_library() -> tuple[str | None, str]:
+    """The libmpi.so.12 to preload and where it comes from: (path or soname, what), path None for none.
+
+    :data:`MPI_LIBRARY_ENV` when set (``system``: the soname, for the dynamic loader's
+    search), else the mpich wheel's.
+    """
+    chosen = os.environ.get(MPI_LIBRARY_ENV, "").strip()
+    if chosen == "system":
+        return MPI_SONAME, f"{MPI_LIBRARY_ENV}=system"
+    if chosen:
+        return chosen, f"{MPI_LIBRARY_ENV}={chosen}"
+    return mpich_library(), "the mpich wheel"
+
+
+def mpi_world() -> tuple[int, int]:
+    """(rank, size) of the MPI world LAMMPS runs in, as its probe instance saw it (after :func:`load_lammps`)."""
+    if _world is None:
+        load_lammps()
+    return _world
 
 
 def mpiexec_path() -> str:
@@ -54,16 +89,17 @@ def load_lammps():
     LammpsUnavailable
         naming the package and the install command.
     """
-    global _module
+    global _module, _world
     if _module is not None:
         return _module
-    lib = mpich_library()
+    lib, origin = mpi_library()
     if lib is not None:
         try:
             ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
         except OSError as err:
-            raise LammpsUnavailable(f"cannot load {lib} from the mpich wheel ({err}); "
-                                    f"reinstall with {INSTALL_HINT}") from None
+            fix = (f"unset {MPI_LIBRARY_ENV} or name an MPICH-ABI {MPI_SONAME}" if origin != "the mpich wheel"
+                   else f"reinstall with {INSTALL_HINT}")
+            raise LammpsUnavailable(f"cannot load {lib} ({origin}: {err}); {fix}") from None
     try:
         import lammps
     except (ImportError, OSError) as err:
@@ -71,6 +107,7 @@ def load_lammps():
                                 f"install it with {INSTALL_HINT}") from None
     probe = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"])
     try:
+        _world = (probe.extract_setting("world_rank"), probe.extract_setting("world_size"))
         if not probe.has_package("GRANULAR"):
             raise LammpsUnavailable("this LAMMPS build lacks the GRANULAR package (pair_style granular); "
                                     f"install the PyPI build with {INSTALL_HINT}")
