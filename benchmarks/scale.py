@@ -27,6 +27,7 @@ recorded with them.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import platform
@@ -200,6 +201,7 @@ def derived(base: Scene, results: dict) -> dict:
     run_time = base.run.equilibration_time + base.run.sampling_time
     rate = results["anchor"]["steady_collisions_per_disk_per_time"]
     dt = time_step(base).dt
+    intervals = run_time / base.run.sample_interval
     out = {"smallest": lo, "largest": hi, "run_time": run_time, "timestep": dt, "steady_collisions_per_disk_per_time": rate,
            "growth_exact_per_collision": exact[hi]["wall_s_per_collision"] / exact[lo]["wall_s_per_collision"],
            "growth_lammps_per_atom_step": {r: lmp[(hi, r)]["loop_s_per_atom_step"] / lmp[(lo, r)]["loop_s_per_atom_step"]
@@ -216,15 +218,25 @@ def derived(base: Scene, results: dict) -> dict:
         out["serial_fraction_2_ranks"][n] = {"loop": max(0.0, 2.0 / s2 - 1.0), "wall": max(0.0, 2.0 / w2 - 1.0)}
         collisions = rate * n * run_time
         atom_steps = n * run_time / dt
+
+        def lammps_wall(ranks):
+            # the loop at its measured cost, and rank 0's work between intervals at the scene's
+            # sample interval (an upper bound: the short run's set-up is counted in it)
+            c = lmp[(n, ranks)]
+            return atom_steps * c["loop_s_per_atom_step"] + intervals * c["outside_loop_s_per_interval"]
         out["extrapolated"].append({
             "n_particles": n, "collisions": collisions,
             "reference_wall_s": collisions * exact[n]["wall_s_per_collision"],
             "reference_cpu_s": collisions * exact[n]["cpu_s_per_collision"],
-            "atom_steps": atom_steps,
-            "lammps_1_rank_wall_s": atom_steps * lmp[(n, 1)]["wall_s_per_atom_step"],
-            "lammps_2_ranks_wall_s": atom_steps * lmp[(n, 2)]["wall_s_per_atom_step"],
+            "atom_steps": atom_steps, "intervals": intervals,
+            "lammps_1_rank_wall_s": lammps_wall(1), "lammps_2_ranks_wall_s": lammps_wall(2),
             "lammps_2_ranks_loop_s": atom_steps * lmp[(n, 2)]["loop_s_per_atom_step"]})
     return out
+
+
+def base_interval(results: dict) -> float:
+    """The sample interval of the scene as it is [time]."""
+    return results["derived"]["run_time"] / results["derived"]["extrapolated"][0]["intervals"]
 
 
 def _duration(seconds: float) -> str:
@@ -285,7 +297,9 @@ def markdown(results: dict) -> str:
         f"{a['steady_collisions_per_disk_per_time']:.4f} collisions per disk per time unit. At N, the same "
         f"{d['run_time']:g} time units: {d['steady_collisions_per_disk_per_time']:.4f} x N x {d['run_time']:g} "
         f"collisions (exact engine) and N x {d['run_time']:g} / dt atom-steps (LAMMPS, dt = {d['timestep']:.3g}), "
-        "at the costs measured above:\n\n" + "\n".join(ext) + "\n")
+        "at the costs measured above (LAMMPS: the loop's cost per atom-step, plus the measured time outside "
+        f"the loop per interval for each of the scene's {d['run_time'] / base_interval(results):g} sample "
+        "intervals, an upper bound that holds the short run's set-up):\n\n" + "\n".join(ext) + "\n")
 
 
 def main(argv=None) -> int:
@@ -293,9 +307,15 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", default=",".join(str(n) for n in SIZES),
                     help=f"disk counts, comma-separated (default {','.join(str(n) for n in SIZES)})")
     ap.add_argument("--out", default=str(DEFAULT_OUT), help=f"JSON result (default {DEFAULT_OUT}; .md beside it)")
+    ap.add_argument("--rederive", action="store_true",
+                    help="run nothing: recompute the derived numbers and scale.md from the cases in --out")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     base = load_scene(BASE_SCENE)
+    out = Path(args.out)
+    if args.rederive:
+        results = json.loads(out.read_text())
+        return _write(base, results, out)
     results = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
                            "cpus": os.cpu_count(), "load_before": list(os.getloadavg())},
                "base_scene": str(BASE_SCENE.relative_to(SCENES_DIR.parent.parent)), "cases": []}
@@ -310,12 +330,16 @@ def main(argv=None) -> int:
                 results["cases"].append(lammps_case(base, n, ranks, work, repeat))
     results["machine"]["load_after"] = list(os.getloadavg())
     results["script_wall_s"] = time.perf_counter() - t0
+    return _write(base, results, out)
+
+
+def _write(base: Scene, results: dict, out: Path) -> int:
+    """The derived numbers into ``results``; ``out`` (JSON) and scale.md beside it."""
     results["derived"] = derived(base, results)
-    out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, results)
     out.with_suffix(".md").write_text(markdown(results))
-    print(f"wrote {out} and {out.with_suffix('.md')} ({results['script_wall_s']:.0f} s)")
+    print(f"wrote {out} and {out.with_suffix('.md')} (the measurement took {results['script_wall_s']:.0f} s)")
     return 0
 
 

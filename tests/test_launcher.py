@@ -163,3 +163,31 @@ def test_analyse_refuses_a_directory_without_dump(tmp_path, capsys):
         assert main(["analyse", *argv, "--out", str(tmp_path / "out")]) == 2
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and words in err, err
+
+
+RANK0_LAST = """
+import sys, time
+from pathlib import Path
+from granlmp.lammps.loader import finalize_mpi, load_lammps, mpi_world
+load_lammps()
+rank, size = mpi_world()
+if rank == 0:
+    time.sleep(2.0)  # rank 0 writing the run's outputs while rank 1 is done
+    Path(sys.argv[1]).write_text(f"rank 0 of {size} done")
+if sys.argv[2] == "finalize":
+    finalize_mpi()
+"""
+
+
+@pytest.mark.parametrize("ending, kept", [("finalize", True), ("exit", False)])
+def test_ranks_wait_for_rank_0_at_exit(tmp_path, ending, kept):
+    """With MPI_Finalize on every rank, rank 0 finishes its writing; without it, Hydra kills
+    rank 0 as soon as rank 1 exits, silently and with exit status 0 (what worker_main avoids)."""
+    script, mark = tmp_path / "ranks.py", tmp_path / "rank0.txt"
+    script.write_text(RANK0_LAST)
+    done = subprocess.run([mpiexec_path(), "-n", "2", sys.executable, str(script), str(mark), ending],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert mark.exists() == kept
+    if kept:
+        assert mark.read_text() == "rank 0 of 2 done"

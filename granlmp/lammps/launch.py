@@ -32,7 +32,7 @@ from granlmp.lammps.driver import STOP_NAME, drive
 from granlmp.lammps.inputs import DATA_NAME, write_data_file
 from granlmp.lammps.lifeline import (LAUNCHER_ENV, declared_world, die_with_parent, launcher_token,
                                      mpiexec_pre_exec)
-from granlmp.lammps.loader import LammpsUnavailable, load_lammps, mpi_world, mpiexec_path
+from granlmp.lammps.loader import LammpsUnavailable, finalize_mpi, load_lammps, mpi_world, mpiexec_path
 from granlmp.lammps.runstate import ENGINE_NAME, prepare_resume
 from granlmp.rundir import RunDir
 from granlmp.scene import Scene, SceneError
@@ -235,6 +235,10 @@ def worker_main(argv=None) -> int:
     try:
         drive(scene, out, args.resume, args.quiet)
     except RunError as err:
+        # no MPI_Finalize: the other ranks may be in a collective call; the launcher ends them
         print(f"RunError: {err}", file=sys.stderr, flush=True)
         return 1
+    # every rank is past the run: MPI_Finalize waits for all, where a rank that exited first would
+    # have the launcher (Hydra) kill rank 0 while it writes the outputs
+    finalize_mpi()
     return 0

@@ -70,6 +70,26 @@ def mpi_world() -> tuple[int, int]:
     return _world
 
 
+def finalize_mpi() -> None:
+    """MPI_Finalize, if MPI was started and is not finalized yet (one MPI rank's last call).
+
+    Every rank of a run that ended well calls it before it exits: MPI_Finalize waits for all ranks, and
+    Hydra's mpiexec kills the ranks still running (silently, exit status 0) when one exits
+    without it, which would cut rank 0 off while it writes the run's outputs.
+    """
+    if _world is None:  # LAMMPS, hence MPI, never started here
+        return
+    try:
+        lib = ctypes.CDLL(None)  # the libmpi preloaded with RTLD_GLOBAL
+        initialized, finalized = ctypes.c_int(0), ctypes.c_int(0)
+        lib.MPI_Initialized(ctypes.byref(initialized))
+        lib.MPI_Finalized(ctypes.byref(finalized))
+    except (OSError, AttributeError):  # no MPI symbols in this process
+        return
+    if initialized.value and not finalized.value:
+        lib.MPI_Finalize()
+
+
 def mpiexec_path() -> str:
     """The mpiexec of the mpich wheel (the one matching liblammps' MPI)."""
     candidate = Path(sys.executable).parent / "mpiexec"
