@@ -204,6 +204,7 @@ def derived(base: Scene, results: dict) -> dict:
     intervals = run_time / base.run.sample_interval
     out = {"smallest": lo, "largest": hi, "run_time": run_time, "timestep": dt, "steady_collisions_per_disk_per_time": rate,
            "growth_exact_per_collision": exact[hi]["wall_s_per_collision"] / exact[lo]["wall_s_per_collision"],
+           "growth_exact_per_collision_cpu": exact[hi]["cpu_s_per_collision"] / exact[lo]["cpu_s_per_collision"],
            "growth_lammps_per_atom_step": {r: lmp[(hi, r)]["loop_s_per_atom_step"] / lmp[(lo, r)]["loop_s_per_atom_step"]
                                            for r in (1, 2)},
            "marginal_bytes_per_disk": {
@@ -286,11 +287,15 @@ def markdown(results: dict) -> str:
         "more runnable processes than cores, 2 busy-polling MPI ranks slow down far more than 1).\n\n"
         + "\n".join(rows) + "\n\n"
         f"Growth of the cost from N = {d['smallest']:,} to {d['largest']:,}: exact engine "
-        f"{d['growth_exact_per_collision']:.2f}x per collision; LAMMPS {growth[1]:.2f}x (1 rank), "
+        f"{d['growth_exact_per_collision']:.2f}x per collision (per CPU second "
+        f"{d['growth_exact_per_collision_cpu']:.2f}x); LAMMPS {growth[1]:.2f}x (1 rank), "
         f"{growth[2]:.2f}x (2 ranks) per atom-step. Memory per added disk: exact engine "
         f"{d['marginal_bytes_per_disk']['reference']:.0f} B, LAMMPS on 2 ranks "
         f"{d['marginal_bytes_per_disk']['lammps_2_ranks']:.0f} B.\n\n"
         "## LAMMPS from 1 to 2 ranks\n\n" + "\n".join(scal) + "\n\n"
+        "Serial fraction s from Amdahl's law, S(2) = 1 / (s + (1 - s) / 2); a speed-up below 1 (s > 1) "
+        "is the machine's load, not LAMMPS: two busy-polling ranks on two shared cores wait for each other "
+        "whenever a third process runs.\n\n"
         "## The paper's measurement at N\n\n"
         f"The scene as it is (N = {a['n_particles']}) on the exact engine: {a['run_time']:g} time units, "
         f"{a['collisions']:,} collisions in {a['run_wall_s']:.1f} s; steady state "

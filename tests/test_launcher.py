@@ -133,7 +133,7 @@ def test_mismatched_world_is_refused(tmp_path):
         run_scene(launcher_scene(), tmp_path / "run", quiet=True, launcher=[str(script)])
     assert "it started 2 processes (OMPI_COMM_WORLD_SIZE=2), but the MPI world that LAMMPS sees has 1 rank" \
         in str(info.value)
-    assert not (tmp_path / "run" / "summary.json").exists()
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())  # left as it was found
 
 
 def test_lifeline_token_names_the_host():

@@ -56,7 +56,7 @@ def test_derived_extrapolates_and_reads_amdahl():
                          _case("lammps", 1000, 1, 1.6e-7, 200), _case("lammps", 1000, 2, 1e-7, 3270)]}
     d = scale.derived(base, results)
     run_time = base.run.equilibration_time + base.run.sampling_time
-    assert d["growth_exact_per_collision"] == pytest.approx(2.0)
+    assert d["growth_exact_per_collision"] == pytest.approx(2.0) == d["growth_exact_per_collision_cpu"]
     assert d["marginal_bytes_per_disk"] == pytest.approx({"reference": 1.0, "lammps_2_ranks": 3.0})
     assert d["speedup_2_ranks"][1000]["loop"] == pytest.approx(1.6)
     assert d["serial_fraction_2_ranks"][1000]["loop"] == pytest.approx(0.25)

@@ -117,11 +117,13 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
         scene = rd.read_scene()
     time_step(scene)  # refuse bad settings before writing anything else
     (out / STOP_NAME).unlink(missing_ok=True)  # left by an interrupted MPI run
+    written = [DATA_NAME, rd.scene_file.name]  # what a launcher that ran no rank leaves behind: nothing
     if resume:
         prepare_resume(out, scene)
     else:
         if not rd.manifest_file.exists():  # a run of the Python API (the CLI wrote it already)
             rd.write_manifest(scene, ENGINE_NAME)
+            written.append(rd.manifest_file.name)
         rd.write_scene(scene)
         write_data_file(out / DATA_NAME, scene)
         rd.summary_file.unlink(missing_ok=True)
@@ -131,7 +133,7 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
         return _run_mpi(out, resume, quiet, prefix)
     except SceneError:  # no rank ran: leave the directory as this call found it
         if not resume:
-            for name in (DATA_NAME, rd.scene_file.name):
+            for name in written:
                 (out / name).unlink(missing_ok=True)
         raise
 
