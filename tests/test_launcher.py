@@ -191,3 +191,23 @@ def test_ranks_wait_for_rank_0_at_exit(tmp_path, ending, kept):
     assert mark.exists() == kept
     if kept:
         assert mark.read_text() == "rank 0 of 2 done"
+
+
+LOAD = ("from granlmp.lammps.loader import LammpsUnavailable, load_lammps, mpi_world\n"
+        "try:\n    load_lammps()\nexcept LammpsUnavailable as err:\n    print('unavailable:', err)\n"
+        "else:\n    print('world', *mpi_world())\n")
+
+
+def test_mpi_library_from_the_environment():
+    """GRANLMP_MPI_LIBRARY names the libmpi.so.12 to load: 'system' finds it on LD_LIBRARY_PATH;
+    a path that is not a library is refused in one line naming the variable."""
+    from granlmp.lammps.loader import MPI_LIBRARY_ENV, mpich_library
+    wheel = Path(mpich_library())
+    system = dict(os.environ, **{MPI_LIBRARY_ENV: "system", "LD_LIBRARY_PATH": str(wheel.parent)})
+    out = subprocess.run([sys.executable, "-c", LOAD], env=system, capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "world 0 1", out.stderr
+    bad = dict(os.environ, **{MPI_LIBRARY_ENV: "/nonexistent/libmpi.so.12"})
+    out = subprocess.run([sys.executable, "-c", LOAD], env=bad, capture_output=True, text=True, timeout=120)
+    line = out.stdout.strip()
+    assert line.startswith("unavailable: cannot load /nonexistent/libmpi.so.12 "
+                           "(GRANLMP_MPI_LIBRARY=/nonexistent/libmpi.so.12: ") and "\n" not in line, line
