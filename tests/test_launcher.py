@@ -66,8 +66,9 @@ def test_external_launcher_equals_np(two_runs):
 
 
 def test_direct_lmp_run_analysed_equals_engine(two_runs, tmp_path):
-    """lammps_command.txt, run as it is under the launcher (mpiexec -n 2 before lmp), writes a
-    dump from which granlmp analyse computes the engine's profiles to the dump's precision."""
+    """lammps_command.txt, run as it is under the launcher (mpiexec -n 2 before lmp) in a copy of
+    the run directory, writes the engine's trajectory, from which granlmp analyse computes the
+    engine's profiles to the dump's precision."""
     base, _, ext = two_runs
     assert ext.returncode == 0, ext.stderr
     command = (base / "ext" / "lammps_command.txt").read_text().strip()
@@ -81,13 +82,16 @@ def test_direct_lmp_run_analysed_equals_engine(two_runs, tmp_path):
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
     done = subprocess.run(launched, shell=True, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert (direct / "lammps.lammpstrj").exists() and (direct / "lammps.profile").exists()
+    assert (direct / "lammps.profile").exists()
+    # the same physics: the bare run's trajectory is the engine's, byte for byte
+    assert (direct / "lammps.lammpstrj").read_bytes() == (base / "ext" / "lammps.lammpstrj").read_bytes()
     out = subprocess.run(GRANLMP + ["analyse", str(direct), "--out", str(tmp_path / "analysed")],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     got, engine = RunDir(tmp_path / "analysed").read_profiles(), RunDir(base / "ext").read_profiles()
     for name in ("density_ratio", "temperature", "temperature_x", "temperature_plus", "mean_speed"):
-        np.testing.assert_allclose(got[name], engine[name], rtol=1e-6, err_msg=name)
+        # measured: 1.5e-8 at most (the dump's %.10g against the engine's float64 frames)
+        np.testing.assert_allclose(got[name], engine[name], rtol=1e-7, err_msg=name)
 
 
 @pytest.mark.parametrize("launcher, words", [
