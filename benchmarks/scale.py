@@ -202,11 +202,12 @@ def derived(base: Scene, results: dict) -> dict:
     rate = results["anchor"]["steady_collisions_per_disk_per_time"]
     dt = time_step(base).dt
     intervals = run_time / base.run.sample_interval
-    out = {"smallest": lo, "largest": hi, "run_time": run_time, "timestep": dt, "steady_collisions_per_disk_per_time": rate,
+    out = {"smallest": lo, "largest": hi, "run_time": run_time, "timestep": dt,
+           "steady_collisions_per_disk_per_time": rate,
            "growth_exact_per_collision": exact[hi]["wall_s_per_collision"] / exact[lo]["wall_s_per_collision"],
            "growth_exact_per_collision_cpu": exact[hi]["cpu_s_per_collision"] / exact[lo]["cpu_s_per_collision"],
-           "growth_lammps_per_atom_step": {r: lmp[(hi, r)]["loop_s_per_atom_step"] / lmp[(lo, r)]["loop_s_per_atom_step"]
-                                           for r in (1, 2)},
+           "growth_lammps_per_atom_step": {
+               r: lmp[(hi, r)]["loop_s_per_atom_step"] / lmp[(lo, r)]["loop_s_per_atom_step"] for r in (1, 2)},
            "marginal_bytes_per_disk": {
                "reference": (exact[hi]["peak_rss_bytes"] - exact[lo]["peak_rss_bytes"]) / (hi - lo),
                "lammps_2_ranks": (lmp[(hi, 2)]["peak_rss_bytes"] - lmp[(lo, 2)]["peak_rss_bytes"]) / (hi - lo)},
@@ -252,7 +253,7 @@ def markdown(results: dict) -> str:
     d, a = results["derived"], results["anchor"]
     m = results["machine"]
     rows = ["| engine | N | ranks | L x W | simulated time | wall per collision or atom-step (loop) | "
-            "with sampling | peak RSS | RSS / N | load |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+            "with sampling | peak RSS | RSS / N | load |", "|" + " --- |" * 10]
     for c in results["cases"]:
         if c["engine"] == "reference":
             cost = (f"{c['wall_s_per_collision'] * 1e9:.0f} ns / collision (CPU {c['cpu_s_per_collision'] * 1e9:.0f} "

@@ -5,7 +5,6 @@ ranks and their domain decomposition are those of ``--np 2``: the results must b
 same bit for bit.  A bad launcher is refused with one line and exit 2 (real LAMMPS, no mocks).
 """
 
-import json
 import os
 import shlex
 import socket

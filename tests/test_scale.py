@@ -64,7 +64,8 @@ def test_derived_extrapolates_and_reads_amdahl():
     assert big["collisions"] == pytest.approx(0.02 * 1000 * run_time)
     assert big["reference_wall_s"] == pytest.approx(big["collisions"] * 2e-6)
     assert big["atom_steps"] == pytest.approx(1000 * run_time / time_step(base).dt)
-    assert math.isclose(big["lammps_2_ranks_wall_s"], big["atom_steps"] * 1e-7 + 0.5 * run_time / base.run.sample_interval)
+    intervals = run_time / base.run.sample_interval
+    assert math.isclose(big["lammps_2_ranks_wall_s"], big["atom_steps"] * 1e-7 + 0.5 * intervals)
     results.update(derived=d, machine={"platform": "p", "cpus": 2, "load_before": [1.0], "load_after": [1.0]})
     results["anchor"].update(n_particles=1500, run_time=run_time, collisions=10, run_wall_s=1.0)
     text = scale.markdown(results)
