@@ -243,6 +243,9 @@ def cmd_bench(args) -> int:
     if args.engine == "reference":
         from benchmarks import reference
         return reference.main(args.rest) or 0
+    if args.engine == "scale":
+        from benchmarks import scale
+        return scale.main(args.rest) or 0
     from benchmarks import lammps as lammps_bench
     return lammps_bench.bench_main(args.rest) or 0
 
@@ -345,7 +348,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_analyse)
 
     p = sub.add_parser("bench", help="speed benchmarks (see benchmarks/)")
-    p.add_argument("engine", choices=ENGINES)
+    p.add_argument("engine", choices=(*ENGINES, "scale"),
+                   help="reference or lammps: one engine's speed; scale: both engines at N = 10^4 ... 10^6")
     p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the benchmark (--help)")
     p.set_defaults(func=cmd_bench)
 
