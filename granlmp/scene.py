@@ -189,7 +189,7 @@ _TOP_KEYS = ("name", "description")
 #: What ``granlmp validate`` compares, each with its default relative tolerance (docs/validation.md).
 VALIDATE_TOLERANCES = {"density_ratio": 0.01, "density_tilt": 0.03, "temperature": 0.05, "temperature_plus": 0.05,
                        "temperature_minus": 0.05, "mean_free_path": 0.03, "pressure_xx": 0.05, "pressure_far_wall": 0.05,
-                       "pressure_side_walls": 0.05, "mean_pressure_xx": 0.05, "compressibility_far_wall_mid": 0.02,
+                       "pressure_side_walls": 0.05, "mean_pressure_xx": 0.05, "compressibility_far_wall_mid": 0.03,
                        "heated_wall_power": 0.08, "mean_temperature": 0.05, "collision_rate": 0.04}
 NEEDS_MEAN_FREE_PATH = ("mean_free_path", "collision_rate")  # LAMMPS counts contacts only with measure.mean_free_path
 

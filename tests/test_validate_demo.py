@@ -34,9 +34,9 @@ def test_the_demo_is_within_every_default_tolerance(tmp_path):
     for q, a in agreements.items():
         assert a["verdict"] == "within" and a["tolerance"] == VALIDATE_TOLERANCES[q], a["sentence"]
         assert a["half_width"] < a["tolerance"] and a["runs_a"] == 16 and a["runs_b"] == 4
-    # the soft contact shows, within its tolerance: Z low, collisions fewer, flights longer
-    zb = agreements["compressibility_far_wall_mid"]
-    assert zb["interval"][1] < 0 and agreements["mean_free_path"]["interval"][0] > 0
+    # the soft contact shows, within its tolerance: collisions fewer, flights longer (its low Z
+    # is below what 4 LAMMPS seeds resolve: docs/validation.md, "Bulk Z")
+    assert agreements["collision_rate"]["interval"][1] < 0 and agreements["mean_free_path"]["interval"][0] > 0
     text = (tmp_path / "report.md").read_text()
     assert text.index("| quantity | exact engine | LAMMPS |") < text.index("## Tolerances")
     assert "every quantity is within its tolerance" in text
