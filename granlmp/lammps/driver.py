@@ -3,9 +3,14 @@
 :func:`drive` runs :class:`_Run` on every rank (all ranks under mpiexec drive the same
 LAMMPS instance through ``inputs/lammps/heated_box.in``).  After each sample interval
 rank 0 extracts the frame in-process into the engine-agnostic
-:class:`analysis.sampler.SceneSampler`, tallies the walls and the flights from the
-interval's event dumps (:mod:`granlmp.lammps.events`) and writes a timeseries row; at the
-end it writes the profiles, histograms and summary.json.
+:class:`analysis.sampler.SceneSampler`, takes the interval's wall tallies and flights and
+writes a timeseries row; at the end it writes the profiles, histograms and summary.json.
+
+What is measured follows the scene: with ``measure.mean_free_path`` the walls and the
+contact onsets are read from the interval's event dumps (:mod:`granlmp.lammps.events`);
+without it the walls are tallied inside LAMMPS by ``fix wall/tally``
+(:mod:`granlmp.lammps.plugin`) and no event dump is written, or, when the plugin cannot
+be built, from the walls dump alone (a one-line notice says so).
 
 Times are counted from t = 0 on the grid t = k sample_interval, k = 1, 2, ... (the
 equilibration time is a whole number of intervals, :func:`~granlmp.lammps.contact.time_step`);
@@ -52,6 +57,7 @@ from granlmp.lammps.inputs import (DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, REST
                                    bare_command, command_line, input_variables, trajectory_dump_every)
 from granlmp.lammps.lifeline import LAUNCHER_ENV, launcher_alive
 from granlmp.lammps.loader import LammpsUnavailable, load_lammps
+from granlmp.lammps.plugin import PluginUnavailable, fallback_notice, lammps_version, register, wall_tally_library
 from granlmp.lammps.runstate import (CHECKPOINT_VERSION, ENGINE_NAME, RESTART_TMP, RunState, file_sha256,
                                      load_checkpoint, verified_restart)
 from granlmp.rundir import RunDir, TimeseriesWriter
@@ -98,20 +104,20 @@ class _Progress:
               file=sys.stderr, flush=True)
 
 
-def run_interval(lmp, steps: int, reopen: bool, flights: bool = True) -> None:
+def run_interval(lmp, steps: int, reopen: bool, dumps: tuple[str, ...] = ("walls", "contacts")) -> None:
     """One sample interval of the input's run with one set of event files.
 
-    First the heated wall is re-created with the interval's seed (``${heat_fix}``) and the
-    forces the interval starts with are stored for the wall events (``${event_forces}``),
-    both as a run continued from a restart file at this step does them.
-    ``reopen``: open the event dumps anew (heated_box.in opens them for the
-    first interval).  ``flights``: the contacts dump is on (``-var flights 1``).
-    The dumps are closed at the end, so that the files are complete when read
-    (they are not flushed every step).
+    First the heated wall is re-created with the interval's seed (``${heat_fix}``) and,
+    with the walls dump, the forces the interval starts with are stored for the wall
+    events (``${event_forces}``), both as a run continued from a restart file at this
+    step does them.  ``dumps``: the event dumps the input writes (``walls`` unless
+    ``-var walls plugin``, ``contacts`` with ``-var flights 1``); ``reopen``: open them
+    anew (heated_box.in opens them for the first interval).  The dumps are closed at the
+    end, so that the files are complete when read (they are not flushed every step).
     """
-    dumps = ("walls", "contacts") if flights else ("walls",)
     lmp.command("${heat_fix}")
-    lmp.command("${event_forces}")
+    if dumps:
+        lmp.command("${event_forces}")
     if reopen:
         for name in dumps:
             lmp.command(f"${{open_{name}}}")
@@ -140,21 +146,30 @@ class _Run:
         if resume:
             self.state, sha256 = load_checkpoint(self.out, scene)
             restart_in = verified_restart(self.out, sha256).name
+        self.flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
+        library, notice = self.tally_library()
+        self.plugin = library is not None
+        self.dumps = ("walls", "contacts") if self.flights else () if self.plugin else ("walls",)
         # LAMMPS runs in the run directory (drive) and is given fixed relative names only
         log = f"lammps.resume{int(time.time())}.log" if resume else LOG_NAME
         self.variables = input_variables(scene, PREFIX, start="restart" if resume else "data", data=DATA_NAME,
                                          restart_in=restart_in, dump_every=trajectory_dump_every(scene),
-                                         events=1, resume=resume)
+                                         events=1, resume=resume, walls="plugin" if self.plugin else "dump")
         try:
             self.lmp = self.lammps.lammps(cmdargs=["-screen", "none", "-nocite", "-log", log]
                                           + command_line(self.variables))
+            if self.plugin:
+                register(self.lmp, library)
+        except PluginUnavailable as err:
+            raise RunError(f"the wall-tally plugin could not be loaded: {err}") from None
         except Exception as err:  # LAMMPS raises plain Exceptions
             raise RunError(f"LAMMPS could not start: {err}") from None
         self.rank = self.lmp.extract_setting("world_rank")
+        if self.rank == 0 and notice:  # also when quiet: the run is slower than it could be
+            print(notice, file=sys.stderr, flush=True)
         if self.rank == 0 and not resume:  # the same physics as a bare lmp command, for users who run LAMMPS
             (self.out / "lammps_command.txt").write_text(bare_command(self.variables, self.out) + "\n")
         self.n = scene.system.n_particles
-        self.flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
         self.walls_file = self.out / f"{PREFIX}.walls.events"
         self.contacts_file = self.out / f"{PREFIX}.contacts.events"
         self.stress_file, self.virial_file = self.out / f"{PREFIX}.stress", self.out / f"{PREFIX}.virial"
@@ -164,6 +179,19 @@ class _Run:
         self.launcher = os.environ.get(LAUNCHER_ENV)
         self.writer: TimeseriesWriter | None = None
         self.progress: _Progress | None = None
+
+    def tally_library(self) -> tuple[Path | None, str]:
+        """(the wall-tally plugin to use, or None; the notice when it cannot be built).
+
+        Used when the scene asks for no per-collision data; every rank builds or finds the
+        same cached library (the build is atomic, so concurrent ranks are safe).
+        """
+        if self.flights:
+            return None, ""
+        try:
+            return wall_tally_library(lammps_version()), ""
+        except PluginUnavailable as err:
+            return None, fallback_notice(str(err))
 
     # ----- checkpoint ----------------------------------------------------------
     def checkpoint(self) -> None:
@@ -240,7 +268,7 @@ class _Run:
         self.lmp.command(f"variable stopflag equal {stop}")
         loop0 = time.perf_counter()
         try:
-            run_interval(self.lmp, self.ts.steps_per_sample, reopen=reopen, flights=self.flights)
+            run_interval(self.lmp, self.ts.steps_per_sample, reopen=reopen, dumps=self.dumps)
         except Exception as err:
             self.state.atoms_lost = max(self.state.atoms_lost, _atoms_lost(err))
             raise RunError(_classify(err)) from None
@@ -263,19 +291,34 @@ class _Run:
         vel = _gather(lmp, "v", n)
         stop_all = float(lmp.extract_compute("stopred", self.lammps.LMP_STYLE_GLOBAL,
                                              self.lammps.LMP_TYPE_SCALAR)) > 0.5
+        tally = self.plugin_tally() if self.plugin else None  # collective: every rank reads it
         if self.rank == 0:
-            self.record(t, pos, vel)
+            self.record(t, pos, vel, tally)
         if overlap > MAX_OVERLAP:
             raise RunError(f"overlap {overlap:.3g} d at t = {t:g} exceeds {MAX_OVERLAP:g} d; "
                            "raise lammps.stiffness")
         return stop_all
 
+    def plugin_tally(self) -> WallTally:
+        """The interval's wall tallies from fix wall/tally (summed over the interval's run and the ranks)."""
+        def value(k: int) -> float:
+            return float(self.lmp.extract_fix("wtally", self.lammps.LMP_STYLE_GLOBAL,
+                                              self.lammps.LMP_TYPE_VECTOR, k))
+        sums = [value(k) for k in range(5)]
+        return WallTally(energy_injected=sums[0], heated_hits=int(round(sums[1])), impulse_far=sums[2],
+                         impulse_side=sums[4], impulse_far_mid=sums[3])
+
     # ----- rank 0: tallies, samples, the timeseries ------------------------------
-    def record(self, t: float, pos: np.ndarray, vel: np.ndarray) -> None:
-        """The interval's wall and flight tallies, its sample when in the window, its timeseries row."""
+    def record(self, t: float, pos: np.ndarray, vel: np.ndarray, tally: WallTally | None) -> None:
+        """The interval's wall and flight tallies, its sample when in the window, its timeseries row.
+
+        ``tally``: the plugin's; None: from the walls event dump.
+        """
         state, t_eq = self.state, self.scene.run.equilibration_time
-        wsteps, wrows = read_events(self.walls_file, 11)
-        tally = wall_tally(wrows, 0.5 * self.ts.dt, self.scene.system.length, self.scene.system.width)
+        wsteps, wrows = np.zeros(0, dtype=np.int64), np.zeros((0, 11))
+        if tally is None:
+            wsteps, wrows = read_events(self.walls_file, 11)
+            tally = wall_tally(wrows, 0.5 * self.ts.dt, self.scene.system.length, self.scene.system.width)
         collisions, flights = self.read_flights(wsteps, wrows)
         state.collisions += collisions
         state.injected += tally.energy_injected

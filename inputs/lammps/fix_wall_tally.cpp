@@ -1,0 +1,249 @@
+/* fix wall/tally -- what the reflecting walls of heated_box.in give to the disks, tallied exactly.
+
+   A LAMMPS plugin (granlmp builds it with granlmp.lammps.plugin; by hand:
+   c++ -O2 -shared -fPIC -I<lammps>/include/lammps -I<mpi include> fix_wall_tally.cpp
+       -o wall_tally_plugin.so, then "plugin load wall_tally_plugin.so" in the input).
+
+   fix reflect/stochastic and fix wall/reflect move a disk that crossed a wall back
+   inside and change its velocity; they apply no force and report nothing.  Two
+   instances of this fix bracket them in the fix list (every fix acts in post_integrate
+   in the order the fixes were defined, and nothing else moves an atom in between):
+
+     fix ID_before all wall/tally before XLO XHI YLO YHI
+     fix heat ... wall/reflect/stochastic ... xlo XLO ...
+     fix box  ... wall/reflect xhi XHI ylo YLO yhi YHI ...
+     fix ID all wall/tally after ID_before
+
+   "before" keeps, for every disk beyond a wall after the drift (x < XLO, x > XHI,
+   y < YLO or y > YHI: exactly the disks the walls act on in this step), its half-step
+   velocity A = v(n) + f(n) dt/2; "after" reads the velocity B the walls left it
+   with.  B - A is the wall's kick, exactly.  Sums over the disks and the steps of the
+   current run (reset when a run starts), the global vector of the "after" fix:
+
+     1  energy the xlo wall gave:  sum of (|B|^2 - |A|^2)/2 over its hits (x, y only)
+     2  hits on the xlo wall
+     3  momentum the xhi wall received:  sum of A_x - B_x
+     4  the same over the hits with |y - (YLO+YHI)/2| <= (YHI-YLO+1)/4 (after the step)
+     5  momentum the ylo and yhi walls received:  sum of |B_y - A_y|, leaving out the
+        disks the xlo wall re-emitted in the same step (a stochastic wall redraws v_y)
+     6  hits on the xhi wall
+     7  hits on the ylo and yhi walls (as counted in 5)
+
+   The sums are reduced over the MPI ranks when the vector is first read after a step
+   (a collective call: every rank reads it, as the granlmp engine does).
+
+   Cost: one pass over the local disks per step (four comparisons each), then work only
+   for the disks at a wall. */
+
+#include "atom.h"
+#include "comm.h"
+#include "error.h"
+#include "fix.h"
+#include "lammps.h"
+#include "modify.h"
+#include "update.h"
+#include "utils.h"
+
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#if __has_include("lammpsplugin.h")
+#include "lammpsplugin.h"
+#else
+// the plugin record of LAMMPS's src/lammpsplugin.h (not in every installed header set)
+extern "C" {
+typedef void *(lammpsplugin_factory1)(void *);
+typedef void *(lammpsplugin_factory2)(void *, int, char **);
+typedef struct {
+  const char *version;
+  const char *style;
+  const char *name;
+  const char *info;
+  const char *author;
+  union {
+    lammpsplugin_factory1 *v1;
+    lammpsplugin_factory2 *v2;
+  } creator;
+  void *handle;
+} lammpsplugin_t;
+typedef void (*lammpsplugin_regfunc)(lammpsplugin_t *, void *);
+}
+#endif
+
+using namespace LAMMPS_NS;
+using namespace FixConst;
+
+namespace {
+
+constexpr int NSUM = 7;
+constexpr int XLO = 1, XHI = 2, YSIDE = 4;
+
+class FixWallTally : public Fix {
+ public:
+  FixWallTally(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
+  {
+    if (narg < 4) error->all(FLERR, "Illegal fix wall/tally command: before XLO XHI YLO YHI | after ID");
+    std::string role = arg[3];
+    if (role == "before") {
+      if (narg != 8) error->all(FLERR, "Illegal fix wall/tally before command: before XLO XHI YLO YHI");
+      before = true;
+      for (int k = 0; k < 4; ++k) bound[k] = utils::numeric(FLERR, arg[4 + k], false, lmp);
+    } else if (role == "after") {
+      if (narg != 5) error->all(FLERR, "Illegal fix wall/tally after command: after ID_BEFORE");
+      before = false;
+      partner_id = arg[4];
+      vector_flag = 1;
+      size_vector = NSUM;
+      global_freq = 1;
+      extvector = 1;
+    } else
+      error->all(FLERR, "Illegal fix wall/tally command: the role must be before or after");
+    dynamic_group_allow = 0;
+    std::memset(sums, 0, sizeof(sums));
+    std::memset(sums_all, 0, sizeof(sums_all));
+  }
+
+  int setmask() override { return POST_INTEGRATE; }
+
+  void init() override
+  {
+    if (before) return;
+    partner = dynamic_cast<FixWallTally *>(modify->get_fix_by_id(partner_id));
+    if (!partner || !partner->before)
+      error->all(FLERR, "fix wall/tally after: {} is not a fix wall/tally before", partner_id);
+    // every reflecting wall must act between the two
+    int ib = -1, ia = -1;
+    const auto &fixes = modify->get_fix_list();
+    for (int k = 0; k < (int) fixes.size(); ++k) {
+      if (fixes[k] == partner) ib = k;
+      if (fixes[k] == this) ia = k;
+    }
+    for (int k = 0; k < (int) fixes.size(); ++k)
+      if (utils::strmatch(fixes[k]->style, "^wall/reflect") && !(ib < k && k < ia))
+        error->all(FLERR, "fix wall/tally: fix {} ({}) must be defined between fix {} and fix {}",
+                   fixes[k]->id, fixes[k]->style, partner->id, id);
+    const double *b = partner->bound;
+    ymid = 0.5 * (b[2] + b[3]);
+    yquarter = 0.25 * (b[3] - b[2] + 1.0);
+  }
+
+  void setup(int) override
+  {
+    std::memset(sums, 0, sizeof(sums));
+    reduced = false;
+  }
+
+  void post_integrate() override
+  {
+    if (before)
+      keep_crossing();
+    else
+      tally();
+  }
+
+  double compute_vector(int n) override
+  {
+    if (!reduced) {
+      MPI_Allreduce(sums, sums_all, NSUM, MPI_DOUBLE, MPI_SUM, world);
+      reduced = true;
+    }
+    return sums_all[n];
+  }
+
+  double memory_usage() override
+  {
+    return before ? (2.0 * sizeof(int) + 2.0 * sizeof(double)) * index.capacity() : 0.0;
+  }
+
+ private:
+  bool before = true;
+  std::string partner_id;
+  FixWallTally *partner = nullptr;
+  double bound[4] = {0.0, 0.0, 0.0, 0.0};    // XLO XHI YLO YHI
+  double ymid = 0.0, yquarter = 0.0;
+  std::vector<int> index, which;    // "before": local index and walls crossed of each disk kept
+  std::vector<double> ahalf;        // "before": its A_x, A_y
+  double sums[NSUM], sums_all[NSUM];
+  bool reduced = false;
+
+  // "before": the disks beyond a wall, their A and the walls they crossed
+  void keep_crossing()
+  {
+    double **x = atom->x, **v = atom->v;
+    const int *mask = atom->mask;
+    const int nlocal = atom->nlocal;
+    const double xlo = bound[0], xhi = bound[1], ylo = bound[2], yhi = bound[3];
+    index.clear();
+    which.clear();
+    ahalf.clear();
+    for (int i = 0; i < nlocal; ++i) {
+      const double xi = x[i][0], yi = x[i][1];
+      if (xi >= xlo && xi <= xhi && yi >= ylo && yi <= yhi) continue;
+      if (!(mask[i] & groupbit)) continue;
+      const int w = (xi < xlo ? XLO : 0) | (xi > xhi ? XHI : 0) | ((yi < ylo || yi > yhi) ? YSIDE : 0);
+      index.push_back(i);
+      which.push_back(w);
+      ahalf.push_back(v[i][0]);
+      ahalf.push_back(v[i][1]);
+    }
+  }
+
+  // "after": the kicks B - A of the disks "before" kept
+  void tally()
+  {
+    double **x = atom->x, **v = atom->v;
+    const std::vector<int> &idx = partner->index, &wh = partner->which;
+    const std::vector<double> &a = partner->ahalf;
+    const int m = (int) idx.size();
+    reduced = false;    // on every rank at every step: the reduction is collective
+    for (int k = 0; k < m; ++k) {
+      const int i = idx[k], w = wh[k];
+      const double ax = a[2 * k], ay = a[2 * k + 1], bx = v[i][0], by = v[i][1];
+      if (w & XLO) {
+        sums[0] += 0.5 * (bx * bx + by * by - ax * ax - ay * ay);
+        sums[1] += 1.0;
+      }
+      if (w & XHI) {
+        sums[2] += ax - bx;
+        if (std::fabs(x[i][1] - ymid) <= yquarter) sums[3] += ax - bx;
+        sums[5] += 1.0;
+      }
+      if ((w & YSIDE) && !(w & XLO)) {
+        sums[4] += std::fabs(by - ay);
+        sums[6] += 1.0;
+      }
+    }
+  }
+};
+
+Fix *wall_tally_creator(LAMMPS *lmp, int narg, char **arg)
+{
+  return new FixWallTally(lmp, narg, arg);
+}
+
+}    // namespace
+
+// "plugin load" (a plain lmp run) registers the style through LAMMPS's plugin list
+extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
+{
+  lammpsplugin_t plugin;
+  auto register_plugin = (lammpsplugin_regfunc) regfunc;
+  plugin.version = static_cast<LAMMPS *>(lmp)->version;
+  plugin.style = "fix";
+  plugin.name = "wall/tally";
+  plugin.info = "fix wall/tally: exact wall kicks of reflecting walls (granlmp)";
+  plugin.author = "granlmp";
+  plugin.creator.v2 = (lammpsplugin_factory2 *) &wall_tally_creator;
+  plugin.handle = handle;
+  (*register_plugin)(&plugin, lmp);
+}
+
+// granlmp registers the style in each LAMMPS instance directly: LAMMPS's plugin list is
+// global to the process and ignores a second load, so a second instance would lack it
+extern "C" int granlmp_register_wall_tally(void *lmp)
+{
+  (*static_cast<LAMMPS *>(lmp)->modify->fix_map)["wall/tally"] = &wall_tally_creator;
+  return 0;
+}
