@@ -1,8 +1,8 @@
-"""Benchmark of the LAMMPS engine: ``python benchmarks/bench_lammps.py [--time T]`` (see benchmarks/lammps.py).
+"""Benchmark of the LAMMPS engine: ``python benchmarks/bench_lammps.py [--repeat K]`` (see benchmarks/lammps.py).
 
-Bare ``lmp`` on inputs/lammps/heated_box.in against the full engine, 1 and 2
-ranks, N = 1000 (area fraction 0.3, r = 0.99) and N = 10^4; writes
-benchmarks/results/lammps.json.
+Bare ``lmp`` on inputs/lammps/heated_box.in against ``granlmp run``, side by side, with
+and without the mean free path, 1 and 2 ranks, N = 1000 (area fraction 0.3, r = 0.99)
+and N = 10^4; writes benchmarks/results/lammps.json and lammps.md.
 """
 
 import sys

@@ -1,56 +1,67 @@
-"""Benchmark of the LAMMPS engine: bare ``lmp`` against the full engine, atom-steps per second.
+"""Benchmark of the LAMMPS engine: bare ``lmp`` against ``granlmp run``, side by side, atom-steps per second.
 
 ``granlmp bench lammps`` (also ``python -m benchmarks.lammps`` and
-``benchmarks/bench_lammps.py``): bare ``lmp`` on inputs/lammps/heated_box.in, with and
-without the event dumps, against the full engine, 1 and 2 ranks, N = 1000 (area
-fraction 0.3, r = 0.99) and N = 10^4.  Results are printed and written as JSON and
-markdown (``--out``, default benchmarks/results/lammps.json and .md); wall-clock
-numbers depend on the machine's load, which is recorded with them.
+``benchmarks/bench_lammps.py``).  For N = 1000 and 10^4 disks (area fraction 0.3,
+r = 0.99, thermal wall, default lammps settings) on 1 and 2 ranks, each repeat runs,
+back to back: bare ``lmp`` on inputs/lammps/heated_box.in with the same physics and no
+measurement (``-var events 0``), the real ``granlmp run --engine lammps`` of the scene
+without the mean free path (wall tallies by the fix wall/tally plugin), and the same
+scene asking for the mean free path (event dumps).  Rates: bare, atom-steps over the
+LAMMPS loop time of its log; engine, atom-steps over the run loop's wall time
+(``wall_time_s`` of summary.json: LAMMPS, the per-interval sampling in Python, files).
+Ratios engine / bare are taken within each repeat (the machine may be shared; runs
+side by side see the same load) and their median is reported.  Results are printed and
+written as JSON and markdown (``--out``, default benchmarks/results/lammps.json and .md).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
-from granlmp.lammps.inputs import (DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, command_line, input_variables,
-                                   write_data_file)
-from granlmp.lammps.launch import run_scene
+from granlmp.lammps.inputs import DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, command_line, input_variables, \
+    write_data_file
 from granlmp.lammps.loader import mpiexec_path
 from granlmp.rundir import write_json
-from granlmp.scene import Scene, scene_from_dict
+from granlmp.scene import Scene, dict_to_toml, scene_from_dict
+
+#: Simulated time per run, by N (a run of about 1-3 s of LAMMPS at the bare rate).
+SIM_TIME = {1000: 20.0, 10000: 4.0}
+#: The three runs of a repeat, in their order.
+KINDS = ("bare", "engine", "engine_mfp")
 
 
-def _bench_scene(n: int, sim_time: float) -> Scene:
+def _bench_dict(n: int, sim_time: float, mean_free_path: bool) -> dict:
     """N disks at area fraction 0.3 in a square, r = 0.99, sampled from t = 0 for ``sim_time``."""
     side = math.sqrt(n * math.pi / 4.0 / 0.3)
-    return scene_from_dict({"name": f"bench{n}", "system": {"n_particles": n, "length": side, "width": side,
-                                                            "restitution": 0.99},
-                            "run": {"equilibration_time": 0.0, "sampling_time": sim_time, "blocks": 2}})
+    return {"name": f"bench{n}", "system": {"n_particles": n, "length": side, "width": side, "restitution": 0.99},
+            "run": {"equilibration_time": 0.0, "sampling_time": sim_time, "blocks": 2},
+            "measure": {"mean_free_path": mean_free_path}}
 
 
-def _bare_rate(scene: Scene, workdir: Path, n_procs: int, events: int) -> float:
-    """Atom-steps/s of the sampling run of heated_box.in under the bundled lmp (from its log).
+def _bare_rate(scene: Scene, workdir: Path, n_procs: int) -> float:
+    """Atom-steps/s of heated_box.in under the bundled lmp without measurements (from its log).
 
-    events = 1: the same event dumps the engine reads (the same measurement);
-    events = 0: the physics and the fix ave/chunk profiles only.
+    ``run ... every`` splits the run into one run per interval: total atom-steps over
+    total loop time.
     """
     workdir.mkdir(parents=True, exist_ok=True)
     write_data_file(workdir / DATA_NAME, scene)
     variables = input_variables(scene, str(workdir / PREFIX), start="data", data=str(workdir / DATA_NAME),
-                                drive="lmp", events=events)
+                                drive="lmp", events=0)
     lmp = str(Path(sys.executable).parent / "lmp")
     cmd = ([mpiexec_path(), "-n", str(n_procs)] if n_procs > 1 else []) + \
         [lmp, "-in", str(INPUT_FILE), "-log", str(workdir / LOG_NAME), "-screen", "none"] + command_line(variables)
     subprocess.run(cmd, check=True)
-    # every run of the sampling window (run ... every splits it into one run per
-    # interval): total atom-steps over total loop time, as the engine counts them
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms",
                        (workdir / LOG_NAME).read_text())
     seconds = sum(float(t) for t, steps, _ in loops if int(steps) > 0)
@@ -58,76 +69,91 @@ def _bare_rate(scene: Scene, workdir: Path, n_procs: int, events: int) -> float:
     return atom_steps / seconds
 
 
-def bench_main(argv=None) -> int:
-    """Bare lmp against the engine, atom-steps per second, 1 and 2 ranks.
+def _engine_rate(scene_file: Path, out: Path, n_procs: int) -> tuple[float, dict]:
+    """Atom-steps/s of ``granlmp run`` (a separate process, as a user runs it) over its loop's wall time."""
+    granlmp = Path(sys.executable).parent / "granlmp"
+    cmd = ([str(granlmp)] if granlmp.exists() else [sys.executable, "-m", "granlmp"]) + \
+        ["run", str(scene_file), "--engine", "lammps", "--out", str(out), "--np", str(n_procs), "--quiet"]
+    subprocess.run(cmd, check=True)
+    summary = json.loads((out / "summary.json").read_text())
+    return summary["steps"] * summary["n_particles"] / summary["wall_time_s"], summary
 
-    N = 1000 at area fraction 0.3, r = 0.99, default lammps settings (full
-    engine: profiles, histograms, wall and flight tallies), and N = 10^4.  Each
-    rate is the best of ``--repeat`` runs (a loaded machine only slows runs down).
+
+def bench_main(argv=None) -> int:
+    """Bare lmp against granlmp run, side by side, N = 1000 and 10^4, 1 and 2 ranks, with and without the mean free path.
+
     Prints a table and writes benchmarks/results/lammps.json and lammps.md.
     """
     ap = argparse.ArgumentParser(prog="granlmp bench lammps")
-    ap.add_argument("--time", type=float, default=6.0, help="simulated time per case")
-    ap.add_argument("--repeat", type=int, default=3, help="runs per rate; the best is kept")
+    ap.add_argument("--repeat", type=int, default=5, help="repeats of each case (the median is reported)")
+    ap.add_argument("--scale", type=float, default=1.0, help="multiply the simulated time of every run")
     ap.add_argument("--out", default="benchmarks/results/lammps.json")
     args = ap.parse_args(argv)
-    results = {"lammps_version": None, "repeat": args.repeat, "cases": []}
+    results = {"lammps_version": None, "repeat": args.repeat, "load_average_at_start": os.getloadavg(),
+               "started": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "cases": []}
     with tempfile.TemporaryDirectory() as tmp:
         for n in (1000, 10000):
-            scene = _bench_scene(n, args.time)
+            sim_time = SIM_TIME[n] * args.scale
+            scenes = {kind: scene_from_dict(_bench_dict(n, sim_time, kind == "engine_mfp")) for kind in KINDS}
+            files = {}
+            for kind in KINDS[1:]:
+                files[kind] = Path(tmp) / f"{kind}{n}.toml"
+                files[kind].write_text(dict_to_toml(_bench_dict(n, sim_time, kind == "engine_mfp")))
             for ranks in (1, 2):
-                physics = bare = wall = engine = 0.0
+                rates = {kind: [] for kind in KINDS}
                 for rep in range(args.repeat):
                     base = Path(tmp) / f"{n}_{ranks}_{rep}"
-                    physics = max(physics, _bare_rate(scene, base / "phys", ranks, events=0))
-                    bare = max(bare, _bare_rate(scene, base / "bare", ranks, events=1))
-                    summary = run_scene(scene, base / "eng", quiet=True, n_procs=ranks)
-                    engine = max(engine, summary["atom_steps_per_second"])
-                    wall = max(wall, summary["steps"] * n / summary["wall_time_s"])
-                    results["lammps_version"] = summary["engine_version"]
-                case = {"n_particles": n, "ranks": ranks, "simulated_time": args.time,
-                        "bare_lmp_physics_atom_steps_per_s": physics,
-                        "bare_lmp_atom_steps_per_s": bare, "engine_loop_atom_steps_per_s": engine,
-                        "engine_wall_atom_steps_per_s": wall,
-                        "engine_overhead": bare / wall - 1.0,
-                        "measurement_cost": physics / bare - 1.0}
+                    rates["bare"].append(_bare_rate(scenes["bare"], base / "bare", ranks))
+                    for kind in KINDS[1:]:
+                        rate, summary = _engine_rate(files[kind], base / kind, ranks)
+                        rates[kind].append(rate)
+                        results["lammps_version"] = summary["engine_version"]
+                case = _case(n, ranks, sim_time, rates)
                 results["cases"].append(case)
-                print(f"N={n:6d} ranks={ranks}  bare lmp physics only {physics / 1e6:7.3f} M, with event dumps "
-                      f"{bare / 1e6:7.3f} M, engine {wall / 1e6:7.3f} M atom-steps/s; engine overhead "
-                      f"{100 * case['engine_overhead']:+.1f}%", flush=True)
-    by = {(c["n_particles"], c["ranks"]): c for c in results["cases"]}
-    for key, label in (("engine_wall_atom_steps_per_s", "engine"), ("bare_lmp_atom_steps_per_s", "bare_events"),
-                       ("bare_lmp_physics_atom_steps_per_s", "bare")):
-        results[f"speedup_2_ranks_n10000_{label}"] = by[(10000, 2)][key] / by[(10000, 1)][key]
-    load = os.getloadavg()
-    results["load_average_at_end"] = load
-    print(f"N=10000 speed-up 2 ranks / 1 rank: engine {results['speedup_2_ranks_n10000_engine']:.2f}x, "
-          f"bare with event dumps {results['speedup_2_ranks_n10000_bare_events']:.2f}x, "
-          f"bare physics {results['speedup_2_ranks_n10000_bare']:.2f}x (load average {load[0]:.2f})")
+                print(f"N={n:6d} ranks={ranks}  bare lmp {case['bare_median'] / 1e6:6.2f} M, engine "
+                      f"{case['engine_median'] / 1e6:6.2f} M ({100 * case['engine_over_bare']:.0f}%), with mean free "
+                      f"path {case['engine_mfp_median'] / 1e6:6.2f} M ({100 * case['engine_mfp_over_bare']:.0f}%) "
+                      "atom-steps/s", flush=True)
+    results["load_average_at_end"] = os.getloadavg()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, results)
-    _write_markdown(out.with_suffix(".md"), results, args.repeat, args.time)
+    _write_markdown(out.with_suffix(".md"), results)
     return 0
 
 
-def _write_markdown(path: Path, results: dict, repeat: int, sim_time: float) -> None:
+def _case(n: int, ranks: int, sim_time: float, rates: dict) -> dict:
+    """One case's rates (every repeat, in order) and medians; ratios per repeat, then their median."""
+    case = {"n_particles": n, "ranks": ranks, "simulated_time": sim_time}
+    for kind in KINDS:
+        case[f"{kind}_atom_steps_per_s"] = rates[kind]
+        case[f"{kind}_median"] = statistics.median(rates[kind])
+    for kind in KINDS[1:]:
+        ratios = [e / b for e, b in zip(rates[kind], rates["bare"])]
+        case[f"{kind}_over_bare_each"] = ratios
+        case[f"{kind}_over_bare"] = statistics.median(ratios)
+    return case
+
+
+def _write_markdown(path: Path, results: dict) -> None:
     """The results as the table of ``path`` (benchmarks/results/lammps.md)."""
-    load = results["load_average_at_end"]
-    rows = ["| N | ranks | bare lmp, physics | bare lmp, with event dumps | engine (wall clock) | engine overhead |",
-            "| --- | --- | --- | --- | --- | --- |"]
+    rows = ["| N | ranks | bare lmp | engine | engine / bare | engine, mean free path | engine, mfp / bare |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
     for c in results["cases"]:
-        rows.append(f"| {c['n_particles']} | {c['ranks']} | {c['bare_lmp_physics_atom_steps_per_s'] / 1e6:.1f} M "
-                    f"| {c['bare_lmp_atom_steps_per_s'] / 1e6:.1f} M | {c['engine_wall_atom_steps_per_s'] / 1e6:.1f} M "
-                    f"| {100 * c['engine_overhead']:+.1f}% |")
+        rows.append(f"| {c['n_particles']} | {c['ranks']} | {c['bare_median'] / 1e6:.1f} M "
+                    f"| {c['engine_median'] / 1e6:.1f} M | {100 * c['engine_over_bare']:.0f}% "
+                    f"({100 * min(c['engine_over_bare_each']):.0f}-{100 * max(c['engine_over_bare_each']):.0f}%) "
+                    f"| {c['engine_mfp_median'] / 1e6:.1f} M | {100 * c['engine_mfp_over_bare']:.0f}% "
+                    f"({100 * min(c['engine_mfp_over_bare_each']):.0f}-{100 * max(c['engine_mfp_over_bare_each']):.0f}%) |")
+    start, end = results["load_average_at_start"], results["load_average_at_end"]
     path.write_text(
         f"# LAMMPS engine benchmark (`granlmp bench lammps`)\n\n"
-        f"LAMMPS {results['lammps_version']}; atom-steps per second, best of {repeat} runs of "
-        f"{sim_time:g} time units each; area fraction 0.3, r = 0.99, default lammps settings. "
-        f"Load average at the end: {load[0]:.2f}.\n\n" + "\n".join(rows) + "\n\n"
-        f"Speed-up of 2 ranks over 1 at N = 10^4: engine {results['speedup_2_ranks_n10000_engine']:.2f}x, "
-        f"bare lmp with event dumps {results['speedup_2_ranks_n10000_bare_events']:.2f}x, "
-        f"bare lmp physics only {results['speedup_2_ranks_n10000_bare']:.2f}x.\n")
+        f"LAMMPS {results['lammps_version']}, {results['started']}; million atom-steps per second, median of "
+        f"{results['repeat']} repeats, each running bare lmp (same physics, no measurement), `granlmp run` and "
+        f"`granlmp run` asking for the mean free path back to back; ratios are medians of the ratios within a "
+        f"repeat (range in brackets). Area fraction 0.3, r = 0.99, thermal wall, default lammps settings; "
+        f"simulated time per run {', '.join(f'{t:g} (N = {n})' for n, t in SIM_TIME.items())}. "
+        f"Load average at the start {start[0]:.2f}, at the end {end[0]:.2f}.\n\n" + "\n".join(rows) + "\n")
 
 
 if __name__ == "__main__":

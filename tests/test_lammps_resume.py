@@ -30,14 +30,17 @@ TIMING_KEYS = {"wall_time_s", "atom_steps_per_second"}
 SAME_FILES = ("timeseries.csv", "profiles.csv", "velocity_hist.npz", "lammps.lammpstrj")
 
 
-def resume_scene(kind="thermal", total=24.0):
-    """Dense enough (area fraction 0.52) that disks touch at the walls at interval boundaries."""
+def resume_scene(kind="thermal", total=24.0, mean_free_path=True):
+    """Dense enough (area fraction 0.52) that disks touch at the walls at interval boundaries.
+
+    Without the mean free path the walls are tallied by the fix wall/tally plugin (no event dump)."""
     return scene_from_dict({"name": "resume", "system": {"n_particles": 300, "length": 30.0, "width": 15.0,
                                                          "restitution": 0.9},
                             "heated_wall": {"kind": kind},
                             "run": {"seed": 7, "equilibration_time": 4.0, "sampling_time": total - 4.0,
                                     "sample_interval": 1.0, "blocks": 4},
-                            "measure": {"bins": 6, "velocity_bins": 20, "trajectory_interval": 2.0}})
+                            "measure": {"bins": 6, "velocity_bins": 20, "trajectory_interval": 2.0,
+                                        "mean_free_path": mean_free_path}})
 
 
 def _rows(path: Path) -> int:
@@ -122,6 +125,16 @@ def test_resume_is_bit_identical_to_the_uninterrupted_run(runs, tmp_path):
 def test_resume_is_bit_identical_for_every_wall(kind, tmp_path):
     scene = resume_scene(kind, total=14.0)
     run_scene(scene, tmp_path / "whole", quiet=True)
+    interrupt(scene, tmp_path / "part", rows=5)
+    run_scene(None, tmp_path / "part", resume=True, quiet=True)
+    assert_same_run(tmp_path / "whole", tmp_path / "part")
+
+
+def test_resume_is_bit_identical_with_the_wall_plugin(tmp_path):
+    """The walls tallied inside LAMMPS (fix wall/tally, sums per interval's run): no state to carry."""
+    scene = resume_scene(total=14.0, mean_free_path=False)
+    run_scene(scene, tmp_path / "whole", quiet=True)
+    assert not (tmp_path / "whole" / "lammps.walls.events").exists()
     interrupt(scene, tmp_path / "part", rows=5)
     run_scene(None, tmp_path / "part", resume=True, quiet=True)
     assert_same_run(tmp_path / "whole", tmp_path / "part")
