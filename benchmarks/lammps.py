@@ -10,8 +10,11 @@ scene asking for the mean free path (event dumps).  Rates: bare, atom-steps over
 LAMMPS loop time of its log; engine, atom-steps over the run loop's wall time
 (``wall_time_s`` of summary.json: LAMMPS, the per-interval sampling in Python, files).
 Ratios engine / bare are taken within each repeat (the machine may be shared; runs
-side by side see the same load) and their median is reported.  Results are printed and
-written as JSON and markdown (``--out``, default benchmarks/results/lammps.json and .md).
+side by side see the same load) and their median is reported.  ``--baseline SRC`` adds,
+in the same repeats, the ``granlmp run`` of another source tree (a checkout of an
+earlier version, put first on PYTHONPATH), for before/after ratios measured side by
+side.  Results are printed and written as JSON and markdown (``--out``, default
+benchmarks/results/lammps.json and .md).
 """
 
 from __future__ import annotations
@@ -36,8 +39,11 @@ from granlmp.scene import Scene, dict_to_toml, scene_from_dict
 
 #: Simulated time per run, by N (a run of about 1-3 s of LAMMPS at the bare rate).
 SIM_TIME = {1000: 20.0, 10000: 4.0}
-#: The three runs of a repeat, in their order.
+#: The runs of a repeat, in their order (the baseline's with ``--baseline``).
 KINDS = ("bare", "engine", "engine_mfp")
+BASELINE_KINDS = ("baseline", "baseline_mfp")
+#: Engine runs that failed (and were run again), recorded in the results.
+FAILURES: list = []
 
 
 def _bench_dict(n: int, sim_time: float, mean_free_path: bool) -> dict:
@@ -69,12 +75,26 @@ def _bare_rate(scene: Scene, workdir: Path, n_procs: int) -> float:
     return atom_steps / seconds
 
 
-def _engine_rate(scene_file: Path, out: Path, n_procs: int) -> tuple[float, dict]:
-    """Atom-steps/s of ``granlmp run`` (a separate process, as a user runs it) over its loop's wall time."""
-    granlmp = Path(sys.executable).parent / "granlmp"
-    cmd = ([str(granlmp)] if granlmp.exists() else [sys.executable, "-m", "granlmp"]) + \
-        ["run", str(scene_file), "--engine", "lammps", "--out", str(out), "--np", str(n_procs), "--quiet"]
-    subprocess.run(cmd, check=True)
+def _engine_rate(scene_file: Path, out: Path, n_procs: int, source: Path | None = None) -> tuple[float, dict]:
+    """Atom-steps/s of ``granlmp run`` (a separate process, as a user runs it) over its loop's wall time.
+
+    ``source``: run the granlmp of that source tree instead (first on PYTHONPATH).
+    """
+    env = dict(os.environ)
+    if source is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(source)] + [p for p in [env.get("PYTHONPATH")] if p])
+    cmd = [sys.executable, "-m", "granlmp.cli", "run", str(scene_file), "--engine", "lammps", "--out", str(out),
+           "--np", str(n_procs), "--quiet", "--overwrite"]
+    for attempt in (1, 2):
+        done = subprocess.run(cmd, env=env, stderr=subprocess.PIPE, text=True)
+        if done.returncode == 0:
+            break
+        # a failed run is reported and recorded, and run once more
+        message = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
+        print(f"benchmark: {' '.join(cmd[3:])} failed ({message}); attempt {attempt} of 2", file=sys.stderr)
+        FAILURES.append({"command": cmd[3:], "message": message})
+        if attempt == 2:
+            raise RuntimeError(f"the benchmark run failed twice: {message}")
     summary = json.loads((out / "summary.json").read_text())
     return summary["steps"] * summary["n_particles"] / summary["wall_time_s"], summary
 
@@ -87,25 +107,31 @@ def bench_main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granlmp bench lammps")
     ap.add_argument("--repeat", type=int, default=5, help="repeats of each case (the median is reported)")
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the simulated time of every run")
+    ap.add_argument("--baseline", type=Path, default=None,
+                    help="source tree of another granlmp version, run side by side (before/after)")
     ap.add_argument("--out", default="benchmarks/results/lammps.json")
     args = ap.parse_args(argv)
+    kinds = KINDS + (BASELINE_KINDS if args.baseline else ())
+    source = {"baseline": args.baseline, "baseline_mfp": args.baseline}
     results = {"lammps_version": None, "repeat": args.repeat, "load_average_at_start": os.getloadavg(),
-               "started": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "cases": []}
+               "started": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+               "baseline": str(args.baseline) if args.baseline else None, "cases": []}
     with tempfile.TemporaryDirectory() as tmp:
         for n in (1000, 10000):
             sim_time = SIM_TIME[n] * args.scale
-            scenes = {kind: scene_from_dict(_bench_dict(n, sim_time, kind == "engine_mfp")) for kind in KINDS}
+            bare_scene = scene_from_dict(_bench_dict(n, sim_time, False))
             files = {}
-            for kind in KINDS[1:]:
-                files[kind] = Path(tmp) / f"{kind}{n}.toml"
-                files[kind].write_text(dict_to_toml(_bench_dict(n, sim_time, kind == "engine_mfp")))
+            for mfp in (False, True):
+                files[mfp] = Path(tmp) / f"bench{n}{'_mfp' if mfp else ''}.toml"
+                files[mfp].write_text(dict_to_toml(_bench_dict(n, sim_time, mfp)))
             for ranks in (1, 2):
-                rates = {kind: [] for kind in KINDS}
+                rates = {kind: [] for kind in kinds}
                 for rep in range(args.repeat):
                     base = Path(tmp) / f"{n}_{ranks}_{rep}"
-                    rates["bare"].append(_bare_rate(scenes["bare"], base / "bare", ranks))
-                    for kind in KINDS[1:]:
-                        rate, summary = _engine_rate(files[kind], base / kind, ranks)
+                    rates["bare"].append(_bare_rate(bare_scene, base / "bare", ranks))
+                    for kind in kinds[1:]:
+                        rate, summary = _engine_rate(files[kind.endswith("_mfp")], base / kind, ranks,
+                                                     source.get(kind))
                         rates[kind].append(rate)
                         results["lammps_version"] = summary["engine_version"]
                 case = _case(n, ranks, sim_time, rates)
@@ -113,8 +139,10 @@ def bench_main(argv=None) -> int:
                 print(f"N={n:6d} ranks={ranks}  bare lmp {case['bare_median'] / 1e6:6.2f} M, engine "
                       f"{case['engine_median'] / 1e6:6.2f} M ({100 * case['engine_over_bare']:.0f}%), with mean free "
                       f"path {case['engine_mfp_median'] / 1e6:6.2f} M ({100 * case['engine_mfp_over_bare']:.0f}%) "
-                      "atom-steps/s", flush=True)
+                      "atom-steps/s" + "".join(f", {k} {100 * case[f'{k}_over_bare']:.0f}%" for k in kinds[3:]),
+                      flush=True)
     results["load_average_at_end"] = os.getloadavg()
+    results["failed_runs"] = FAILURES
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, results)
@@ -125,10 +153,10 @@ def bench_main(argv=None) -> int:
 def _case(n: int, ranks: int, sim_time: float, rates: dict) -> dict:
     """One case's rates (every repeat, in order) and medians; ratios per repeat, then their median."""
     case = {"n_particles": n, "ranks": ranks, "simulated_time": sim_time}
-    for kind in KINDS:
+    for kind in rates:
         case[f"{kind}_atom_steps_per_s"] = rates[kind]
         case[f"{kind}_median"] = statistics.median(rates[kind])
-    for kind in KINDS[1:]:
+    for kind in list(rates)[1:]:
         ratios = [e / b for e, b in zip(rates[kind], rates["bare"])]
         case[f"{kind}_over_bare_each"] = ratios
         case[f"{kind}_over_bare"] = statistics.median(ratios)
@@ -137,14 +165,21 @@ def _case(n: int, ranks: int, sim_time: float, rates: dict) -> dict:
 
 def _write_markdown(path: Path, results: dict) -> None:
     """The results as the table of ``path`` (benchmarks/results/lammps.md)."""
-    rows = ["| N | ranks | bare lmp | engine | engine / bare | engine, mean free path | engine, mfp / bare |",
-            "| --- | --- | --- | --- | --- | --- | --- |"]
+    labels = {"engine": "engine", "engine_mfp": "engine, mean free path", "baseline": "baseline",
+              "baseline_mfp": "baseline, mean free path"}
+    kinds = [k for k in labels if f"{k}_median" in results["cases"][0]]
+    rows = ["| N | ranks | bare lmp | " + " | ".join(f"{labels[k]} | / bare" for k in kinds) + " |",
+            "| --- | --- | --- |" + " --- | --- |" * len(kinds)]
     for c in results["cases"]:
-        rows.append(f"| {c['n_particles']} | {c['ranks']} | {c['bare_median'] / 1e6:.1f} M "
-                    f"| {c['engine_median'] / 1e6:.1f} M | {100 * c['engine_over_bare']:.0f}% "
-                    f"({100 * min(c['engine_over_bare_each']):.0f}-{100 * max(c['engine_over_bare_each']):.0f}%) "
-                    f"| {c['engine_mfp_median'] / 1e6:.1f} M | {100 * c['engine_mfp_over_bare']:.0f}% "
-                    f"({100 * min(c['engine_mfp_over_bare_each']):.0f}-{100 * max(c['engine_mfp_over_bare_each']):.0f}%) |")
+        cells = [f"{c[f'{k}_median'] / 1e6:.1f} M | {100 * c[f'{k}_over_bare']:.0f}% "
+                 f"({100 * min(c[f'{k}_over_bare_each']):.0f}-{100 * max(c[f'{k}_over_bare_each']):.0f}%)"
+                 for k in kinds]
+        rows.append(f"| {c['n_particles']} | {c['ranks']} | {c['bare_median'] / 1e6:.1f} M | " + " | ".join(cells) + " |")
+    baseline = f" Baseline: `granlmp run` of {results['baseline']}." if results.get("baseline") else ""
+    failed = results.get("failed_runs") or []
+    if failed:
+        baseline += f" {len(failed)} run(s) failed and were run again: " + "; ".join(
+            f"`{' '.join(f['command'][:1] + f['command'][-5:])}`: {f['message']}" for f in failed) + "."
     start, end = results["load_average_at_start"], results["load_average_at_end"]
     path.write_text(
         f"# LAMMPS engine benchmark (`granlmp bench lammps`)\n\n"
@@ -153,7 +188,7 @@ def _write_markdown(path: Path, results: dict) -> None:
         f"`granlmp run` asking for the mean free path back to back; ratios are medians of the ratios within a "
         f"repeat (range in brackets). Area fraction 0.3, r = 0.99, thermal wall, default lammps settings; "
         f"simulated time per run {', '.join(f'{t:g} (N = {n})' for n, t in SIM_TIME.items())}. "
-        f"Load average at the start {start[0]:.2f}, at the end {end[0]:.2f}.\n\n" + "\n".join(rows) + "\n")
+        f"Load average at the start {start[0]:.2f}, at the end {end[0]:.2f}.{baseline}\n\n" + "\n".join(rows) + "\n")
 
 
 if __name__ == "__main__":
