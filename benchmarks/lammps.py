@@ -86,7 +86,8 @@ def _engine_rate(scene_file: Path, out: Path, n_procs: int, source: Path | None 
     cmd = [sys.executable, "-m", "granlmp.cli", "run", str(scene_file), "--engine", "lammps", "--out", str(out),
            "--np", str(n_procs), "--quiet", "--overwrite"]
     for attempt in (1, 2):
-        done = subprocess.run(cmd, env=env, stderr=subprocess.PIPE, text=True)
+        # started outside any source tree: python -m puts the working directory first on sys.path
+        done = subprocess.run(cmd, env=env, stderr=subprocess.PIPE, text=True, cwd=scene_file.parent)
         if done.returncode == 0:
             break
         # a failed run is reported and recorded, and run once more
@@ -107,6 +108,9 @@ def bench_main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granlmp bench lammps")
     ap.add_argument("--repeat", type=int, default=5, help="repeats of each case (the median is reported)")
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the simulated time of every run")
+    ap.add_argument("--n", type=int, nargs="+", default=sorted(SIM_TIME), choices=sorted(SIM_TIME),
+                    help="numbers of disks")
+    ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2], choices=[1, 2], help="MPI rank counts")
     ap.add_argument("--baseline", type=Path, default=None,
                     help="source tree of another granlmp version, run side by side (before/after)")
     ap.add_argument("--out", default="benchmarks/results/lammps.json")
@@ -117,14 +121,14 @@ def bench_main(argv=None) -> int:
                "started": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                "baseline": str(args.baseline) if args.baseline else None, "cases": []}
     with tempfile.TemporaryDirectory() as tmp:
-        for n in (1000, 10000):
+        for n in args.n:
             sim_time = SIM_TIME[n] * args.scale
             bare_scene = scene_from_dict(_bench_dict(n, sim_time, False))
             files = {}
             for mfp in (False, True):
                 files[mfp] = Path(tmp) / f"bench{n}{'_mfp' if mfp else ''}.toml"
                 files[mfp].write_text(dict_to_toml(_bench_dict(n, sim_time, mfp)))
-            for ranks in (1, 2):
+            for ranks in args.ranks:
                 rates = {kind: [] for kind in kinds}
                 for rep in range(args.repeat):
                     base = Path(tmp) / f"{n}_{ranks}_{rep}"

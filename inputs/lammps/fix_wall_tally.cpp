@@ -32,8 +32,12 @@
    The sums are reduced over the MPI ranks when the vector is first read after a step
    (a collective call: every rank reads it, as the granlmp engine does).
 
-   Cost: one pass over the local disks per step (four comparisons each), then work only
-   for the disks at a wall. */
+   Cost: work for the disks near a wall only.  "before" keeps a list of the local disks
+   within the neighbor skin of a wall, made anew whenever LAMMPS rebuilds its neighbor
+   lists (which is also when disks change rank or are re-sorted): with "neigh_modify
+   every 1 delay 0 check yes" a rebuild comes before any disk has moved more than half
+   the skin (plus one step's drift) since the last, so no other disk can reach a wall in
+   between.  With other neigh_modify settings every disk is checked every step. */
 
 #include "atom.h"
 #include "comm.h"
@@ -41,6 +45,7 @@
 #include "fix.h"
 #include "lammps.h"
 #include "modify.h"
+#include "neighbor.h"
 #include "update.h"
 #include "utils.h"
 
@@ -109,7 +114,11 @@ class FixWallTally : public Fix {
 
   void init() override
   {
-    if (before) return;
+    if (before) {
+      near_only = neighbor->every == 1 && neighbor->delay == 0 && neighbor->dist_check == 1;
+      listed_at = -1;
+      return;
+    }
     partner = dynamic_cast<FixWallTally *>(modify->get_fix_by_id(partner_id));
     if (!partner || !partner->before)
       error->all(FLERR, "fix wall/tally after: {} is not a fix wall/tally before", partner_id);
@@ -133,6 +142,7 @@ class FixWallTally : public Fix {
   {
     std::memset(sums, 0, sizeof(sums));
     reduced = false;
+    listed_at = -1;    // the set-up of a run may re-order the disks without a new build step
   }
 
   void post_integrate() override
@@ -154,7 +164,8 @@ class FixWallTally : public Fix {
 
   double memory_usage() override
   {
-    return before ? (2.0 * sizeof(int) + 2.0 * sizeof(double)) * index.capacity() : 0.0;
+    return before ? (2.0 * sizeof(int) + 2.0 * sizeof(double)) * index.capacity() + sizeof(int) * near.capacity()
+                  : 0.0;
   }
 
  private:
@@ -163,22 +174,43 @@ class FixWallTally : public Fix {
   FixWallTally *partner = nullptr;
   double bound[4] = {0.0, 0.0, 0.0, 0.0};    // XLO XHI YLO YHI
   double ymid = 0.0, yquarter = 0.0;
+  std::vector<int> near;           // "before": local disks within the skin of a wall
+  bigint listed_at = -1;            // the neighbor build near was made after
+  int listed_nlocal = -1;
+  bool near_only = false;           // false: check every disk every step
   std::vector<int> index, which;    // "before": local index and walls crossed of each disk kept
   std::vector<double> ahalf;        // "before": its A_x, A_y
   double sums[NSUM], sums_all[NSUM];
   bool reduced = false;
 
+  // "before": the disks near a wall, anew after every neighbor build
+  void list_near()
+  {
+    double **x = atom->x;
+    const int nlocal = atom->nlocal;
+    const double m = near_only ? neighbor->skin : INFINITY;
+    const double xlo = bound[0] + m, xhi = bound[1] - m, ylo = bound[2] + m, yhi = bound[3] - m;
+    near.clear();
+    for (int i = 0; i < nlocal; ++i) {
+      const double xi = x[i][0], yi = x[i][1];
+      if (xi >= xlo && xi <= xhi && yi >= ylo && yi <= yhi) continue;
+      near.push_back(i);
+    }
+    listed_at = neighbor->lastcall;
+    listed_nlocal = nlocal;
+  }
+
   // "before": the disks beyond a wall, their A and the walls they crossed
   void keep_crossing()
   {
+    if (!near_only || neighbor->lastcall != listed_at || atom->nlocal != listed_nlocal) list_near();
     double **x = atom->x, **v = atom->v;
     const int *mask = atom->mask;
-    const int nlocal = atom->nlocal;
     const double xlo = bound[0], xhi = bound[1], ylo = bound[2], yhi = bound[3];
     index.clear();
     which.clear();
     ahalf.clear();
-    for (int i = 0; i < nlocal; ++i) {
+    for (const int i : near) {
       const double xi = x[i][0], yi = x[i][1];
       if (xi >= xlo && xi <= xhi && yi >= ylo && yi <= yhi) continue;
       if (!(mask[i] & groupbit)) continue;
