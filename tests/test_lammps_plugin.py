@@ -1,7 +1,8 @@
-"""The wall-tally plugin (fix wall/tally): built once into a per-user cache, atomically; its
-tallies equal the event dump's on the same trajectory, on 1 and 2 ranks; without a compiler
-the engine falls back to the dump with a one-line notice; a scene asking for the mean free
-path still gets its event dumps and flights (real LAMMPS and g++, no mocks)."""
+"""The LAMMPS plugin (fix wall/tally, compute stress/xline): built once into a per-user cache,
+atomically; its wall tallies equal the event dump's on the same trajectory, on 1 and 2
+ranks, and its P_xx(x) equals compute stress/cartesian's; without a compiler the engine
+falls back to the dump with a one-line notice; a scene asking for the mean free path still
+gets its event dumps and flights (real LAMMPS and g++, no mocks)."""
 
 import subprocess
 import sys
@@ -13,7 +14,9 @@ import pytest
 
 from granlmp.lammps import run_scene
 from granlmp.lammps.inputs import INPUT_FILE, command_line, input_variables, write_data_file
-from granlmp.lammps.plugin import PluginUnavailable, cache_dir, lammps_version, library_name, wall_tally_library
+from granlmp.lammps.loader import load_lammps
+from granlmp.lammps.plugin import (PluginUnavailable, cache_dir, lammps_version, library_name, register,
+                                   wall_tally_library)
 from granlmp.rundir import RunDir
 from granlmp.scene import scene_from_dict
 
@@ -65,6 +68,11 @@ def test_plugin_tallies_equal_event_dump_tallies(tmp_path, monkeypatch, capfd):
     assert plugin["collisions_sampled"] is None and dump["collisions_sampled"] is None
     p_plugin, p_mfp = RunDir(tmp_path / "plugin").read_profiles(), RunDir(tmp_path / "mfp").read_profiles()
     np.testing.assert_array_equal(p_plugin["temperature"], p_mfp["temperature"])
+    # P_xx(x): compute stress/xline (plugin) against compute stress/cartesian (fallback)
+    p_dump = RunDir(tmp_path / "dump").read_profiles()
+    assert np.abs(p_dump["pressure_collisional"]).max() > 0
+    np.testing.assert_allclose(p_plugin["pressure_collisional"], p_dump["pressure_collisional"], rtol=1e-12)
+    np.testing.assert_allclose(p_plugin["pressure_xx"], p_dump["pressure_xx"], rtol=1e-12)
 
 
 def test_plugin_tallies_equal_event_dump_tallies_on_two_ranks(tmp_path, monkeypatch):
@@ -75,6 +83,34 @@ def test_plugin_tallies_equal_event_dump_tallies_on_two_ranks(tmp_path, monkeypa
     dump = run_scene(wall_scene(), tmp_path / "dump", quiet=True, n_procs=2)
     assert (tmp_path / "dump" / "lammps.walls.events").exists()
     assert_same_walls(plugin, dump)
+
+
+def test_stress_xline_equals_stress_cartesian(tmp_path, monkeypatch):
+    """The two computes on the same states (a dense box, r = 0.9): the same P_xx per bin to rounding."""
+    lammps = load_lammps()
+    library = wall_tally_library(lammps_version())
+    scene = scene_from_dict({"name": "dense", "system": {"n_particles": 300, "length": 30.0, "width": 15.0,
+                                                         "restitution": 0.9},
+                             "run": {"seed": 7, "equilibration_time": 0.0, "sampling_time": 4.0, "blocks": 2},
+                             "measure": {"bins": 6, "mean_free_path": False}})
+    monkeypatch.chdir(tmp_path)
+    write_data_file("initial.data", scene)
+    variables = input_variables(scene, "s", start="data", data="initial.data", walls="plugin")
+    lmp = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"] + command_line(variables))
+    try:
+        register(lmp, library)
+        lmp.file(str(INPUT_FILE))  # pxx cartesian: compute sc is stress/cartesian
+        lmp.command(f"compute sx all stress/xline {scene.system.length / 6.5!r}")
+        nonzero = 0
+        for _ in range(6):
+            lmp.command("run 500 post no")
+            a = lmp.numpy.extract_compute("sc", lammps.LMP_STYLE_GLOBAL, lammps.LMP_TYPE_ARRAY)[:, 5].copy()
+            b = lmp.numpy.extract_compute("sx", lammps.LMP_STYLE_GLOBAL, lammps.LMP_TYPE_VECTOR).copy()
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-14 * np.abs(a).max())
+            nonzero += int(np.count_nonzero(a))
+        assert nonzero >= 6
+    finally:
+        lmp.close()
 
 
 def test_mean_free_path_scene_gets_event_dumps_and_flights(tmp_path):

@@ -147,18 +147,19 @@ class _Run:
             self.state, sha256 = load_checkpoint(self.out, scene)
             restart_in = verified_restart(self.out, sha256).name
         self.flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
-        library, notice = self.tally_library()
-        self.plugin = library is not None
+        library, notice = self.plugin_library()
+        self.plugin = library is not None and not self.flights  # the walls by fix wall/tally
         self.dumps = ("walls", "contacts") if self.flights else () if self.plugin else ("walls",)
         # LAMMPS runs in the run directory (drive) and is given fixed relative names only
         log = f"lammps.resume{int(time.time())}.log" if resume else LOG_NAME
         self.variables = input_variables(scene, PREFIX, start="restart" if resume else "data", data=DATA_NAME,
                                          restart_in=restart_in, dump_every=trajectory_dump_every(scene),
-                                         events=1, resume=resume, walls="plugin" if self.plugin else "dump")
+                                         events=1, resume=resume, walls="plugin" if self.plugin else "dump",
+                                         pxx="cartesian" if library is None else "plugin")
         try:
             self.lmp = self.lammps.lammps(cmdargs=["-screen", "none", "-nocite", "-log", log]
                                           + command_line(self.variables))
-            if self.plugin:
+            if library is not None:
                 register(self.lmp, library)
         except PluginUnavailable as err:
             raise RunError(f"the wall-tally plugin could not be loaded: {err}") from None
@@ -180,14 +181,13 @@ class _Run:
         self.writer: TimeseriesWriter | None = None
         self.progress: _Progress | None = None
 
-    def tally_library(self) -> tuple[Path | None, str]:
-        """(the wall-tally plugin to use, or None; the notice when it cannot be built).
+    def plugin_library(self) -> tuple[Path | None, str]:
+        """(the plugin library to use, or None; the notice when it cannot be built).
 
-        Used when the scene asks for no per-collision data; every rank builds or finds the
+        Its fix wall/tally tallies the walls when the scene asks for no per-collision data,
+        its compute stress/xline gives P_xx(x) in every run.  Every rank builds or finds the
         same cached library (the build is atomic, so concurrent ranks are safe).
         """
-        if self.flights:
-            return None, ""
         try:
             return wall_tally_library(lammps_version()), ""
         except PluginUnavailable as err:

@@ -40,7 +40,7 @@ def engine_seed(scene: Scene) -> int:
 def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str = "initial.data",
                     restart_in: str = "heated_box.restart",
                     drive: str = "engine", dump_every: int = 0, events: int = 1,
-                    resume: bool = False, walls: str = "dump") -> dict[str, str]:
+                    resume: bool = False, walls: str = "dump", pxx: str = "cartesian") -> dict[str, str]:
     """The ``-var`` values of heated_box.in for a scene (all as strings).
 
     ``prefix``, ``data`` and ``restart_in`` are given to LAMMPS as input text: plain
@@ -48,6 +48,8 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
     ``resume``: the run continues from ``restart_in`` and appends to its trajectory dump.
     ``walls``: ``dump`` (the walls event dump) or ``plugin`` (fix wall/tally, which the
     engine registers, :mod:`granlmp.lammps.plugin`; used only without the mean free path).
+    ``pxx``: the collisional P_xx(x) by ``cartesian`` (compute stress/cartesian) or
+    ``plugin`` (compute stress/xline of the same plugin: the same values, cheaper).
     """
     ts = time_step(scene)
     s, hw, run, lc = scene.system, scene.heated_wall, scene.run, scene.lammps
@@ -62,6 +64,7 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
         "dump_every": str(dump_every), "out": prefix, "drive": drive,
         "flights": str(int(scene.measure.mean_free_path)),
         "severy": str(stress_every(ts, lc.steps_per_contact)), "resume": str(int(resume)), "walls": walls,
+        "pxx": pxx,
     }
 
 
@@ -111,9 +114,10 @@ def bare_command(variables: dict[str, str], run_dir=None) -> str:
     """The shell command that runs the same physics with ``lmp`` alone (``drive lmp``), in
     ``run_dir`` when given (the engine's variables name files relative to it).
 
-    The wall tallies of a bare run come from the walls dump (``-var walls dump``: the same
-    trajectory and tallies as the plugin's, without a library to load)."""
-    bare = command_line(dict(variables, drive="lmp", resume="0", walls="dump"))
+    The wall tallies of a bare run come from the walls dump and its P_xx from compute
+    stress/cartesian (``-var walls dump -var pxx cartesian``: the same trajectory, tallies
+    and profiles as the plugin's, without a library to load)."""
+    bare = command_line(dict(variables, drive="lmp", resume="0", walls="dump", pxx="cartesian"))
     cd = f"cd {shlex.quote(str(run_dir))} && " if run_dir is not None else ""
     return cd + "lmp -in " + shlex.quote(str(INPUT_FILE)) + " " + " ".join(shlex.quote(a) for a in bare)
 

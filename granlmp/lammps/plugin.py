@@ -1,10 +1,13 @@
-"""The wall-tally plugin: ``inputs/lammps/fix_wall_tally.cpp`` built once per user, then loaded into LAMMPS.
+"""The LAMMPS plugin of granlmp: ``inputs/lammps/fix_wall_tally.cpp`` built once per user, then loaded.
 
-``fix wall/tally`` (a LAMMPS plugin fix) sums, inside LAMMPS, the kicks B - A the
+It defines two styles.  ``fix wall/tally`` sums, inside LAMMPS, the kicks B - A the
 reflecting walls give to the disks: the energy the heated wall injects, its hits, the
 momentum the far wall receives (all and middle half) and that of the side walls (the
 source says exactly what).  The engine uses it when the scene asks for no per-collision
 data (``measure.mean_free_path = false``); the wall tallies then need no event dump.
+``compute stress/xline`` is compute stress/cartesian's collisional P_xx(x) from a copy of
+the pair style's neighbor list (stress/cartesian builds one of its own at every call);
+the engine uses it in every run.
 
 :func:`wall_tally_library` compiles the source with the C++ compiler (``$CXX``, else
 ``g++``, else ``c++``) against the headers the LAMMPS wheel ships
@@ -13,7 +16,7 @@ per-user cache (``$XDG_CACHE_HOME/granlmp/plugins``, default ``~/.cache/granlmp/
 named by the LAMMPS version and the SHA-256 of the source and the compiler flags.  The
 library is written under a temporary name in the cache directory and renamed into place,
 so concurrent runs (or the ranks of one run) never load a half-written file; a cached
-library is used as it is.  :func:`register` adds the fix style to one LAMMPS instance
+library is used as it is.  :func:`register` adds the two styles to one LAMMPS instance
 (through the library's ``granlmp_register_wall_tally``: LAMMPS's own ``plugin load``
 keeps one plugin list per process and ignores a second load, so a second instance in the
 same process would lack the style).  A plain ``lmp`` run loads the same library with
@@ -21,8 +24,8 @@ same process would lack the style).  A plain ``lmp`` run loads the same library 
 
 When it cannot be built (no compiler, no headers, a compiler error),
 :func:`wall_tally_library` raises :class:`PluginUnavailable` with one line saying why;
-the engine then tallies the walls from the event dump (docs/lammps_engine.md, "The
-wall-tally plugin").
+the engine then tallies the walls from the event dump and takes P_xx from compute
+stress/cartesian (docs/lammps_engine.md, "The wall-tally plugin").
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ FIX_STYLE = "wall/tally"
 #: Compiler flags (part of the cache key).
 CXXFLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC")
 #: What the fallback costs, for the one-line notice (docs/lammps_engine.md, "Performance").
-FALLBACK_COST = "the wall tallies come from the per-step event dump instead, about 2x slower"
+FALLBACK_COST = ("the wall tallies come from the per-step event dump and P_xx from compute stress/cartesian "
+                 "instead, about 2x slower without the mean free path")
 
 _registered: dict[str, ctypes.CDLL] = {}
 
@@ -146,7 +150,7 @@ def wall_tally_library(version: int | str) -> Path:
 
 
 def register(lmp, library: Path) -> None:
-    """Add ``fix wall/tally`` to the LAMMPS instance ``lmp`` (a ``lammps.lammps``) from ``library``.
+    """Add ``fix wall/tally`` and ``compute stress/xline`` to the LAMMPS instance ``lmp`` (a ``lammps.lammps``).
 
     The library resolves its LAMMPS and MPI symbols from those already loaded into the
     process (liblammps is loaded with RTLD_GLOBAL by the lammps module, libmpi by

@@ -1,4 +1,6 @@
-/* fix wall/tally -- what the reflecting walls of heated_box.in give to the disks, tallied exactly.
+/* The granlmp LAMMPS plugin: fix wall/tally and compute stress/xline (further below).
+
+   fix wall/tally -- what the reflecting walls of heated_box.in give to the disks, tallied exactly.
 
    A LAMMPS plugin (granlmp builds it with granlmp.lammps.plugin; by hand:
    c++ -O2 -shared -fPIC -I<lammps>/include/lammps -I<mpi include> fix_wall_tally.cpp
@@ -41,14 +43,20 @@
 
 #include "atom.h"
 #include "comm.h"
+#include "compute.h"
+#include "domain.h"
 #include "error.h"
 #include "fix.h"
+#include "force.h"
 #include "lammps.h"
 #include "modify.h"
+#include "neigh_list.h"
 #include "neighbor.h"
+#include "pair.h"
 #include "update.h"
 #include "utils.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -255,6 +263,128 @@ Fix *wall_tally_creator(LAMMPS *lmp, int narg, char **arg)
   return new FixWallTally(lmp, narg, arg);
 }
 
+/* compute stress/xline -- the collisional P_xx(x) of compute stress/cartesian (1-d, in x:
+   column pcxx), the same line contour of each pair's f dx^2 between the two centres, from
+   a copy of the pair style's own neighbor list.  compute stress/cartesian asks for a
+   plain occasional half list, which pair granular's (a "size" list) cannot be copied
+   into, so it bins and builds one of its own at every call; this compute asks for the
+   same kind of list as the pair style and gets a copy.
+
+     compute ID group stress/xline WIDTH
+
+   WIDTH as for compute stress/cartesian x WIDTH: int(Lx/WIDTH) bins, widened to fill the
+   box.  Global vector, one value per bin: sum over the pairs of fpair dx^2 times the
+   fraction of the segment in the bin, over the bin's volume (bin width x Ly x Lz). */
+class ComputeStressXLine : public Compute {
+ public:
+  ComputeStressXLine(LAMMPS *lmp, int narg, char **arg) : Compute(lmp, narg, arg)
+  {
+    if (narg != 4) error->all(FLERR, "Illegal compute stress/xline command: stress/xline WIDTH");
+    if (domain->triclinic) error->all(FLERR, "compute stress/xline requires an orthogonal box");
+    if (domain->xperiodic) error->all(FLERR, "compute stress/xline requires a non-periodic x");
+    const double width = utils::numeric(FLERR, arg[3], false, lmp);
+    const double lx = domain->boxhi[0] - domain->boxlo[0];
+    if (width <= 0.0 || width > lx) error->all(FLERR, "compute stress/xline: WIDTH must be in (0, Lx]");
+    nbins = (int) (lx / width);
+    bin_width = lx / nbins;
+    inv_volume = 1.0 / (bin_width * (domain->boxhi[1] - domain->boxlo[1]) * (domain->boxhi[2] - domain->boxlo[2]));
+    vector_flag = 1;
+    size_vector = nbins;
+    extvector = 0;
+    local.assign(nbins, 0.0);
+    total.assign(nbins, 0.0);
+    vector = total.data();
+  }
+
+  void init() override
+  {
+    if (force->pair == nullptr || force->pair->single_enable == 0)
+      error->all(FLERR, "compute stress/xline needs a pair style with single()");
+    neighbor->add_request(this, NeighConst::REQ_OCCASIONAL |
+                                    (force->pair->finitecutflag ? NeighConst::REQ_SIZE : 0));
+  }
+
+  void init_list(int, NeighList *ptr) override { list = ptr; }
+
+  void compute_vector() override
+  {
+    invoked_vector = update->ntimestep;
+    neighbor->build_one(list);
+    double **x = atom->x;
+    const tagint *tag = atom->tag;
+    const int *type = atom->type, *mask = atom->mask;
+    const int nlocal = atom->nlocal, newton_pair = force->newton_pair;
+    const double xlo = domain->boxlo[0];
+    double *special_coul = force->special_coul, *special_lj = force->special_lj;
+    double **cutsq = force->pair->cutsq;
+    std::fill(local.begin(), local.end(), 0.0);
+    for (int ii = 0; ii < list->inum; ++ii) {
+      const int i = list->ilist[ii];
+      if (!(mask[i] & groupbit)) continue;
+      const int *jlist = list->firstneigh[i];
+      for (int jj = 0; jj < list->numneigh[i]; ++jj) {
+        int j = jlist[jj];
+        const double factor_lj = special_lj[sbmask(j)], factor_coul = special_coul[sbmask(j)];
+        j &= NEIGHMASK;
+        if (!(mask[j] & groupbit)) continue;
+        // newton off: a pair with a ghost is on two ranks; keep it on one (as compute stress/cartesian)
+        if (newton_pair == 0 && j >= nlocal) {
+          if (tag[i] > tag[j]) {
+            if ((tag[i] + tag[j]) % 2 == 0) continue;
+          } else if (tag[i] < tag[j]) {
+            if ((tag[i] + tag[j]) % 2 == 1) continue;
+          } else {
+            if (x[j][2] < x[i][2]) continue;
+            if (x[j][2] == x[i][2]) {
+              if (x[j][1] < x[i][1]) continue;
+              if (x[j][1] == x[i][1] && x[j][0] < x[i][0]) continue;
+            }
+          }
+        }
+        const double delx = x[j][0] - x[i][0], dely = x[j][1] - x[i][1], delz = x[j][2] - x[i][2];
+        const double rsq = delx * delx + dely * dely + delz * delz;
+        if (rsq >= cutsq[type[i]][type[j]]) continue;
+        double fpair = 0.0;
+        force->pair->single(i, j, type[i], type[j], rsq, factor_coul, factor_lj, fpair);
+        if (fpair != 0.0) spread(fpair * delx * delx, x[i][0] - xlo, delx);
+      }
+    }
+    for (double &t : local) t *= inv_volume;
+    MPI_Allreduce(local.data(), total.data(), nbins, MPI_DOUBLE, MPI_SUM, world);
+  }
+
+  double memory_usage() override { return 2.0 * sizeof(double) * nbins; }
+
+ private:
+  int nbins = 1;
+  double bin_width = 1.0, inv_volume = 1.0;
+  std::vector<double> local, total;
+  NeighList *list = nullptr;
+
+  // value times the fraction of the segment [xi, xi + dx] in each bin (ends beyond the box
+  // go to the end bins)
+  void spread(double value, double xi, double dx)
+  {
+    int bin = (int) std::floor(xi / bin_width);
+    const int step = dx > 0.0 ? 1 : -1;
+    double la = 0.0;
+    while (la < 1.0) {
+      double lb = 1.0;
+      if (dx != 0.0) lb = ((dx > 0.0 ? bin + 1 : bin) * bin_width - xi) / dx;
+      if (lb > 1.0) lb = 1.0;
+      if (lb < la) lb = la;
+      local[bin < 0 ? 0 : (bin >= nbins ? nbins - 1 : bin)] += value * (lb - la);
+      la = lb;
+      bin += step;
+    }
+  }
+};
+
+Compute *stress_xline_creator(LAMMPS *lmp, int narg, char **arg)
+{
+  return new ComputeStressXLine(lmp, narg, arg);
+}
+
 }    // namespace
 
 // "plugin load" (a plain lmp run) registers the style through LAMMPS's plugin list
@@ -262,6 +392,14 @@ extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 {
   lammpsplugin_t plugin;
   auto register_plugin = (lammpsplugin_regfunc) regfunc;
+  plugin.version = static_cast<LAMMPS *>(lmp)->version;
+  plugin.style = "compute";
+  plugin.name = "stress/xline";
+  plugin.info = "compute stress/xline: collisional P_xx(x), line contour (granlmp)";
+  plugin.author = "granlmp";
+  plugin.creator.v2 = (lammpsplugin_factory2 *) &stress_xline_creator;
+  plugin.handle = handle;
+  (*register_plugin)(&plugin, lmp);
   plugin.version = static_cast<LAMMPS *>(lmp)->version;
   plugin.style = "fix";
   plugin.name = "wall/tally";
@@ -277,5 +415,6 @@ extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 extern "C" int granlmp_register_wall_tally(void *lmp)
 {
   (*static_cast<LAMMPS *>(lmp)->modify->fix_map)["wall/tally"] = &wall_tally_creator;
+  (*static_cast<LAMMPS *>(lmp)->modify->compute_map)["stress/xline"] = &stress_xline_creator;
   return 0;
 }
