@@ -387,31 +387,31 @@ Compute *stress_xline_creator(LAMMPS *lmp, int narg, char **arg)
 
 }    // namespace
 
-// "plugin load" (a plain lmp run) registers the style through LAMMPS's plugin list
-extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
+// "plugin load" (a plain lmp run) registers the styles through LAMMPS's plugin list
+static void add_style(void *lmp, void *handle, void *regfunc, const char *style, const char *name,
+                      const char *info, void *creator)
 {
   lammpsplugin_t plugin;
-  auto register_plugin = (lammpsplugin_regfunc) regfunc;
   plugin.version = static_cast<LAMMPS *>(lmp)->version;
-  plugin.style = "compute";
-  plugin.name = "stress/xline";
-  plugin.info = "compute stress/xline: collisional P_xx(x), line contour (granlmp)";
+  plugin.style = style;
+  plugin.name = name;
+  plugin.info = info;
   plugin.author = "granlmp";
-  plugin.creator.v2 = (lammpsplugin_factory2 *) &stress_xline_creator;
+  plugin.creator.v2 = (lammpsplugin_factory2 *) creator;
   plugin.handle = handle;
-  (*register_plugin)(&plugin, lmp);
-  plugin.version = static_cast<LAMMPS *>(lmp)->version;
-  plugin.style = "fix";
-  plugin.name = "wall/tally";
-  plugin.info = "fix wall/tally: exact wall kicks of reflecting walls (granlmp)";
-  plugin.author = "granlmp";
-  plugin.creator.v2 = (lammpsplugin_factory2 *) &wall_tally_creator;
-  plugin.handle = handle;
-  (*register_plugin)(&plugin, lmp);
+  (*(lammpsplugin_regfunc) regfunc)(&plugin, lmp);
 }
 
-// granlmp registers the style in each LAMMPS instance directly: LAMMPS's plugin list is
-// global to the process and ignores a second load, so a second instance would lack it
+extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
+{
+  add_style(lmp, handle, regfunc, "compute", "stress/xline",
+            "compute stress/xline: collisional P_xx(x), line contour (granlmp)", (void *) &stress_xline_creator);
+  add_style(lmp, handle, regfunc, "fix", "wall/tally",
+            "fix wall/tally: exact wall kicks of reflecting walls (granlmp)", (void *) &wall_tally_creator);
+}
+
+// granlmp registers the styles in each LAMMPS instance directly: LAMMPS's plugin list is
+// global to the process and ignores a second load, so a second instance would lack them
 extern "C" int granlmp_register_wall_tally(void *lmp)
 {
   (*static_cast<LAMMPS *>(lmp)->modify->fix_map)["wall/tally"] = &wall_tally_creator;
