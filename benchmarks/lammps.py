@@ -42,8 +42,9 @@ SIM_TIME = {1000: 20.0, 10000: 4.0}
 #: The runs of a repeat, in their order (the baseline's with ``--baseline``).
 KINDS = ("bare", "engine", "engine_mfp")
 BASELINE_KINDS = ("baseline", "baseline_mfp")
-#: Engine runs that failed (and were run again), recorded in the results.
+#: Engine runs that failed (and were run again, up to ATTEMPTS times), recorded in the results.
 FAILURES: list = []
+ATTEMPTS = 4
 
 
 def _bench_dict(n: int, sim_time: float, mean_free_path: bool) -> dict:
@@ -83,19 +84,24 @@ def _engine_rate(scene_file: Path, out: Path, n_procs: int, source: Path | None 
     env = dict(os.environ)
     if source is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(source)] + [p for p in [env.get("PYTHONPATH")] if p])
-    cmd = [sys.executable, "-m", "granlmp.cli", "run", str(scene_file), "--engine", "lammps", "--out", str(out),
-           "--np", str(n_procs), "--quiet", "--overwrite"]
-    for attempt in (1, 2):
+    for attempt in range(1, ATTEMPTS + 1):
+        run_dir = out if attempt == 1 else out.with_name(f"{out.name}.{attempt}")
+        cmd = [sys.executable, "-m", "granlmp.cli", "run", str(scene_file), "--engine", "lammps", "--out",
+               str(run_dir), "--np", str(n_procs), "--quiet"]
         # started outside any source tree: python -m puts the working directory first on sys.path
         done = subprocess.run(cmd, env=env, stderr=subprocess.PIPE, text=True, cwd=scene_file.parent)
         if done.returncode == 0:
+            out = run_dir
             break
-        # a failed run is reported and recorded, and run once more
+        # a failed run is reported and recorded (with how far it got), and run again
         message = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
-        print(f"benchmark: {' '.join(cmd[3:])} failed ({message}); attempt {attempt} of 2", file=sys.stderr)
-        FAILURES.append({"command": cmd[3:], "message": message})
-        if attempt == 2:
-            raise RuntimeError(f"the benchmark run failed twice: {message}")
+        series = run_dir / "timeseries.csv"
+        rows = len(series.read_text().splitlines()) if series.exists() else 0
+        print(f"benchmark: {' '.join(cmd[3:])} failed ({message}; {rows} timeseries lines); "
+              f"attempt {attempt} of {ATTEMPTS}", file=sys.stderr)
+        FAILURES.append({"command": cmd[3:], "message": message, "timeseries_lines": rows})
+        if attempt == ATTEMPTS:
+            raise RuntimeError(f"the benchmark run failed {ATTEMPTS} times: {message}")
     summary = json.loads((out / "summary.json").read_text())
     return summary["steps"] * summary["n_particles"] / summary["wall_time_s"], summary
 
