@@ -121,6 +121,10 @@ def bench_main(argv=None) -> int:
                     help="source tree of another granlmp version, run side by side (before/after)")
     ap.add_argument("--out", default="benchmarks/results/lammps.json")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat: {args.repeat}; allowed >= 1")
+    if not args.scale > 0:
+        ap.error(f"--scale: {args.scale}; allowed > 0")
     kinds = KINDS + (BASELINE_KINDS if args.baseline else ())
     source = {"baseline": args.baseline, "baseline_mfp": args.baseline}
     results = {"lammps_version": None, "repeat": args.repeat, "load_average_at_start": os.getloadavg(),
