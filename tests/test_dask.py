@@ -36,10 +36,11 @@ TINY = {"name": "tiny",
         "system": {"n_particles": 100, "length": 20.0, "width": 10.0, "restitution": 0.9},
         "run": {"equilibration_time": 10.0, "sampling_time": 30.0, "sample_interval": 0.5, "blocks": 4},
         "measure": {"bins": 5}}
-#: The run a worker is killed in: long enough (10000 time units, ~5 s of the compiled run loop
-#: alone; it writes time-series rows in batches every ~0.2 s of events) that the kill lands
-#: mid-run, however loaded the machine.
-LONG = {"run.seed": 7, "run.sampling_time": 10000.0, "run.sample_interval": 1.0}
+#: The run a worker is killed in: long enough that the kill (after its first 100 time-series
+#: rows) lands mid-run and the run is still going when its watcher, which looks every second,
+#: sees the worker gone, however fast the machine: 100000 time units, about 6 s of the
+#: compiled run loop on a free core (10000 took 0.58 s, and the run sometimes finished first).
+LONG = {"run.seed": 7, "run.sampling_time": 100000.0, "run.sample_interval": 1.0}
 #: Summary keys that time the run (differ between two runs of one seed).
 TIMING = re.compile(r"(_time_s|_seconds|_per_second|_per_cpu_second)$")
 
