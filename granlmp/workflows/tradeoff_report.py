@@ -399,9 +399,10 @@ def _summary_row(o: _Output) -> str:
             f"{js['sampling_time']:g} | {fmt_pct(ref['mean_density_error_bar'])} | "
             f"{ref['wall_time_s']:.2f}, {k * ref['wall_time_s']:.3g} | "
             f"{best} | "
-            f"{fmt_cell(b.get('wall_time_s'), '.1f')}, {fmt_cell(k * b['wall_time_s'] if b else None, '.3g')} | "
-            f"{fmt_cell(df.get('wall_time_s'), '.1f')}, {fmt_pct(df.get('density_ratio_rel'))} / "
-            f"{fmt_pct(df.get('density_ratio_sys'))}, {fmt_cell(k * df['wall_time_s'] if df else None, '.3g')} | "
+            + (f"{fmt_cell(b.get('wall_time_s'), '.1f')}, {fmt_cell(k * b['wall_time_s'], '.3g')} | " if b else "- | ")
+            + (f"{fmt_cell(df.get('wall_time_s'), '.1f')}, {fmt_pct(df.get('density_ratio_rel'))} / "
+               f"{fmt_pct(df.get('density_ratio_sys'))}, {fmt_cell(k * df['wall_time_s'], '.3g')} | "
+               if df else "not among the settings | ")
             + " / ".join(fmt_pct(fl.get(q)) for q in QUANTITIES) + " |")
 
 
