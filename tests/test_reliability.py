@@ -393,10 +393,11 @@ def test_a_sigkill_after_one_block_loses_at_most_that_block(tmp_path):
     """A checkpoint is written by work done as well as by time (reference_sim.engine:
     CHECKPOINT_MIN_SECONDS, one block of the sampling window): a ``granlmp run`` killed with
     SIGKILL as soon as its first checkpoint appears, long before the 300 s periodic one,
-    resumes from it to the uninterrupted run's files, bit for bit."""
+    resumes from it to the uninterrupted run's files, bit for bit.  80000 time units take about
+    10 s of the compiled loop on a free core, five times the 2 s before the first checkpoint."""
     scene = scene_from_dict({"name": "killed", "system": {"n_particles": 400, "length": 40.0, "width": 40.0,
                                                           "restitution": 0.95},
-                             "run": {"seed": 3, "equilibration_time": 20.0, "sampling_time": 40000.0,
+                             "run": {"seed": 3, "equilibration_time": 20.0, "sampling_time": 80000.0,
                                      "sample_interval": 1.0, "blocks": 10},
                              "measure": {"bins": 10, "mean_free_path": True, "velocity_histograms": True}})
     scene_file = tmp_path / "killed.toml"
