@@ -21,6 +21,7 @@ makes it :func:`current` for the command; ``run_tasks`` uses it when given none.
 
 from __future__ import annotations
 
+import abc
 import argparse
 import contextlib
 import contextvars
@@ -45,7 +46,7 @@ class ClusterRefused(RunDirRefused):
     """A cluster the sweep cannot use (its workers do not see the client's files); exit 3."""
 
 
-class Executor:
+class Executor(abc.ABC):
     """The seam: where the tasks of a sweep run.
 
     ``on_cluster`` says whether tasks run on other processes than this one's children;
@@ -56,14 +57,16 @@ class Executor:
 
     on_cluster = False
 
+    @abc.abstractmethod
     def describe(self) -> str:
-        raise NotImplementedError
+        """The log's words for where the tasks run."""
 
     def check_shared(self, directory, log=print) -> None:
         """Nothing to check: the runs are processes of this machine."""
 
+    @abc.abstractmethod
     def map_unordered(self, fn, tasks):
-        raise NotImplementedError
+        """Yield ``(task, result, error)`` as each task ends."""
 
     def close(self) -> None:
         pass

@@ -13,8 +13,9 @@ message).  Cells that did not run in that test run are listed as such.
 
 from __future__ import annotations
 
-import json
 import sys
+
+from granlmp.workflows.markdown import records_doc_main
 
 ENGINES = (("reference", "reference (event-driven)"), ("lammps", "LAMMPS"), ("hydro", "analysis.hydro.solve"))
 
@@ -88,13 +89,7 @@ def render(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        print("usage: python -m granlmp.workflows.extremes_doc RESULTS.json > docs/extremes.md", file=sys.stderr)
-        return 2
-    with open(argv[0]) as fh:
-        sys.stdout.write(render(json.load(fh)))
-    return 0
+    return records_doc_main(argv, render, "granlmp.workflows.extremes_doc", "docs/extremes.md")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,11 @@
-"""Cells and rows of the markdown tables the workflows write (validate, reproduce, tradeoff)."""
+"""Cells and rows of the markdown tables the workflows write (validate, reproduce, tradeoff), and the
+command line of the docs generated from a test run's records (docs/extremes.md, docs/reliability.md)."""
 
 from __future__ import annotations
 
+import json
 import math
+import sys
 
 import numpy as np
 
@@ -34,3 +37,15 @@ def sigma_distance(value, err, ref) -> str:
 def table_head(*columns: str) -> list[str]:
     """The header row and the separator row of a markdown table."""
     return ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
+
+
+def records_doc_main(argv, render, module: str, doc: str) -> int:
+    """``python -m MODULE RESULTS.json > DOC``: the markdown ``render(records)`` of a test run's
+    JSON records to stdout; 2 with a usage line for other arguments."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1:
+        print(f"usage: python -m {module} RESULTS.json > {doc}", file=sys.stderr)
+        return 2
+    with open(argv[0]) as fh:
+        sys.stdout.write(render(json.load(fh)))
+    return 0

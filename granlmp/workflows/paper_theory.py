@@ -189,11 +189,10 @@ def closures_section(rep: Report, out: Path, tasks, summaries) -> None:
     for g, keys in groups.items():
         for k in keys:
             models = {label: model_density(out, k, *spec) for label, spec in cases.items()}
-            missing = [label for label, m in models.items() if not isinstance(m, list)]
+            missing = [label for label, m in models.items() if isinstance(m, dict)]
             if missing:  # the same bins for every closure: a run some closure cannot solve is left out
-                first = models[missing[0]]
                 failed.append(f"{k} ({', '.join(lb.split(' (')[0] for lb in missing)}: no solution, "
-                              f"{first.get('error', 'no solution') if isinstance(first, dict) else 'no solution'})")
+                              f"{models[missing[0]]['error']})")
                 continue
             prof = read_profiles(out, k)
             ok = fluid_mask(prof, layer=HEATED_WALL_LAYER) & (np.asarray(prof["density_ratio_err"]) > 0)

@@ -13,8 +13,9 @@ test's temporary directories are written as DIR, RUN and the like.
 
 from __future__ import annotations
 
-import json
 import sys
+
+from granlmp.workflows.markdown import records_doc_main
 
 GROUPS = {
     1: ("Two writers into one run directory",
@@ -76,14 +77,7 @@ def render(report: dict) -> str:
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if len(argv) != 1:
-        print("usage: python -m granlmp.workflows.reliability_doc RESULTS.json > docs/reliability.md",
-              file=sys.stderr)
-        return 2
-    with open(argv[0]) as fh:
-        sys.stdout.write(render(json.load(fh)))
-    return 0
+    return records_doc_main(argv, render, "granlmp.workflows.reliability_doc", "docs/reliability.md")
 
 
 if __name__ == "__main__":
