@@ -18,6 +18,7 @@ import argparse
 import contextlib
 import errno
 import functools
+import gc
 import os
 import shutil
 import signal
@@ -430,5 +431,20 @@ def main(argv=None) -> int:
         return 3 if args.command == "run" or full else 2
 
 
+def console() -> int:
+    """The ``granlmp`` command: :func:`main`, then a quick exit.
+
+    Once the command is done, the garbage it left is collected and everything still
+    alive is moved to the collector's permanent generation (:func:`gc.freeze`), so the
+    interpreter's shutdown does not traverse the numba and LLVM objects of a run again:
+    0.15 s less per process on the demo (docs/reference_engine.md, "Fixed cost").
+    Finalizers of the garbage still run (the collection), files are closed by then.
+    """
+    code = main()
+    gc.collect()
+    gc.freeze()
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())
