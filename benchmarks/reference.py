@@ -303,6 +303,30 @@ def real_run(scene_file: Path, out_dir: Path) -> dict:
     return {"process_wall_s": wall, "process_cpu_s": cpu, **{k: s[k] for k in keys}}
 
 
+#: the floor of any process that runs numba-compiled code: numpy and numba imported, one
+#: function loaded from numba's cache and called, the interpreter's normal exit
+NUMBA_FLOOR_PROGRAM = """import numpy as np
+import numba
+
+
+@numba.njit(cache=True)
+def one(x):
+    return x + 1.0
+
+
+one(np.float64(1.0))
+"""
+
+
+def numba_floor(directory: Path) -> float:
+    """Wall seconds of :data:`NUMBA_FLOOR_PROGRAM` in a fresh process, its cache already written."""
+    program = Path(directory) / "numba_floor.py"
+    if not program.exists():
+        program.write_text(NUMBA_FLOOR_PROGRAM)
+        _child([str(program)], Path(directory))  # writes the cache
+    return _child([str(program)], Path(directory))[0]
+
+
 def start_up(repeat: int = 3) -> dict:
     """Interpreter start alone, and with the imports of ``granlmp run`` (granlmp.cli, reference_sim,
     the observables) [s], each the fastest of ``repeat``; the heavy modules a run loads, after a
@@ -332,13 +356,16 @@ def run_speed(args) -> dict:
         for label, scene in scenes.items():
             scene_file = Path(tmp) / f"{label}.toml"
             scene_file.write_text(scene.to_toml())
-            kernels, runs = [], []
-            for k in range(args.run_repeat):  # alternately, so that the machine's load falls on both
+            kernels, runs, floors = [], [], []
+            for k in range(args.run_repeat):  # alternately, so that the machine's load falls on all three
                 row, sim = kernel_alone(scene)
                 kernels.append(row)
                 runs.append(real_run(scene_file, Path(tmp) / f"{label}-{k}"))
+                floors.append(numba_floor(Path(tmp)))
             costs = stop_costs(scene, sim)
             report["scenes"][label] = _run_speed_row(scene, kernels, runs, costs)
+            report["scenes"][label]["numba_floor_s"] = float(np.median(floors))
+            report["scenes"][label]["numba_floor_repeats_s"] = floors
             _print_run_speed(label, report["scenes"][label])
     report["machine_after"] = machine()
     return report
@@ -385,7 +412,7 @@ def _print_run_speed(label: str, r: dict) -> None:
           f"{r['kernel_collisions_per_cpu_s']:,.0f} and {r['run_collisions_per_cpu_s']:,.0f}, "
           f"{100 * r['run_over_kernel_cpu']:.0f}%); process {r['process_wall_s']:.2f} s for {r['events_s']:.2f} s "
           f"of events: {r['fixed_s']:.2f} s more (CPU: {r['process_cpu_s']:.2f} s for {r['events_cpu_s']:.2f} s, "
-          f"{r['fixed_cpu_s']:.2f} s more)", flush=True)
+          f"{r['fixed_cpu_s']:.2f} s more); a minimal numba program {r['numba_floor_s']:.2f} s", flush=True)
     for name, value in r["breakdown_s"].items():
         print(f"    {name}: {value:.3f} s", flush=True)
 
@@ -697,6 +724,13 @@ def _print(title: str, r: dict) -> None:
           f"{r['collisions']:,} collisions in {r['wall_s']:.2f} s)", flush=True)
 
 
+def _floor_cell(r: dict) -> str:
+    """The floor and the run's fixed cost less it, or '-' for a report made before it was measured."""
+    if "numba_floor_s" not in r:
+        return "-"
+    return f"{r['numba_floor_s']:.2f} (the run's fixed cost {r['fixed_s'] - r['numba_floor_s']:+.2f} s beyond it)"
+
+
 def markdown_run_speed(report: dict) -> list[str]:
     """The table of a real run against its kernel (:func:`run_speed`), and each scene's breakdown."""
     su = report["start_up"]
@@ -710,14 +744,19 @@ def markdown_run_speed(report: dict) -> list[str]:
              "Wall clock, and in brackets per CPU second of the process (the wall clock of a loaded machine "
              "also measures the load).", "",
              "| scene | collisions | kernel collisions/s | granlmp run collisions/s | run / kernel | process s | "
-             "events s | process less events s |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "events s | process less events s | a minimal numba program s |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for label, r in report["scenes"].items():
         lines.append(f"| {label} (N = {r['n_particles']}, {r['simulated_time']:g} time units, {r['samples']} "
                      f"samples) | {r['collisions']:,} | {r['kernel_collisions_per_s']:,.0f} "
                      f"({r['kernel_collisions_per_cpu_s']:,.0f}) | {r['run_collisions_per_s']:,.0f} "
                      f"({r['run_collisions_per_cpu_s']:,.0f}) | {100 * r['run_over_kernel']:.0f}% "
                      f"({100 * r['run_over_kernel_cpu']:.0f}%) | {r['process_wall_s']:.2f} ({r['process_cpu_s']:.2f}) | "
-                     f"{r['events_s']:.2f} ({r['events_cpu_s']:.2f}) | {r['fixed_s']:.2f} ({r['fixed_cpu_s']:.2f}) |")
+                     f"{r['events_s']:.2f} ({r['events_cpu_s']:.2f}) | {r['fixed_s']:.2f} ({r['fixed_cpu_s']:.2f}) | "
+                     f"{_floor_cell(r)} |")
+    lines += ["", "A minimal numba program: numpy and numba imported, one function loaded from numba's cache and "
+              "called, a normal exit (`NUMBA_FLOOR_PROGRAM`), in a fresh process alternately with the runs: "
+              "the fixed cost any process running numba-compiled code pays here."]
     for label, r in report["scenes"].items():
         lines += ["", f"Where the process's time goes, {label} (median process {r['process_wall_s']:.3f} s; "
                       f"one sample {r['stop_costs_us']['sample_us']:.1f} us, one time-series row "

@@ -21,8 +21,11 @@ def test_run_speed_writes_both_scenes_side_by_side(tmp_path):
         whole = sum(v for k, v in parts.items() if not k.startswith("  "))
         assert np.isclose(whole, row["process_wall_s"]), label  # the parts add up to the process
         assert row["stop_costs_us"]["sample_us"] > 0
+        # the floor of a numba process, measured beside each run
+        assert len(row["numba_floor_repeats_s"]) == 1 and 0 < row["numba_floor_s"] < row["process_wall_s"] * 10
     assert report["scenes"]["demo"]["velocity_histograms"] and not report["scenes"]["n1000"]["mean_free_path"]
     su = report["start_up"]
     assert su["imports_s"] > 0 and "scipy.stats" not in su["heavy_modules_of_a_run"]
     md = out.with_suffix(".md").read_text()
     assert "| n1000 (N = 1000" in md and "| demo (N = 110" in md and "start and exit" in md
+    assert "a minimal numba program" in md and "beyond it" in md
