@@ -19,9 +19,10 @@ Every size runs the same simulated time, so the gas is in the same state at ever
 per disk and its wall time.  From these, the wall time of the paper's measurement (the
 scene's equilibration plus sampling time) at each N on each engine: collisions = the
 steady rate per disk x N x the run's time (exact engine); atom-steps = N x the run's time
-/ dt (LAMMPS).  Writes benchmarks/results/scale.json and scale.md (``--out``);
-docs/scale.md reads them.  Wall-clock numbers depend on the machine's load, which is
-recorded with them.
+/ dt (LAMMPS).  Writes benchmarks/results/scale.json and scale.md (``--out``), and
+docs/scale.md (``--doc``), the page made from them by benchmarks/scale_doc.py; ``--rederive``
+rewrites all three from the cases already in --out without running anything.  Wall-clock
+numbers depend on the machine's load, which is recorded with them.
 """
 
 from __future__ import annotations
@@ -48,6 +49,9 @@ from granlmp.paths import SCENES_DIR  # noqa: E402
 from granlmp.rundir import RunDir, write_json  # noqa: E402
 from granlmp.scene import Scene, load_scene  # noqa: E402
 
+from benchmarks import scale_doc  # noqa: E402
+from benchmarks.scale_doc import duration  # noqa: E402
+
 BASE_SCENE = SCENES_DIR / "fig5to9.toml"
 DEFAULT_OUT = Path("benchmarks/results/scale.json")
 SIZES = (10_000, 100_000, 1_000_000)
@@ -56,6 +60,8 @@ EXACT_TIME, EXACT_INTERVAL = 100.0, 5.0
 LAMMPS_TIME, LAMMPS_INTERVAL = 0.2, 0.05
 #: Runs per case below N = 10^6 (the best is kept: a loaded machine only slows a run down).
 REPEAT_SMALL = 2
+#: Period of the memory probe [s].
+RSS_SAMPLE_S = 0.1
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 
 
@@ -113,7 +119,7 @@ def run_measured(scene: Scene, engine: str, out: Path, ranks: int = 1) -> dict:
         done = threading.Event()
 
         def watch():
-            while not done.wait(0.1):
+            while not done.wait(RSS_SAMPLE_S):
                 peak[0] = max(peak[0], tree_rss(proc.pid))
         watcher = threading.Thread(target=watch, daemon=True)
         watcher.start()
@@ -136,6 +142,7 @@ def exact_case(base: Scene, n: int, work: Path, repeat: int) -> dict:
         s = r["summary"]
         coll = s["collisions"]
         case = {"engine": "reference", "n_particles": n, "ranks": 1, "simulated_time": s["simulated_time"],
+                "sample_interval": scene.run.sample_interval,
                 "length": scene.system.length, "width": scene.system.width, "collisions": coll,
                 "collisions_per_disk_per_time": coll / (n * s["simulated_time"]),
                 "wall_s_per_collision": s["wall_time_s"] / coll, "cpu_s_per_collision": s["cpu_time_s"] / coll,
@@ -161,6 +168,7 @@ def lammps_case(base: Scene, n: int, ranks: int, work: Path, repeat: int) -> dic
         loop = atom_steps / s["atom_steps_per_second"]
         intervals = s["simulated_time"] / scene.run.sample_interval
         case = {"engine": "lammps", "n_particles": n, "ranks": ranks, "simulated_time": s["simulated_time"],
+                "sample_interval": scene.run.sample_interval,
                 "length": scene.system.length, "width": scene.system.width, "timestep": s["timestep"],
                 "steps": s["steps"], "atom_steps": atom_steps,
                 "loop_s_per_atom_step": loop / atom_steps, "wall_s_per_atom_step": s["wall_time_s"] / atom_steps,
@@ -241,13 +249,6 @@ def base_interval(results: dict) -> float:
     return results["derived"]["run_time"] / results["derived"]["extrapolated"][0]["intervals"]
 
 
-def _duration(seconds: float) -> str:
-    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
-        if seconds >= 2 * size:
-            return f"{seconds / size:.3g} {unit}"
-    return f"{seconds:.3g} s"
-
-
 def markdown(results: dict) -> str:
     """benchmarks/results/scale.md."""
     d, a = results["derived"], results["anchor"]
@@ -268,10 +269,10 @@ def markdown(results: dict) -> str:
     ext = ["| N | collisions | exact engine (CPU) | atom-steps | LAMMPS, 1 rank | LAMMPS, 2 ranks |",
            "| --- | --- | --- | --- | --- | --- |"]
     for e in d["extrapolated"]:
-        ext.append(f"| {e['n_particles']:,} | {e['collisions']:.3g} | {_duration(e['reference_wall_s'])} "
-                   f"({_duration(e['reference_cpu_s'])}) "
-                   f"| {e['atom_steps']:.3g} | {_duration(e['lammps_1_rank_wall_s'])} "
-                   f"| {_duration(e['lammps_2_ranks_wall_s'])} |")
+        ext.append(f"| {e['n_particles']:,} | {e['collisions']:.3g} | {duration(e['reference_wall_s'])} "
+                   f"({duration(e['reference_cpu_s'])}) "
+                   f"| {e['atom_steps']:.3g} | {duration(e['lammps_1_rank_wall_s'])} "
+                   f"| {duration(e['lammps_2_ranks_wall_s'])} |")
     scal = ["| N | speed-up, loop | speed-up, whole run | serial fraction (Amdahl), loop | whole run |",
             "| --- | --- | --- | --- | --- |"]
     for n, s in d["speedup_2_ranks"].items():
@@ -314,16 +315,21 @@ def main(argv=None) -> int:
                     help=f"disk counts, comma-separated (default {','.join(str(n) for n in SIZES)})")
     ap.add_argument("--out", default=str(DEFAULT_OUT), help=f"JSON result (default {DEFAULT_OUT}; .md beside it)")
     ap.add_argument("--rederive", action="store_true",
-                    help="run nothing: recompute the derived numbers and scale.md from the cases in --out")
+                    help="run nothing: recompute the derived numbers, scale.md and the --doc page from the cases "
+                         "in --out")
+    ap.add_argument("--doc", default=str(scale_doc.DEFAULT_DOC),
+                    help="the page written from the results (default docs/scale.md of this repository; "
+                         "reference.json and lammps.json beside --out are quoted when present)")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     base = load_scene(BASE_SCENE)
     out = Path(args.out)
     if args.rederive:
         results = json.loads(out.read_text())
-        return _write(base, results, out)
+        return _write(base, results, out, Path(args.doc))
     results = {"machine": {"python": platform.python_version(), "platform": platform.platform(),
-                           "cpus": os.cpu_count(), "load_before": list(os.getloadavg())},
+                           "cpus": os.cpu_count(), "memory_bytes": os.sysconf("SC_PHYS_PAGES") * _PAGE,
+                           "load_before": list(os.getloadavg())},
                "base_scene": str(BASE_SCENE.relative_to(SCENES_DIR.parent.parent)), "cases": []}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="granlmp-scale-") as tmp:
@@ -336,16 +342,24 @@ def main(argv=None) -> int:
                 results["cases"].append(lammps_case(base, n, ranks, work, repeat))
     results["machine"]["load_after"] = list(os.getloadavg())
     results["script_wall_s"] = time.perf_counter() - t0
-    return _write(base, results, out)
+    return _write(base, results, out, Path(args.doc))
 
 
-def _write(base: Scene, results: dict, out: Path) -> int:
-    """The derived numbers into ``results``; ``out`` (JSON) and scale.md beside it."""
+def doc_page(base: Scene, results: dict, json_path: Path) -> str:
+    """docs/scale.md from ``results`` (with its derived numbers) and the benchmarks beside ``json_path``."""
+    return scale_doc.page(base, results, exact_interval=EXACT_INTERVAL, lammps_interval=LAMMPS_INTERVAL,
+                          rss_sample_s=RSS_SAMPLE_S, **scale_doc.neighbours(json_path))
+
+
+def _write(base: Scene, results: dict, out: Path, doc: Path) -> int:
+    """The derived numbers into ``results``; ``out`` (JSON), scale.md beside it and the page ``doc``."""
     results["derived"] = derived(base, results)
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, results)
     out.with_suffix(".md").write_text(markdown(results))
-    print(f"wrote {out} and {out.with_suffix('.md')} (the measurement took {results['script_wall_s']:.0f} s)")
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text(doc_page(base, json.loads(out.read_text()), out))
+    print(f"wrote {out}, {out.with_suffix('.md')} and {doc} (the measurement took {results['script_wall_s']:.0f} s)")
     return 0
 
 
