@@ -17,6 +17,8 @@ differences from their values at the start of the sampling window.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import io
 import math
 import signal
@@ -106,6 +108,38 @@ class _Timeseries(TimeseriesWriter):
 
 
 # ----- the run -----------------------------------------------------------------
+@contextlib.contextmanager
+def collector_spared():
+    """Spare the cyclic garbage collector the objects of a run's set-up.
+
+    A fresh process holds about 10^5 objects once numba has started; a full collection,
+    which Python triggers by itself once enough new objects pile up, traverses them all:
+    43 ms in the middle of the demo's 0.28 s of run loop (measured with ``gc.callbacks``).
+    On entry the collector is off (the set-up makes a bounded number of objects); the
+    function yielded, called when the loop starts, freezes the objects that exist then
+    (:func:`gc.freeze`, so the loop's collections see only what the loop makes) and turns
+    the collector back on; on exit the frozen objects are given back to the collector.
+    A process whose objects are already frozen by its owner keeps them so.
+    """
+    enabled, ours = gc.isenabled(), []
+    gc.disable()
+
+    def loop_starts() -> None:
+        if not ours and not gc.get_freeze_count():
+            gc.freeze()
+            ours.append(True)
+        if enabled:
+            gc.enable()
+
+    try:
+        yield loop_starts
+    finally:
+        if ours:
+            gc.unfreeze()
+        if enabled:
+            gc.enable()
+
+
 class _Run:
     """One run directory being written (fresh or resumed)."""
 
@@ -473,28 +507,30 @@ def run_scene(scene: Scene | None, out_dir, *, resume: bool = False, quiet: bool
     if resume and not checkpoint.exists():
         older = " (checkpoint.pkl of an older version is not read)" if (out_dir / "checkpoint.pkl").exists() else ""
         raise RunError(f"cannot resume: no {checkpoint.name} in {out_dir}{older}")
-    run = _Run(scene, out_dir, resume=resume, quiet=quiet, debug_overlaps=debug_overlaps)
-    received: list[int] = []
+    with collector_spared() as loop_starts:
+        run = _Run(scene, out_dir, resume=resume, quiet=quiet, debug_overlaps=debug_overlaps)
+        received: list[int] = []
 
-    def handler(signum, _frame):
-        received.append(signum)
+        def handler(signum, _frame):
+            received.append(signum)
 
-    previous = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous[sig] = signal.signal(sig, handler)
+            except ValueError:  # not the main thread: no signal handling
+                pass
+
+        def stop_requested() -> bool:
+            return bool(received) or (_stop_requested is not None and _stop_requested(run.sim))
+
         try:
-            previous[sig] = signal.signal(sig, handler)
-        except ValueError:  # not the main thread: no signal handling
-            pass
-
-    def stop_requested() -> bool:
-        return bool(received) or (_stop_requested is not None and _stop_requested(run.sim))
-
-    try:
-        status = run.run(stop_requested, every_stop=_stop_requested is not None)
-        summary = run.write_results(status, *run.elapsed())
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
+            loop_starts()
+            status = run.run(stop_requested, every_stop=_stop_requested is not None)
+            summary = run.write_results(status, *run.elapsed())
+        finally:
+            for sig, old in previous.items():
+                signal.signal(sig, old)
     if not quiet and status == "interrupted":
         print(f"reference: interrupted at t = {run.sim.time:.6g}; continue with --resume",
               file=sys.stderr, flush=True)

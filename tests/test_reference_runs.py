@@ -200,6 +200,34 @@ def test_collapse_without_tc_stops_with_watchdog(restitution, tmp_path):
     assert (tmp_path / "checkpoint.npz").exists()
 
 
+def test_the_collector_is_given_back_as_it_was(tmp_path):
+    """run_scene turns the cyclic collector off for its set-up and freezes the set-up's objects
+    for its loop (engine.collector_spared); after a run, a failed run and a run in a process
+    whose owner froze its objects, the collector is as it was."""
+    import gc
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    reference_sim.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "a", quiet=True)
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    data = scene_dict(n=200, length=20.0, width=10.0, restitution=0.0, total=20.0,
+                      reference={"tc": 0.0, "watchdog_events": 20_000}, measure={"trajectory_interval": 0.0})
+    with pytest.raises(reference_sim.RunError, match="watchdog"):
+        reference_sim.run_scene(scene_from_dict(data), tmp_path / "b", quiet=True)
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    gc.freeze()  # the owner's freeze is kept
+    try:
+        frozen = gc.get_freeze_count()
+        reference_sim.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "c", quiet=True)
+        assert gc.isenabled() and gc.get_freeze_count() > 0.9 * frozen  # not given back (freed ones leave it)
+    finally:
+        gc.unfreeze()
+    gc.disable()  # a collector that was off stays off
+    try:
+        reference_sim.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "d", quiet=True)
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
 def test_resume_without_checkpoint_is_a_run_error(tmp_path):
     with pytest.raises(reference_sim.RunError, match="no checkpoint"):
         reference_sim.run_scene(None, tmp_path, resume=True)
