@@ -10,7 +10,7 @@ import pytest
 
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.scene import VALIDATE_TOLERANCES, SceneError, load_scene, scene_from_dict
-from granlmp.workflows.validate import PROFILES, SCALARS, TILTS, parse_tolerances
+from granlmp.workflows.validate import PROFILES, SCALARS, TILTS, _signed_pct, parse_tolerances
 
 SMALL = {"name": "small", "system": {"n_particles": 40, "length": 10.0, "width": 6.0, "restitution": 0.9}}
 
@@ -100,3 +100,10 @@ def test_validate_help_documents_the_exit_statuses():
     text = " ".join(res.stdout.split())
     for part in ("0 every quantity within", "1 any outside", "4 none outside, some unresolved", "--tolerance"):
         assert part in text
+
+
+def test_signed_percentages_give_a_rounded_zero_no_sign_of_its_own():
+    """A quantity against itself differs by round-off of either sign: both print +0.00%."""
+    assert _signed_pct(-1e-17, 0.0036) == _signed_pct(1e-17, 0.0036) == "+0.00% ± 0.36%"
+    assert _signed_pct(-0.0129) == "-1.29%" and _signed_pct(-0.00004) == "+0.00%"
+    assert _signed_pct(float("nan")) == ""

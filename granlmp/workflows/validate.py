@@ -337,7 +337,8 @@ def _signed_pct(v: float, err: float | None = None) -> str:
     """A fraction as a signed percentage ("+0.85%"), with its error ("± 0.44%"); empty for NaN."""
     if not math.isfinite(v):
         return ""
-    return f"{100 * v:+.2f}%" + ("" if err is None or not math.isfinite(err) else f" ± {100 * err:.2f}%")
+    cell = f"{100 * v:+.2f}%".replace("-0.00%", "+0.00%")  # a zero's round-off sign is not a result
+    return cell + ("" if err is None or not math.isfinite(err) else f" ± {100 * err:.2f}%")
 
 
 STATUS_WORDS = {0: "every quantity is within its tolerance", 1: "LAMMPS is outside the tolerance in at least one quantity",
