@@ -138,3 +138,20 @@ def test_no_package_module_is_over_600_lines():
     long = [f"{p.relative_to(REPO)}: {n}" for pkg in ("granlmp", "reference_sim", "analysis")
             for p in sorted((REPO / pkg).rglob("*.py")) if (n := len(p.read_text().splitlines())) > 600]
     assert not long, "\n".join(long)
+
+
+def test_the_readme_architecture_names_every_module():
+    """The README's architecture section stays true to the code: every module of the rooms
+    (not the thin bench_*.py launchers) is named there, as `name` in its room's row or by its
+    dotted path in the diagram."""
+    readme = (REPO / "README.md").read_text()
+    arch = readme[readme.index("## Architecture"):readme.index("## Tests")]
+    missing = []
+    for room in ("granlmp", "granlmp/lammps", "granlmp/workflows", "analysis", "reference_sim", "benchmarks"):
+        for path in sorted((REPO / room).glob("*.py")):
+            if path.stem.startswith(("__", "bench_")):
+                continue
+            dotted = ".".join((*room.split("/"), path.stem))
+            if f"`{path.stem}`" not in arch and f"`{path.stem} " not in arch and dotted not in arch:
+                missing.append(f"{room}/{path.name}")
+    assert not missing, f"modules the README's architecture section does not name: {missing}"
