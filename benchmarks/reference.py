@@ -724,13 +724,6 @@ def _print(title: str, r: dict) -> None:
           f"{r['collisions']:,} collisions in {r['wall_s']:.2f} s)", flush=True)
 
 
-def _floor_cell(r: dict) -> str:
-    """The floor and the run's fixed cost less it, or '-' for a report made before it was measured."""
-    if "numba_floor_s" not in r:
-        return "-"
-    return f"{r['numba_floor_s']:.2f} (the run's fixed cost {r['fixed_s'] - r['numba_floor_s']:+.2f} s beyond it)"
-
-
 def markdown_run_speed(report: dict) -> list[str]:
     """The table of a real run against its kernel (:func:`run_speed`), and each scene's breakdown."""
     su = report["start_up"]
@@ -753,7 +746,8 @@ def markdown_run_speed(report: dict) -> list[str]:
                      f"({r['run_collisions_per_cpu_s']:,.0f}) | {100 * r['run_over_kernel']:.0f}% "
                      f"({100 * r['run_over_kernel_cpu']:.0f}%) | {r['process_wall_s']:.2f} ({r['process_cpu_s']:.2f}) | "
                      f"{r['events_s']:.2f} ({r['events_cpu_s']:.2f}) | {r['fixed_s']:.2f} ({r['fixed_cpu_s']:.2f}) | "
-                     f"{_floor_cell(r)} |")
+                     f"{r['numba_floor_s']:.2f} (the run's fixed cost {r['fixed_s'] - r['numba_floor_s']:+.2f} s "
+                     "beyond it) |")
     lines += ["", "A minimal numba program: numpy and numba imported, one function loaded from numba's cache and "
               "called, a normal exit (`NUMBA_FLOOR_PROGRAM`), in a fresh process alternately with the runs: "
               "the fixed cost any process running numba-compiled code pays here."]

@@ -50,7 +50,6 @@ from granlmp.rundir import RunDir, write_json  # noqa: E402
 from granlmp.scene import Scene, load_scene  # noqa: E402
 
 from benchmarks import scale_doc  # noqa: E402
-from benchmarks.scale_doc import duration  # noqa: E402
 
 BASE_SCENE = SCENES_DIR / "fig5to9.toml"
 DEFAULT_OUT = Path("benchmarks/results/scale.json")
@@ -269,10 +268,10 @@ def markdown(results: dict) -> str:
     ext = ["| N | collisions | exact engine (CPU) | atom-steps | LAMMPS, 1 rank | LAMMPS, 2 ranks |",
            "| --- | --- | --- | --- | --- | --- |"]
     for e in d["extrapolated"]:
-        ext.append(f"| {e['n_particles']:,} | {e['collisions']:.3g} | {duration(e['reference_wall_s'])} "
-                   f"({duration(e['reference_cpu_s'])}) "
-                   f"| {e['atom_steps']:.3g} | {duration(e['lammps_1_rank_wall_s'])} "
-                   f"| {duration(e['lammps_2_ranks_wall_s'])} |")
+        ext.append(f"| {e['n_particles']:,} | {e['collisions']:.3g} | {scale_doc.duration(e['reference_wall_s'])} "
+                   f"({scale_doc.duration(e['reference_cpu_s'])}) "
+                   f"| {e['atom_steps']:.3g} | {scale_doc.duration(e['lammps_1_rank_wall_s'])} "
+                   f"| {scale_doc.duration(e['lammps_2_ranks_wall_s'])} |")
     scal = ["| N | speed-up, loop | speed-up, whole run | serial fraction (Amdahl), loop | whole run |",
             "| --- | --- | --- | --- | --- |"]
     for n, s in d["speedup_2_ranks"].items():
@@ -358,6 +357,7 @@ def _write(base: Scene, results: dict, out: Path, doc: Path) -> int:
     write_json(out, results)
     out.with_suffix(".md").write_text(markdown(results))
     doc.parent.mkdir(parents=True, exist_ok=True)
+    # the page from the JSON as written, so that a run and --rederive of it make the same page
     doc.write_text(doc_page(base, json.loads(out.read_text()), out))
     print(f"wrote {out}, {out.with_suffix('.md')} and {doc} (the measurement took {results['script_wall_s']:.0f} s)")
     return 0

@@ -121,20 +121,21 @@ def collector_spared():
     the collector back on; on exit the frozen objects are given back to the collector.
     A process whose objects are already frozen by its owner keeps them so.
     """
-    enabled, ours = gc.isenabled(), []
+    enabled, frozen = gc.isenabled(), False
     gc.disable()
 
     def loop_starts() -> None:
-        if not ours and not gc.get_freeze_count():
+        nonlocal frozen
+        if not frozen and not gc.get_freeze_count():
             gc.freeze()
-            ours.append(True)
+            frozen = True
         if enabled:
             gc.enable()
 
     try:
         yield loop_starts
     finally:
-        if ours:
+        if frozen:
             gc.unfreeze()
         if enabled:
             gc.enable()
