@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from analysis.ensemble import pareto_front
+from granlmp.analysis.stats.ensemble import pareto_front
 
 LABELS = {
     "density_ratio": r"$\rho/\rho_c$",
@@ -49,7 +49,7 @@ def plot_relative_difference(agreement, ax=None, **style):
     """One profile's agreement: D_i = (B - A)/A per bin with one standard error, the weighted
     mean D with its interval (a band) and the tolerance +-tau (dashed), in percent.
 
-    ``agreement`` is an :class:`analysis.agreement.Agreement` of a profile (``bins`` set).
+    ``agreement`` is an :class:`granlmp.analysis.stats.agreement.Agreement` of a profile (``bins`` set).
     Returns the Axes.
     """
     ax = _axes(ax)
@@ -75,7 +75,7 @@ def plot_relative_difference(agreement, ax=None, **style):
 def plot_scalar_agreements(agreements, ax=None):
     """Scalars' D with their intervals, one row each, the tolerance of each marked (|); in percent.
 
-    ``agreements``: a sequence of :class:`analysis.agreement.Agreement`.  Returns the Axes.
+    ``agreements``: a sequence of :class:`granlmp.analysis.stats.agreement.Agreement`.  Returns the Axes.
     """
     ax = _axes(ax)
     ax.axvline(0, color="0.5", lw=0.8)
@@ -171,7 +171,7 @@ def plot_tradeoff(wall_time, error, groups, labels, quantity: str = "density_rat
     markers : {group: marker}, optional
         Series drawn, in this order; default every group, in order of appearance.
 
-    The Pareto front (no cheaper run is more accurate, :func:`analysis.ensemble.pareto_front`)
+    The Pareto front (no cheaper run is more accurate, :func:`granlmp.analysis.stats.ensemble.pareto_front`)
     is drawn as a line.  Returns the Axes.
     """
     ax = _axes(ax)

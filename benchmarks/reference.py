@@ -52,7 +52,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from analysis.sampler import SceneSampler
+from granlmp.analysis.measure.sampler import SceneSampler
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.placement import initial_state
 from granlmp.rundir import RunDir

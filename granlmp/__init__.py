@@ -1,10 +1,23 @@
 """granlmp: a LAMMPS-backed validation toolkit for granular hydrodynamics in two dimensions.
 
-Importing granlmp does not import LAMMPS; the LAMMPS engine loads it on first use
-(:func:`granlmp.lammps.loader.load_lammps`).
+The Python API (README, "From Python"): :func:`load_scene`, :func:`run`, :func:`open_run`
+and :func:`validate`.  Names are loaded on first use, so importing granlmp (or
+``granlmp.analysis``) imports nothing else, LAMMPS least of all.
 """
 
-from granlmp.scene import Scene, SceneError, load_scene, scene_from_dict
+import importlib
 
 __version__ = "0.1.0"
-__all__ = ["Scene", "SceneError", "load_scene", "scene_from_dict", "__version__"]
+#: public name -> the module that defines it
+_EXPORTS = {
+    "Scene": "granlmp.scene", "SceneError": "granlmp.scene", "scene_from_dict": "granlmp.scene",
+    "load_scene": "granlmp.scene",
+    "GranlmpError": "granlmp.errors",
+}
+__all__ = [*_EXPORTS, "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'granlmp' has no attribute {name!r}")

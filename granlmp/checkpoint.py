@@ -14,7 +14,7 @@ code when loaded (a pickle does).  A checkpoint here is an uncompressed numpy
 
 The payload's checksum covers the tree and, in order, each array's name, dtype,
 shape and bytes.  A state is plain data only: str, int, float, bool, None, lists,
-dicts with str keys, numpy arrays of numbers (:mod:`analysis.state`); Python ints of
+dicts with str keys, numpy arrays of numbers (:mod:`granlmp.analysis.measure.state`); Python ints of
 any size are kept exactly by JSON.  The file is written to a temporary name and
 renamed into place, so a checkpoint is whole or absent.  :func:`read_checkpoint`
 refuses a file that is not such an archive, is truncated or corrupt, fails its
@@ -31,6 +31,8 @@ import math
 import os
 from pathlib import Path
 
+from granlmp.errors import InputError
+
 import numpy as np
 
 FORMAT = "granlmp checkpoint"
@@ -39,7 +41,7 @@ _ARRAY, _FLOAT = "__array__", "__float__"
 _SPECIAL = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint that cannot be used; ``str()`` is one line naming the file."""
 
 

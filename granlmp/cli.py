@@ -26,7 +26,7 @@ import sys
 import threading
 from pathlib import Path
 
-from analysis.closures import HydroError
+from granlmp.errors import GranlmpError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
 from granlmp.checkpoint import scene_digest
 from granlmp.rundir import HEARTBEAT_SECONDS, STOP_WITH_PARENT, PathError, RunDir, RunDirRefused, RunStopped
@@ -412,18 +412,13 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (SceneError, HydroError, PathError) as err:
-        print(f"granlmp: error: {err}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("granlmp: interrupted", file=sys.stderr)
         return 130
-    except RunStopped as err:
-        print(f"granlmp {args.command}: stopped: {err}", file=sys.stderr)
-        return 3
-    except RunDirRefused as err:
-        print(f"granlmp {args.command}: refused: {err}", file=sys.stderr)
-        return 3
+    except GranlmpError as err:  # the class says the exit status and the word before the line
+        where = "granlmp" if err.exit_status == 2 else f"granlmp {args.command}"
+        print(f"{where}: {err.label}: {err}", file=sys.stderr)
+        return err.exit_status
     except OSError as err:  # a path that cannot be written: read-only, permission, full disk
         where = f"{err.filename}: " if err.filename else ""
         print(f"granlmp {args.command}: error: {where}{err.strerror or err}", file=sys.stderr)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from granlmp.errors import InputError, RunDirRefused, RunStopped  # noqa: F401 (re-exported)
 from granlmp import __version__
 from granlmp.checkpoint import scene_digest
 from granlmp.paths import file_kind, read_regular_text
@@ -65,19 +66,7 @@ OWN_FILES = ("scene.toml", "summary.json", "profiles.csv", "timeseries.csv", "ve
 MAX_CSV_BYTES = 1 << 30
 
 
-class RunStopped(RuntimeError):
-    """A run that cannot go on (an engine's stop: watchdog, LAMMPS error, lost atoms,
-    unreadable checkpoint); ``str(err)`` is one line naming the cause.  Each engine
-    raises its own subclass; the command line exits 3 on any of them."""
-
-
-class RunDirRefused(RuntimeError):
-    """A run directory that cannot take this run now: locked by a live run, holding
-    another run or files granlmp did not write, or not resumable.  ``str(err)`` is one
-    line naming the directory; the command line exits 3."""
-
-
-class PathError(ValueError):
+class PathError(InputError):
     """An input or output path that cannot be used: a run file that is not what the
     contract says (empty, binary, truncated, non-numeric), or an output that is not a
     regular file.  ``str(err)`` is one line naming the path; the command line exits 2."""
@@ -194,7 +183,7 @@ class RunDir:
 
     def write_summary(self, summary: dict, steady_state: dict | None = None) -> None:
         """summary.json, with the engine's steady-state verdict of the sampling window
-        (the keys of :func:`analysis.steady.steady_state_fields`) merged in."""
+        (the keys of :func:`granlmp.analysis.stats.steady.steady_state_fields`) merged in."""
         missing = [k for k in SUMMARY_KEYS if k not in summary]
         if missing:
             raise ValueError(f"summary lacks keys {missing}")

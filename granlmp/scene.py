@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from granlmp.errors import InputError
 from granlmp.lattice import lattice_capacity
 from granlmp.paths import read_regular_text
 
@@ -64,7 +65,7 @@ NORMAL_MODELS = ("hooke", "hertz")
 PLACEMENTS = ("auto", "random", "lattice")
 
 
-class SceneError(ValueError):
+class SceneError(InputError):
     """A scene that cannot be run, with the file, the key and the allowed range.
 
     ``str(err)`` is the one line the command line prints.

@@ -287,7 +287,7 @@ def end_flight(i, t, rx, ry, fl_t0, fl_x0, fl_y0, buf_x, buf_len, buf_t, cnt, pr
 def add_stress(xa, xb, transfer, stress, bin_width):
     """Collisional momentum transfer J |n_x| across the planes between two centres, per bin.
 
-    Bin k gets transfer * overlap([xa, xb], bin k) (see analysis.stress).
+    Bin k gets transfer * overlap([xa, xb], bin k) (see granlmp.analysis.measure.stress).
     """
     lo = min(xa, xb)
     hi = max(xa, xb)

@@ -29,11 +29,12 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from analysis.frames import Frame
-from analysis.blocks import NotComputedError
-from analysis.sampler import SceneSampler
-from analysis.state import StateError, read_fields, read_state
-from analysis.steady import steady_state_fields
+from granlmp.analysis.measure.frames import Frame
+from granlmp.analysis.stats.block_sums import NotComputedError
+from granlmp.analysis.measure.sampler import SceneSampler
+from granlmp.analysis.measure.state import StateError, read_fields, read_state
+from granlmp.analysis.stats.steady import steady_state_fields
+from granlmp.errors import RunError
 from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, write_checkpoint
 from granlmp.placement import initial_state
 from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter
@@ -61,10 +62,6 @@ CHECKPOINT_MIN_SECONDS = 2.0
 CHUNK_SECONDS = 0.2
 #: the walls' cumulative momentum counters, in the order of the sampler's WallObservable
 WALL_MOMENTA = ("momentum_far_wall", "momentum_far_wall_mid", "momentum_side_walls")
-
-
-class RunError(RunStopped):
-    """A run that cannot go on (watchdog stop, unreadable checkpoint); ``str()`` is one line."""
 
 
 # ----- stops -------------------------------------------------------------------

@@ -3,7 +3,7 @@
 :func:`run_stops` advances the kernel (:func:`reference_sim.core.advance`) from one stop of
 the schedule to the next and does, without returning to the interpreter, what most stops
 ask for: a time-series row (into a buffer) and a sample.  A sample bins the disks, at their
-positions at the stop's time, into the sums that :class:`analysis.sampler.SceneSampler`'s
+positions at the stop's time, into the sums that :class:`granlmp.analysis.measure.sampler.SceneSampler`'s
 observables add for a frame, straight into the sums of the frame's block: the profiles, the
 velocity histograms and their moments, the bulk, and the collisional transfer since the
 last sample; it also writes one row of the per-sample series (the bulk's disks and v^2, the
@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from analysis.state import read_state, state_array
+from granlmp.analysis.measure.state import read_state, state_array
 from reference_sim import core
 from reference_sim.core import jit
 
@@ -70,13 +70,13 @@ def clamp(i, n):
 
 @jit
 def block_of(t, sp, si):
-    """Block of time t: ceil((t - t0) / block_time - 1e-9) - 1, as analysis.blocks does, in [0, blocks)."""
+    """Block of time t: ceil((t - t0) / block_time - 1e-9) - 1, as granlmp.analysis.stats.block_sums does, in [0, blocks)."""
     return clamp(math.ceil((t - sp[S_T0]) / sp[S_BLOCK_TIME] - 1e-9) - 1, si[J_BLOCKS])
 
 
 @jit
 def bin_of(x, sp, si):
-    """Profile bin of x: floor(x bins / L), clipped, as analysis.blocks.bin_index."""
+    """Profile bin of x: floor(x bins / L), clipped, as granlmp.analysis.stats.block_sums.bin_index."""
     return clamp(int(math.floor(x * sp[S_BIN_SCALE])), si[J_BINS])
 
 
@@ -279,7 +279,7 @@ class StopLoop:
     Parameters
     ----------
     sim : reference_sim.simulation.Simulation
-    sampler : analysis.sampler.SceneSampler
+    sampler : granlmp.analysis.measure.sampler.SceneSampler
         Of the scene; its observables' settings (bins, slabs, velocity edges, blocks) are
         the ones binned here.
     times, flags : ndarray, shape (S,)

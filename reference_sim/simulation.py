@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-from analysis.state import StateError, read_state, state_array
+from granlmp.analysis.measure.state import StateError, read_state, state_array
 from granlmp.placement import STREAM_ENGINE, rng_streams
 from granlmp.scene import HEATED_WALL_KINDS, Scene
 from reference_sim import core
@@ -313,7 +313,7 @@ class Simulation:
 
     # ----- checkpoint ---------------------------------------------------------
     def snapshot(self) -> dict:
-        """Everything needed to continue exactly, as plain data (:mod:`analysis.state`).
+        """Everything needed to continue exactly, as plain data (:mod:`granlmp.analysis.measure.state`).
 
         ``version``; ``arrays``: the kernels' arrays by name (the flight buffers, flushed
         before a checkpoint, are left out); ``rng_state``: the engine generator's

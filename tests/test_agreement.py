@@ -1,4 +1,4 @@
-"""The equivalence verdicts of analysis.agreement on synthetic runs with known offsets.
+"""The equivalence verdicts of granlmp.analysis.stats.agreement on synthetic runs with known offsets.
 
 Each engine's runs are independent normal draws (a per-run value with a known spread),
 so the true relative difference D is known and the interval's coverage can be counted.
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis.agreement import (CONFIDENCE, compare_profile_runs, compare_scalar_runs, effort_to_resolve,
+from granlmp.analysis.stats.agreement import (CONFIDENCE, compare_profile_runs, compare_scalar_runs, effort_to_resolve,
                                 error_coverage, exit_status, verdict)
 
 

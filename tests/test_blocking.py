@@ -1,4 +1,4 @@
-"""Blocking analysis (analysis.blocking) against series whose error of the mean is known exactly."""
+"""Blocking analysis (granlmp.analysis.stats.correlated) against series whose error of the mean is known exactly."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from analysis.blocking import Blocking, combine
+from granlmp.analysis.stats.correlated import Blocking, combine
 
 
 def ar1(phi, n, seed, mean=0.0):

@@ -74,7 +74,7 @@ def test_check_prints_resolved_scene(capsys):
 
 
 def test_import_granlmp_does_not_import_lammps():
-    code = "import sys, granlmp, granlmp.cli, granlmp.scene, analysis.observables; " \
+    code = "import sys, granlmp, granlmp.cli, granlmp.scene, granlmp.analysis.measure.observables; " \
            "print('lammps' in sys.modules)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and res.stdout.strip() == "False"

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from analysis.compare import compare_quantity, compare_scalar, cross_check, energy_balance
+from granlmp.analysis.stats.compare import compare_quantity, compare_scalar, cross_check, energy_balance
 
 
 def synthetic_profiles(rng, shift=0.0, bins=30, blocks=20, sigma=0.05):

@@ -20,8 +20,8 @@ import json
 import numpy as np
 import pytest
 
-from analysis.compare import energy_balance
-from analysis.stress import momentum_balance
+from granlmp.analysis.stats.compare import energy_balance
+from granlmp.analysis.measure.stress import momentum_balance
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.rundir import RunDir
 from granlmp.scene import load_scene

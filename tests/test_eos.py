@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import eos
+from granlmp.analysis.theory import eos
 
 
 def _series(fn, order=4):

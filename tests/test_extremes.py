@@ -3,7 +3,7 @@
 Rows: restitution r = 1, 0.999, 0.9, 0.5, 0; area fraction 0.001 ... 0.85 (and the
 refusals above what the lattice start reaches, and of a random start above 0.45);
 N = 1, 2, 10^4; boxes 5 x 5, 1330 x 88, 20 x 2000.  Each cell is run for each engine that
-can take it (reference: event-driven, LAMMPS: soft spheres) and for ``analysis.hydro.solve``
+can take it (reference: event-driven, LAMMPS: soft spheres) and for ``granlmp.analysis.theory.hydro.solve``
 at the matching N, W, L, r.  A cell either completes with its invariants checked or fails
 with a specific one-line message and exit status (2 bad input, 3 a stopped or refused run),
 never a hang (every run is a subprocess with a timeout), a NaN in an output file or a
@@ -167,7 +167,7 @@ def check_no_nan_files(out: Path) -> None:
 
 def check_run_dir(out: Path, scene, engine: str, steady: bool) -> dict:
     """The invariants of the module docstring; returns the measured numbers for the report."""
-    from analysis.compare import energy_balance
+    from granlmp.analysis.stats.compare import energy_balance
     from granlmp.rundir import RunDir
     summary = _no_nan_json((out / "summary.json").read_text())
     assert summary["status"] == "complete", summary.get("stop_reason")
@@ -238,7 +238,7 @@ class _Alarm(Exception):
 
 
 def _solve_with_timeout(seconds, *args):
-    from analysis.hydro import solve
+    from granlmp.analysis.theory.hydro import solve
 
     def handler(signum, frame):
         raise _Alarm()
@@ -267,12 +267,12 @@ def test_extreme_cell(cid, engine, tmp_path):
 
     if engine == "hydro":
         s = data["system"]
-        from analysis.closures import HydroError
+        from granlmp.analysis.theory.closures import HydroError
         try:
             t0 = time.monotonic()
             sol = _solve_with_timeout(60, s["n_particles"], s["width"], s["length"], s["restitution"])
         except _Alarm:
-            pytest.fail("analysis.hydro.solve hung (> 60 s)")
+            pytest.fail("granlmp.analysis.theory.hydro.solve hung (> 60 s)")
         except HydroError as err:
             msg = str(err)
             assert msg and "\n" not in msg and "nan" not in msg.lower()

@@ -7,8 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from analysis import fits, hydro
-from analysis.constants import close_packing_density
+from granlmp.analysis.fitting import fits
+
+from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory.constants import close_packing_density
 from granlmp.workflows import commands
 
 RHO_C = close_packing_density()
@@ -26,7 +28,7 @@ def test_paper_prefactors_give_paper_constants():
     assert gamma == pytest.approx(2.2472)
     alpha, _ = fits.alpha_from_dilute_prefactor(0.542, 2.26)
     assert alpha == pytest.approx(1.67, abs=5e-3)
-    # and the inverse relations of analysis.hydro
+    # and the inverse relations of granlmp.analysis.theory.hydro
     assert float(hydro.dense_decay_length(0.9, gamma)) * math.sqrt(1 - 0.81) == pytest.approx(1.06)
     assert float(hydro.dilute_decay_length(0.9, 2.26, alpha)) * math.sqrt(0.19) == pytest.approx(0.542)
 

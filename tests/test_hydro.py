@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from analysis import closures, hydro
-from analysis.closures import HydroError
-from analysis.constants import close_packing_density
-from analysis.hydro import solve
+from granlmp.analysis.theory import closures
+
+from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory.closures import HydroError
+from granlmp.analysis.theory.constants import close_packing_density
+from granlmp.analysis.theory.hydro import solve
 
 RHO_C = close_packing_density()
 

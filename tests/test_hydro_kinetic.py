@@ -1,23 +1,25 @@
-"""The Enskog closure (analysis.kinetic): limits and a finite profile."""
+"""The Enskog closure (granlmp.analysis.theory.enskog): limits and a finite profile."""
 
 import math
 
 import numpy as np
 import pytest
 
-from analysis import hydro, kinetic
-from analysis.closures import HydroError
-from analysis.eos import henderson_compressibility
+from granlmp.analysis.theory import hydro
+
+from granlmp.analysis.theory import enskog
+from granlmp.analysis.theory.closures import HydroError
+from granlmp.analysis.theory.eos import henderson_compressibility
 
 
 def test_dilute_elastic_limits():
     """kappa_0 = (2/sigma) sqrt(T/pi) for disks; kappa/kappa_0 -> 1; zeta = 0 at r = 1; Z -> Henderson."""
-    assert kinetic.dilute_conductivity(4.0) == pytest.approx(2 * math.sqrt(4 / math.pi))
-    assert kinetic.conductivity_factor(1e-9) == pytest.approx(1.0, abs=1e-8)
-    assert kinetic.thermal_conductivity(1e-9, 1.0) == pytest.approx(2 / math.sqrt(math.pi), rel=1e-8)
-    assert kinetic.cooling_rate(0.3, 1.0, 1.0) == 0.0
+    assert enskog.dilute_conductivity(4.0) == pytest.approx(2 * math.sqrt(4 / math.pi))
+    assert enskog.conductivity_factor(1e-9) == pytest.approx(1.0, abs=1e-8)
+    assert enskog.thermal_conductivity(1e-9, 1.0) == pytest.approx(2 / math.sqrt(math.pi), rel=1e-8)
+    assert enskog.cooling_rate(0.3, 1.0, 1.0) == 0.0
     phi = np.linspace(0.01, 0.7, 8)
-    np.testing.assert_allclose(kinetic.enskog_compressibility(phi, 1.0), henderson_compressibility(phi), rtol=1e-12)
+    np.testing.assert_allclose(enskog.enskog_compressibility(phi, 1.0), henderson_compressibility(phi), rtol=1e-12)
 
 
 def test_cooling_rate_matches_energy_loss_of_maxwellian_pairs():
@@ -27,9 +29,9 @@ def test_cooling_rate_matches_energy_loss_of_maxwellian_pairs():
     mean_g3 = np.mean(np.linalg.norm(g, axis=1) ** 3)
     assert mean_g3 == pytest.approx(6 * math.sqrt(math.pi), rel=1e-2)
     n, r = 0.2, 0.8
-    chi = float(kinetic.contact_value(math.pi * n / 4))
+    chi = float(enskog.contact_value(math.pi * n / 4))
     loss = n * n * chi / 2 * (4 / 3) * 6 * math.sqrt(math.pi) * (1 - r * r) / 4
-    assert kinetic.cooling_rate(n, 1.0, r) * n == pytest.approx(loss, rel=1e-12)
+    assert enskog.cooling_rate(n, 1.0, r) * n == pytest.approx(loss, rel=1e-12)
 
 
 def test_enskog_profile_is_finite_and_normalised():
@@ -54,7 +56,7 @@ def test_enskog_dilute_limit_is_paper_with_gamma_alpha2_16_over_pi():
     b = hydro.solve(200, 200.0, 800.0, r, gamma, alpha)
     span = b.z_heated_wall - b.z_far_wall
     np.testing.assert_allclose(a.z - a.z_far_wall, b.z - b.z_far_wall, atol=0.01 * span)
-    assert float(kinetic.enskog_dilute_decay_length(r)) == pytest.approx(
+    assert float(enskog.enskog_dilute_decay_length(r)) == pytest.approx(
         float(hydro.dilute_decay_length(r, gamma, alpha)), rel=1e-12)
 
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from analysis.frames import frames_from_lammps_dump
+from granlmp.analysis.measure.frames import frames_from_lammps_dump
 from granlmp.lammps.analyse import analyse_dump, main
 from granlmp.lammps import run_scene, time_step
 from granlmp.rundir import RunDir

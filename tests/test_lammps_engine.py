@@ -300,7 +300,7 @@ def test_engine_tallies_equal_continuous_bare_dump(tmp_path):
     assert summary["wall_hits_sampled"] == tally.heated_hits
     assert summary["pressure_far_wall"] * 10.0 * 20.0 == pytest.approx(tally.impulse_far, rel=1e-9)
     assert summary["pressure_side_walls"] * 10.0 * 80.0 == pytest.approx(tally.impulse_side, rel=1e-9)
-    # the summary's pressures are the sampler's (analysis.walls.WallObservable): momentum over
+    # the summary's pressures are the sampler's (granlmp.analysis.measure.walls.WallObservable): momentum over
     # span x sampling time, the far wall's middle half spanning W/2
     assert summary["pressure_far_wall_mid"] * 10.0 * 10.0 == pytest.approx(tally.impulse_far_mid, rel=1e-9)
     assert 0 < tally.impulse_far_mid < tally.impulse_far

@@ -176,7 +176,7 @@ def test_flight_tracker_state_round_trip():
     steps, ids, xy = np.array([3, 4]), np.array([2, 4]), rng.random((2, 2))
     for a, b in zip(tracker.update(steps, ids, xy), copy.update(steps, ids, xy)):
         assert np.array_equal(a, b) and len(a) == 2
-    from analysis.state import StateError
+    from granlmp.analysis.measure.state import StateError
     bad = tracker.state()
     bad["last"] = bad["last"][:-1]
     with pytest.raises(StateError, match="'last' has shape"):

@@ -5,15 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from analysis.blocking import Blocking
-from analysis.blocks import BlockAccumulator, NotComputedError, ratio_and_error
-from analysis.constants import RHO_CLOSE
-from analysis.frames import Frame
-from analysis.observables import (FlightObservable, ProfileObservable, VelocityHistogramObservable,
+from granlmp.analysis.stats.correlated import Blocking
+from granlmp.analysis.stats.block_sums import BlockAccumulator, NotComputedError, ratio_and_error
+from granlmp.analysis.theory.constants import RHO_CLOSE
+from granlmp.analysis.measure.frames import Frame
+from granlmp.analysis.measure.observables import (FlightObservable, ProfileObservable, VelocityHistogramObservable,
                                   pressure_pressgen)
-from analysis.state import StateError
-from analysis.stress import CollisionalStressObservable
-from analysis.walls import BulkObservable, WallObservable
+from granlmp.analysis.measure.state import StateError
+from granlmp.analysis.measure.stress import CollisionalStressObservable
+from granlmp.analysis.measure.walls import BulkObservable, WallObservable
 
 L, W = 20.0, 10.0
 
@@ -256,7 +256,7 @@ def _feed_sampler(sampler, seed, t0):
 
 
 def _sampler(make_scene, tag):
-    from analysis.sampler import SceneSampler
+    from granlmp.analysis.measure.sampler import SceneSampler
     scene = make_scene(length=L, width=W, n_particles=120, measure__bins=10, run__blocks=4,
                        run__sampling_time=48.0)
     return SceneSampler.for_scene(scene, tag=tag)
@@ -468,7 +468,7 @@ def test_update_binned_of_a_block_equals_the_updates_of_its_frames():
 def test_the_written_chi_square_quantiles_are_scipys():
     from scipy import stats
 
-    from analysis.blocking import ALPHA, CHI2_QUANTILES, chi2_quantile
+    from granlmp.analysis.stats.correlated import ALPHA, CHI2_QUANTILES, chi2_quantile
     assert len(CHI2_QUANTILES) == 64
     for df, q in enumerate(CHI2_QUANTILES, start=1):
         assert q == float(stats.chi2.ppf(1.0 - ALPHA, df)), df  # bit for bit

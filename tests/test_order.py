@@ -1,11 +1,11 @@
-"""Bond-orientational order (analysis.order): exact values on lattices, symmetry, and the profile."""
+"""Bond-orientational order (granlmp.analysis.measure.order): exact values on lattices, symmetry, and the profile."""
 
 import math
 
 import numpy as np
 import pytest
 
-from analysis.order import local_psi6, psi6_profile
+from granlmp.analysis.measure.order import local_psi6, psi6_profile
 
 
 def _lattice(nx=16, ny=16, a=1.05, angle=0.0, origin=(2.0, 2.0)):

@@ -112,7 +112,7 @@ def test_equilibrium_profiles_are_flat(tmp_path):
 
 
 def test_run_errors_of_z_and_wall_pressure_match_the_scatter_over_seeds(tmp_path):
-    # The summary's Z = P_far,mid / (rho T) and its blocking error (analysis.blocking), over
+    # The summary's Z = P_far,mid / (rho T) and its blocking error (granlmp.analysis.stats.correlated), over
     # 16 independent runs of a small box (115 disks, area fraction 0.1, whose kinetic
     # energy wanders over ~100 time units): the runs' scatter must be what their error bars
     # say.  The standard deviation of 16 values scatters by 1/sqrt(30) = 18%, so the ratio

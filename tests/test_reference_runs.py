@@ -269,5 +269,5 @@ def test_granlmp_run_imports_no_workflow_fit_or_plot(tmp_path):
                          timeout=300, check=True)
     loaded = set(out.stdout.split())
     assert "reference_sim.sampling" in loaded and (tmp_path / "run" / "summary.json").exists()
-    for name in ("granlmp.workflows", "analysis.fits", "scipy.stats", "scipy.optimize", "matplotlib", "MDAnalysis"):
+    for name in ("granlmp.workflows", "granlmp.analysis.fitting.fits", "scipy.stats", "scipy.optimize", "matplotlib", "MDAnalysis"):
         assert name not in loaded, name

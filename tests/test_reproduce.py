@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from analysis.constants import RHO_CLOSE
+from granlmp.analysis.theory.constants import RHO_CLOSE
 from granlmp.workflows.reproduce import plan
 from granlmp.workflows.report import write_reproduction_report
 from granlmp.workflows.runner import run_tasks

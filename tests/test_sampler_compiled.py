@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import reference_sim
-from analysis.frames import Frame
-from analysis.sampler import SceneSampler
+from granlmp.analysis.measure.frames import Frame
+from granlmp.analysis.measure.sampler import SceneSampler
 from granlmp.checkpoint import read_checkpoint, scene_digest, write_checkpoint
 from granlmp.placement import initial_state
 from granlmp.rundir import RunDir, TimeseriesWriter

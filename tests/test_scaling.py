@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from analysis import scaling
+from granlmp.analysis.measure import scaling
 
 
 def _maxwell_hist(temps, counts=200_000, seed=0, v_max=8.0, bins=80):

@@ -203,7 +203,7 @@ def test_lattice_capacity_counts_the_sites_without_building_them(length, width):
 
 
 def test_the_contract_copy_of_the_close_packing_density_equals_the_analysis_one():
-    from analysis.constants import RHO_CLOSE as rho_close_analysis
+    from granlmp.analysis.theory.constants import RHO_CLOSE as rho_close_analysis
     assert RHO_CLOSE == rho_close_analysis
 
 

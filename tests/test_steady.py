@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from analysis.steady import steady_state
+from granlmp.analysis.stats.steady import steady_state
 
 
 def _series(transient_amplitude=0.0, tau=200.0, seed=0):

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from analysis.frames import Frame
-from analysis.sampler import SceneSampler
-from analysis.stress import segment_bin_overlap
+from granlmp.analysis.measure.frames import Frame
+from granlmp.analysis.measure.sampler import SceneSampler
+from granlmp.analysis.measure.stress import segment_bin_overlap
 
 
 def test_segment_overlap_with_bins():

@@ -1,11 +1,11 @@
-"""analysis.systematics on a synthetic extraction with a known answer."""
+"""granlmp.analysis.stats.systematics on a synthetic extraction with a known answer."""
 
 import math
 
 import numpy as np
 import pytest
 
-from analysis.systematics import SystematicsError, distance, extract
+from granlmp.analysis.stats.systematics import SystematicsError, distance, extract
 
 
 def test_half_range_and_distance():

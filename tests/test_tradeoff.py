@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from analysis.ensemble import Ensemble, pareto_front, profile_errors, wall_time_for_error
+from granlmp.analysis.stats.ensemble import Ensemble, pareto_front, profile_errors, wall_time_for_error
 from granlmp.scene import SceneError
 from granlmp.workflows.tradeoff_grid import parse_settings
 

@@ -1,4 +1,4 @@
-"""The Garzo-Dufty closure (analysis.transport): limits, the published d = 3 forms, the
+"""The Garzo-Dufty closure (granlmp.analysis.theory.garzo_dufty): limits, the published d = 3 forms, the
 collisional-transfer projections recomputed, the constant-pressure heat flux, and solves."""
 
 import math
@@ -8,9 +8,11 @@ import pytest
 from numpy.polynomial.hermite_e import hermegauss
 from scipy.optimize import brentq
 
-from analysis import hydro, kinetic
-from analysis.constants import close_packing_density
-from analysis.transport import (GarzoDuftyClosure, fourth_cumulant, garzo_dufty_coefficients,
+from granlmp.analysis.theory import hydro
+
+from granlmp.analysis.theory import enskog
+from granlmp.analysis.theory.constants import close_packing_density
+from granlmp.analysis.theory.garzo_dufty import (GarzoDuftyClosure, fourth_cumulant, garzo_dufty_coefficients,
                                 transport_coefficients)
 
 ALPHAS = (0.99, 0.95, 0.9, 0.8, 0.6, 0.3)
@@ -19,14 +21,14 @@ ALPHAS = (0.99, 0.95, 0.9, 0.8, 0.6, 0.3)
 def test_reduces_to_enskog_at_r_equal_one():
     eps = np.geomspace(1e-6, 50.0, 40)
     gd = GarzoDuftyClosure(1.0).flux_coefficients(eps)
-    en = kinetic.EnskogClosure(1.0).flux_coefficients(eps)
+    en = enskog.EnskogClosure(1.0).flux_coefficients(eps)
     np.testing.assert_allclose(gd[0], en[0], rtol=1e-13, atol=0)
     np.testing.assert_allclose(gd[1], en[1], rtol=0, atol=0)  # both (1 - r^2) = 0
     phi = np.linspace(1e-6, 0.85, 30)
     tc = garzo_dufty_coefficients(phi, 1.0)
-    np.testing.assert_allclose(tc.conductivity, kinetic.conductivity_factor(phi), rtol=1e-13)
+    np.testing.assert_allclose(tc.conductivity, enskog.conductivity_factor(phi), rtol=1e-13)
     np.testing.assert_array_equal(tc.dufour, 0.0)
-    np.testing.assert_allclose(tc.pressure, kinetic.enskog_compressibility(phi, 1.0), rtol=1e-15)
+    np.testing.assert_allclose(tc.pressure, enskog.enskog_compressibility(phi, 1.0), rtol=1e-15)
 
 
 def _dilute_d2(alpha):
@@ -157,10 +159,10 @@ def test_effective_conductivity_at_constant_pressure(alpha):
     rho_c = close_packing_density()
     for phi in (0.05, 0.4, 0.7):
         n0 = 4 * phi / math.pi
-        pressure = n0 * kinetic.enskog_compressibility(phi, alpha)
+        pressure = n0 * enskog.enskog_compressibility(phi, alpha)
 
         def density_at(temperature):
-            return brentq(lambda n: n * temperature * kinetic.enskog_compressibility(math.pi * n / 4, alpha)
+            return brentq(lambda n: n * temperature * enskog.enskog_compressibility(math.pi * n / 4, alpha)
                           - pressure, 1e-9, rho_c * 0.9999, xtol=1e-15, rtol=1e-15)
 
         h = 1e-5

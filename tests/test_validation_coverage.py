@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from analysis.agreement import error_coverage
+from granlmp.analysis.stats.agreement import error_coverage
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.scene import VALIDATE_TOLERANCES, load_scene
 from granlmp.workflows.runner import RunTask, run_tasks

@@ -7,8 +7,8 @@ how a direct ``lmp`` run is analysed, under any launcher: the command of the eng
 before ``lmp``) writes the dump into the run directory (docs/cluster.md).
 
 Frames are streamed from the dump through MDAnalysis
-(:func:`analysis.frames.frames_from_lammps_dump`) into the same
-:class:`analysis.sampler.SceneSampler` the engines use, at the sample
+(:func:`granlmp.analysis.measure.frames.frames_from_lammps_dump`) into the same
+:class:`granlmp.analysis.measure.sampler.SceneSampler` the engines use, at the sample
 times of the scene's sampling window (t = equilibration_time + k
 sample_interval, k = 1..n_samples); frames at other times are skipped.
 Writes ``profiles.csv`` and ``velocity_hist.npz`` (mean_free_path is empty:
@@ -21,8 +21,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from analysis.frames import frames_from_lammps_dump
-from analysis.sampler import SceneSampler
+from granlmp.analysis.measure.frames import frames_from_lammps_dump
+from granlmp.analysis.measure.sampler import SceneSampler
 from granlmp.lammps.contact import time_step
 from granlmp.lammps.inputs import TRAJECTORY_NAME
 from granlmp.rundir import RunDir

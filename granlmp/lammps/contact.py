@@ -14,7 +14,7 @@ import math
 from dataclasses import dataclass
 
 from granlmp.lammps.loader import load_lammps
-from granlmp.rundir import RunStopped
+from granlmp.errors import RunError  # noqa: F401 (the engine's stop)
 from granlmp.scene import Scene
 
 #: Relative speed, in units of sqrt(T_w), at which the hertz contact time and the
@@ -28,10 +28,6 @@ CONTACT_SPEED = 6.0
 MIN_STEPS_PER_CONTACT = 5.0
 #: Largest overlap allowed, as a fraction of d.
 MAX_OVERLAP = 0.10
-
-
-class RunError(RunStopped):
-    """A LAMMPS run that cannot go on; ``str(err)`` names the cause and the scene key to change."""
 
 
 def contact_time(model: str, stiffness: float, relative_speed: float) -> float:

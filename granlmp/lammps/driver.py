@@ -3,7 +3,7 @@
 :func:`drive` runs :class:`_Run` on every rank (all ranks under mpiexec drive the same
 LAMMPS instance through ``inputs/lammps/heated_box.in``).  After each sample interval
 rank 0 extracts the frame in-process into the engine-agnostic
-:class:`analysis.sampler.SceneSampler`, takes the interval's wall tallies and flights and
+:class:`granlmp.analysis.measure.sampler.SceneSampler`, takes the interval's wall tallies and flights and
 writes a timeseries row; at the end it writes the profiles, histograms and summary.json.
 
 What is measured follows the scene: with ``measure.mean_free_path`` the walls and the
@@ -46,9 +46,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.frames import Frame
-from analysis.sampler import SceneSampler
-from analysis.steady import steady_state_fields
+from granlmp.analysis.measure.frames import Frame
+from granlmp.analysis.measure.sampler import SceneSampler
+from granlmp.analysis.stats.steady import steady_state_fields
 from granlmp.checkpoint import scene_digest, write_checkpoint
 from granlmp.lammps.contact import MAX_OVERLAP, RunError, time_step
 from granlmp.lammps.events import (FlightTracker, WallTally, read_events, read_stress, read_virial,

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.state import read_state, state_array
+from granlmp.analysis.measure.state import read_state, state_array
 from granlmp.lammps.contact import RunError
 
 #: |B - A| above this is a wall reflection (A = B to rounding, ~1e-16 |v|, otherwise).

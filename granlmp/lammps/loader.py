@@ -23,6 +23,8 @@ import shutil
 import sys
 from pathlib import Path
 
+from granlmp.errors import RunFailure
+
 INSTALL_HINT = "pip install 'lammps[mpi]>=2025.7.22.4.0'"
 #: Environment variable: the libmpi.so.12 to preload instead of the mpich wheel's (a path, or ``system``).
 MPI_LIBRARY_ENV = "GRANLMP_MPI_LIBRARY"
@@ -33,7 +35,7 @@ _module = None
 _world: tuple[int, int] | None = None
 
 
-class LammpsUnavailable(ImportError):
+class LammpsUnavailable(RunFailure, ImportError):
     """LAMMPS or its GRANULAR package is missing; the message says how to install it."""
 
 

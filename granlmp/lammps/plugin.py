@@ -40,6 +40,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from granlmp.errors import RunFailure
 from granlmp.paths import LAMMPS_INPUTS
 
 SOURCE = LAMMPS_INPUTS / "fix_wall_tally.cpp"
@@ -54,7 +55,7 @@ FALLBACK_COST = ("the wall tallies come from the per-step event dump and P_xx fr
 _registered: dict[str, ctypes.CDLL] = {}
 
 
-class PluginUnavailable(RuntimeError):
+class PluginUnavailable(RunFailure):
     """The wall-tally plugin cannot be built here; the message says why, in one line."""
 
 

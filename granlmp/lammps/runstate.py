@@ -16,8 +16,8 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from analysis.sampler import SceneSampler
-from analysis.state import StateError, read_fields, read_state
+from granlmp.analysis.measure.sampler import SceneSampler
+from granlmp.analysis.measure.state import StateError, read_fields, read_state
 from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest
 from granlmp.lammps.contact import RunError
 from granlmp.lammps.events import FlightTracker

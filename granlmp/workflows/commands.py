@@ -3,7 +3,7 @@
 :mod:`granlmp.cli` wires them: ``add_solve_arguments(parser)`` /
 ``add_fit_arguments(parser)`` add the arguments to a subparser, and
 ``solve_main(args)`` / ``fit_main(args)`` take the parsed Namespace and return an
-exit code.  Bad input raises :class:`analysis.closures.HydroError` (one line naming
+exit code.  Bad input raises :class:`granlmp.analysis.theory.closures.HydroError` (one line naming
 the parameter and its allowed range); the CLI prints it and exits 2.
 """
 
@@ -15,9 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import fits, hydro
-from analysis.closures import HydroError
-from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
+from granlmp.analysis.fitting import fits
+
+from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory.closures import HydroError
+from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
 from granlmp.checkpoint import scene_digest
 from granlmp.rundir import PathError, RunDir, check_output_path, write_json, write_text
 from granlmp.workflows.rundata import run_profile
@@ -39,7 +41,7 @@ def add_solve_arguments(parser) -> None:
     parser.add_argument("--gamma", type=float, default=GAMMA_PAPER, help="the paper's gamma (2.26)")
     parser.add_argument("--alpha", type=float, default=ALPHA_PAPER, help="the paper's alpha (1.15)")
     parser.add_argument("--closure", choices=hydro.CLOSURES, default="paper",
-                        help="paper: eq. zgen; enskog: Enskog kinetic theory (analysis.kinetic)")
+                        help="paper: eq. zgen; enskog: Enskog kinetic theory (granlmp.analysis.theory.enskog)")
     parser.add_argument("--eos", default="pressgen", help="EOS of the paper closure: pressgen, tonks, henderson, luding")
     parser.add_argument("--grid", type=int, default=201, help=f"points on [0, L] (2 to {MAX_GRID})")
     group = parser.add_mutually_exclusive_group()

@@ -1,6 +1,6 @@
 """The decay-length study of the reproduction: the local decay constant c_loc against the local
 density, measured in boxes of two lengths at two restitutions and two seeds, beside the
-closures' curves (analysis.decay).
+closures' curves (granlmp.analysis.fitting.local_decay).
 
 c_loc = (T (T - T_L))^(1/2) / |T'| (1 - r^2)^(1/2) is the paper's dense prefactor measured in a
 window of the profile; if the paper's dense limit held, it would be 1.06 everywhere.  The
@@ -19,8 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import decay, systematics
-from analysis.constants import (ALPHA_PAPER, DENSE_PREFACTOR_PAPER, FREEZING_DENSITY_RATIO,
+from granlmp.analysis.fitting import local_decay
+
+from granlmp.analysis.stats import systematics
+from granlmp.analysis.theory.constants import (ALPHA_PAPER, DENSE_PREFACTOR_PAPER, FREEZING_DENSITY_RATIO,
                                 GAMMA_PAPER)
 from granlmp.workflows.report_base import (HEATED_WALL_LAYER, Report, cached, read_profiles, read_scene,
                                            xi_paper)
@@ -48,13 +50,13 @@ THEORY_DENSITIES = np.round(np.arange(0.30, 0.951, 0.025), 3)
 
 
 def run_local_constant(out: Path, key: str, window: float = 1.0, far_wall: str = "cosh2",
-                       layer: float = HEATED_WALL_LAYER) -> decay.LocalDecayConstant:
+                       layer: float = HEATED_WALL_LAYER) -> local_decay.LocalDecayConstant:
     """c_loc in windows of ``window`` xi_paper of run ``key``'s temperature profile."""
     prof = read_profiles(out, key)
     s = read_scene(out, key).system
     x = np.asarray(prof["x"], dtype=float)
     mask = (np.asarray(prof["reachable_fraction"]) >= 1.0 - 1e-12) & (x >= layer)
-    return decay.local_decay_constant(x, prof["temperature"], prof["temperature_err"], s.restitution,
+    return local_decay.local_decay_constant(x, prof["temperature"], prof["temperature_err"], s.restitution,
                                       window * xi_paper(s.restitution), length=s.length,
                                       density_ratio=prof["density_ratio"],
                                       density_ratio_err=prof["density_ratio_err"], far_wall=far_wall, mask=mask)
@@ -68,20 +70,20 @@ def local_constants(out: Path, keys: list[str], settings: dict) -> tuple[dict, d
         if settings["runs"] is None or settings["runs"] in k:
             try:
                 local[k] = run_local_constant(out, k, settings["window"], settings["far_wall"], settings["layer"])
-            except decay.DecayError as err:
+            except local_decay.DecayError as err:
                 skipped[k] = str(err)
     return local, skipped
 
 
-def _table(out: Path, keys: list[str], settings: dict) -> tuple[decay.DensityTable, dict]:
+def _table(out: Path, keys: list[str], settings: dict) -> tuple[local_decay.DensityTable, dict]:
     local, _ = local_constants(out, keys, settings)
     if not local:
-        raise decay.DecayError("runs: no run of the variant gives a window")
-    return decay.c_loc_against_density(list(local.values()), DENSITY_EDGES), local
+        raise local_decay.DecayError("runs: no run of the variant gives a window")
+    return local_decay.c_loc_against_density(list(local.values()), DENSITY_EDGES), local
 
 
-def _crossing(table: decay.DensityTable) -> tuple[float, float]:
-    return decay.density_where(table, DENSE_PREFACTOR_PAPER)
+def _crossing(table: local_decay.DensityTable) -> tuple[float, float]:
+    return local_decay.density_where(table, DENSE_PREFACTOR_PAPER)
 
 
 def study_variants(out: Path, keys: list[str]) -> tuple[systematics.Extraction | None, dict]:
@@ -93,7 +95,7 @@ def study_variants(out: Path, keys: list[str]) -> tuple[systematics.Extraction |
         try:
             table, _ = _table(out, keys, dict(STUDY_NOMINAL, **change))
             found[label] = _crossing(table)
-        except decay.DecayError as err:
+        except local_decay.DecayError as err:
             notes[label] = str(err)
     nominal = next(iter(STUDY_VARIANTS))
     if nominal not in found:
@@ -102,7 +104,7 @@ def study_variants(out: Path, keys: list[str]) -> tuple[systematics.Extraction |
 
 
 def theory_curves(out: Path, restitutions, joint: dict | None, quick: bool = False) -> dict:
-    """c_loc(rho/rho_c) of the closures on a long solved box (analysis.decay.theory_c_loc):
+    """c_loc(rho/rho_c) of the closures on a long solved box (granlmp.analysis.fitting.local_decay.theory_c_loc):
     label -> (densities, c_loc); the paper's closure is the same at every r, the kinetic ones are
     solved at the study's lowest r (docs/hydro.md: Enskog's curve moves by < 1% from r = 0.99 to 0.9);
     cached in the output directory (a solve with Luding's contact value takes minutes; ``quick``
@@ -124,21 +126,21 @@ def theory_curves(out: Path, restitutions, joint: dict | None, quick: bool = Fal
 def _curve(closure: str, r: float, gamma: float, alpha: float) -> dict:
     """theory_c_loc at :data:`THEORY_DENSITIES`, or at those inside the solved box's range."""
     try:
-        tc = decay.theory_c_loc(closure, r, THEORY_DENSITIES, gamma=gamma, alpha=alpha, contact="luding")
-    except decay.DecayError:  # the solved box does not span every density asked for
+        tc = local_decay.theory_c_loc(closure, r, THEORY_DENSITIES, gamma=gamma, alpha=alpha, contact="luding")
+    except local_decay.DecayError:  # the solved box does not span every density asked for
         try:
-            tc = decay.theory_c_loc(closure, r, [0.6], gamma=gamma, alpha=alpha, contact="luding")
-        except decay.DecayError:  # a nearly uniform profile (constants far from any run's): no curve
+            tc = local_decay.theory_c_loc(closure, r, [0.6], gamma=gamma, alpha=alpha, contact="luding")
+        except local_decay.DecayError:  # a nearly uniform profile (constants far from any run's): no curve
             return {"density_ratio": [], "c_loc": []}
         rho = np.asarray(tc.solution.density_ratio)
         inside = THEORY_DENSITIES[(THEORY_DENSITIES > rho.min()) & (THEORY_DENSITIES < rho.max())]
         if not inside.size:
             return {"density_ratio": [], "c_loc": []}
-        tc = decay.theory_c_loc(closure, r, inside, gamma=gamma, alpha=alpha, contact="luding")
+        tc = local_decay.theory_c_loc(closure, r, inside, gamma=gamma, alpha=alpha, contact="luding")
     return {"density_ratio": np.asarray(tc.density_ratio).tolist(), "c_loc": np.asarray(tc.c_loc).tolist()}
 
 
-def _figure(rep: Report, local: dict, lammps: dict, table: decay.DensityTable | None, curves: dict,
+def _figure(rep: Report, local: dict, lammps: dict, table: local_decay.DensityTable | None, curves: dict,
             crossing) -> None:
     fig, ax = rep.plt.subplots(figsize=(7, 4.6))
     markers = {"r0.990_L4xi": ("o", "C0"), "r0.990_L8xi": ("s", "C0"), "r0.995_L4xi": ("o", "C1"),
@@ -200,7 +202,7 @@ def decay_study_section(rep: Report, out: Path, tasks, summaries) -> None:
     if skipped:
         rep.add("No window in " + "; ".join(f"{k} ({v})" for k, v in skipped.items()) + ".", "")
     try:
-        table = decay.c_loc_against_density(list(local.values()), DENSITY_EDGES) if local else None
+        table = local_decay.c_loc_against_density(list(local.values()), DENSITY_EDGES) if local else None
         crossing, notes = study_variants(out, exact) if local else (None, {})
     except np.linalg.LinAlgError as err:  # windows with a singular covariance (runs far too short)
         rep.add(f"The windows cannot be merged: {err}.", "")

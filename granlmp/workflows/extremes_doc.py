@@ -17,7 +17,7 @@ import sys
 
 from granlmp.workflows.markdown import records_doc_main
 
-ENGINES = (("reference", "reference (event-driven)"), ("lammps", "LAMMPS"), ("hydro", "analysis.hydro.solve"))
+ENGINES = (("reference", "reference (event-driven)"), ("lammps", "LAMMPS"), ("hydro", "granlmp.analysis.theory.hydro.solve"))
 
 
 def _cell_text(o: dict | None, slow: bool) -> str:

@@ -1,7 +1,7 @@
 """Figs. 2 and 3 of the reproduction: the dense and the dilute decay lengths over r, their
 prefactors c and c', gamma = 2 c^2 and alpha = c' (64/3 gamma)^(1/2), each as
-value ± stat ± syst over a declared set of defensible extractions (analysis.systematics), and
-the order of the disks in the Fig. 2 boxes (analysis.order).
+value ± stat ± syst over a declared set of defensible extractions (granlmp.analysis.stats.systematics), and
+the order of the disks in the Fig. 2 boxes (granlmp.analysis.measure.order).
 """
 
 from __future__ import annotations
@@ -11,11 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import fits, hydro, order, systematics
-from analysis.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
+from granlmp.analysis.fitting import fits
+
+from granlmp.analysis.theory import hydro
+
+from granlmp.analysis.measure import order
+
+from granlmp.analysis.stats import systematics
+from granlmp.analysis.theory.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
                                 FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER)
-from analysis.frames import frames_from_lammps_dump
-from analysis.plots import plot_profile
+from granlmp.analysis.measure.frames import frames_from_lammps_dump
+from granlmp.analysis.plots import plot_profile
 from granlmp.rundir import RunDir
 from granlmp.workflows.report_base import (HEATED_WALL_LAYER, Report, fluid_mask, freezing_front, read_profiles,
                                            read_scene)
@@ -304,7 +310,7 @@ def fig2_section(rep: Report, out: Path, tasks, summaries) -> None:
             f"{min(fronts):.0%}-{max(fronts):.0%} of the box, and beyond it the mean area fraction is "
             f"{_span(crystal, 'area_fraction_beyond', '.3f')}. The bond "
             "order psi_6(j) = (1/n_j) sum_k exp(6 i theta_jk) over the neighbours closer than "
-            f"{order.PSI6_CUTOFF:g} d, measured on trajectory frames of the sampling window (analysis.order), has a "
+            f"{order.PSI6_CUTOFF:g} d, measured on trajectory frames of the sampling window (granlmp.analysis.measure.order), has a "
             f"mean local |psi_6| of {_span(crystal, 'psi6_local_beyond')} beyond the front against "
             f"{_span(crystal, 'psi6_local_fluid')} in the fluid bins, and a coherent |<psi_6>| over each 0.5 d bin "
             f"(the modulus of the bin's mean: its shared bond orientation) of {_span(crystal, 'psi6_coherent_beyond')} "
@@ -333,7 +339,7 @@ def fig2_section(rep: Report, out: Path, tasks, summaries) -> None:
             "",
             "| extraction | c ± stat | gamma = 2 c^2 ± stat |", "| --- | --- | --- |",
             *_extraction_rows(c_ext, stats, fits.gamma_from_dense_prefactor), "",
-            "The systematic error is half the range of the extractions (analysis.systematics); each is "
+            "The systematic error is half the range of the extractions (granlmp.analysis.stats.systematics); each is "
             "defensible: the fitted form (cosh^2 or the paper's exponential), the fit range (the heated-wall "
             "layer, the crystal, the range of r), the far-wall condition (zero slope at x = L or a free "
             "minimum) and the box length (4 xi or 8 xi). The distance from the paper is in units of the "

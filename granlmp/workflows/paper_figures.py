@@ -15,10 +15,14 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import eos, hydro, scaling
-from analysis.constants import (ALPHA_PAPER, FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER,
+from granlmp.analysis.theory import eos
+
+from granlmp.analysis.theory import hydro
+
+from granlmp.analysis.measure import scaling
+from granlmp.analysis.theory.constants import (ALPHA_PAPER, FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER,
                                 RHO_CLOSE, TEMPERATURE_DROP_PAPER)
-from analysis.plots import plot_profile
+from granlmp.analysis.plots import plot_profile
 from granlmp.workflows.report_base import Report, fluid_mask, freezing_front, pyplot, read_profiles, read_scene
 
 __all__ = ["Report", "pyplot", "fig4_section", "far_section", "eos_section"]
@@ -303,7 +307,7 @@ def eos_section(rep: Report, out: Path, tasks, summaries):
             "from the corners), rho and T those of the bulk, the disks at least 3 d from every wall "
             "(the density oscillates next to a wall), all three from the same sampling intervals. "
             "Z is the ratio of the time averages, and its error is that of a blocking analysis of "
-            "the per-interval series (analysis.blocking: Flyvbjerg & Petersen 1989, the level chosen "
+            "the per-interval series (granlmp.analysis.stats.correlated: Flyvbjerg & Petersen 1989, the level chosen "
             "by Jonsson's M-test) with the covariance of P and rho T: the kinetic energy of a small "
             "gas at a thermal wall wanders over hundreds of time units and P follows it, which the "
             "ratio cancels. An error marked * did not converge (the run is short for its "

@@ -1,7 +1,7 @@
 """The joint fit of (gamma, alpha) with its systematic errors, and the closures against the exact
 engine's density profiles: the paper's closure with the paper's and with the fitted constants,
-and the Enskog and Garzó-Dufty closures, which have no fitted constant (analysis.kinetic,
-analysis.transport).  Every closure is compared on the same runs, the same bins (the fluid bins of
+and the Enskog and Garzó-Dufty closures, which have no fitted constant (granlmp.analysis.theory.enskog,
+granlmp.analysis.theory.garzo_dufty).  Every closure is compared on the same runs, the same bins (the fluid bins of
 :func:`granlmp.workflows.report_base.fluid_mask`) and with the same chi2,
 sum ((rho_model - rho) / sigma_rho)^2 over bin averages.
 """
@@ -13,9 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import fits, hydro, systematics
-from analysis.closures import HydroError
-from analysis.constants import ALPHA_PAPER, FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER
+from granlmp.analysis.fitting import fits
+
+from granlmp.analysis.theory import hydro
+
+from granlmp.analysis.stats import systematics
+from granlmp.analysis.theory.closures import HydroError
+from granlmp.analysis.theory.constants import ALPHA_PAPER, FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER
 from granlmp.rundir import RunDir, scene_digest
 from granlmp.workflows.report_base import HEATED_WALL_LAYER, Report, cached, fluid_mask, read_profiles
 from granlmp.workflows.rundata import run_profile

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
+from granlmp.analysis.theory.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
                                 GAMMA_PAPER, TEMPERATURE_DROP_PAPER)
-from analysis.plots import profile_figure
+from granlmp.analysis.plots import profile_figure
 from granlmp.rundir import RunDir, write_json
 from granlmp.workflows.markdown import or_not_tracked
 from granlmp.workflows.decay_study import decay_study_section

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.constants import DENSE_PREFACTOR_PAPER, FREEZING_DENSITY_RATIO
+from granlmp.analysis.theory.constants import DENSE_PREFACTOR_PAPER, FREEZING_DENSITY_RATIO
 from granlmp.rundir import RunDir, write_json
 
 #: [d] the layering next to the heated wall: a contact layer at x = d/2 (rho/rho_c ~ 1), a depleted

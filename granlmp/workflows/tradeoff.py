@@ -11,7 +11,7 @@ of the density, temperature and mean-free-path profiles against the reference ru
 Errors, and how noise is separated from them
 --------------------------------------------
 The reference engine is cheap, so the reference profile is the mean of K reference runs
-that differ only in the seed (:class:`analysis.ensemble.Ensemble`); the standard deviation sigma_i over them
+that differ only in the seed (:class:`granlmp.analysis.stats.ensemble.Ensemble`); the standard deviation sigma_i over them
 is the noise of one run at this effort, bin by bin.  Block errors are not used for the
 comparison: in a dense, cold gas the blocks can be shorter than the correlation time, and
 the check of the block errors against the seed scatter is reported instead.  For
@@ -19,7 +19,7 @@ quantity q and bin i, a LAMMPS run a_i against the reference mean b_i:
 
 - ``max_abs_z``: max_i |z_i|, z_i = (a_i - b_i) / sqrt(sigma_i^2 + sigma_i^2 / K) (Welch t
   with K - 1 degrees of freedom mapped to a normal deviate,
-  :func:`analysis.ensemble.profile_errors`); ``z_bound`` is Bonferroni's bound at
+  :func:`granlmp.analysis.stats.ensemble.profile_errors`); ``z_bound`` is Bonferroni's bound at
   family-wise level 1e-3, valid whatever the correlation between bins.
 - ``chi2_dof``: sum z_i^2 / bins (about 1 when the engines agree and bins are independent).
 - ``rel``: mean_i |a_i - b_i| / |b_i|, the plain relative error.  It contains the noise of
@@ -31,7 +31,7 @@ quantity q and bin i, a LAMMPS run a_i against the reference mean b_i:
   noise"; values much below the noise floor are not resolved either.
 
 The settings table ("within 1% / 3% / 10%") uses the verdicts of ``granlmp validate``
-(:mod:`analysis.agreement`): per quantity, D = (run - reference) / reference, the weighted
+(:mod:`granlmp.analysis.stats.agreement`): per quantity, D = (run - reference) / reference, the weighted
 mean over the bins formed in each run (for the density, whose level is fixed by N, its tilt
 across the box), with its 90% interval against the reference seeds
 (columns ``D``, ``D_lo``, ``D_hi``; a single LAMMPS run takes the reference seeds' scatter
@@ -69,9 +69,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.agreement import compare_profile_runs
-from analysis.ensemble import Ensemble, wall_time_for_error
-from analysis.plots import tradeoff_figure
+from granlmp.analysis.stats.agreement import compare_profile_runs
+from granlmp.analysis.stats.ensemble import Ensemble, wall_time_for_error
+from granlmp.analysis.plots import tradeoff_figure
 from granlmp.lammps import RunError, effective_restitution, time_step
 from granlmp.rundir import RunDir, write_json
 from granlmp.scene import Scene, SceneError, load_scene
@@ -85,7 +85,7 @@ from granlmp.workflows.tradeoff_report import Measurement, tables
 #: the error columns of every row, per quantity
 ERROR_COLUMNS = ("max_abs_z", "chi2_dof", "rel", "sys")
 #: the agreement columns, per quantity: D = (run - reference) / reference, the per-run weighted
-#: mean over bins (the density: its tilt; analysis.agreement.compare_profile_runs), and its 90% interval
+#: mean over bins (the density: its tilt; granlmp.analysis.stats.agreement.compare_profile_runs), and its 90% interval
 AGREEMENT_COLUMNS = ("D", "D_lo", "D_hi")
 
 
@@ -232,7 +232,7 @@ def _row(key: str, engine: str, scene: Scene, **extra) -> dict:
 
 def _fill_agreement(row: dict, reference: list[dict], members: list[dict], sampling_time: float) -> None:
     """D of each quantity of ``members`` (one run, or a setting's seeds) against the reference
-    seeds, with its 90% interval: the verdicts of ``granlmp validate`` (analysis.agreement).
+    seeds, with its 90% interval: the verdicts of ``granlmp validate`` (granlmp.analysis.stats.agreement).
     A single run takes the reference seeds' scatter between runs as its own (same scene, same
     effort).  P_xx is compared d/2 or more from the walls; the density, whose level the
     normalisation to N fixes, by its tilt across the box (validate's ``density_tilt``)."""

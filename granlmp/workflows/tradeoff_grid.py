@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from granlmp.scene import SceneError
 
-#: profiles compared; pressure_xx is P_xx(x), kinetic plus collisional (analysis.stress), which
+#: profiles compared; pressure_xx is P_xx(x), kinetic plus collisional (granlmp.analysis.measure.stress), which
 #: momentum balance makes the far-wall pressure at every x: where soft contacts shorten the
 #: effective diameter it shows first
 QUANTITIES = ("density_ratio", "temperature", "mean_free_path", "pressure_xx")

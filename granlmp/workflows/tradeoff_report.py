@@ -16,8 +16,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from analysis.agreement import verdict
-from analysis.ensemble import runs_for_error
+from granlmp.analysis.stats.agreement import verdict
+from granlmp.analysis.stats.ensemble import runs_for_error
 from granlmp.scene import Scene
 from granlmp.workflows.markdown import fmt_cell, fmt_pct, table_head
 from granlmp.workflows.tradeoff_grid import (DEFAULT_SETTING, LAMMPS_SEED_OFFSET, NAMES, ONE_NUMBER,
@@ -33,7 +33,7 @@ class Measurement:
     and the LAMMPS grid), the columns of ``tradeoff.csv``.  ``noise_floor``, ``resolvable``:
     per quantity, the relative error one reference seed scores against the others, and the
     one the LAMMPS rows can resolve.  ``block_check``: per quantity,
-    :meth:`analysis.ensemble.Ensemble.block_error_check`.  ``speed``: the compiled and the
+    :meth:`granlmp.analysis.stats.ensemble.Ensemble.block_error_check`.  ``speed``: the compiled and the
     interpreted run.  ``sigma_density``: the relative density error bar of one run.
     ``ran``: (runs made by this invocation, runs in all).  ``elapsed`` [s].  ``load``: load
     average at the start and at the end.
@@ -69,7 +69,7 @@ def _number(value) -> float:
 
 
 def verdict_at(row: dict, quantity: str, threshold: float) -> str:
-    """The verdict (:func:`analysis.agreement.verdict`) of one row's interval of D for one
+    """The verdict (:func:`granlmp.analysis.stats.agreement.verdict`) of one row's interval of D for one
     quantity against a relative tolerance; ``unresolved`` where the row has no interval."""
     return verdict(_number(row.get(f"{quantity}_D_lo")), _number(row.get(f"{quantity}_D_hi")), threshold)
 
@@ -204,7 +204,7 @@ def _settings_section(m: Measurement, runs: list[dict]) -> tuple[list[str], dict
                   + " (the floor of the table below).", ""]
     lines += ["## Settings for a required accuracy", "",
               "Cheapest completed setting (by wall time) that is *within* the tolerance, with its wall time: the "
-              "verdict of `granlmp validate` (analysis.agreement): D = (LAMMPS - reference) / reference, the "
+              "verdict of `granlmp validate` (granlmp.analysis.stats.agreement): D = (LAMMPS - reference) / reference, the "
               "per-run weighted mean over the bins (for the density, whose level N fixes, its tilt across the "
               "box), with its 90% interval against the reference seeds (a single "
               "LAMMPS run takes the reference seeds' scatter as its error), whose whole interval lies inside "

@@ -4,7 +4,7 @@ Runs one scene (the bundled demo by default) on both engines, several seeds each
 ``run.seed + k``; the runs go in parallel processes, finished ones are reused, interrupted
 ones resumed), and says quantity by quantity how far LAMMPS is from the exact engine:
 the relative difference D = (LAMMPS - exact) / exact with its 90% interval, against a
-relative tolerance, and one of three verdicts (:mod:`analysis.agreement`, the project's one
+relative tolerance, and one of three verdicts (:mod:`granlmp.analysis.stats.agreement`, the project's one
 definition of agreement): ``within`` (the interval inside the tolerance), ``outside`` (the
 interval beyond it, with the sign of D) or ``unresolved`` (the interval straddles it; the
 report says how many more runs, or how much longer ones, would decide).
@@ -37,20 +37,20 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import hydro
-from analysis.agreement import (CONFIDENCE, Agreement, compare_profile_runs, compare_scalar_runs, error_coverage,
+from granlmp.analysis.theory import hydro
+from granlmp.analysis.stats.agreement import (CONFIDENCE, Agreement, compare_profile_runs, compare_scalar_runs, error_coverage,
                                 exit_status, mean_and_error, resolution_sentence)
-from analysis.compare import energy_balance, timeseries_mean
-from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
-from analysis.plots import agreement_figure, profile_figure
-from analysis.stress import momentum_balance
+from granlmp.analysis.stats.compare import energy_balance, timeseries_mean
+from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
+from granlmp.analysis.plots import agreement_figure, profile_figure
+from granlmp.analysis.measure.stress import momentum_balance
 from granlmp.rundir import RunDir, write_json
 from granlmp.scene import NEEDS_MEAN_FREE_PATH, VALIDATE_TOLERANCES, Scene, SceneError, check_tolerance, load_scene
 from granlmp.workflows.markdown import fmt_cell, fmt_pct, table_head
 from granlmp.workflows.runner import RunTask, run_tasks
 
 ENGINE_LABELS = {"reference": "event-driven (exact)", "lammps": "LAMMPS (soft spheres)"}
-#: Names of the engines in the verdict sentences (A, B of :mod:`analysis.agreement`).
+#: Names of the engines in the verdict sentences (A, B of :mod:`granlmp.analysis.stats.agreement`).
 SHORT_LABELS = ("reference", "LAMMPS")
 #: Seeds per engine by default: the exact engine is cheap, LAMMPS is not; with these and the
 #: demo's run length every default tolerance is resolved (docs/validation.md).
@@ -59,7 +59,7 @@ DEFAULT_SEEDS_LAMMPS = 4
 #: Profiles compared (profiles.csv columns), as a per-run weighted mean over the bins.
 PROFILES = ("density_ratio", "temperature", "temperature_plus", "temperature_minus", "mean_free_path",
             "pressure_xx")
-#: Profiles compared by their tilt (:func:`analysis.agreement.compare_profile_runs` with
+#: Profiles compared by their tilt (:func:`granlmp.analysis.stats.agreement.compare_profile_runs` with
 #: ``tilt``): the density is normalised to N, so its level hardly moves and its shape is the test.
 TILTS = {"density_tilt": "density_ratio"}
 #: Scalars compared, one number per run (:func:`run_values`).
@@ -130,7 +130,7 @@ def run_values(path) -> RunValues:
 # ----------------------------------------------------------------------------- the comparison
 def compare_runs(a: list[RunValues], b: list[RunValues], tolerances: dict, sampling_time: float | None = None,
                  confidence: float = CONFIDENCE) -> list[Agreement]:
-    """The :class:`~analysis.agreement.Agreement` of each quantity in ``tolerances`` (in the
+    """The :class:`~granlmp.analysis.stats.agreement.Agreement` of each quantity in ``tolerances`` (in the
     order of :data:`PROFILES`, :data:`TILTS`, :data:`SCALARS`) between the runs of engine A
     (exact) and of engine B (LAMMPS), each a :class:`RunValues`; ``sampling_time`` [time] of
     one run, for the effort sentences."""

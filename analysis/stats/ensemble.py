@@ -6,7 +6,7 @@ that effort, bin by bin.  For quantity q and bin i, a profile a_i against the re
 mean b_i (:func:`profile_errors`):
 
 - ``max_abs_z``: max_i |z_i|, z_i = (a_i - b_i) / sqrt(s_a^2 + s_b^2) (Welch t mapped to a
-  normal deviate, :func:`analysis.compare.compare_quantity`); ``z_bound`` is Bonferroni's
+  normal deviate, :func:`granlmp.analysis.stats.compare.compare_quantity`); ``z_bound`` is Bonferroni's
   bound at family-wise level 1e-3, valid whatever the correlation between bins.
 - ``chi2_dof``: sum z_i^2 / bins (about 1 when the profiles agree and bins are independent).
 - ``rel``: mean_i |a_i - b_i| / |b_i|, the plain relative error, noise included.
@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from analysis.compare import compare_quantity
+from granlmp.analysis.stats.compare import compare_quantity
 
 
 def profile_errors(a: dict, b: dict, quantity: str, n_blocks_a: int, n_blocks_b: int) -> dict:

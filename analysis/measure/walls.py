@@ -1,6 +1,6 @@
 """Scalars of the whole box: the bulk's density and temperature and the wall pressures.
 
-They are kept as series of samples in :class:`analysis.blocking.Blocking`, whose
+They are kept as series of samples in :class:`granlmp.analysis.stats.correlated.Blocking`, whose
 memory grows as the logarithm of the run's length: their errors come from a
 blocking analysis that finds the correlation time itself, since the kinetic
 energy of a small gas at a thermal wall wanders over hundreds of time units,
@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
-from analysis.blocking import Blocking, combine
-from analysis.blocks import BlockAccumulator, ratio_and_error
-from analysis.frames import Frame
-from analysis.state import StateError, check_tag, read_state, read_tags, state_array
+from granlmp.analysis.stats.correlated import Blocking, combine
+from granlmp.analysis.stats.block_sums import BlockAccumulator, ratio_and_error
+from granlmp.analysis.measure.frames import Frame
+from granlmp.analysis.measure.state import StateError, check_tag, read_state, read_tags, state_array
 
 
 def _series_state(series: dict) -> dict:
@@ -65,7 +65,7 @@ class BulkObservable:
         self.length, self.width, self.margin = float(length), float(width), float(margin)
         self.area = max(self.length - 2 * margin, 0.0) * max(self.width - 2 * margin, 0.0)
         self.acc = BlockAccumulator(self.QUANTITIES, (1,), block_time, t_start, tag)
-        self.series: dict = {}  # tag -> analysis.blocking.Blocking of (count, sum v^2) per frame
+        self.series: dict = {}  # tag -> granlmp.analysis.stats.correlated.Blocking of (count, sum v^2) per frame
 
     def update(self, frame: Frame) -> tuple[float, float]:
         """Add the frame; return its bulk density and rho T [energy/length^2]."""
@@ -126,7 +126,7 @@ class BulkObservable:
     def results(self) -> dict[str, float]:
         """``bulk_density`` [1/length^2] and ``bulk_temperature`` (<v^2>/2), with errors.
 
-        The errors are those of the per-frame series by blocking (:mod:`analysis.blocking`):
+        The errors are those of the per-frame series by blocking (:mod:`granlmp.analysis.stats.correlated`):
         the temperature of a small gas wanders over hundreds of time units, longer than
         a scene's blocks may be.  ``bulk_errors_converged`` says whether the run was
         long enough for that wander."""
@@ -148,7 +148,7 @@ class BulkObservable:
 
 
 class WallObservable:
-    """Pressure on the elastic walls and its standard error by blocking (:mod:`analysis.blocking`).
+    """Pressure on the elastic walls and its standard error by blocking (:mod:`granlmp.analysis.stats.correlated`).
 
     The far wall (x = L, span W), its middle half (W/4 <= y <= 3W/4, span W/2: away
     from the corners its normal stress is the bulk pressure) and the two side walls

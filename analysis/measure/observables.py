@@ -1,9 +1,9 @@
 """Streaming observables of the profiles, free flights and velocity distributions.
 
-Each keeps block sums (:mod:`analysis.blocks`), so memory is bounded by blocks x
+Each keeps block sums (:mod:`granlmp.analysis.stats.block_sums`), so memory is bounded by blocks x
 bins however long the run, and error bars come from the scatter between blocks.
 The scalars of the whole box (bulk density and temperature, wall pressures) are
-in :mod:`analysis.walls`; :class:`analysis.sampler.SceneSampler` holds the ones a
+in :mod:`granlmp.analysis.measure.walls`; :class:`granlmp.analysis.measure.sampler.SceneSampler` holds the ones a
 scene asks for.
 """
 
@@ -14,12 +14,12 @@ import warnings
 
 import numpy as np
 
-from analysis.blocks import (BinnedState, BlockAccumulator, bin_edges, bin_index, ratio_and_error,
+from granlmp.analysis.stats.block_sums import (BinnedState, BlockAccumulator, bin_edges, bin_index, ratio_and_error,
                              reachable_fraction)
-from analysis.state import StateError, read_state, state_array
-from analysis.constants import RHO_CLOSE
-from analysis.eos import pressgen_compressibility
-from analysis.frames import Frame
+from granlmp.analysis.measure.state import StateError, read_state, state_array
+from granlmp.analysis.theory.constants import RHO_CLOSE
+from granlmp.analysis.theory.eos import pressgen_compressibility
+from granlmp.analysis.measure.frames import Frame
 
 
 class ProfileObservable(BinnedState):
@@ -40,7 +40,7 @@ class ProfileObservable(BinnedState):
     t_start : float [time]
     tag : int or str
 
-    Its state (:class:`~analysis.blocks.BinnedState`): ``length``, ``width``, ``bins``, ``acc``.
+    Its state (:class:`~granlmp.analysis.stats.block_sums.BinnedState`): ``length``, ``width``, ``bins``, ``acc``.
     """
 
     SETTINGS = {"length": float, "width": float, "bins": int}
@@ -187,7 +187,7 @@ class FlightObservable(BinnedState):
     bins : int
     block_time, t_start, tag : as :class:`BlockAccumulator`.
 
-    Its state (:class:`~analysis.blocks.BinnedState`): ``length``, ``bins``, ``acc``.
+    Its state (:class:`~granlmp.analysis.stats.block_sums.BinnedState`): ``length``, ``bins``, ``acc``.
     """
 
     SETTINGS = {"length": float, "bins": int}

@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from analysis.constants import AREA_FRACTION_CLOSE, RHO_CLOSE
+from granlmp.analysis.theory.constants import AREA_FRACTION_CLOSE, RHO_CLOSE
 
 #: Exact reduced virial coefficients of hard disks B_k / B_2^(k-1) (k = 3, 4, 5):
 #: B3 from Tonks (1936), B4 from Rowlinson / Kratky, J. Stat. Phys. 15, 399 (1976)
@@ -170,7 +170,7 @@ def luding_compressibility(area_fraction):
     return np.where(gap > 0, z, np.inf)
 
 
-#: EOS names accepted by the solver (``analysis.hydro.solve(..., eos=NAME)``),
+#: EOS names accepted by the solver (``granlmp.analysis.theory.hydro.solve(..., eos=NAME)``),
 #: each a function of the density ratio y = rho/rho_c.
 EOS_BY_NAME = {
     "pressgen": pressgen_compressibility,

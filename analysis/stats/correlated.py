@@ -41,8 +41,8 @@ import math
 
 import numpy as np
 
-from analysis.blocks import NotComputedError
-from analysis.state import StateError, read_fields, read_state, state_array
+from granlmp.analysis.stats.block_sums import NotComputedError
+from granlmp.analysis.measure.state import StateError, read_fields, read_state, state_array
 
 #: the M-test's level of significance (Jonsson 2018)
 ALPHA = 0.01

@@ -1,6 +1,6 @@
 """Inelastic Enskog transport (Garzo & Dufty 1999) and the closure with no fitted constant.
 
-The Enskog closure of :mod:`analysis.kinetic` keeps only the elastic conductivity and the
+The Enskog closure of :mod:`granlmp.analysis.theory.enskog` keeps only the elastic conductivity and the
 Maxwellian cooling rate.  Here the steady balance at rest is closed with the first-Sonine
 Navier-Stokes coefficients of revised Enskog theory for smooth inelastic hard disks,
 Garzo & Dufty, Phys. Rev. E 59, 5895 (1999) (GD99), written for d dimensions
@@ -40,7 +40,7 @@ Sources and checks
 * tests/test_transport.py checks: at d = 3 the formulas reduce to GD99's hard-sphere
   expressions (e.g. kappa* = kappa_k* (1 + 6/5 phi chi (1+alpha)) + 256/(25 pi) phi^2 chi (1+alpha)(1 + 7 c*/32),
   nu_k* = (chi/3)(1+alpha)(1 + 33/16 (1-alpha) + (19 - 3 alpha) c*/1024)); at alpha = 1 and d = 2 they
-  are Gass's elastic Enskog conductivity (:func:`analysis.kinetic.conductivity_factor`) and mu* = 0;
+  are Gass's elastic Enskog conductivity (:func:`granlmp.analysis.theory.enskog.conductivity_factor`) and mu* = 0;
   the dilute limit is the Boltzmann result (Brey, Dufty, Kim & Santos, PRE 58, 4638 (1998),
   in d dimensions) kappa* = ((d-1)/d)(1 + 2 a2)/(nu_k* - 2 zeta*),
   mu* = 2 [zeta* kappa* + ((d-1)/d) a2] / (2 nu_k* - 3 zeta*).
@@ -76,8 +76,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.closures import HydroError, derivative_step, five_point_derivative
-from analysis.kinetic import EnskogClosure, _contact_value_of_z, contact_value
+from granlmp.analysis.theory.closures import HydroError, derivative_step, five_point_derivative
+from granlmp.analysis.theory.enskog import EnskogClosure, _contact_value_of_z, contact_value
 
 DIMENSIONS = (2, 3)
 
@@ -179,10 +179,10 @@ def garzo_dufty_coefficients(area_fraction, restitution, contact: str = "henders
 
 
 class GarzoDuftyClosure(EnskogClosure):
-    """Inelastic Enskog closure (GD99, d = 2) for :func:`analysis.hydro.solve` (``closure="garzo-dufty"``).
+    """Inelastic Enskog closure (GD99, d = 2) for :func:`granlmp.analysis.theory.hydro.solve` (``closure="garzo-dufty"``).
 
     A = K_eff f^(1/2) f'(z), B = Enskog B times (1 + 3 a2/16) (module docstring); at r = 1 it is
-    :class:`analysis.kinetic.EnskogClosure` (a2 = 0, mu* = 0, kappa* = Gass's).
+    :class:`granlmp.analysis.theory.enskog.EnskogClosure` (a2 = 0, mu* = 0, kappa* = Gass's).
 
     Parameters
     ----------

@@ -36,7 +36,7 @@ Sources and approximations
 
 In z = rho_c/n and T = (P/rho_c) f(z), f = z / (1 + (1 + r) phi chi), the balance is
 (A z')' = B with A = K(phi) f^(1/2) f'(z), B = (pi/2)(1 - r^2) chi sigma^2 rho_c^2 z^(-2) f^(3/2)
-(K the bracket of kappa), the form :mod:`analysis.hydro` solves.  In the dilute limit
+(K the bracket of kappa), the form :mod:`granlmp.analysis.theory.hydro` solves.  In the dilute limit
 this is the paper's dilute equation with gamma alpha^2 = 16/pi, i.e. the
 dilute decay length eta sqrt(1 - r^2) = sqrt(3/(4 pi)) = 0.489 (the paper's
 fit: 0.542).
@@ -48,9 +48,9 @@ import math
 
 import numpy as np
 
-from analysis import eos as _eos
-from analysis.closures import Closure, HydroError, derivative_step
-from analysis.constants import close_packing_density
+from granlmp.analysis.theory import eos as _eos
+from granlmp.analysis.theory.closures import Closure, HydroError, derivative_step
+from granlmp.analysis.theory.constants import close_packing_density
 
 CONTACT_VALUES = ("henderson", "luding")
 
@@ -111,7 +111,7 @@ def enskog_compressibility(area_fraction, restitution: float = 1.0, contact: str
 
 
 class EnskogClosure(Closure):
-    """Enskog closure for :func:`analysis.hydro.solve` (``closure="enskog"``).
+    """Enskog closure for :func:`granlmp.analysis.theory.hydro.solve` (``closure="enskog"``).
 
     Parameters
     ----------

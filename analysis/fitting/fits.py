@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from analysis import hydro
-from analysis.closures import HydroError
-from analysis.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
+from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory.closures import HydroError
+from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
 
 
 class FitError(HydroError):
@@ -299,7 +299,7 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
     gamma0, alpha0 : starting values
     closure : "paper" (fits gamma, alpha), or one of :data:`CONSTANT_FREE_CLOSURES` ("enskog",
         "garzo-dufty": no free constant; the result has chi2 and no values)
-    eos : EOS of the paper closure (``analysis.eos.EOS_BY_NAME``)
+    eos : EOS of the paper closure (``granlmp.analysis.theory.eos.EOS_BY_NAME``)
     walls : "exclude" or "correct"
     contact : the kinetic closures' contact value ("henderson" or "luding")
 

@@ -46,7 +46,7 @@ The far-wall temperature (a systematic choice, :func:`far_wall_temperature`)
 
 Theory
 ------
-For a closure of :mod:`analysis.closures`, (A z')' = B with T = (P/rho_c) f(z): multiplying by
+For a closure of :mod:`granlmp.analysis.theory.closures`, (A z')' = B with T = (P/rho_c) f(z): multiplying by
 A z' and integrating from the far wall (z' = 0 there) gives the first integral
 (A z')^2 = 2 int_{z_L}^{z} A B dz, hence, at any point,
 
@@ -69,9 +69,9 @@ import numpy as np
 from scipy.integrate import quad
 from scipy.optimize import least_squares
 
-from analysis import hydro
-from analysis.closures import HydroError, derivative_step, five_point_derivative
-from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
+from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory.closures import HydroError, derivative_step, five_point_derivative
+from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
 
 FAR_WALL_METHODS = ("cosh2", "quadratic", "last-bins")
 
@@ -429,7 +429,7 @@ def closure_decay_constant(closure, restitution: float, z_minus_one, dz_dx, z_fa
 
     Parameters
     ----------
-    closure : an :class:`analysis.closures.Closure`
+    closure : an :class:`granlmp.analysis.theory.closures.Closure`
     restitution : float
     z_minus_one, dz_dx : arrays (K,), z - 1 and dz/dx [1/length]
     z_far_minus_one : float, z(L) - 1

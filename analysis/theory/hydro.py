@@ -39,9 +39,9 @@ An independent method, :func:`solve_quadrature`, uses the first integral of the
 autonomous equation, (A z')^2 / 2 = int_{z_L}^{z} A B dz, and plain quadrature.
 
 Closures: ``closure="paper"`` (default; eq. zgen with the EOS ``eos``, default
-eq. pressgen), ``closure="enskog"`` (Enskog kinetic theory, :mod:`analysis.kinetic`) or
+eq. pressgen), ``closure="enskog"`` (Enskog kinetic theory, :mod:`granlmp.analysis.theory.enskog`) or
 ``closure="garzo-dufty"`` (inelastic Enskog transport with the mu dn/dx heat flux,
-:mod:`analysis.transport`).
+:mod:`granlmp.analysis.theory.garzo_dufty`).
 
 Units: d = 1 by default, lengths in d, densities in 1/d^2, T in units of the
 heated wall's temperature.
@@ -57,11 +57,11 @@ import numpy as np
 from scipy.integrate import cumulative_simpson, solve_ivp
 from scipy.optimize import brentq
 
-from analysis import eos as _eos
-from analysis.closures import Closure, HydroError, PaperClosure, five_point_derivative
-from analysis.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
-from analysis.kinetic import EnskogClosure
-from analysis.transport import GarzoDuftyClosure
+from granlmp.analysis.theory import eos as _eos
+from granlmp.analysis.theory.closures import Closure, HydroError, PaperClosure, five_point_derivative
+from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
+from granlmp.analysis.theory.enskog import EnskogClosure
+from granlmp.analysis.theory.garzo_dufty import GarzoDuftyClosure
 
 CLOSURES = ("paper", "enskog", "garzo-dufty")
 
@@ -351,9 +351,9 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
     restitution : float, r in [0, 1]
     gamma, alpha : float, the paper's constants (> 0); ignored by ``closure="enskog"``
     diameter : float, d [length]
-    closure : "paper" (eq. zgen with ``eos``), "enskog" (:mod:`analysis.kinetic`) or
-        "garzo-dufty" (:mod:`analysis.transport`)
-    eos : name in ``analysis.eos.EOS_BY_NAME`` for the paper closure (default eq. pressgen)
+    closure : "paper" (eq. zgen with ``eos``), "enskog" (:mod:`granlmp.analysis.theory.enskog`) or
+        "garzo-dufty" (:mod:`granlmp.analysis.theory.garzo_dufty`)
+    eos : name in ``granlmp.analysis.theory.eos.EOS_BY_NAME`` for the paper closure (default eq. pressgen)
     contact : pair correlation at contact for the kinetic closures ("henderson" or "luding")
     grid : int, points of the returned grid on [0, L]
     s_guess : float, optional, a guess of ln(z(L) - 1) (speeds up fits)

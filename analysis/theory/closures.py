@@ -2,7 +2,7 @@
 
 :class:`Closure` is the interface; :class:`PaperClosure` is the paper's (eq. m3
 with eq. lgen and an equation of state; with eq. pressgen it is eq. zgen).  The
-Enskog closure is in :mod:`analysis.kinetic`; the solver in :mod:`analysis.hydro`.
+Enskog closure is in :mod:`granlmp.analysis.theory.enskog`; the solver in :mod:`granlmp.analysis.theory.hydro`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,9 @@ import math
 
 import numpy as np
 
-from analysis import eos as _eos
-from analysis.constants import ALPHA_PAPER, GAMMA_PAPER
+from granlmp.errors import InputError
+from granlmp.analysis.theory import eos as _eos
+from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
 
 #: The paper's constant in eq. lgen, a = 1 - sqrt(3/8).
 A_LGEN = 1.0 - math.sqrt(3.0 / 8.0)
@@ -21,7 +22,7 @@ A_LGEN = 1.0 - math.sqrt(3.0 / 8.0)
 SQRT_32_3 = math.sqrt(32.0 / 3.0)
 
 
-class HydroError(ValueError):
+class HydroError(InputError):
     """Bad input to the solver or a problem without solution; ``str(err)`` is one line
     naming the parameter and its allowed range."""
 
@@ -95,7 +96,7 @@ class PaperClosure(Closure):
     """The paper's closure, eq. m3 with eq. lgen and an equation of state.
 
     With ``eos="pressgen"`` this is eq. zgen, with closed-form R and h'.  With
-    another EOS (``analysis.eos.EOS_BY_NAME``) T = (P/rho_c) f(z), f = z / Z(1/z),
+    another EOS (``granlmp.analysis.theory.eos.EOS_BY_NAME``) T = (P/rho_c) f(z), f = z / Z(1/z),
     and A = (alpha l + d)^2 / l * f^(1/2) f'(z) / z, B = ((1 - r^2)/gamma) f^(3/2) / (z l)
     (eq. m3 divided by rho_c (P/rho_c)^(3/2)); derivatives by 5-point differences.
     The generic route is accurate for z - 1 > 1e-8 (the EOS functions take rho/rho_c).

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from granlmp.errors import InputError
 
-class StateError(ValueError):
+
+class StateError(InputError):
     """A state that this version cannot read; ``str()`` is one line naming the key."""
 
 

@@ -1,7 +1,7 @@
 """Engine against engine, and the energy balance of one run, in units of the statistical error.
 
 Whether two engines *agree* is decided elsewhere, against a tolerance, with errors from
-independent runs (:mod:`analysis.agreement`, used by ``granlmp validate``, ``granlmp
+independent runs (:mod:`granlmp.analysis.stats.agreement`, used by ``granlmp validate``, ``granlmp
 tradeoff`` and the cross-check test).  This module keeps the significance statistics of
 one pair of profiles (deviations in units of the combined block error; the trade-off's
 ``max_abs_z`` and ``chi2_dof`` columns describe its runs with them), the mean of a

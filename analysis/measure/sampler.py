@@ -7,11 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from analysis.frames import Frame
-from analysis.observables import FlightObservable, ProfileObservable, VelocityHistogramObservable
-from analysis.state import StateError, read_state
-from analysis.stress import CollisionalStressObservable
-from analysis.walls import BulkObservable, WallObservable
+from granlmp.analysis.measure.frames import Frame
+from granlmp.analysis.measure.observables import FlightObservable, ProfileObservable, VelocityHistogramObservable
+from granlmp.analysis.measure.state import StateError, read_state
+from granlmp.analysis.measure.stress import CollisionalStressObservable
+from granlmp.analysis.measure.walls import BulkObservable, WallObservable
 
 
 #: Distance from the walls of the bulk region [d]: the density oscillates within ~3 d of a wall.
@@ -43,7 +43,7 @@ class SceneSampler:
     bulk: BulkObservable | None = None
     #: wall pressures per block (:class:`WallObservable`), fed by both engines
     walls: WallObservable | None = None
-    #: collisional momentum transfer (:mod:`analysis.stress`), created by the first
+    #: collisional momentum transfer (:mod:`granlmp.analysis.measure.stress`), created by the first
     #: :meth:`add_collisional_transfer` of an engine that provides it
     stress: CollisionalStressObservable | None = None
     #: (rho, rho T) of the bulk in the frame last sampled, for the wall momenta that follow it
@@ -127,7 +127,7 @@ class SceneSampler:
 
     def add_collisional_transfer(self, x_a: np.ndarray, x_b: np.ndarray, transfer: np.ndarray,
                                  time: float) -> None:
-        """Collisions of the sampling window: centres' x and J |n_x| (see :mod:`analysis.stress`)."""
+        """Collisions of the sampling window: centres' x and J |n_x| (see :mod:`granlmp.analysis.measure.stress`)."""
         self._stress().update(x_a, x_b, transfer, time)
 
     def add_collisional_stress_bins(self, sums: np.ndarray, time: float) -> None:

@@ -23,18 +23,15 @@ was added raises :class:`NotComputedError`.
 
 Every observable of the package follows one protocol: ``update(...)`` adds data,
 ``merge(other)`` combines (by the rule above), ``results()`` reads, and ``state()`` /
-``from_state(state)`` give and take its plain-data state (:mod:`analysis.state`).
+``from_state(state)`` give and take its plain-data state (:mod:`granlmp.analysis.measure.state`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from analysis.state import StateError, check_tag, read_state, read_tags, state_array
-
-
-class NotComputedError(RuntimeError):
-    """A result was read before any data was accumulated."""
+from granlmp.errors import NotComputedError  # noqa: F401 (re-exported)
+from granlmp.analysis.measure.state import StateError, check_tag, read_state, read_tags, state_array
 
 
 def ratio_and_error(a_blocks: np.ndarray, b_blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

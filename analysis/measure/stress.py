@@ -16,7 +16,7 @@ So, per bin and per block b,
     P_xx = [ sum v_x^2 * dt_sample / dx  +  sum_collisions J |n_x| overlap / dx ] / (W tau_b)
 
 with tau_b = frames_b * dt_sample the block's sampled time.  Errors are block ratio errors
-(:func:`analysis.blocks.ratio_and_error`).  :func:`momentum_balance` checks a measured
+(:func:`granlmp.analysis.stats.block_sums.ratio_and_error`).  :func:`momentum_balance` checks a measured
 P_xx(x) against the constant it must be.
 """
 
@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from analysis.blocks import BinnedState, BlockAccumulator, bin_edges, ratio_and_error
+from granlmp.analysis.stats.block_sums import BinnedState, BlockAccumulator, bin_edges, ratio_and_error
 
 
 def segment_bin_overlap(x_lo: np.ndarray, x_hi: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -43,9 +43,9 @@ class CollisionalStressObservable(BinnedState):
     ----------
     length, width : float [length]
     bins : int
-    block_time, t_start, tag : as :class:`analysis.blocks.BlockAccumulator`.
+    block_time, t_start, tag : as :class:`granlmp.analysis.stats.block_sums.BlockAccumulator`.
 
-    Its state (:class:`~analysis.blocks.BinnedState`): ``length``, ``width``, ``bins``, ``acc``.
+    Its state (:class:`~granlmp.analysis.stats.block_sums.BinnedState`): ``length``, ``width``, ``bins``, ``acc``.
     """
 
     SETTINGS = {"length": float, "width": float, "bins": int}
@@ -94,7 +94,7 @@ class CollisionalStressObservable(BinnedState):
     def pressure_columns(self, profile_acc: BlockAccumulator, sample_interval: float) -> dict:
         """P_xx (kinetic + collisional) and the collisional part, per bin, with errors.
 
-        ``profile_acc`` is the :class:`~analysis.observables.ProfileObservable`'s accumulator
+        ``profile_acc`` is the :class:`~granlmp.analysis.measure.observables.ProfileObservable`'s accumulator
         of the same run (same blocks), which holds the frame counts and sums of v_x^2.
         """
         prof = profile_acc.stacked()

@@ -29,10 +29,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
+from granlmp.errors import InputError
+
 SPREADS = ("half-range", "std")
 
 
-class SystematicsError(ValueError):
+class SystematicsError(InputError):
     """Bad input; ``str(err)`` is one line naming the field and the allowed values."""
 
 
