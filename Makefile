@@ -25,9 +25,9 @@ test-slow: install
 	$(BIN)/python -m pytest -q --runslow
 
 bench: install
-	$(BIN)/python benchmarks/bench_reference.py
-	$(BIN)/python benchmarks/bench_reference.py --memory-scan
-	$(BIN)/python benchmarks/bench_lammps.py
+	$(BIN)/python benchmarks/reference.py
+	$(BIN)/python benchmarks/reference.py --memory-scan
+	$(BIN)/python benchmarks/lammps.py
 
 reproduce: install
 	$(BIN)/granlmp reproduce --out docs/reproduction --jobs 2

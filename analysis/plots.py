@@ -1,9 +1,14 @@
 """Plots: each plot takes ``ax=None``, returns the Axes and never calls ``show()``; the
-``*_figure`` functions lay several out in one Figure and return it."""
+``*_figure`` functions lay several out in one Figure and return it.  The one figure style of
+the project (:data:`STYLE`, :func:`style`) and the one way to write a figure (:func:`save_figure`)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +24,48 @@ LABELS = {
     "mean_speed": r"$\langle |v| \rangle$",
     "pressure_xx": r"$P_{xx}$ (kinetic + collisional)",
 }
+
+
+#: [dots per inch] of every figure the project writes
+DPI = 110
+#: matplotlib settings of every figure the project writes (:func:`style`)
+STYLE = {"savefig.dpi": DPI}
+
+
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no display)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+@contextlib.contextmanager
+def style():
+    """A context in which matplotlib draws with :data:`STYLE`."""
+    import matplotlib
+    with matplotlib.rc_context(STYLE):
+        yield
+
+
+def save_figure(fig, path) -> Path:
+    """Write ``fig`` to ``path`` in :data:`STYLE` (the format from its suffix), atomically: to a
+    temporary file in the same directory, then renamed over ``path``; the figure is closed."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    import matplotlib.pyplot as plt
+    try:
+        with style():
+            fig.savefig(tmp, format=path.suffix.lstrip(".") or None)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    finally:
+        plt.close(fig)
+    return path
 
 
 def _axes(ax):

@@ -1,12 +1,13 @@
 """Benchmark of the LAMMPS engine: bare ``lmp`` against ``granlmp run``, side by side, atom-steps per second.
 
-``granlmp bench lammps`` (also ``python -m benchmarks.lammps`` and
-``benchmarks/bench_lammps.py``).  For N = 1000 and 10^4 disks (area fraction 0.3,
+``python benchmarks/lammps.py [--repeat K]`` from the checkout's root (the benchmarks are
+not installed with granlmp).  For N = 1000 and 10^4 disks (area fraction 0.3,
 r = 0.99, thermal wall, default lammps settings) on 1 and 2 ranks, each repeat runs,
 back to back: bare ``lmp`` on inputs/lammps/heated_box.in with the same physics and no
 measurement (``-var events 0``), the real ``granlmp run --engine lammps`` of the scene
-without the mean free path (wall tallies by the fix wall/tally plugin), and the same
-scene asking for the mean free path (event dumps).  Rates: bare, atom-steps over the
+without the mean free path (wall tallies by the plugin's fix wall/tally), and the same
+scene asking for the mean free path (collisions and free flights by the plugin's fix
+flight/tally; no event dump either).  Rates: bare, atom-steps over the
 LAMMPS loop time of its log; engine, atom-steps over the run loop's wall time
 (``wall_time_s`` of summary.json: LAMMPS, the per-interval sampling in Python, files).
 Ratios engine / bare are taken within each repeat (the machine may be shared; runs
@@ -31,11 +32,15 @@ import tempfile
 import time
 from pathlib import Path
 
-from granlmp.lammps.inputs import DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, command_line, input_variables, \
-    write_data_file
-from granlmp.lammps.loader import mpiexec_path
-from granlmp.rundir import write_json
-from granlmp.scene import Scene, dict_to_toml, scene_from_dict
+if __name__ == "__main__":  # as a script this directory is first on sys.path, and this file
+    HERE = Path(__file__).resolve().parent  # would be found as the LAMMPS Python module ``lammps``
+    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
+
+from granlmp.lammps.inputs import (DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX,  # noqa: E402  (after the path is fixed)
+                                   command_line, input_variables, write_data_file)
+from granlmp.lammps.loader import mpiexec_path  # noqa: E402
+from granlmp.rundir import write_json  # noqa: E402
+from granlmp.scene import Scene, dict_to_toml, scene_from_dict  # noqa: E402
 
 #: Simulated time per run, by N (a run of about 1-3 s of LAMMPS at the bare rate).
 SIM_TIME = {1000: 20.0, 10000: 4.0}
@@ -106,12 +111,12 @@ def _engine_rate(scene_file: Path, out: Path, n_procs: int, source: Path | None 
     return summary["steps"] * summary["n_particles"] / summary["wall_time_s"], summary
 
 
-def bench_main(argv=None) -> int:
+def main(argv=None) -> int:
     """Bare lmp against granlmp run, side by side, N = 1000 and 10^4, 1 and 2 ranks, with and without the mean free path.
 
     Prints a table and writes benchmarks/results/lammps.json and lammps.md.
     """
-    ap = argparse.ArgumentParser(prog="granlmp bench lammps")
+    ap = argparse.ArgumentParser(prog="python benchmarks/lammps.py", description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="repeats of each case (the median is reported)")
     ap.add_argument("--scale", type=float, default=1.0, help="multiply the simulated time of every run")
     ap.add_argument("--n", type=int, nargs="+", default=sorted(SIM_TIME), choices=sorted(SIM_TIME),
@@ -196,7 +201,7 @@ def _write_markdown(path: Path, results: dict) -> None:
             f"`{' '.join(f['command'][:1] + f['command'][-5:])}`: {f['message']}" for f in failed) + "."
     start, end = results["load_average_at_start"], results["load_average_at_end"]
     path.write_text(
-        f"# LAMMPS engine benchmark (`granlmp bench lammps`)\n\n"
+        f"# LAMMPS engine benchmark (`python benchmarks/lammps.py`)\n\n"
         f"LAMMPS {results['lammps_version']}, {results['started']}; million atom-steps per second, median of "
         f"{results['repeat']} repeats, each running bare lmp (same physics, no measurement), `granlmp run` and "
         f"`granlmp run` asking for the mean free path back to back; ratios are medians of the ratios within a "
@@ -206,4 +211,4 @@ def _write_markdown(path: Path, results: dict) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(bench_main())
+    sys.exit(main())

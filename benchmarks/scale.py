@@ -1,10 +1,11 @@
 """The cost of the Figs. 5-9 scene at N = 10^4, 10^5, 10^6 on both engines.
 
-``python benchmarks/scale.py`` (also ``python -m benchmarks.scale``): the scene of
-inputs/scenes/fig5to9.toml (area fraction 0.01, r = 0.95, thermal wall, L/W = 15.0)
-grown to N disks at the same area fraction and aspect ratio (L and W times sqrt(N/1500)),
-run for a short time from its initial state (uniform, T = 1) as ``granlmp run`` in a fresh
-process, on the exact engine (serial) and on LAMMPS (1 and 2 ranks).  Measured per run:
+``python benchmarks/scale.py`` (from the checkout's root; the benchmarks are not installed
+with granlmp): the scene of inputs/scenes/fig5to9.toml (area fraction 0.01, r = 0.95,
+thermal wall, L/W = 15.0) grown to N disks at the same area fraction and aspect ratio (L
+and W times sqrt(N/1500)), run for a short time from its initial state (uniform, T = 1) as
+``granlmp run`` in a fresh process, on the exact engine (serial) and on LAMMPS (1 and 2
+ranks).  Measured per run:
 
 * peak resident memory of the run's process tree (the ranks and mpiexec included),
   sampled every 0.1 s, and per disk: over N, and the growth between two sizes over

@@ -11,8 +11,10 @@ __version__ = "0.1.0"
 #: public name -> the module that defines it
 _EXPORTS = {
     "Scene": "granlmp.scene", "SceneError": "granlmp.scene", "scene_from_dict": "granlmp.scene",
-    "load_scene": "granlmp.scene",
-    "GranlmpError": "granlmp.errors",
+    "load_scene": "granlmp.api",
+    "run": "granlmp.runs", "open_run": "granlmp.runs", "Run": "granlmp.runs",
+    "validate": "granlmp.workflows.validate", "Validation": "granlmp.workflows.validate",
+    "GranlmpError": "granlmp.errors", "InputError": "granlmp.errors", "RunFailure": "granlmp.errors",
 }
 __all__ = [*_EXPORTS, "__version__"]
 

@@ -15,206 +15,35 @@ it measured; continue with ``granlmp run --resume --out DIR``).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import errno
-import functools
 import gc
-import os
-import shutil
-import signal
+import shlex
 import sys
-import threading
-from pathlib import Path
 
+from granlmp import runs
 from granlmp.errors import GranlmpError
 from granlmp.paths import DEFAULT_SCENE, SCENES_DIR
-from granlmp.checkpoint import scene_digest
-from granlmp.rundir import HEARTBEAT_SECONDS, STOP_WITH_PARENT, PathError, RunDir, RunDirRefused, RunStopped
-from granlmp.scene import SceneError, bytes_text, load_scene, parse_override
-
-ENGINES = ("reference", "lammps")
-#: Output a run streams to disk [bytes]: per time-series row, and per disk and frame of
-#: a trajectory (a text line of id, position, velocity); checked against the free space.
-DISK_BYTES_PER_ROW, DISK_BYTES_PER_FRAME_DISK = 160, 100
-
-
-def default_run_dir(scene, engine: str) -> Path:
-    """runs/<name>-<engine>-<hash of the resolved scene>: reruns of one scene share it."""
-    return Path("runs") / f"{scene.name}-{engine}-{scene_digest(scene)[:8]}"
-
-
-def run_engine(scene, engine: str, out: Path, *, resume: bool = False, quiet: bool = False,
-               n_procs: int = 1, launcher=None) -> dict:
-    """Run ``scene`` on ``engine`` into ``out``; returns the summary (``launcher``: LAMMPS only)."""
-    if engine == "reference":
-        import reference_sim
-        return reference_sim.run_scene(scene, out, resume=resume, quiet=quiet)
-    from granlmp.lammps import run_scene
-    return run_scene(scene, out, resume=resume, quiet=quiet, n_procs=n_procs, launcher=launcher)
-
-
-# ----------------------------------------------------------------------------- subcommands
-def _check_np(args, engine: str) -> None:
-    """--np and --launcher of ``granlmp run`` against the engine and each other."""
-    if args.launcher is not None:
-        if engine != "lammps":
-            raise SceneError("--launcher", "applies to --engine lammps only (the reference engine is serial; "
-                             "run independent scenes in parallel instead: docs/cluster.md)")
-        if args.np is not None:
-            raise SceneError("--np", f"{args.np}, and --launcher {args.launcher!r}: the launcher sets the rank "
-                             "count (its -n); give one of the two")
-    if (args.np or 1) > 1 and engine != "lammps":
-        raise SceneError("--np", f"{args.np} ranks: --np applies to --engine lammps only (the reference "
-                         "engine is serial; run independent scenes in parallel instead)")
-
-
-def _check_disk(scene, out: Path) -> None:
-    """Refuse a run whose time series and trajectory would not fit the free space of ``out``."""
-    rows = scene.total_time / scene.run.sample_interval
-    interval = scene.measure.trajectory_interval
-    frames = scene.total_time / interval + 1 if interval > 0 else 0.0
-    need = rows * DISK_BYTES_PER_ROW + frames * scene.system.n_particles * DISK_BYTES_PER_FRAME_DISK
-    free = shutil.disk_usage(out).free
-    if need > free:
-        raise RunDirRefused(f"{out}: the run writes ~{bytes_text(need)} (time series, trajectory: "
-                            f"measure.trajectory_interval = {interval:g}) and its file system has "
-                            f"{bytes_text(free)} free")
-
-
-def _resume_target(rd: RunDir, engine: str | None):
-    """(scene, engine) of the run to continue in ``rd``, from its manifest; None when complete."""
-    manifest = rd.read_manifest()
-    if manifest is None:
-        raise RunDirRefused(f"{rd.path}: no manifest.json, so not a run started by granlmp run: nothing to "
-                            "resume (start it again: granlmp run SCENE --out DIR --overwrite)")
-    if manifest["engine"] not in ENGINES:
-        raise RunDirRefused(f"{rd.manifest_file}: engine {manifest['engine']!r} is none of {', '.join(ENGINES)}")
-    if engine is not None and engine != manifest["engine"]:
-        raise SceneError("--engine", f"{engine!r}, but {rd.path} holds a {manifest['engine']!r} run "
-                         "(manifest.json); give no --engine with --resume")
-    scene = rd.read_scene()
-    if scene_digest(scene) != manifest["scene_sha256"]:
-        raise RunDirRefused(f"{rd.scene_file}: changed since the run started (its sha256 is not the one of "
-                            "manifest.json); cannot resume")
-    return None if rd.summary_status() == "complete" else (scene, manifest["engine"])
-
-
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
-def _on_sigterm(handler):
-    """Install ``handler`` for SIGTERM and return the previous one (None off the main thread)."""
-    if handler is None:
-        return None
-    try:
-        return signal.signal(signal.SIGTERM, handler)
-    except ValueError:
-        return None
-
-
-@contextlib.contextmanager
-def _heartbeat(lock):
-    """While the block runs, a thread refreshes ``lock``'s heartbeat every ``lock.heartbeat``
-    seconds (a lock of another host whose heartbeat stopped is stale), and, for a run a
-    cluster worker started (``GRANLMP_STOP_WITH_PARENT`` = the worker's pid), stops the run
-    as SIGTERM does (interrupted, resumable) within a second of the worker's end."""
-    parent = os.environ.get(STOP_WITH_PARENT)
-    stop = threading.Event()
-
-    def beat():
-        last, watching = 0.0, parent is not None
-        while not stop.wait(1.0):
-            if watching and str(os.getppid()) != parent:
-                watching = False
-                os.kill(os.getpid(), signal.SIGTERM)
-                with contextlib.suppress(OSError):  # stderr was the worker's: maybe a broken pipe
-                    print(f"granlmp run: note: the worker that started this run (pid {parent}) is gone; "
-                          "stopping (resume it with --resume)", file=sys.stderr)
-            last += 1.0
-            if last >= lock.heartbeat:
-                last = 0.0
-                with contextlib.suppress(OSError):  # a file system hiccup: the next beat may pass
-                    lock.beat()
-
-    thread = threading.Thread(target=beat, name="run.lock heartbeat", daemon=True)
-    thread.start()
-    try:
-        yield lock
-    finally:
-        stop.set()
-        thread.join()
-
-
-def _run_target(args):
-    """(scene, engine, out) of ``granlmp run`` from its arguments, checked before anything is
-    written; scene and engine are None with --resume (the run directory holds them)."""
-    if args.resume:
-        for given, option in ((args.out is None, "--out"), (args.set, "--set"), (args.scene, "SCENE"),
-                              (args.overwrite, "--overwrite")):
-            if given:
-                raise SceneError(option, "--resume takes the run directory alone: granlmp run --resume --out DIR "
-                                 "(its scene and engine are in DIR/manifest.json)" if option == "--out" else
-                                 "not with --resume: the run directory holds the scene and the engine")
-        out = Path(args.out)
-        if not out.is_dir():
-            raise PathError(f"{out}: {'is not a directory' if out.exists() else 'no such run directory'}")
-        return None, None, out
-    if args.scene is None:
-        raise SceneError("SCENE", "give a scene file (see inputs/scenes/), or --resume --out DIR")
-    scene = load_scene(args.scene, dict(parse_override(s) for s in args.set))
-    engine = args.engine or "reference"
-    _check_np(args, engine)
-    out = Path(args.out) if args.out else default_run_dir(scene, engine)
-    if out.exists() and not out.is_dir():
-        raise PathError(f"{out}: exists and is not a directory; --out names a run directory")
-    return scene, engine, out
+from granlmp.scene import SceneError, load_scene, parse_override
 
 
 def cmd_run(args) -> int:
-    """``granlmp run``: lock the run directory, check it may take the run, write the
-    manifest, run the engine; the lock is released however the run ends, and a run
-    refused before it wrote anything leaves nothing behind."""
-    scene, engine, out = _run_target(args)
-    created = not out.exists()
-    rd = RunDir(out).create()
-    previous = _on_sigterm(_raise_interrupt)  # the lock is released on SIGTERM too
-    try:
-        with rd.lock(heartbeat=HEARTBEAT_SECONDS) as lock, _heartbeat(lock):
-            if lock.note:
-                print(f"granlmp run: note: {lock.note}", file=sys.stderr)
-            if args.resume:
-                target = _resume_target(rd, args.engine)
-                if target is None:
-                    print(f"complete: {out} (already complete; nothing to resume)")
-                    return 0
-                scene, engine = target
-                _check_np(args, engine)
-            else:
-                if rd.claim(scene, engine, overwrite=args.overwrite) == "complete":
-                    print(f"complete: {out} (already complete: this scene on {engine}; --overwrite runs it again)")
-                    return 0
-                _check_disk(scene, out)
-                rd.write_manifest(scene, engine)
-            try:
-                summary = run_engine(scene, engine, out, resume=args.resume, quiet=args.quiet,
-                                     n_procs=args.np or 1, launcher=args.launcher)
-            except BaseException as err:
-                if isinstance(err, OSError) and not err.filename:
-                    err.filename = str(out)  # a failed write names no file: name the run directory
-                rd.remove_temporaries()
-                if not args.resume and [e.name for e in rd.entries()] == [rd.manifest_file.name]:
-                    rd.manifest_file.unlink()
-                raise
-    finally:
-        _on_sigterm(previous)
-        if created and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()
+    """``granlmp run``: :func:`granlmp.runs.run` with the command line's arguments."""
+    if args.np is not None and args.launcher is not None:
+        raise SceneError("--np", f"{args.np}, and --launcher {args.launcher!r}: the launcher sets the rank "
+                         "count (its -n); give one of the two")
+    overrides = dict(parse_override(s) for s in args.set)
+    result = runs.run(args.scene, engine=args.engine, out=args.out, overwrite=args.overwrite, resume=args.resume,
+                      ranks=args.np or 1, launcher=args.launcher, quiet=args.quiet, overrides=overrides or None,
+                      call=shlex.join(["granlmp", *sys.argv[1:]]) if sys.argv[1:2] == ["run"] else None)
+    if result.outcome == "reused":
+        print(f"complete: {result.path} (already complete; nothing to resume)" if args.resume else
+              f"complete: {result.path} (already complete: this scene on {result.engine}; --overwrite runs it again)")
+        return 0
     if not args.quiet:
-        print(f"{summary.get('status', '?')}: {out}")
-    if summary.get("steady_state_warning"):
-        print(f"granlmp run: warning: {summary['steady_state_warning']}", file=sys.stderr)
-    return 0 if summary.get("status") == "complete" else 130
+        print(f"{result.outcome}: {result.path}")
+    if not args.quiet and result.summary.get("steady_state_warning"):
+        print(f"granlmp run: warning: {result.summary['steady_state_warning']}", file=sys.stderr)
+    return 0 if result.outcome == "complete" else 130
 
 
 def cmd_check(args) -> int:
@@ -240,35 +69,41 @@ def cmd_analyse(args) -> int:
     return analyse.main(args.dump, args.scene, args.out) or 0
 
 
-def cmd_bench(args) -> int:
-    if args.engine == "reference":
-        from benchmarks import reference
-        return reference.main(args.rest) or 0
-    if args.engine == "scale":
-        from benchmarks import scale
-        return scale.main(args.rest) or 0
-    from benchmarks import lammps as lammps_bench
-    return lammps_bench.bench_main(args.rest) or 0
+def _executor(args):
+    """The executor of a sweeping command's --scheduler, --scheduler-file and --jobs."""
+    from granlmp.workflows import executors
+    return executors.open_executor(args.scheduler, args.scheduler_file, args.jobs) or \
+        executors.LocalExecutor(args.jobs)
 
 
 def cmd_validate(args) -> int:
-    from granlmp.workflows import validate
-    return validate.main(args)
+    from granlmp.workflows.validate import validate
+    with _executor(args) as executor:
+        found = validate(args.scene, tolerances=args.tolerance, seeds=args.seeds, seeds_reference=args.seeds_reference,
+                         seeds_lammps=args.seeds_lammps, executor=executor, out=args.out, jobs=args.jobs,
+                         ranks=args.np, quiet=args.quiet, label=str(args.scene))
+    return found.exit_status
 
 
 def cmd_report(args) -> int:
     from granlmp.workflows import reproduce
-    return reproduce.report_main(args)
+    print(f"granlmp report: {reproduce.report(args.rundirs, args.out)}")
+    return 0
 
 
 def cmd_reproduce(args) -> int:
     from granlmp.workflows import reproduce
-    return reproduce.main(args)
+    with _executor(args) as executor:
+        return reproduce.reproduce(args.out, quick=args.quick, jobs=args.jobs, executor=executor)
 
 
 def cmd_tradeoff(args) -> int:
     from granlmp.workflows import tradeoff
-    return tradeoff.main(args)
+    options = tradeoff.TradeoffOptions(scene=args.scene, out=args.out, quick=args.quick, runs=args.runs,
+                                       jobs=args.jobs, seeds=args.seeds, lammps_seeds=args.lammps_seeds,
+                                       settings=args.settings, quiet=False)
+    with _executor(args) as executor:
+        return tradeoff.tradeoff(options, executor=executor)
 
 
 # ----------------------------------------------------------------------------- parser
@@ -284,8 +119,8 @@ def _count(text: str) -> int:
 
 
 def add_scheduler_arguments(p: argparse.ArgumentParser) -> None:
-    """--scheduler and --scheduler-file of a sweeping command (after its ``set_defaults(func=...)``):
-    the command then sends its runs where they say (:mod:`granlmp.workflows.executors`)."""
+    """--scheduler and --scheduler-file of a sweeping command: where its runs go
+    (:mod:`granlmp.workflows.executors`)."""
     from granlmp.workflows import executors
     p.add_argument("--scheduler", type=executors.parse_scheduler, default="local",
                    metavar="local|dask|tcp://HOST:PORT|file:PATH",
@@ -294,7 +129,18 @@ def add_scheduler_arguments(p: argparse.ArgumentParser) -> None:
                         "scheduler file; a cluster needs a file system shared at the same path (docs/cluster.md)")
     p.add_argument("--scheduler-file", metavar="PATH",
                    help="the Dask scheduler of this scheduler file (dask scheduler --scheduler-file, dask-jobqueue)")
-    p.set_defaults(func=functools.partial(executors.run_command, p.get_default("func")))
+
+
+def version_text() -> str:
+    """``granlmp --version``: the package's version and the engines' (from the installed distributions)."""
+    import importlib.metadata
+
+    from granlmp import __version__
+    try:
+        lammps = f"lammps {importlib.metadata.version('lammps')}"
+    except importlib.metadata.PackageNotFoundError:
+        lammps = "lammps not installed"
+    return f"granlmp {__version__} (engines: reference, exact event-driven; {lammps}, soft-sphere)"
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -304,11 +150,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
         prog="granlmp",
         description="Granular hydrodynamics in 2D: the exact event-driven model, LAMMPS, and the "
                     "hydrodynamic theory of Grossman, Zhou & Ben-Naim (PRE 55, 4200, 1997).")
+    parser.add_argument("--version", action="version", version=version_text())
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("run", help="run a scene on one engine into a run directory")
     p.add_argument("scene", nargs="?", help="scene file (TOML)")
-    p.add_argument("--engine", choices=ENGINES, default=None,
+    p.add_argument("--engine", choices=runs.ENGINES, default=None,
                    help="default reference; with --resume, the engine of DIR/manifest.json")
     p.add_argument("--out", help="run directory (default runs/NAME-ENGINE-HASH)")
     p.add_argument("--overwrite", action="store_true",
@@ -347,12 +194,6 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--scene", help="the scene the dump belongs to (default: the run directory's scene.toml)")
     p.add_argument("--out", required=True, help="directory for profiles.csv and friends")
     p.set_defaults(func=cmd_analyse)
-
-    p = sub.add_parser("bench", help="speed benchmarks (see benchmarks/)")
-    p.add_argument("engine", choices=(*ENGINES, "scale"),
-                   help="reference or lammps: one engine's speed; scale: both engines at N = 10^4 ... 10^6")
-    p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the benchmark (--help)")
-    p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser(
         "validate", help="the main job: how far LAMMPS is from the exact engine, quantity by quantity",

@@ -79,3 +79,13 @@ SCENES_DIR = INPUTS / "scenes"
 LAMMPS_INPUTS = INPUTS / "lammps"
 #: The embedded default scene of ``granlmp validate``.
 DEFAULT_SCENE = SCENES_DIR / "demo.toml"
+
+
+def scene_path(name) -> Path:
+    """``name`` as a scene file: the path itself when it exists or names a file, else the
+    bundled scene of that name (``"demo"`` -> inputs/scenes/demo.toml, ``"fig2/r0.990"``)."""
+    path = Path(name)
+    if path.exists() or path.suffix:
+        return path
+    bundled = SCENES_DIR / f"{name}.toml"
+    return bundled if bundled.is_file() else path

@@ -202,13 +202,6 @@ class RunDir:
             return None
 
     # ----- the store: manifest, lock, claim ---------------------------------------
-    def write_manifest(self, scene: Scene, engine: str) -> dict:
-        """manifest.json: which run this directory holds (written when a run starts)."""
-        manifest = {"engine": engine, "scene_sha256": scene_digest(scene), "granlmp_version": __version__,
-                    "created": _now_text()}
-        write_json(self.manifest_file, manifest)
-        return manifest
-
     def read_manifest(self) -> dict | None:
         """manifest.json, or None when there is none; :class:`PathError` when unreadable."""
         if not self.manifest_file.exists():
@@ -381,7 +374,7 @@ def _read_json_object(path: Path) -> dict:
     return data
 
 
-def _now_text() -> str:
+def now_text() -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S%z")
 
 
@@ -467,7 +460,7 @@ class RunLock:
         self.info: dict | None = None
 
     def acquire(self) -> "RunLock":
-        info = {"pid": os.getpid(), "host": socket.gethostname(), "started": _now_text(),
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "started": now_text(),
                 "started_epoch": time.time(), "command": " ".join(sys.argv)[:500]}
         if self.heartbeat:
             info["heartbeat_s"] = self.heartbeat

@@ -1,10 +1,7 @@
 """Scenes: one frozen, validated description of one experiment.
 
-A scene file is TOML (read with :mod:`tomllib`).  Every engine and the analysis
-read only the :class:`Scene`; nothing about the physics is written twice.
-
-Reduced units throughout: disk diameter d = 1, mass m = 1, k_B = 1, wall
-temperature 1 by default; the temperature is the paper's T = <v^2>/2.
+A scene file is TOML.  Every engine and the analysis read only the :class:`Scene`.
+Reduced units: d = m = k_B = 1, wall temperature 1 by default; T = <v^2>/2.
 
 Example
 -------
@@ -30,7 +27,7 @@ from typing import Any
 
 from granlmp.errors import InputError
 from granlmp.lattice import lattice_capacity
-from granlmp.paths import read_regular_text
+from granlmp.paths import read_regular_text, scene_path
 
 #: Close-packing density of disks of diameter 1, rho_c = 2 / (sqrt(3) d^2).
 RHO_CLOSE = 2.0 / math.sqrt(3.0)
@@ -519,11 +516,11 @@ def _parse_toml(text: str, source: str | None) -> dict:
 
 
 def load_scene(path: str | Path, overrides: dict[str, Any] | None = None) -> Scene:
-    """Read a scene file, apply ``overrides`` (dotted keys, as :meth:`Scene.with_overrides`)
-    and validate the result once: a file that is invalid alone but valid with its
-    overrides is accepted.  An error in an overridden key names ``--set``, any other the
-    file.  The file is refused before it is read when it is not a regular file or is
-    larger than :data:`MAX_SCENE_BYTES`."""
+    """Read a scene file (or a bundled scene by name, ``"demo"``), apply ``overrides`` (dotted
+    keys, as :meth:`Scene.with_overrides`) and validate the result once: a file invalid alone
+    but valid with its overrides is accepted.  An error in an overridden key names ``--set``,
+    any other the file.  A file that is not regular or over :data:`MAX_SCENE_BYTES` is refused."""
+    path = scene_path(path)
     try:
         text = read_regular_text(path, MAX_SCENE_BYTES)
     except OSError as err:

@@ -64,7 +64,7 @@ C_EVENTS, C_COLLISIONS, C_TC, C_HEATED_HITS, C_FAR_HITS, C_SIDE_HITS, C_FLIGHTS,
     C_WD_STREAK, C_STALE, C_CROSSINGS = range(11)
 N_CNT = 11
 
-# heated-wall kinds, in the order of granlmp.scene.HEATED_WALL_KINDS
+# heated-wall kinds, in the order of reference_sim.params.HEATED_WALL_KINDS (the scene's, checked by a test)
 WALL_THERMAL, WALL_SPECULAR, WALL_MAXWELL = 0, 1, 2
 # wall partners in the collision slot: partner = -1 - wall
 WALL_HEATED, WALL_FAR, WALL_BOTTOM, WALL_TOP = 0, 1, 2, 3

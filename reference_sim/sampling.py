@@ -10,7 +10,7 @@ last sample; it also writes one row of the per-sample series (the bulk's disks a
 walls' momenta since the start of the sampling window).  Free flights are binned by the
 block of their end time whenever the kernel returns.
 
-It returns to the driver (:mod:`reference_sim.engine`) after a budget of events (signals,
+It returns to the driver (``granlmp.reference.engine``) after a budget of events (signals,
 progress, checkpoints), at a stop that needs the interpreter (the start of the sampling
 window, a trajectory frame), when a buffer is full and at the end.  The driver then hands
 the buffers' rows to the sampler (:meth:`StopLoop.take_timeseries`,
@@ -31,9 +31,9 @@ import math
 
 import numpy as np
 
-from granlmp.analysis.measure.state import read_state, state_array
 from reference_sim import core
 from reference_sim.core import jit
+from reference_sim.snapshot import read_state, state_array
 
 # ----- indices ----------------------------------------------------------------------------
 # float parameters ``sp``
@@ -52,7 +52,7 @@ BUFFER_ROWS = 4096
 
 # return codes beside core's DONE, MAX_EVENTS, WATCHDOG, NEED_RANDOM
 ALL_DONE, PYTHON_STOP, BUFFER_FULL, STOP_BUDGET = 10, 11, 12, 13
-#: stop flags (reference_sim.engine.stop_schedule) done here; the others need the interpreter
+#: stop flags (granlmp.reference.engine.stop_schedule) done here; the others need the interpreter
 COMPILED_FLAGS = 1 | 2
 PYTHON_FLAGS = 4 | 8
 
@@ -283,7 +283,7 @@ class StopLoop:
         Of the scene; its observables' settings (bins, slabs, velocity edges, blocks) are
         the ones binned here.
     times, flags : ndarray, shape (S,)
-        The stop schedule (:func:`reference_sim.engine.stop_schedule`).
+        The stop schedule (``granlmp.reference.engine.stop_schedule``).
     stop_index : int
         The next stop to do.
     """
@@ -294,7 +294,7 @@ class StopLoop:
         self.sim = sim
         prof, hist, bulk = sampler.profiles, sampler.histograms, sampler.bulk
         acc = prof.acc
-        self.blocks = sim.scene.run.blocks
+        self.blocks = sim.params.blocks
         self.block_time, self.t_start = acc.block_time, acc.t_start
         bins = prof.bins
         slabs = 0 if hist is None else len(hist.centres)
@@ -409,7 +409,8 @@ class StopLoop:
         return {"version": self.STATE_VERSION, **{k: self.arrays[k].copy() for k in (*BLOCK_SUMS, "w_mom")}}
 
     def restore(self, state: dict) -> None:
-        """The block sums and window momenta of :meth:`state`, checked against this run's sizes."""
+        """The block sums and window momenta of :meth:`state`, checked against this run's sizes;
+        SnapshotError (:mod:`reference_sim.snapshot`) if they do not fit."""
         kind = "StopLoop"
         read_state(state, kind, self.STATE_VERSION, dict.fromkeys((*BLOCK_SUMS, "w_mom"), np.ndarray))
         for k in (*BLOCK_SUMS, "w_mom"):

@@ -1,8 +1,9 @@
 """The state of one event-driven run and the calls into the kernels of :mod:`reference_sim.core`.
 
 :class:`Simulation` owns every array the kernels use, the engine's random
-stream and the cumulative counters.  It knows nothing about files: the run
-driver (:mod:`reference_sim.engine`) decides when to stop, sample and write.
+stream and the cumulative counters.  It knows nothing about files or scenes: it
+takes plain parameters (:class:`reference_sim.params.EngineParams`), and the run
+driver (``granlmp.reference.engine``) decides when to stop, sample and write.
 
 With ``NUMBA_DISABLE_JIT=1`` the same kernels run in the interpreter; the
 state is then held in Python lists, which the interpreter indexes faster than
@@ -16,10 +17,9 @@ import math
 import numba
 import numpy as np
 
-from granlmp.analysis.measure.state import StateError, read_state, state_array
-from granlmp.placement import STREAM_ENGINE, rng_streams
-from granlmp.scene import HEATED_WALL_KINDS, Scene
 from reference_sim import core
+from reference_sim.params import EngineParams
+from reference_sim.snapshot import SnapshotError, read_state, state_array
 
 #: Approach-velocity tolerance, in units of sqrt(T_w): a pair is predicted to
 #: collide only if dr . dv < -APPROACH_TOLERANCE sqrt(T_w).  Round-off in b is of
@@ -105,26 +105,28 @@ class Simulation:
 
     Parameters
     ----------
-    scene : Scene
+    params : EngineParams
     positions, velocities : ndarray, shape (N, 2)
         State at time ``time`` [length], [length/time].
     time : float [time]
     rng : numpy.random.Generator, optional
-        The engine's stream (wall re-emission); default the scene seed's STREAM_ENGINE.
+        The engine's stream (wall re-emission), used as given; default a copy of ``params.rng``.
     debug_overlaps : bool
         Check every event for overlaps (O(N) per event); the largest is :attr:`max_overlap`.
     """
 
-    def __init__(self, scene: Scene, positions: np.ndarray, velocities: np.ndarray,
+    def __init__(self, params: EngineParams, positions: np.ndarray, velocities: np.ndarray,
                  time: float = 0.0, rng: np.random.Generator | None = None,
                  debug_overlaps: bool = False):
-        s = scene.system
+        if not isinstance(params, EngineParams):
+            raise TypeError(f"Simulation takes EngineParams, got {type(params).__name__}")
+        s = params
         n = s.n_particles
         if positions.shape != (n, 2) or velocities.shape != (n, 2):
             raise ValueError(f"positions and velocities must have shape ({n}, 2)")
-        self.scene = scene
+        self.params = params
         self.n = n
-        self.rng = rng if rng is not None else rng_streams(scene.run.seed)[STREAM_ENGINE]
+        self.rng = rng if rng is not None else params.new_rng()
         target = cell_width(n / (s.length * s.width))
         nx, cell_x = cell_grid(s.length, target)
         ny, cell_y = cell_grid(s.width, target)
@@ -156,24 +158,24 @@ class Simulation:
         st["buf_len"] = np.zeros(FLIGHT_BUFFER)
         st["buf_t"] = np.zeros(FLIGHT_BUFFER)
         # collisional momentum transfer per profile bin since the last take_stress()
-        st["stress"] = np.zeros(scene.measure.bins)
+        st["stress"] = np.zeros(s.bins)
         st["urand"] = self._draw(RANDOM_BLOCK)
         prm = np.zeros(core.N_PRM)
         prm[core.P_LENGTH], prm[core.P_WIDTH] = s.length, s.width
         prm[core.P_CELL_X], prm[core.P_CELL_Y] = cell_x, cell_y
         prm[core.P_RESTITUTION] = s.restitution
-        prm[core.P_TC] = scene.reference.tc
-        prm[core.P_TOL] = APPROACH_TOLERANCE * math.sqrt(scene.heated_wall.temperature)
-        prm[core.P_TWALL] = scene.heated_wall.temperature
-        prm[core.P_ACCOMMODATION] = scene.heated_wall.accommodation
-        prm[core.P_FLIGHTS_FROM] = scene.run.equilibration_time
-        prm[core.P_WD_WINDOW] = scene.reference.watchdog_window
-        prm[core.P_STRESS_BIN] = s.length / scene.measure.bins
+        prm[core.P_TC] = s.tc
+        prm[core.P_TOL] = APPROACH_TOLERANCE * math.sqrt(s.wall_temperature)
+        prm[core.P_TWALL] = s.wall_temperature
+        prm[core.P_ACCOMMODATION] = s.accommodation
+        prm[core.P_FLIGHTS_FROM] = s.flights_from
+        prm[core.P_WD_WINDOW] = s.watchdog_window
+        prm[core.P_STRESS_BIN] = s.length / s.bins
         iprm = np.zeros(core.N_IPRM, dtype=np.int64)
         iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY] = n, m, nx, ny
-        iprm[core.I_WALL_KIND] = HEATED_WALL_KINDS.index(scene.heated_wall.kind)
-        iprm[core.I_FLIGHTS] = int(scene.measure.mean_free_path)
-        iprm[core.I_WD_EVENTS] = scene.reference.watchdog_events
+        iprm[core.I_WALL_KIND] = s.wall_kind_index
+        iprm[core.I_FLIGHTS] = int(s.flights)
+        iprm[core.I_WD_EVENTS] = s.watchdog_events
         iprm[core.I_DEBUG] = int(debug_overlaps)
         acc = np.zeros(core.N_ACC)
         acc[core.A_TIME] = time
@@ -313,7 +315,7 @@ class Simulation:
 
     # ----- checkpoint ---------------------------------------------------------
     def snapshot(self) -> dict:
-        """Everything needed to continue exactly, as plain data (:mod:`granlmp.analysis.measure.state`).
+        """Everything needed to continue exactly, as plain data (checked by :mod:`reference_sim.snapshot`).
 
         ``version``; ``arrays``: the kernels' arrays by name (the flight buffers, flushed
         before a checkpoint, are left out); ``rng_state``: the engine generator's
@@ -326,28 +328,28 @@ class Simulation:
                 "grid": [int(g) for g in self.grid], "order": self.order.copy()}
 
     @classmethod
-    def restore(cls, scene: Scene, snap: dict) -> "Simulation":
-        """The simulation of :meth:`snapshot`; StateError (a ValueError, one line naming the
-        key) for a snapshot of another version or of another scene's sizes."""
+    def restore(cls, params: EngineParams, snap: dict) -> "Simulation":
+        """The simulation of :meth:`snapshot`; SnapshotError (a ValueError, one line naming the
+        key) for a snapshot of another version or of another run's sizes."""
         kind = "Simulation"
         read_state(snap, kind, SNAPSHOT_VERSION, {"arrays": dict, "rng_state": dict, "grid": list,
                                                   "order": np.ndarray})
         self = cls.__new__(cls)
-        self.scene = scene
-        self.n = scene.system.n_particles
+        self.params = params
+        self.n = params.n_particles
         if len(snap["grid"]) != 2 or not all(isinstance(g, int) and g > 0 for g in snap["grid"]):
-            raise StateError(f"{kind} state: key 'grid' must be a list of 2 ints > 0")
+            raise SnapshotError(f"{kind} state: key 'grid' must be a list of 2 ints > 0")
         self.grid = tuple(snap["grid"])
         self.order = state_array(snap, kind, "order", np.int64, (self.n,))
         self.rng = _generator(snap["rng_state"])
         arrays = snap["arrays"]
         if list(arrays) != list(_SNAPSHOT_ORDER):
-            raise StateError(f"{kind} state: key 'arrays' must hold {list(_SNAPSHOT_ORDER)}")
-        # the kernels index by these sizes without bounds checks: each is the scene's
+            raise SnapshotError(f"{kind} state: key 'arrays' must hold {list(_SNAPSHOT_ORDER)}")
+        # the kernels index by these sizes without bounds checks: each is the run's
         nx, ny = self.grid
         m = 1 << max(0, (self.n - 1).bit_length())
         sizes = dict.fromkeys(_FLOAT_STATE + _INT_STATE, self.n)
-        sizes.update(key=2 * m, tree=2 * m, head=nx * ny, stress=scene.measure.bins, urand=None,
+        sizes.update(key=2 * m, tree=2 * m, head=nx * ny, stress=params.bins, urand=None,
                      prm=core.N_PRM, iprm=core.N_IPRM, acc=core.N_ACC, cnt=core.N_CNT)
         st = {}
         for k in _SNAPSHOT_ORDER:
@@ -355,9 +357,9 @@ class Simulation:
             st[k] = state_array(arrays, kind, k, dtype, (sizes[k],))
         iprm = st["iprm"]
         if (iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY]) != (self.n, m, nx, ny):
-            raise StateError(f"{kind} state: key 'iprm' does not match the scene's N and cells")
+            raise SnapshotError(f"{kind} state: key 'iprm' does not match the scene's N and cells")
         if int(st["cnt"][core.C_FLIGHTS]) != 0:
-            raise StateError(f"{kind} state: snapshot taken with unflushed flights")
+            raise SnapshotError(f"{kind} state: snapshot taken with unflushed flights")
         for k in _FLIGHT_BUFFERS:
             st[k] = np.zeros(FLIGHT_BUFFER)
         self._state = self._containers(_one_block(st))
@@ -380,16 +382,16 @@ def _generator(plain: dict) -> np.random.Generator:
     generator's own state has an int is read back as that int."""
     name = plain.get("bit_generator")
     if name not in ("PCG64", "PCG64DXSM"):  # states of ints only
-        raise StateError(f"Simulation state: key 'rng_state' has bit generator {name!r}")
+        raise SnapshotError(f"Simulation state: key 'rng_state' has bit generator {name!r}")
 
     def back(template, value, where):
         if isinstance(template, dict):
             if not isinstance(value, dict) or set(value) != set(template):
-                raise StateError(f"Simulation state: key {where!r} must hold {sorted(template)}")
+                raise SnapshotError(f"Simulation state: key {where!r} must hold {sorted(template)}")
             return {k: back(template[k], value[k], f"{where}.{k}") for k in template}
         if isinstance(template, int) and not isinstance(template, bool):
             if not isinstance(value, str) or not value.isdigit():
-                raise StateError(f"Simulation state: key {where!r} must be a decimal string")
+                raise SnapshotError(f"Simulation state: key {where!r} must be a decimal string")
             return int(value)
         return value
 

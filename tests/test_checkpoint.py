@@ -12,12 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import reference_sim
+import granlmp.reference
+import granlmp.runs
 from granlmp import cli
 from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, write_checkpoint
 from granlmp.rundir import RunDir
 from granlmp.scene import scene_from_dict
-from reference_sim.engine import CHECKPOINT_VERSION
+from granlmp.reference import params_from_scene
+from granlmp.reference.engine import CHECKPOINT_VERSION
 from reference_sim.simulation import Simulation
 
 
@@ -131,11 +133,11 @@ def _scene(total=30.0):
 def interrupted(tmp_path_factory):
     """A run stopped mid-way (with its checkpoint) and the same run uninterrupted."""
     whole = tmp_path_factory.mktemp("whole")
-    reference_sim.run_scene(_scene(), whole, quiet=True)
+    granlmp.reference.run_scene(_scene(), whole, quiet=True)
     part = tmp_path_factory.mktemp("part")
-    stopped = reference_sim.run_scene(_scene(), part, quiet=True, _stop_requested=lambda sim: sim.time > 17.3)
+    stopped = granlmp.reference.run_scene(_scene(), part, quiet=True, _stop_requested=lambda sim: sim.time > 17.3)
     assert stopped["status"] == "interrupted"
-    RunDir(part).write_manifest(_scene(), "reference")  # as `granlmp run` writes it when a run starts
+    granlmp.runs.write_manifest(RunDir(part), _scene(), "reference")  # as `granlmp run` writes it when a run starts
     return whole, part
 
 
@@ -156,10 +158,10 @@ def test_resume_is_bit_identical_to_the_uninterrupted_run(interrupted, tmp_path)
     out = _copy(part, tmp_path / "run")
     # what is read back is what was written: the simulation's snapshot, the sampler's state
     ck = read_checkpoint(RunDir(out).checkpoint_file, engine="reference", version=CHECKPOINT_VERSION)
-    sim = Simulation.restore(_scene(), ck["simulation"])
+    sim = Simulation.restore(params_from_scene(_scene()), ck["simulation"])
     assert _same(sim.snapshot(), ck["simulation"])
     assert all(isinstance(v, str) for v in ck["simulation"]["rng_state"]["state"].values())
-    summary = reference_sim.run_scene(None, out, resume=True, quiet=True)
+    summary = granlmp.reference.run_scene(None, out, resume=True, quiet=True)
     assert summary["status"] == "complete"
     for name in ("timeseries.csv", "trajectory.lammpstrj", "profiles.csv", "velocity_hist.npz"):
         assert (out / name).read_bytes() == (whole / name).read_bytes(), name
@@ -210,14 +212,14 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_with_one_line(interrupted, t
     out = _copy(part, tmp_path / "truncated")
     path = RunDir(out).checkpoint_file
     path.write_bytes(path.read_bytes()[:-100])
-    with pytest.raises(reference_sim.RunError, match=str(path)) as exc:
-        reference_sim.run_scene(None, out, resume=True, quiet=True)
+    with pytest.raises(granlmp.reference.RunError, match=str(path)) as exc:
+        granlmp.reference.run_scene(None, out, resume=True, quiet=True)
     assert "\n" not in str(exc.value)
     # the scene edited since: the checkpoint belongs to another scene
     out = _copy(part, tmp_path / "edited")
     (out / "scene.toml").write_text((out / "scene.toml").read_text().replace("restitution = 0.9", "restitution = 0.8"))
-    with pytest.raises(reference_sim.RunError, match="another scene"):
-        reference_sim.run_scene(None, out, resume=True, quiet=True)
+    with pytest.raises(granlmp.reference.RunError, match="another scene"):
+        granlmp.reference.run_scene(None, out, resume=True, quiet=True)
     # a checkpoint of the older version, or of another engine
     for engine, version, message in (("reference", 1, "checkpoint version 1"), ("lammps", CHECKPOINT_VERSION,
                                                                                  "engine 'lammps'")):
@@ -226,8 +228,8 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_with_one_line(interrupted, t
         state = read_checkpoint(path, engine="reference", version=CHECKPOINT_VERSION)
         write_checkpoint(path, state, engine=engine, version=version,
                          scene_sha256=scene_digest(RunDir(out).read_scene()))
-        with pytest.raises(reference_sim.RunError, match=message):
-            reference_sim.run_scene(None, out, resume=True, quiet=True)
+        with pytest.raises(granlmp.reference.RunError, match=message):
+            granlmp.reference.run_scene(None, out, resume=True, quiet=True)
     # a state whose observable has a key of the wrong type, or whose kernel arrays are not
     # the scene's sizes (the compiled kernels index them unchecked): refused naming the key
     for k, (name, edit) in enumerate((

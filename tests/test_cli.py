@@ -18,7 +18,7 @@ def run_cli(*args):
 def test_help_lists_every_subcommand():
     out = run_cli("--help")
     assert out.returncode == 0
-    for command in ("run", "check", "solve", "fit", "analyse", "bench", "validate", "report",
+    for command in ("run", "check", "solve", "fit", "analyse", "validate", "report",
                     "reproduce", "tradeoff"):
         assert command in out.stdout
 

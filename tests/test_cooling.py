@@ -58,6 +58,7 @@ import pytest
 from granlmp.placement import initial_state
 from granlmp.scene import scene_from_dict
 from reference_sim import core
+from granlmp.reference import params_from_scene
 from reference_sim.simulation import Simulation
 
 
@@ -106,7 +107,7 @@ def test_reference_engine_free_cooling_follows_haff_and_enskog():
     rate_ratio, loss_ratio, haff_dev = [], [], []
     for seed in range(1, seeds + 1):
         scene = cooling_scene(n, side, r, seed)
-        sim = Simulation(scene, *initial_state(scene))
+        sim = Simulation(params_from_scene(scene), *initial_state(scene))
         t0_temp = sim.kinetic_energy() / n
         tau = 2.0 / (loss_coeff * rate_coeff * math.sqrt(t0_temp))
         steps = 40  # to t = 2 tau
@@ -150,7 +151,7 @@ def test_lammps_free_cooling_matches_the_exact_engine(tmp_path):
     # area fraction 0.2, r = 0.9, from T = 1 to about 0.13 in 30 time units: about 11 collisions
     # per disk; the same scenes and seeds (so the same initial states) on both engines
     from granlmp.lammps import launch as lammps_engine
-    from reference_sim import engine as reference_engine
+    from granlmp.reference import engine as reference_engine
 
     n, side, r, t_end, seeds = 400, 40.0, 0.9, 30.0, 8
     rows = {}
@@ -183,7 +184,7 @@ def test_cooling_state_fourth_cumulant_changes_sign_at_r_one_over_sqrt2():
         per_seed = []
         for seed in range(1, 65):
             scene = cooling_scene(n, side, r, seed)
-            sim = Simulation(scene, *initial_state(scene))
+            sim = Simulation(params_from_scene(scene), *initial_state(scene))
             values = []
             for k in range(1, 61):  # a snapshot after every n collisions
                 while sim.counters()["collisions"] < k * n:

@@ -14,13 +14,12 @@ tolerances are tested in tests/test_validate_demo.py (slow).  A deliberately wro
 of its colder gas.  The seeds are fixed, so the outcome is deterministic.
 """
 
-import argparse
 import json
 
 import numpy as np
 import pytest
 
-from granlmp.analysis.stats.compare import energy_balance
+from granlmp.analysis.stats.balance import energy_balance
 from granlmp.analysis.measure.stress import momentum_balance
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.rundir import RunDir
@@ -123,9 +122,8 @@ def test_validate_reports_on_the_same_runs(demo_runs):
     """`granlmp validate` (the main job) reuses the finished runs and writes its report."""
     out, _, scene_file, _, _, _ = demo_runs
     spec = ",".join(f"{q}={t}" for q, t in (TOLERANCES | NOT_OUTSIDE).items())
-    args = argparse.Namespace(scene=str(scene_file), out=str(out), np=1, quiet=True, jobs=2,
-                              seeds=None, seeds_reference=SEEDS_REFERENCE, seeds_lammps=SEEDS_LAMMPS, tolerance=[spec])
-    status = validate.main(args)
+    status = validate.validate(scene_file, tolerances=spec, seeds_reference=SEEDS_REFERENCE,
+                               seeds_lammps=SEEDS_LAMMPS, out=out, jobs=2).exit_status
     text = (out / "report.md").read_text()
     results = json.loads((out / "validate.json").read_text())
     verdicts = {a["quantity"]: a["verdict"] for a in results["agreements"]}

@@ -102,10 +102,11 @@ def test_a_cluster_runs_what_the_local_runner_runs(tmp_path):
 # ----------------------------------------------------------------------------- a worker dies
 @pytest.mark.parametrize("allowed_failures", [3, 0], ids=["dask-retries-the-task", "the-rerun-resumes-it"])
 def test_a_worker_killed_mid_run_loses_no_run_and_runs_none_twice(uninterrupted_long, tmp_path, allowed_failures):
-    """SIGKILL the worker of the long run mid-run.  Its ``granlmp run`` stops as interrupted
-    (its worker is gone) and the run is resumed: by Dask's retry of the task (allowed
-    failures 3, Dask's default), or, when Dask gives the task up (0), by the rerun of the
-    sweep.  Every run is complete once, and the resumed one is the uninterrupted one."""
+    """SIGKILL the worker of the long run mid-run (the run is a call in the worker: it dies
+    with it, its lock left to go stale) and the run is resumed from its checkpoint: by Dask's
+    retry of the task (allowed failures 3, Dask's default), or, when Dask gives the task up
+    (0), by the rerun of the sweep.  Every run is complete once, and the resumed one is the
+    uninterrupted one."""
     tasks = [RunTask("long", tiny_scene(**LONG), "reference", tmp_path / "long"),
              RunTask("short", tiny_scene(**{"run.seed": 3}), "reference", tmp_path / "short")]
     timeseries, lock = tmp_path / "long" / "timeseries.csv", tmp_path / "long" / "run.lock"
@@ -118,9 +119,8 @@ def test_a_worker_killed_mid_run_loses_no_run_and_runs_none_twice(uninterrupted_
         while not (lock.exists() and timeseries.exists() and timeseries.read_text().count("\n") > 100):
             assert sweep.is_alive() and time.monotonic() - t0 < TIMEOUT_S, lines
             time.sleep(0.05)
-        run_pid = json.loads(lock.read_text())["pid"]
-        worker_pid = int(Path(f"/proc/{run_pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
-        assert worker_pid in executor.client.run(os.getpid).values(), "the run is not a worker's child"
+        worker_pid = json.loads(lock.read_text())["pid"]
+        assert worker_pid in executor.client.run(os.getpid).values(), "the run is not in a worker"
         os.kill(worker_pid, signal.SIGKILL)
         sweep.join(TIMEOUT_S)
         first = list(lines)
@@ -297,3 +297,18 @@ def test_a_run_refreshes_its_lock_while_the_engine_runs(tiny_file, tmp_path):
     gaps = [b - a for a, b in zip(sorted(beats), sorted(beats)[1:])]
     assert all(gap < 3 * HEARTBEAT_SECONDS for gap in gaps), gaps
     assert run.returncode == 130 and not lock.exists()
+
+
+def test_the_local_cluster_s_dashboard_answers(capsys):
+    """--scheduler dask starts its LocalCluster with the dashboard (bokeh, of granlmp[cluster]) and
+    prints its URL; the dashboard's status page answers on this machine's loopback."""
+    import urllib.parse
+    import urllib.request
+
+
+    with DaskExecutor.connect("dask", None, 1) as executor:
+        line = capsys.readouterr().err.strip()
+        assert line.startswith("granlmp: the Dask dashboard of this sweep: http"), line
+        port = urllib.parse.urlparse(line.rsplit(" ", 1)[1]).port
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/status", timeout=30) as answer:
+            assert answer.status == 200 and b"Dask" in answer.read()

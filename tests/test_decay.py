@@ -24,7 +24,8 @@ def test_exact_constant_on_cosh2(xi, given):
     r = 0.99
     x = np.linspace(0.05, LENGTH - 0.05, 600)
     t = hydro.dense_profile(x, LENGTH, xi, 0.02)
-    res = local_decay.local_decay_constant(x, t, 1e-6 * t, r, xi, 0.02 if given else None, length=LENGTH)
+    res = local_decay.local_decay_constant(x, t, 1e-6 * t, r, xi, temperature_far_wall=0.02 if given else None,
+                                            length=LENGTH)
     assert len(res.c_loc) >= 6
     np.testing.assert_allclose(res.c_loc, xi * math.sqrt(1 - r * r), rtol=1e-6)
     if not given:
@@ -52,7 +53,7 @@ def test_zgen_solution_local_value_from_the_first_integral():
     eps_far = sol.z_far_wall - 1.0
     t = sol.closure.temperature_factor(sol.z_minus_one_of(x))
     t_far = sol.closure.temperature_factor(np.array([eps_far]))[0]
-    res = local_decay.local_decay_constant(x, t, 1e-9 * t, r, 0.5 * xi, t_far, length=LENGTH)
+    res = local_decay.local_decay_constant(x, t, 1e-9 * t, r, 0.5 * xi, temperature_far_wall=t_far, length=LENGTH)
     eps = sol.z_minus_one_of(res.x)
     slope = local_decay.first_integral_slope(sol.closure, eps, eps_far)
     pointwise = local_decay.closure_decay_constant(sol.closure, r, eps, slope, eps_far)
@@ -75,7 +76,8 @@ def test_error_bars_cover_the_scatter():
     by_window = {}
     for _ in range(200):
         t = t0 + err * rng.standard_normal(len(x))
-        res = local_decay.local_decay_constant(x, t, err, r, xi, length=LENGTH, min_excess=4.0)
+        res = local_decay.local_decay_constant(x, t, err, r, xi, length=LENGTH,
+                                                options=local_decay.LocalDecayOptions(min_excess=4.0))
         for lo, pull in zip(res.x_lo, (res.c_loc - truth) / res.c_loc_err):
             by_window.setdefault(round(lo, 6), []).append(pull)
     pulls = np.concatenate([np.array(v) for v in by_window.values()])
@@ -157,4 +159,4 @@ def test_bad_input_is_one_line():
     with pytest.raises(local_decay.DecayError, match="^window"):
         local_decay.local_decay_constant(x, t, 0.01 * t, 0.99, -1.0)
     with pytest.raises(local_decay.DecayError, match="^far_wall"):
-        local_decay.local_decay_constant(x, t, 0.01 * t, 0.99, 7.0, far_wall="median")
+        local_decay.local_decay_constant(x, t, 0.01 * t, 0.99, 7.0, options=local_decay.LocalDecayOptions(far_wall="median"))

@@ -48,11 +48,11 @@ from granlmp.scene import RHO_CLOSE, scene_from_dict
 TIMEOUT_S = 300  # a hang is a failure; the largest cell takes ~20 s on a loaded machine
 REFERENCE_DRIVER = """
 import sys
-import reference_sim
+import granlmp.reference
 from granlmp.scene import load_scene
 try:
-    reference_sim.run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True, debug_overlaps=True)
-except reference_sim.RunError as err:
+    granlmp.reference.run_scene(load_scene(sys.argv[1]), sys.argv[2], quiet=True, debug_overlaps=True)
+except granlmp.reference.RunError as err:
     print(f"granlmp run: stopped: {err}", file=sys.stderr)
     sys.exit(3)
 """
@@ -167,7 +167,7 @@ def check_no_nan_files(out: Path) -> None:
 
 def check_run_dir(out: Path, scene, engine: str, steady: bool) -> dict:
     """The invariants of the module docstring; returns the measured numbers for the report."""
-    from granlmp.analysis.stats.compare import energy_balance
+    from granlmp.analysis.stats.balance import energy_balance
     from granlmp.rundir import RunDir
     summary = _no_nan_json((out / "summary.json").read_text())
     assert summary["status"] == "complete", summary.get("stop_reason")

@@ -8,18 +8,13 @@ import numpy as np
 import pytest
 
 from granlmp.analysis.fitting import fits
+from granlmp.analysis.measure.bins import fully_reachable, reachable_fraction
 
 from granlmp.analysis.theory import hydro
 from granlmp.analysis.theory.constants import close_packing_density
 from granlmp.workflows import commands
 
 RHO_C = close_packing_density()
-
-
-def _reach(edges, length):
-    lo = np.clip(edges[:-1], 0.5, length - 0.5)
-    hi = np.clip(edges[1:], 0.5, length - 0.5)
-    return (hi - lo) / np.diff(edges)
 
 
 def test_paper_prefactors_give_paper_constants():
@@ -54,7 +49,7 @@ def _dense_profile(seed=5, xi=7.0, length=40.0, bins=40, rel_err=0.01):
     t = hydro.dense_profile(x, length, xi, 0.05)
     err = rel_err * t
     return {"x": x, "temperature": t + err * rng.standard_normal(bins), "temperature_err": err,
-            "reachable_fraction": _reach(edges, length)}
+            "reachable_fraction": reachable_fraction(edges, length)}
 
 
 @pytest.mark.parametrize("form", ["cosh2", "exp"])
@@ -82,7 +77,7 @@ def test_dilute_decay_length_linear_and_implicit():
     y = 1 / z
     err = 0.005 * y
     prof = {"x": x, "density_ratio": y + err * rng.standard_normal(len(x)), "density_ratio_err": err,
-            "reachable_fraction": _reach(edges, length)}
+            "reachable_fraction": reachable_fraction(edges, length)}
     imp = fits.fit_dilute_decay_length(prof, length, form="implicit")
     assert abs(imp.values["decay_length"] - eta) < 3 * imp.errors_unscaled["decay_length"]
     lin = fits.fit_dilute_decay_length(prof, length, x_range=(0, 0.2 * length))
@@ -99,7 +94,7 @@ def _synthetic_runs(gamma, alpha, seed=1):
         y = sol.bin_density_ratio(edges)
         err = 0.01 * y
         cols = {"x": 0.5 * (edges[1:] + edges[:-1]), "density_ratio": y + err * rng.standard_normal(30),
-                "density_ratio_err": err, "reachable_fraction": _reach(edges, length)}
+                "density_ratio_err": err, "reachable_fraction": reachable_fraction(edges, length)}
         runs.append((fits.RunProfile.from_columns(cols, n, w, length, r), cols))
     return runs
 
@@ -195,10 +190,10 @@ def test_dense_decay_length_with_a_free_minimum():
     t = 0.05 * np.cosh((30.0 - x) / (2 * 6.0)) ** 2
     err = 0.01 * t
     prof = {"x": x, "temperature": t + err * rng.standard_normal(len(x)), "temperature_err": err,
-            "reachable_fraction": _reach(edges, 40.0)}
+            "reachable_fraction": reachable_fraction(edges, 40.0)}
     near = x < 25.0
     free = fits.fit_dense_decay_length(prof, 40.0, form="cosh2-free", mask=near)
-    assert free.extra["points"] == int((near & (prof["reachable_fraction"] >= 1)).sum())
+    assert free.extra["points"] == int((near & fully_reachable(prof["reachable_fraction"])).sum())
     assert abs(free.values["decay_length"] - 6.0) < 3 * free.errors_unscaled["decay_length"]
     assert abs(free.values["x_minimum"] - 30.0) < 3 * free.errors_unscaled["x_minimum"]
     wall = fits.fit_dense_decay_length(prof, 40.0, form="cosh2", mask=near)

@@ -258,7 +258,7 @@ def test_mean_free_path_matches_reference_engine(tmp_path):
     0.9440 +- 0.0095 (reference), -0.2% +- 1.5%.  Required: within 4 combined
     standard errors, overall and per bin.
     """
-    import reference_sim.engine as reference
+    import granlmp.reference.engine as reference
     scene = scene_from_dict({"name": "mfp", "system": {"n_particles": 400, "length": 40.0, "width": 40.0,
                                                        "restitution": 1.0},
                              "run": {"seed": 5, "equilibration_time": 20.0, "sampling_time": 100.0,

@@ -64,6 +64,7 @@ def test_external_launcher_equals_np(two_runs):
         assert (base / "np2" / name).read_bytes() == (base / "ext" / name).read_bytes(), name
 
 
+@pytest.mark.slow  # 50 s of bare lmp; the launcher itself is checked by test_external_launcher_equals_np
 def test_direct_lmp_run_analysed_equals_engine(two_runs, tmp_path):
     """lammps_command.txt, run as it is under the launcher (mpiexec -n 2 before lmp) in a copy of
     the run directory, writes the engine's trajectory, from which granlmp analyse computes the

@@ -1,12 +1,20 @@
+import pytest
 """The reference benchmark's run-speed section end to end, on short scenes (rates not asserted)."""
 
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 
-from benchmarks import reference as bench
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # the benchmarks are not installed: imported from the checkout
+    sys.path.insert(0, str(REPO))
+
+from benchmarks import reference as bench  # noqa: E402
 
 
+@pytest.mark.slow  # 44 s of real runs; the other benchmark paths (memory scan, kernel probes, scripts) stay in the default run (tests/test_bench.py)
 def test_run_speed_writes_both_scenes_side_by_side(tmp_path):
     out = tmp_path / "run_speed.json"
     assert bench.main(["--run-speed", "--run-repeat", "1", "--run-time-scale", "0.02", "--out", str(out)]) == 0

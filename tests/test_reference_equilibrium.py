@@ -25,10 +25,11 @@ import math
 import numpy as np
 import pytest
 
-import reference_sim
+import granlmp.reference
 from granlmp.placement import initial_state
 from granlmp.scene import scene_from_dict
 from reference_sim import core
+from granlmp.reference import params_from_scene
 from reference_sim.simulation import Simulation
 
 
@@ -56,7 +57,7 @@ def test_wall_pressure_matches_henderson_eos(area_fraction, sampling_time):
     side = 40.0
     scene = elastic_scene(area_fraction, side, equilibration_time=100.0, sampling_time=sampling_time,
                           blocks=20)
-    sim = Simulation(scene, *initial_state(scene))
+    sim = Simulation(params_from_scene(scene), *initial_state(scene))
     sim.advance(100.0, 10 ** 12)
     n_blocks, block = 20, sampling_time / 20
     z_blocks, t_blocks, rho_blocks = [], [], []
@@ -98,8 +99,8 @@ def test_equilibrium_profiles_are_flat(tmp_path):
     # errors per bin (block errors of the sampler), except the two bins at the x walls,
     # which hold the wall layering
     scene = elastic_scene(0.2, 40.0, equilibration_time=100.0, sampling_time=3000.0, blocks=20)
-    reference_sim.run_scene(scene, tmp_path, quiet=True)
-    prof = reference_sim.engine.RunDir(tmp_path).read_profiles()
+    granlmp.reference.run_scene(scene, tmp_path, quiet=True)
+    prof = granlmp.reference.engine.RunDir(tmp_path).read_profiles()
     inner = slice(1, -1)
     density = prof["density_ratio"][inner]
     density_err = prof["density_ratio_err"][inner]
@@ -121,7 +122,7 @@ def test_run_errors_of_z_and_wall_pressure_match_the_scatter_over_seeds(tmp_path
     for seed in range(1, 17):
         scene = elastic_scene(0.1, 30.0, seed=seed, equilibration_time=50.0, sampling_time=1600.0,
                               blocks=10)
-        s = reference_sim.run_scene(scene, tmp_path / str(seed), quiet=True)
+        s = granlmp.reference.run_scene(scene, tmp_path / str(seed), quiet=True)
         zs.append(s["compressibility_far_wall_mid"])
         phis.append(s["bulk_density"] * math.pi / 4)
         z_errs.append(s["compressibility_far_wall_mid_err"])

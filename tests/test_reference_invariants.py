@@ -14,6 +14,7 @@ import pytest
 from granlmp.placement import initial_state
 from granlmp.scene import scene_from_dict
 from reference_sim import core
+from granlmp.reference import params_from_scene
 from reference_sim.simulation import Simulation, cell_grid, cell_width
 
 
@@ -48,7 +49,7 @@ def test_no_overlap_at_any_event(length, width, n, restitution):
     # debug mode measures, at every event, the overlap of the disks involved with every
     # other disk and wall; exact dynamics leaves only round-off (< 1e-9 d)
     scene, pos, vel = make(n, length, width, restitution, tc=1e-6)
-    sim = Simulation(scene, pos, vel, debug_overlaps=True)
+    sim = Simulation(params_from_scene(scene), pos, vel, debug_overlaps=True)
     t = 0.0
     for _ in range(20):
         t += 0.5
@@ -68,7 +69,7 @@ def test_energy_conserved_elastic_specular():
     # r = 1 and all walls specular: the kinetic energy is a constant of the motion;
     # ~10^5 collisions accumulate relative round-off ~1e-16 each, random-walk ~1e-13
     scene, pos, vel = make(300, 30.0, 30.0, 1.0, kind="specular")
-    sim = Simulation(scene, pos, vel)
+    sim = Simulation(params_from_scene(scene), pos, vel)
     e0 = sim.kinetic_energy()
     while sim.advance(300.0, 10 ** 9) != core.DONE:
         sim.take_flights()
@@ -80,7 +81,7 @@ def test_energy_conserved_elastic_specular():
 def test_energy_budget_inelastic_thermal():
     # E(t) - E(0) = energy injected at the heated wall - energy dissipated, to round-off
     scene, pos, vel = make(300, 40.0, 15.0, 0.8, kind="thermal", tc=1e-6)
-    sim = Simulation(scene, pos, vel)
+    sim = Simulation(params_from_scene(scene), pos, vel)
     e0 = sim.kinetic_energy()
     for t in (20.0, 60.0, 100.0):
         while sim.advance(t, 10 ** 9) != core.DONE:
@@ -119,7 +120,7 @@ def test_event_queue_matches_all_pairs_search():
     # finds; crossings and stale events in between change no velocity.
     length, width = 9.0, 7.0
     scene, pos, vel = make(30, length, width, 0.9, kind="specular")
-    sim = Simulation(scene, pos, vel)
+    sim = Simulation(params_from_scene(scene), pos, vel)
     for _ in range(150):
         t0 = sim.time
         p, v = sim.positions_at(t0), sim.velocities()
@@ -153,8 +154,8 @@ def test_kernel_returns_leave_the_trajectory_unchanged():
     # stopping the kernel every few events (as signals, progress and flushing do)
     # gives bit-identical states
     scene, pos, vel = make(100, 15.0, 15.0, 0.9, kind="thermal", tc=1e-6)
-    a = Simulation(scene, pos, vel)
-    b = Simulation(scene, pos, vel)
+    a = Simulation(params_from_scene(scene), pos, vel)
+    b = Simulation(params_from_scene(scene), pos, vel)
     while a.advance(30.0, 10 ** 9) != core.DONE:
         a.take_flights()
     while b.advance(30.0, 37) != core.DONE:

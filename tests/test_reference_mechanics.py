@@ -12,6 +12,7 @@ import pytest
 from scipy import stats
 
 from granlmp.scene import scene_from_dict
+from granlmp.reference import params_from_scene
 from reference_sim.simulation import Simulation
 
 
@@ -28,7 +29,7 @@ def tiny_scene(n, length=10.0, width=10.0, restitution=1.0, kind="specular", **h
 
 def two_disks(restitution, pos, vel):
     scene = tiny_scene(2, restitution=restitution)
-    return Simulation(scene, np.array(pos, float), np.array(vel, float))
+    return Simulation(params_from_scene(scene), np.array(pos, float), np.array(vel, float))
 
 
 @pytest.mark.parametrize("restitution", [1.0, 0.8, 0.0])
@@ -87,7 +88,7 @@ def test_disk_bouncing_between_walls():
     # One disk along x between the specular walls: its centre moves on a triangle wave
     # between 1/2 and L - 1/2, and every far-wall hit transfers momentum 2|v_x|.
     length, speed = 7.0, 1.7
-    sim = Simulation(tiny_scene(1, length=length), np.array([[2.0, 5.0]]), np.array([[speed, 0.0]]))
+    sim = Simulation(params_from_scene(tiny_scene(1, length=length)), np.array([[2.0, 5.0]]), np.array([[speed, 0.0]]))
     t_end = 40.0
     sim.advance(t_end, 100_000)
     span = length - 1.0
@@ -103,7 +104,8 @@ def test_disk_bouncing_between_walls():
 
 def emitted_velocities(kind, n_emissions, temperature=1.0, **heated):
     """(incoming |v_x|, emitted v_x, emitted v_y) of n_emissions heated-wall events of one disk."""
-    sim = Simulation(tiny_scene(1, length=2.0, width=2.0, kind=kind, temperature=temperature, **heated),
+    sim = Simulation(params_from_scene(tiny_scene(1, length=2.0, width=2.0, kind=kind, temperature=temperature,
+                                                  **heated)),
                      np.array([[1.0, 1.0]]), np.array([[-1.0, 0.3]]))
     out = np.empty((n_emissions, 3))
     k, hits = 0, 0
@@ -198,7 +200,7 @@ def test_free_flights_between_walls_and_disks():
         "run": {"equilibration_time": 0.0, "sampling_time": 10.0, "sample_interval": 1.0, "blocks": 2},
         "measure": {"mean_free_path": True},
     })
-    sim = Simulation(scene, np.array([[2.0, 5.0]]), np.array([[speed, 0.0]]))
+    sim = Simulation(params_from_scene(scene), np.array([[2.0, 5.0]]), np.array([[speed, 0.0]]))
     sim.advance(30.0, 10_000)
     start_x, lengths, end_t = sim.take_flights()
     hits = sim.counters()["far_wall_hits"] + sim.counters()["heated_wall_hits"]
@@ -208,7 +210,7 @@ def test_free_flights_between_walls_and_disks():
     np.testing.assert_allclose(np.diff(end_t), (length - 1.0) / speed, rtol=1e-12)
     # two disks: the head-on collision at t = 1 ends both flights opened at their wall hits
     scene2 = scene.replace(system=dataclasses.replace(scene.system, n_particles=2, length=10.0))
-    sim2 = Simulation(scene2, np.array([[3.0, 5.0], [6.0, 5.0]]), np.array([[-1.0, 0.0], [1.0, 0.0]]))
+    sim2 = Simulation(params_from_scene(scene2), np.array([[3.0, 5.0], [6.0, 5.0]]), np.array([[-1.0, 0.0], [1.0, 0.0]]))
     sim2.advance(8.0, 10_000)
     start_x, lengths, end_t = sim2.take_flights()
     # walls at t = 2.5 (x = 0.5) and t = 3.5 (x = 9.5), then they meet at x = 5 and 6 at t = 7

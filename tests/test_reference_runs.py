@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import reference_sim
+import granlmp.reference
 from granlmp.rundir import SUMMARY_KEYS, RunDir, read_csv_columns
 from granlmp.scene import scene_from_dict
 
@@ -66,7 +66,7 @@ def assert_same_run(dir_a, dir_b):
 def reference_run(tmp_path_factory):
     scene = scene_from_dict(scene_dict())
     out = tmp_path_factory.mktemp("uninterrupted")
-    summary = reference_sim.run_scene(scene, out, quiet=True, debug_overlaps=True)
+    summary = granlmp.reference.run_scene(scene, out, quiet=True, debug_overlaps=True)
     return scene, out, summary
 
 
@@ -108,10 +108,10 @@ def test_trajectory_reads_with_mdanalysis(reference_run):
 
 def test_resume_equals_uninterrupted(reference_run, tmp_path):
     scene, out, _ = reference_run
-    stopped = reference_sim.run_scene(scene, tmp_path, quiet=True, debug_overlaps=True,
+    stopped = granlmp.reference.run_scene(scene, tmp_path, quiet=True, debug_overlaps=True,
                                       _stop_requested=lambda sim: sim.time > 23.3)
     assert stopped["status"] == "interrupted" and stopped["simulated_time"] < 30.0
-    summary = reference_sim.run_scene(None, tmp_path, resume=True, quiet=True)
+    summary = granlmp.reference.run_scene(None, tmp_path, resume=True, quiet=True)
     assert summary["status"] == "complete"
     assert_same_run(out, tmp_path)
 
@@ -122,9 +122,9 @@ def test_sigint_checkpoints_and_resumes(reference_run, tmp_path):
     scene, out, _ = reference_run
     long = scene_dict(total=2400.0)
     code = textwrap.dedent(f"""
-        import sys, reference_sim
+        import sys, granlmp.reference
         from granlmp.scene import scene_from_dict
-        s = reference_sim.run_scene(scene_from_dict({long!r}), sys.argv[1], quiet=True)
+        s = granlmp.reference.run_scene(scene_from_dict({long!r}), sys.argv[1], quiet=True)
         print(s["status"])
     """)
     proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
@@ -142,7 +142,7 @@ def test_sigint_checkpoints_and_resumes(reference_run, tmp_path):
     assert 0 < summary["simulated_time"] < 2400.0
     # the checkpoint continues: run to the end and compare with an uninterrupted run of the same scene
     # (only the first 40 time units are compared: the same seed gives the same start)
-    resumed = reference_sim.run_scene(None, tmp_path, resume=True, quiet=True)
+    resumed = granlmp.reference.run_scene(None, tmp_path, resume=True, quiet=True)
     assert resumed["status"] == "complete" and resumed["simulated_time"] == 2400.0
     ts_resumed = read_csv_columns(ts)
     ts_reference = RunDir(out).read_timeseries()
@@ -158,14 +158,14 @@ def test_compiled_equals_interpreted(tmp_path):
     # for bit (a chaotic gas would amplify a single differing bit to O(1) within the run)
     data = scene_dict(n=60, length=12.0, width=10.0, restitution=0.98, total=30.0)
     code = textwrap.dedent(f"""
-        import sys, reference_sim
+        import sys, granlmp.reference
         from granlmp.scene import scene_from_dict
-        reference_sim.run_scene(scene_from_dict({data!r}), sys.argv[1], quiet=True)
+        granlmp.reference.run_scene(scene_from_dict({data!r}), sys.argv[1], quiet=True)
     """)
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     subprocess.run([sys.executable, "-c", code, str(tmp_path / "interpreted")], check=True, env=env,
                    cwd=REPO, timeout=300)
-    reference_sim.run_scene(scene_from_dict(data), tmp_path / "compiled", quiet=True)
+    granlmp.reference.run_scene(scene_from_dict(data), tmp_path / "compiled", quiet=True)
     interpreted = RunDir(tmp_path / "interpreted").read_summary()
     assert interpreted["compiled"] is False
     assert interpreted["collisions"] > 2000
@@ -180,7 +180,7 @@ def test_collapse_tc_model_finishes(restitution, tmp_path):
     data = scene_dict(n=200, length=20.0, width=10.0, restitution=restitution, total=20.0,
                       reference={"tc": 1e-6, "watchdog_events": 20_000},
                       measure={"trajectory_interval": 0.0})
-    summary = reference_sim.run_scene(scene_from_dict(data), tmp_path, quiet=True)
+    summary = granlmp.reference.run_scene(scene_from_dict(data), tmp_path, quiet=True)
     assert summary["status"] == "complete"
     assert summary["tc_collisions"] > 1000
     assert summary["tc_collisions"] < summary["collisions"]
@@ -191,8 +191,8 @@ def test_collapse_without_tc_stops_with_watchdog(restitution, tmp_path):
     data = scene_dict(n=200, length=20.0, width=10.0, restitution=restitution, total=20.0,
                       reference={"tc": 0.0, "watchdog_events": 20_000},
                       measure={"trajectory_interval": 0.0})
-    with pytest.raises(reference_sim.RunError, match="watchdog: 20000 consecutive events") as err:
-        reference_sim.run_scene(scene_from_dict(data), tmp_path, quiet=True)
+    with pytest.raises(granlmp.reference.RunError, match="watchdog: 20000 consecutive events") as err:
+        granlmp.reference.run_scene(scene_from_dict(data), tmp_path, quiet=True)
     assert "\n" not in str(err.value)
     summary = RunDir(tmp_path).read_summary()
     assert summary["status"] == "interrupted" and summary["stop_reason"] == "watchdog"
@@ -206,31 +206,31 @@ def test_the_collector_is_given_back_as_it_was(tmp_path):
     whose owner froze its objects, the collector is as it was."""
     import gc
     assert gc.isenabled() and gc.get_freeze_count() == 0
-    reference_sim.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "a", quiet=True)
+    granlmp.reference.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "a", quiet=True)
     assert gc.isenabled() and gc.get_freeze_count() == 0
     data = scene_dict(n=200, length=20.0, width=10.0, restitution=0.0, total=20.0,
                       reference={"tc": 0.0, "watchdog_events": 20_000}, measure={"trajectory_interval": 0.0})
-    with pytest.raises(reference_sim.RunError, match="watchdog"):
-        reference_sim.run_scene(scene_from_dict(data), tmp_path / "b", quiet=True)
+    with pytest.raises(granlmp.reference.RunError, match="watchdog"):
+        granlmp.reference.run_scene(scene_from_dict(data), tmp_path / "b", quiet=True)
     assert gc.isenabled() and gc.get_freeze_count() == 0
     gc.freeze()  # the owner's freeze is kept
     try:
         frozen = gc.get_freeze_count()
-        reference_sim.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "c", quiet=True)
+        granlmp.reference.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "c", quiet=True)
         assert gc.isenabled() and gc.get_freeze_count() > 0.9 * frozen  # not given back (freed ones leave it)
     finally:
         gc.unfreeze()
     gc.disable()  # a collector that was off stays off
     try:
-        reference_sim.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "d", quiet=True)
+        granlmp.reference.run_scene(scene_from_dict(scene_dict(n=40, total=20.0)), tmp_path / "d", quiet=True)
         assert not gc.isenabled()
     finally:
         gc.enable()
 
 
 def test_resume_without_checkpoint_is_a_run_error(tmp_path):
-    with pytest.raises(reference_sim.RunError, match="no checkpoint"):
-        reference_sim.run_scene(None, tmp_path, resume=True)
+    with pytest.raises(granlmp.reference.RunError, match="no checkpoint"):
+        granlmp.reference.run_scene(None, tmp_path, resume=True)
 
 
 def test_wall_pressures_equal_the_engine_counters(tmp_path):
@@ -241,7 +241,7 @@ def test_wall_pressures_equal_the_engine_counters(tmp_path):
     data = scene_dict(run={"equilibration_time": 0.0, "sampling_time": 40.0},
                       measure={"trajectory_interval": 0.0})
     seen = []
-    summary = reference_sim.run_scene(scene_from_dict(data), tmp_path, quiet=True,
+    summary = granlmp.reference.run_scene(scene_from_dict(data), tmp_path, quiet=True,
                                       _stop_requested=lambda sim: bool(seen.append(sim)))
     c = seen[-1].counters()
     length, width, sampling = 20.0, 12.0, summary["sampling_time"]

@@ -390,7 +390,7 @@ def _first_cell(text: str, value: str) -> str:
 
 
 def test_a_sigkill_after_one_block_loses_at_most_that_block(tmp_path):
-    """A checkpoint is written by work done as well as by time (reference_sim.engine:
+    """A checkpoint is written by work done as well as by time (granlmp.reference.engine:
     CHECKPOINT_MIN_SECONDS, one block of the sampling window): a ``granlmp run`` killed with
     SIGKILL as soon as its first checkpoint appears, long before the 300 s periodic one,
     resumes from it to the uninterrupted run's files, bit for bit.  80000 time units take about
@@ -672,6 +672,14 @@ def test_wheel_installs_into_a_clean_venv_and_runs_outside_the_checkout(tmp_path
                             "print(p.DEFAULT_SCENE); print(p.LAMMPS_INPUTS / 'heated_box.in')"],
                            capture_output=True, text=True, env=env, cwd=away, check=True).stdout.split()
     assert all(str(venv) in w and str(REPO) not in w for w in where), where
+    (site,) = venv.glob("lib/python*/site-packages")  # names that cannot clash with another project's
+    assert not (site / "analysis").exists() and not (site / "benchmarks").exists()
+    assert (site / "granlmp" / "analysis" / "theory" / "hydro.py").is_file()
+    api = subprocess.run([str(py), "-c", "import granlmp; r = granlmp.run('demo', out='api', overrides="
+                          "{'run.sampling_time': 20.0, 'run.equilibration_time': 10.0}); "
+                          "print(r.outcome, len(r.profiles), r.manifest['engine'], r.manifest['git_commit'])"],
+                         capture_output=True, text=True, env=env, cwd=away, timeout=TIMEOUT_S)
+    assert api.returncode == 0 and api.stdout.split() == ["complete", "20", "reference", "None"], api.stderr
     granlmp = str(venv / "bin" / "granlmp")
     check = subprocess.run([granlmp, "check", where[1]], capture_output=True, text=True, env=env, cwd=away,
                            timeout=TIMEOUT_S)

@@ -49,6 +49,7 @@ def test_plan_covers_every_figure(tmp_path):
         assert min(abs(s.length / xi - 4), abs(s.length / xi - 8)) < 0.1 and s.width == 20
 
 
+@pytest.mark.slow  # about 4.5 min on 2 cores (the report's theory sections); the default run's budget is 10 min
 def test_report_sections_and_figures(tiny_reproduction):
     out, tasks, summaries = tiny_reproduction
     assert set(summaries) == {t.key for t in tasks}
@@ -71,6 +72,7 @@ def test_report_sections_and_figures(tiny_reproduction):
     assert "## The headline numbers" in text and "~0.3" not in text
 
 
+@pytest.mark.slow  # shares the tiny reproduction's 40 runs (1.5 min); reuse is tested by tests/test_api.py and tests/test_dask.py
 def test_finished_runs_are_not_run_again(tiny_reproduction):
     out, tasks, _ = tiny_reproduction
     messages = []

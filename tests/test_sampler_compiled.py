@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 
-import reference_sim
+import granlmp.reference
+import granlmp.runs
 from granlmp.analysis.measure.frames import Frame
 from granlmp.analysis.measure.sampler import SceneSampler
 from granlmp.checkpoint import read_checkpoint, scene_digest, write_checkpoint
@@ -22,7 +23,8 @@ from granlmp.placement import initial_state
 from granlmp.rundir import RunDir, TimeseriesWriter
 from granlmp.scene import scene_from_dict
 from reference_sim import core, sampling
-from reference_sim.engine import CHECKPOINT_VERSION, WALL_MOMENTA, _Timeseries, stop_schedule
+from granlmp.reference import params_from_scene
+from granlmp.reference.engine import CHECKPOINT_VERSION, WALL_MOMENTA, _Timeseries, stop_schedule
 from reference_sim.simulation import Simulation
 
 
@@ -61,7 +63,7 @@ def test_samples_give_the_sums_of_the_observables_updates():
     # at t = 3.7; positions at later times are its lazy positions r + v (t - tloc), as both
     # sides read them); the collisional transfer of each interval is the same random array
     scene = _scene()
-    sim = Simulation(scene, *initial_state(scene))
+    sim = Simulation(params_from_scene(scene), *initial_state(scene))
     assert sim.advance(3.7, 10 ** 8) == core.DONE
     times, flags = stop_schedule(scene)
     compiled, python = SceneSampler.for_scene(scene), SceneSampler.for_scene(scene)
@@ -118,7 +120,7 @@ def test_flights_are_binned_by_the_block_of_their_end_time():
     # flights of random start, length and end time (at block edges too) through the kernel's
     # buffer and bin_flights, against FlightObservable.update_flights
     scene = _scene()
-    sim = Simulation(scene, *initial_state(scene))
+    sim = Simulation(params_from_scene(scene), *initial_state(scene))
     loop = sampling.StopLoop(sim, SceneSampler.for_scene(scene), *stop_schedule(scene))
     rng = np.random.default_rng(5)
     n = 500
@@ -145,7 +147,7 @@ def test_flights_are_binned_by_the_block_of_their_end_time():
 def _replay(scene) -> SceneSampler:
     """The run of ``scene`` with the observables' update(frame) at each stop (the engine's
     earlier driver, in the interpreter): the same trajectory, the sums of the Python side."""
-    sim = Simulation(scene, *initial_state(scene))
+    sim = Simulation(params_from_scene(scene), *initial_state(scene))
     sampler = SceneSampler.for_scene(scene)
     window = None
     for t, flags in zip(*stop_schedule(scene)):
@@ -168,7 +170,7 @@ def _replay(scene) -> SceneSampler:
 
 def test_a_run_equals_the_observables_updates_on_its_trajectory(tmp_path):
     scene = _scene()
-    summary = reference_sim.run_scene(scene, tmp_path, quiet=True)
+    summary = granlmp.reference.run_scene(scene, tmp_path, quiet=True)
     replayed = _replay(scene)
     prof = RunDir(tmp_path).read_profiles()
     for name, value in replayed.profile_columns().items():
@@ -241,7 +243,8 @@ def test_a_checkpoint_of_block_sums_of_the_wrong_shape_is_refused(tmp_path, caps
     from granlmp import cli
 
     scene = _scene()
-    reference_sim.run_scene(scene, tmp_path, quiet=True, _stop_requested=lambda sim: sim.time > 8.2)
+    granlmp.reference.run_scene(scene, tmp_path, quiet=True, _stop_requested=lambda sim: sim.time > 8.2)
+    granlmp.runs.write_manifest(RunDir(tmp_path), scene, "reference")  # as granlmp.run writes it when a run starts
     path = RunDir(tmp_path).checkpoint_file
     state = read_checkpoint(path, engine="reference", version=CHECKPOINT_VERSION)
     state["stop_loop"]["b_prof"] = state["stop_loop"]["b_prof"][:, :, :-1]

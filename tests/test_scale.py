@@ -4,12 +4,17 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from benchmarks import scale
-from granlmp.lammps.contact import time_step
-from granlmp.scene import load_scene
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # the benchmarks are not installed: imported from the checkout
+    sys.path.insert(0, str(REPO))
+
+from benchmarks import scale  # noqa: E402
+from granlmp.lammps.contact import time_step  # noqa: E402
+from granlmp.scene import load_scene  # noqa: E402
 
 
 def test_scaled_scene_keeps_area_fraction_and_aspect():

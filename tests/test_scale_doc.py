@@ -4,12 +4,15 @@ generator makes from the committed benchmarks/results/scale.json."""
 
 import json
 import shutil
+import sys
 from pathlib import Path
 
-from benchmarks import scale, scale_doc
-from granlmp.scene import load_scene
-
 REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # the benchmarks are not installed: imported from the checkout
+    sys.path.insert(0, str(REPO))
+
+from benchmarks import scale, scale_doc  # noqa: E402
+from granlmp.scene import load_scene  # noqa: E402
 RESULTS = REPO / "benchmarks" / "results"
 
 

@@ -1,24 +1,9 @@
-"""Fits of the paper's constants: decay lengths, their prefactors, and (gamma, alpha) jointly.
+"""Fits of the paper's decay lengths and constants to measured profiles.
 
-* :func:`fit_dense_decay_length`: xi from one dense run's temperature profile,
-  T(x) = T(L) cosh^2((L - x)/2 xi) (default) or T(0) exp(-x/xi) (eq. hdtemp).
-* :func:`fit_dilute_decay_length`: eta from one dilute run's z = 1/density_ratio,
-  z0 - x/eta near the heated wall (default) or the implicit formula.
-* :func:`fit_prefactor`: c in decay_length = c (1 - r^2)^(-1/2) from a sweep in r;
-  :func:`gamma_from_dense_prefactor` (gamma = 2 c^2) and
-  :func:`alpha_from_dilute_prefactor` (alpha = c' sqrt(64/(3 gamma))).
-* :func:`fit_constants`: (gamma, alpha) by weighted least squares of the solver's
-  bin-averaged density_ratio to one or several runs' profiles.
-
-All fits are weighted least squares with the profiles' block standard errors.
-Uncertainties: the covariance is (J^T W J)^(-1) at the optimum (J the Jacobian of
-the model, W = 1/err^2), *unscaled* (``*_err_unscaled``: the errors taken as the
-true ones) and *scaled* by max(1, chi2/dof) (``*_err``: inflated when the model
-does not describe the data within its errors, the Birge-ratio convention).
-
-Wall bins: a bin reaching into the layer d/2 next to a wall, where no centre can
-be (``reachable_fraction`` < 1), is excluded by default (``walls="exclude"``);
-``walls="correct"`` divides its density by the reachable fraction instead.
+Weighted least squares with the profiles' block errors; errors unscaled and scaled by
+max(1, chi2/dof).  Wall bins (``reachable_fraction`` < 1) are excluded by default
+(``walls="exclude"``, :func:`~granlmp.analysis.measure.bins.fully_reachable`) or corrected
+(``walls="correct"``).  The fits: docs/hydro.md ("Fits of the paper's constants").
 """
 
 from __future__ import annotations
@@ -29,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from granlmp.analysis.measure.bins import fully_reachable
 from granlmp.analysis.theory import hydro
 from granlmp.analysis.theory.closures import HydroError
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
@@ -94,7 +80,7 @@ def _result_from_lsq(res, names, n_points, extra=None) -> FitResult:
 def _wall_mask(profile, walls: str):
     reach = np.asarray(profile.get("reachable_fraction", np.ones_like(profile["x"])), dtype=float)
     if walls == "exclude":
-        return reach >= 1.0 - 1e-12, np.ones_like(reach)
+        return fully_reachable(reach), np.ones_like(reach)
     if walls == "correct":
         return reach > 0, np.where(reach > 0, reach, 1.0)
     raise FitError(f"walls: must be 'exclude' or 'correct', got {walls!r}")
@@ -291,7 +277,7 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
     The model of each bin is the bin average of the solver's rho/rho_c (the
     measured density_ratio is a bin average per unit area of the bin's full
     extent); the residuals (model - data)/err of all runs are fitted together.
-    Wall bins: see the module docstring (default: excluded).
+    Wall bins: docs/hydro.md, "Fits of the paper's constants" (default: excluded).
 
     Parameters
     ----------

@@ -1,63 +1,10 @@
 """The local decay constant c_loc(x) of a temperature profile, against density and from theory.
 
-Definition
-----------
-With T_L the temperature at the far (elastic) wall and r the restitution,
-
-    c_loc(x) = (T (T - T_L))^(1/2) / |dT/dx| * (1 - r^2)^(1/2)           [dimensionless]
-
-The paper's dense-limit profile T = T_L cosh^2((L - x)/2 xi) gives c_loc = xi (1 - r^2)^(1/2)
-at every x, so c_loc is the paper's dense prefactor (1.06) measured locally; a closure in
-which it is a constant has one decay length, and how c_loc moves with the local density shows
-where the dense limit holds.
-
-Estimator (:func:`local_decay_constant`)
-----------------------------------------
-For any T(x) > T_L let w = arccosh((T/T_L)^(1/2)) = ln(s + (s^2 - 1)^(1/2)), s = (T/T_L)^(1/2).
-Then dw/dx = T' / (2 (T (T - T_L))^(1/2)), so, exactly,
-
-    c_loc = (1 - r^2)^(1/2) / (2 |dw/dx|).
-
-w is linear in x for the cosh^2 profile (w = (L - x)/2 xi), and tends to ln(4 T/T_L)/2 where
-T >> T_L (then c_loc = (1 - r^2)^(1/2) / |d ln T/dx|).  In each window of width ``window``
-(about xi) a weighted straight line w = a + b x is fitted to the bins, weights
-1/sigma_w^2 with sigma_w = sigma_T / (2 (T (T - T_L))^(1/2)); c_loc = (1 - r^2)^(1/2)/(2 |b|),
-exact on a cosh^2 profile whatever the window.  Windows are laid from the far wall towards
-the heated wall, without overlap by default (so that windows share no bin and the table of
-c_loc against density is not double counted).
-
-Errors: linear propagation of the bin errors (taken independent) through the whole
-estimator, T_L included: c_k depends on the window's bins and, through T_L, on the far-wall
-bins, so dc_k/dT_j is formed analytically (slope weights, dw/dT, dw/dT_L and dT_L/dT_j of the
-far-wall estimate) and the covariance of all windows is G diag(sigma^2) G^T (+ the variance of
-a given T_L).  Bins with T - T_L below ``min_excess`` times (sigma_T^2 + sigma_TL^2)^(1/2) are
-left out: there w is not linear in the noise (it is undefined for T < T_L).
-tests/test_decay.py checks on 200 synthetic noisy cosh^2 profiles that the pulls have unit width.
-
-The far-wall temperature (a systematic choice, :func:`far_wall_temperature`)
------------------------------------------------------------------------------
-* ``"cosh2"`` (default): weighted fit of T_L cosh^2((L - x)/2 xi_w) to the bins within
-  ``far_wall_window`` of the wall (parameters T_L, xi_w): unbiased on the dense-limit profile,
-  and its xi_w is the last window's own decay length.
-* ``"quadratic"``: T_L + b (L - x)^2 over the same bins (zero slope at the wall; biased by
-  O((L - x)^4 / xi^4)).
-* ``"last-bins"``: the weighted mean of those bins (biased upwards by ~(L - x)^2/(4 xi^2)).
-* or a given value (``temperature_far_wall=``, with ``temperature_far_wall_err``).
-
-Theory
-------
-For a closure of :mod:`granlmp.analysis.theory.closures`, (A z')' = B with T = (P/rho_c) f(z): multiplying by
-A z' and integrating from the far wall (z' = 0 there) gives the first integral
-(A z')^2 = 2 int_{z_L}^{z} A B dz, hence, at any point,
-
-    c_loc = (1 - r^2)^(1/2) (f (f - f_L))^(1/2) / (|f'(z)| |z'|)
-          = (1 - r^2)^(1/2) A(z) (f (f - f_L))^(1/2) / (|f'(z)| (2 int_{z_L}^{z} A B dz)^(1/2)),
-
-a function of z and z_L only (:func:`closure_decay_constant`, :func:`first_integral_slope`).
-For the paper's closure (eq. zgen) f = z (z - 1)/(z + 1), f' = (z^2 + 2z - 1)/(z + 1)^2 and
-A B is proportional to (1 - r^2)/gamma, so where T >> T_L the curve c_loc(rho/rho_c) is the
-same for every r; in the dense limit c_loc -> (gamma/2)^(1/2).
-:func:`theory_c_loc` evaluates c_loc on a long solved box against the local density.
+c_loc = (T (T - T_L))^(1/2) / |dT/dx| (1 - r^2)^(1/2) is the paper's dense prefactor measured
+locally: :func:`local_decay_constant` (windows of a profile, errors propagated through T_L),
+:func:`c_loc_against_density` and :func:`density_where` (a table over runs), and the closures'
+curves (:func:`theory_c_loc`).  Estimator, errors, the far-wall temperature and the theory:
+docs/hydro.md ("The local decay constant c_loc").
 """
 
 from __future__ import annotations
@@ -92,7 +39,7 @@ class FarWallTemperature:
 
 def far_wall_temperature(x, temperature, temperature_err, length: float, window: float,
                          method: str = "cosh2") -> FarWallTemperature:
-    """T_L from the bins with L - x <= window (module docstring, "The far-wall temperature").
+    """T_L from the bins with L - x <= window (docs/hydro.md, "The local decay constant c_loc": "The far-wall temperature").
 
     Parameters
     ----------
@@ -137,7 +84,31 @@ def far_wall_temperature(x, temperature, temperature_err, length: float, window:
     return FarWallTemperature(value, error, method, grad)
 
 
-@dataclass
+@dataclass(frozen=True)
+class LocalDecayOptions:
+    """Settings of the estimator of :func:`local_decay_constant` (docs/hydro.md, "The local decay constant c_loc").
+
+    Attributes
+    ----------
+    far_wall : "cosh2" (default), "quadratic" or "last-bins": how T_L is estimated when not given
+    far_wall_window : float, bins within this distance of the far wall give T_L (default the window)
+    step : float, spacing of the windows (default the window: no overlap)
+    min_bins : int, fewest bins for a window
+    min_excess : float, bins with T - T_L below this many errors are not used
+    max_relative_error : float, windows whose c_loc_err / c_loc exceeds this are dropped (next to
+        the far wall T - T_L is small and the estimate is no longer linear in the noise: on the
+        synthetic profiles of tests/test_decay.py a window with 30% error is biased by +20%)
+    """
+
+    far_wall: str = "cosh2"
+    far_wall_window: float | None = None
+    step: float | None = None
+    min_bins: int = 3
+    min_excess: float = 3.0
+    max_relative_error: float = 0.25
+
+
+@dataclass(frozen=True)
 class LocalDecayConstant:
     """Result of :func:`local_decay_constant` for one profile; arrays have one entry per window (K).
 
@@ -170,6 +141,23 @@ class LocalDecayConstant:
     window: float
 
 
+@dataclass(frozen=True)
+class _Window:
+    """One window's line fit in w = arccosh (T/T_L)^(1/2), before the windows' covariance is formed."""
+
+    x: float
+    x_lo: float
+    x_hi: float
+    c_loc: float
+    c_loc_err_bins: float
+    density_ratio: float
+    density_ratio_err: float
+    chi2: float
+    bins: int
+    gradient: np.ndarray  # dc_loc / dT_j over the used bins
+    gradient_far_wall: float  # dc_loc / dT_L
+
+
 def _as_profile(x, temperature, temperature_err, mask):
     x, t, s = (np.asarray(a, dtype=float) for a in (x, temperature, temperature_err))
     if not (x.ndim == 1 and x.shape == t.shape == s.shape and len(x) >= 3):
@@ -181,36 +169,23 @@ def _as_profile(x, temperature, temperature_err, mask):
     return x, t, s, ok
 
 
-def local_decay_constant(x, temperature, temperature_err, restitution: float, window: float,
-                         temperature_far_wall: float | None = None, *, temperature_far_wall_err: float = 0.0,
-                         length: float | None = None, density_ratio=None, density_ratio_err=None,
-                         far_wall: str = "cosh2", far_wall_window: float | None = None,
-                         step: float | None = None, mask=None, min_bins: int = 3,
-                         min_excess: float = 3.0, max_relative_error: float = 0.25) -> LocalDecayConstant:
-    """c_loc in windows of a temperature profile (module docstring: estimator, errors, T_L).
+def local_decay_constant(x, temperature, temperature_err, restitution: float, window: float, *,
+                         length: float | None = None, density_ratio=None, density_ratio_err=None, mask=None,
+                         temperature_far_wall: float | None = None, temperature_far_wall_err: float = 0.0,
+                         options: LocalDecayOptions = LocalDecayOptions()) -> LocalDecayConstant:
+    """c_loc in windows of a temperature profile (docs/hydro.md, "The local decay constant c_loc": estimator, errors, T_L).
 
     Parameters
     ----------
     x, temperature, temperature_err : arrays (M,), bin centres [length], T and its standard error [energy]
     restitution : float, r in [0, 1)
     window : float, window width [length], about xi
-    temperature_far_wall : float, optional, T_L given; otherwise estimated by ``far_wall``
-    temperature_far_wall_err : float, the error of a given T_L
     length : float, optional, L; default the last bin centre plus half a bin
     density_ratio, density_ratio_err : arrays (M,), optional, rho/rho_c per bin
-    far_wall : "cosh2" (default), "quadratic" or "last-bins"
-    far_wall_window : float, bins within this distance of the far wall give T_L (default ``window``)
-    step : float, spacing of the windows (default ``window``: no overlap)
-    mask : bool array (M,), optional, bins to use (e.g. reachable_fraction == 1)
-    min_bins : int, fewest bins for a window
-    min_excess : float, bins with T - T_L below this many errors are not used
-    max_relative_error : float, windows whose c_loc_err / c_loc exceeds this are dropped (next to
-        the far wall T - T_L is small and the estimate is no longer linear in the noise: on the
-        synthetic profiles of tests/test_decay.py a window with 30% error is biased by +20%)
-
-    Returns
-    -------
-    LocalDecayConstant
+    mask : bool array (M,), optional, bins to use (e.g. :func:`~granlmp.analysis.measure.bins.fully_reachable`)
+    temperature_far_wall : float, optional, T_L given; otherwise estimated by ``options.far_wall``
+    temperature_far_wall_err : float, the error of a given T_L
+    options : :class:`LocalDecayOptions`, the estimator's settings
     """
     if not (isinstance(restitution, (int, float, np.floating)) and 0.0 <= restitution < 1.0):
         raise DecayError(f"restitution: must be in [0, 1), got {restitution!r}")
@@ -221,19 +196,19 @@ def local_decay_constant(x, temperature, temperature_err, restitution: float, wi
     length = float(xs[-1] + 0.5 * (xs[-1] - xs[-2])) if length is None else float(length)
     xu, tu, su = x[ok], t[ok], s[ok]
     if temperature_far_wall is None:
-        far = far_wall_temperature(xu, tu, su, length, far_wall_window or window, far_wall)
+        far = far_wall_temperature(xu, tu, su, length, options.far_wall_window or window, options.far_wall)
     else:
         if not temperature_far_wall > 0:
             raise DecayError(f"temperature_far_wall: must be > 0, got {temperature_far_wall!r}")
         far = FarWallTemperature(float(temperature_far_wall), float(temperature_far_wall_err), "given",
                                  np.zeros_like(xu))
     t_l = far.value
-    usable = (tu - t_l) > min_excess * np.sqrt(su ** 2 + far.error ** 2)
+    usable = (tu - t_l) > options.min_excess * np.sqrt(su ** 2 + far.error ** 2)
     if density_ratio is not None:
         rho = np.asarray(density_ratio, dtype=float)[ok]
         rho_err = (np.zeros_like(rho) if density_ratio_err is None
                    else np.asarray(density_ratio_err, dtype=float)[ok])
-    step = window if step is None else float(step)
+    step = window if options.step is None else float(options.step)
     prefactor = math.sqrt(1.0 - restitution ** 2)
 
     excess = np.where(usable, tu - t_l, 1.0)
@@ -242,13 +217,13 @@ def local_decay_constant(x, temperature, temperature_err, restitution: float, wi
     dw_dtl = -np.sqrt(tu) / (2.0 * t_l * np.sqrt(excess))
     sigma_w = su * dw_dt
 
-    rows, grads, grads_tl = [], [], []
+    windows: list[_Window] = []
     hi = length
     while hi > xs[0]:
         lo = hi - window
         sel = usable & (xu > lo) & (xu <= hi)
         hi -= step
-        if sel.sum() < min_bins:
+        if sel.sum() < options.min_bins:
             continue
         wt = 1.0 / sigma_w[sel] ** 2
         xbar = float(np.sum(wt * xu[sel]) / np.sum(wt))
@@ -272,33 +247,32 @@ def local_decay_constant(x, temperature, temperature_err, restitution: float, wi
             dens, dens_err = float(np.mean(rho[rsel])), float(math.sqrt(np.sum(rho_err[rsel] ** 2)) / nr)
         else:
             dens, dens_err = math.nan, math.nan
-        rows.append((xbar, lo, lo + window, c, err_bins, dens, dens_err, chi2, int(sel.sum())))
-        grads.append(g)
-        grads_tl.append(dc_dtl)
-    keep = []
-    if rows:
-        gm = np.array(grads)
+        windows.append(_Window(xbar, lo, lo + window, c, err_bins, dens, dens_err, chi2, int(sel.sum()), g, dc_dtl))
+    if windows:
+        gm = np.array([wd.gradient for wd in windows])
         errs = np.sqrt(((gm * su[None, :] ** 2) @ gm.T).diagonal()
-                       + (np.array(grads_tl) * far.error) ** 2 * (far.method == "given"))
-        keep = [k for k, row in enumerate(rows) if errs[k] <= max_relative_error * row[3]]
-    rows = [rows[k] for k in keep]
-    grads = [grads[k] for k in keep]
-    grads_tl = [grads_tl[k] for k in keep]
-    if not rows:
-        raise DecayError(f"window: no window of width {window:g} holds {min_bins} bins with T - T_L above "
-                         f"{min_excess:g} errors")
-    rows = rows[::-1]
-    gmat = np.array(grads[::-1])
-    gtl = np.array(grads_tl[::-1])
+                       + (np.array([wd.gradient_far_wall for wd in windows]) * far.error) ** 2
+                       * (far.method == "given"))
+        windows = [wd for wd, err in zip(windows, errs) if err <= options.max_relative_error * wd.c_loc]
+    if not windows:
+        raise DecayError(f"window: no window of width {window:g} holds {options.min_bins} bins with T - T_L above "
+                         f"{options.min_excess:g} errors")
+    windows = windows[::-1]
+    gmat = np.array([wd.gradient for wd in windows])
+    gtl = np.array([wd.gradient_far_wall for wd in windows])
     cov = (gmat * su[None, :] ** 2) @ gmat.T
     if far.method == "given":
         cov = cov + np.outer(gtl, gtl) * far.error ** 2
-    cols = list(zip(*rows))
+
+    def column(name, dtype=float):
+        return np.array([getattr(wd, name) for wd in windows], dtype=dtype)
+
     return LocalDecayConstant(
-        x=np.array(cols[0]), x_lo=np.array(cols[1]), x_hi=np.array(cols[2]), c_loc=np.array(cols[3]),
-        c_loc_err=np.sqrt(np.diag(cov)), c_loc_err_bins=np.array(cols[4]), covariance=cov,
-        density_ratio=np.array(cols[5]), density_ratio_err=np.array(cols[6]), chi2=np.array(cols[7]),
-        bins=np.array(cols[8]), temperature_far_wall=far, restitution=float(restitution), window=float(window))
+        x=column("x"), x_lo=column("x_lo"), x_hi=column("x_hi"), c_loc=column("c_loc"),
+        c_loc_err=np.sqrt(np.diag(cov)), c_loc_err_bins=column("c_loc_err_bins"), covariance=cov,
+        density_ratio=column("density_ratio"), density_ratio_err=column("density_ratio_err"),
+        chi2=column("chi2"), bins=column("bins", int), temperature_far_wall=far,
+        restitution=float(restitution), window=float(window))
 
 
 # ----------------------------------------------------------------------------- against density
@@ -423,7 +397,7 @@ def _f_and_slope(closure, eps):
 
 
 def closure_decay_constant(closure, restitution: float, z_minus_one, dz_dx, z_far_minus_one: float):
-    """c_loc at points with z - 1 and dz/dx given (module docstring, "Theory").
+    """c_loc at points with z - 1 and dz/dx given (docs/hydro.md, "The local decay constant c_loc": "Theory").
 
     c_loc = (1 - r^2)^(1/2) (f (f - f_L))^(1/2) / (|f'(z)| |dz/dx|), T = (P/rho_c) f(z).
 

@@ -14,8 +14,8 @@ import warnings
 
 import numpy as np
 
-from granlmp.analysis.stats.block_sums import (BinnedState, BlockAccumulator, bin_edges, bin_index, ratio_and_error,
-                             reachable_fraction)
+from granlmp.analysis.measure.bins import bin_edges, bin_index, reachable_fraction
+from granlmp.analysis.stats.block_sums import BinnedState, BlockAccumulator, ratio_and_error
 from granlmp.analysis.measure.state import StateError, read_state, state_array
 from granlmp.analysis.theory.constants import RHO_CLOSE
 from granlmp.analysis.theory.eos import pressgen_compressibility

@@ -1,20 +1,8 @@
 """Bond-orientational order of the disks: is a dense region a fluid or a crystal?
 
-The local hexatic order parameter of disk j (Nelson & Halperin 1979; Bernard & Krauth, PRL
-107, 155704 (2011) use it to place the hard-disk transitions) is
-
-    psi_6(j) = (1/n_j) sum_k exp(6 i theta_jk),
-
-the sum over the n_j neighbours k of j closer than ``cutoff`` (theta_jk the angle of the bond
-j -> k with the x axis).  |psi_6(j)| is 1 for a disk in a perfect hexagonal environment; in
-the hard-disk fluid at area fraction 0.5 the local |psi_6| averages ~0.4-0.5 (six neighbours at
-random angles), and it rises to ~0.9 and above in the crystal.  A slab's *coherent* order
-|<psi_6>_slab| (the modulus of the mean over the slab's disks) tells one crystal, whose bonds
-share an orientation across the slab, from locally ordered fluid, where it averages to
-~n^(-1/2).
-
-The cutoff 1.4 d lies between the first (1.0-1.1 d) and second (~1.8-2.0 d) neighbour shells
-of the dense fluid and of the crystal at area fractions 0.6-0.9.
+The local hexatic order |psi_6(j)| over neighbours closer than ``cutoff`` (1.4 d), and a slab's
+coherent order |<psi_6>_slab|, which tells one crystal from locally ordered fluid.  Definition
+and the choice of cutoff: docs/reference_engine.md ("Bond-orientational order psi_6").
 """
 
 from __future__ import annotations
@@ -26,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-#: neighbours closer than this [d] enter psi_6 (module docstring)
+#: neighbours closer than this [d] enter psi_6 (docs/reference_engine.md, "Bond-orientational order psi_6")
 PSI6_CUTOFF = 1.4
 
 

@@ -19,6 +19,8 @@ import math
 import numpy as np
 from scipy.stats import chi2 as _chi2_distribution
 
+from granlmp.analysis.measure.bins import fully_reachable
+
 SPEED_TO_SCALE = math.sqrt(2.0 / math.pi)
 
 
@@ -141,7 +143,7 @@ def mean_square_velocity_line(profile: dict, x_range=None):
     err = 2.0 * np.asarray(profile["temperature_err"], float)
     mask = np.ones_like(x, dtype=bool)
     if "reachable_fraction" in profile:
-        mask &= np.asarray(profile["reachable_fraction"], float) >= 1.0 - 1e-12
+        mask &= fully_reachable(profile["reachable_fraction"])
     if x_range is not None:
         mask &= (x >= x_range[0]) & (x <= x_range[1])
     return linear_fit(x[mask], v2[mask], err[mask])
@@ -164,8 +166,7 @@ def temperature_drop_over_mean_free_path(profile: dict, x0: float | None = None)
     terr = np.asarray(profile["temperature_err"], float)
     mfp = np.asarray(profile["mean_free_path"], float)
     if x0 is None:
-        reach = np.asarray(profile.get("reachable_fraction", np.ones_like(x)), float)
-        x0 = float(x[np.argmax(reach >= 1.0 - 1e-12)])
+        x0 = float(x[np.argmax(fully_reachable(profile.get("reachable_fraction", np.ones_like(x))))])
     ok = np.isfinite(mfp) & np.isfinite(t)
     l0 = float(np.interp(x0, x[ok], mfp[ok]))
     t0 = float(np.interp(x0, x[ok], t[ok]))

@@ -1,23 +1,8 @@
 """The normal stress P_xx(x) across planes x = const: momentum balance of the steady state.
 
-In a steady state with no mean flow, the x-momentum flux through every plane x = const is
-the same, and equals the pressure on the far wall (the paper: "the momentum balance
-equations imply that the pressure is constant throughout the system").  The flux has two
-parts (Irving & Kirkwood, J. Chem. Phys. 18, 817 (1950), method of planes):
-
-* kinetic: rho <v_x^2>, from the disks whose centres are in the bin;
-* collisional: each collision transfers the impulse J n_x across every plane that the
-  segment between the two centres crosses (J the impulse magnitude, n the unit vector
-  between the centres).  Averaged over a bin [a, b], a collision contributes
-  J |n_x| * overlap([x_i, x_j], [a, b]) / (b - a).
-
-So, per bin and per block b,
-
-    P_xx = [ sum v_x^2 * dt_sample / dx  +  sum_collisions J |n_x| overlap / dx ] / (W tau_b)
-
-with tau_b = frames_b * dt_sample the block's sampled time.  Errors are block ratio errors
-(:func:`granlmp.analysis.stats.block_sums.ratio_and_error`).  :func:`momentum_balance` checks a measured
-P_xx(x) against the constant it must be.
+Kinetic and collisional (method of planes) parts per bin and block, with block ratio errors;
+:func:`momentum_balance` checks a measured P_xx(x) against the constant it must be.  The
+derivation: docs/reference_engine.md ("The normal stress P_xx(x)").
 """
 
 from __future__ import annotations
@@ -26,7 +11,8 @@ import math
 
 import numpy as np
 
-from granlmp.analysis.stats.block_sums import BinnedState, BlockAccumulator, bin_edges, ratio_and_error
+from granlmp.analysis.measure.bins import bin_edges, fully_reachable
+from granlmp.analysis.stats.block_sums import BinnedState, BlockAccumulator, ratio_and_error
 
 
 def segment_bin_overlap(x_lo: np.ndarray, x_hi: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -135,7 +121,7 @@ def momentum_balance(profiles: dict, pressure_far_wall: float | None = None) -> 
     if "pressure_xx" not in profiles:
         return {"available": False}
     p, e = np.asarray(profiles["pressure_xx"]), np.asarray(profiles["pressure_xx_err"])
-    ok = np.isfinite(p) & np.isfinite(e) & (e > 0) & (np.asarray(profiles["reachable_fraction"]) >= 1)
+    ok = np.isfinite(p) & np.isfinite(e) & (e > 0) & fully_reachable(profiles["reachable_fraction"])
     w = 1 / e[ok] ** 2
     mean = float((w * p[ok]).sum() / w.sum())
     mean_err = float(1 / math.sqrt(w.sum()))

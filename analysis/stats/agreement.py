@@ -1,48 +1,13 @@
 """Agreement of two engines, quantity by quantity, against a tolerance: the project's one
-definition of "agree".
+definition of "agree", and the bin-by-bin significance of one pair of profiles.
 
-A user asks how far a simulation (engine B, LAMMPS) is from the exact model (engine A,
-the event-driven engine), not whether a difference is statistically significant.  So every
-compared quantity gets a relative difference
-
-    D = (q_B - q_A) / q_A
-
-with a confidence interval, and one of three verdicts against a relative tolerance tau:
-
-* ``within``: the whole interval lies inside [-tau, +tau].  With the (1 - 2 alpha) interval
-  this is the two one-sided tests of equivalence (Schuirmann, J. Pharmacokin. Biopharm. 15,
-  657 (1987)) at level alpha;
-* ``outside``: the whole interval lies beyond +tau or beyond -tau: the difference is larger
-  than the tolerance, with the sign of D;
-* ``unresolved``: the interval straddles a bound.  The verdict then says how much more
-  effort would resolve it: the error of a mean of n independent runs falls as 1/sqrt(n),
-  so the interval's half-width h shrinks to the margin m = | tau - |D| | after about
-  n (h/m)^2 runs per engine (or, for a per-run error that falls as 1/sqrt(time), that
-  factor more sampling time).
-
-Errors come from independent runs (seeds): each engine's value is the mean of its runs and
-its standard error the scatter between them, s / sqrt(n), which holds whatever the
-correlations inside a run.  The error of D is the delta-method one,
-
-    se(D)^2 = se_B^2 / q_A^2 + q_B^2 se_A^2 / q_A^4,
-
-with Welch-Satterthwaite degrees of freedom, and the interval uses Student's t, since the
-errors are estimated from few runs.
-
-Profiles (density, temperatures, mean free path, P_xx(x)) are compared bin by bin and by
-one weighted mean relative difference over the bins.  The bins of one profile are not
-independent (the whole gas wanders together, and P_xx is one number across the box by the
-momentum balance), so the weighted mean is formed in each run first,
-
-    S_j = sum_i w_i q_ij / qbar_A,i,   with sum_i w_i = 1,
-
-and compared between engines like a scalar: mean_j S_B,j - mean_j S_A,j = sum_i w_i D_i,
-its error from the scatter of S between runs, which carries every correlation between the
-bins.  The weights are inverse squared relative errors of the bins (from the pooled
-scatter between runs), so noisy bins count less.
-
-The module takes arrays and numbers only (no run directory).  The coverage of the interval
-and the three verdicts are tested on synthetic data (tests/test_agreement.py).
+:func:`compare_scalar_runs` and :func:`compare_profile_runs` give each quantity a relative
+difference D = (q_B - q_A) / q_A with a confidence interval (errors from the scatter between
+independent runs) and a verdict against a relative tolerance: ``within``, ``outside`` or
+``unresolved`` (with the effort that would resolve it).  :func:`compare_quantity` gives the
+deviations of two profiles in units of their combined block error (the trade-off's
+``max_abs_z`` and ``chi2_dof``).  Arrays and numbers only; the statistics are derived in
+docs/validation.md ("The statistics of agreement").
 """
 
 from __future__ import annotations
@@ -315,7 +280,7 @@ def compare_profile_runs(quantity: str, x, a_profiles, b_profiles, tolerance: fl
     Returns
     -------
     Agreement
-        ``relative_difference`` is sum_i w_i D_i (see module docstring); ``bins`` holds the
+        ``relative_difference`` is sum_i w_i D_i (docs/validation.md, "The statistics of agreement"); ``bins`` holds the
         per-bin differences, their errors, the weights and the largest bin deviation.
     """
     a = np.atleast_2d(np.asarray(a_profiles, dtype=float))
@@ -419,3 +384,68 @@ def exit_status(results: list[Agreement]) -> int:
     if any(r.verdict == "unresolved" for r in results):
         return 4
     return 0
+
+
+# ----------------------------------------------------------------------------- significance of one pair
+@dataclass
+class QuantityComparison:
+    """One quantity of two profiles, bin by bin (:func:`compare_quantity`)."""
+
+    quantity: str
+    x: np.ndarray
+    deviation: np.ndarray  # z_i, NaN where a bin was not compared
+    relative_difference: np.ndarray  # (a - b) / b
+    chi2: float
+    dof: int
+    p_value: float
+    alpha: float
+
+    @property
+    def threshold(self) -> float:
+        """Bonferroni bound on max |z| at family-wise level alpha over the compared bins."""
+        return float(stats.norm.isf(self.alpha / (2 * max(self.dof, 1))))
+
+    @property
+    def passed(self) -> bool:
+        return self.dof > 0 and self.max_abs_deviation < self.threshold
+
+    @property
+    def max_abs_deviation(self) -> float:
+        d = np.abs(self.deviation[np.isfinite(self.deviation)])
+        return float(d.max()) if d.size else float("nan")
+
+    @property
+    def mean_abs_relative_difference(self) -> float:
+        d = np.abs(self.relative_difference[np.isfinite(self.relative_difference)])
+        return float(d.mean()) if d.size else float("nan")
+
+
+def compare_quantity(a: dict, b: dict, quantity: str, n_blocks_a: int, n_blocks_b: int,
+                     alpha: float = 1e-3) -> QuantityComparison:
+    """One column of two profile tables in units of the combined block error: z_i per bin (Welch t
+    mapped to a normal deviate), chi2 = sum z_i^2 and Bonferroni's bound on max |z_i|
+    (docs/validation.md, "The significance of one pair of profiles")."""
+    qa, sa = np.asarray(a[quantity], float), np.asarray(a[f"{quantity}_err"], float)
+    qb, sb = np.asarray(b[quantity], float), np.asarray(b[f"{quantity}_err"], float)
+    if qa.shape != qb.shape:
+        raise ValueError(f"{quantity}: profiles have {qa.size} and {qb.size} bins; compare equal bins")
+    ok = np.isfinite(qa) & np.isfinite(qb) & np.isfinite(sa) & np.isfinite(sb) & ((sa > 0) | (sb > 0))
+    if "reachable_fraction" in a:
+        ok &= np.asarray(a["reachable_fraction"]) > 0
+    combined = np.sqrt(np.where(ok, sa ** 2 + sb ** 2, 1.0))
+    t = np.where(ok, (qa - qb) / combined, np.nan)
+    # Welch-Satterthwaite degrees of freedom of the combined error
+    va, vb = sa ** 2, sb ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nu = (va + vb) ** 2 / (va ** 2 / max(n_blocks_a - 1, 1) + vb ** 2 / max(n_blocks_b - 1, 1))
+    nu = np.where(np.isfinite(nu), nu, 1.0)
+    z = np.full(qa.shape, np.nan)
+    if ok.any():
+        tail = stats.t.sf(np.abs(t[ok]), nu[ok])
+        z[ok] = np.sign(t[ok]) * stats.norm.isf(np.clip(tail, 1e-300, 0.5))
+    chi2 = float(np.nansum(z[ok] ** 2))
+    dof = int(ok.sum())
+    p = float(stats.chi2.sf(chi2, dof)) if dof else float("nan")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(ok, (qa - qb) / qb, np.nan)
+    return QuantityComparison(quantity, np.asarray(a["x"], float), z, rel, chi2, dof, p, alpha)

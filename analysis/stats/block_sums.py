@@ -1,29 +1,10 @@
 """Block sums of streaming observables and their ratio estimator.
 
-Every observable keeps, for each block of the sampling window, the sums it
-needs (counts, sums of v^2, ...), so memory is bounded by blocks x bins
-however long the run, and error bars come from the scatter between blocks
-(correlated samples inside a block do not shrink them).
-
-Blocks are keyed by ``(tag, index)``: ``index = ceil((t - t_start) / block_time) - 1``
-and ``tag`` names the run (its seed).  :meth:`BlockAccumulator.merge` adds sums of
-equal keys and keeps the others, so one rule serves all three cases: two
-segments of a resumed run (same tag: a block split by the interruption is
-joined), two MPI ranks (same tag and index: sums add), two seeds (different
-tags: blocks stack).
-
-Ratio estimator.  A profile value is R = sum_b A_b / sum_b B_b (for example
-A = sum of v_x^2, B = number of disk samples in the bin).  Its standard error
-over n blocks is the delta-method one,
-
-    se(R) = sqrt( sum_b (A_b - R B_b)^2 / (n (n - 1)) ) / mean_b(B_b),
-
-which handles blocks of unequal weight.  Reading a result before any sample
-was added raises :class:`NotComputedError`.
-
-Every observable of the package follows one protocol: ``update(...)`` adds data,
-``merge(other)`` combines (by the rule above), ``results()`` reads, and ``state()`` /
-``from_state(state)`` give and take its plain-data state (:mod:`granlmp.analysis.measure.state`).
+Every observable keeps, per block ``(tag, index)`` of the sampling window, the sums it needs,
+so memory is bounded by blocks x bins and errors come from the scatter between blocks; the
+protocol is ``update``, ``merge``, ``results`` and ``state`` / ``from_state``.  The merge rule
+and the delta-method error of R = sum A / sum B are in docs/validation.md ("Block sums and the
+ratio estimator").
 """
 
 from __future__ import annotations
@@ -35,7 +16,7 @@ from granlmp.analysis.measure.state import StateError, check_tag, read_state, re
 
 
 def ratio_and_error(a_blocks: np.ndarray, b_blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """R = sum(A)/sum(B) and its block standard error (see module docstring).
+    """R = sum(A)/sum(B) and its block standard error (docs/validation.md, "Block sums and the ratio estimator").
 
     Parameters
     ----------
@@ -74,7 +55,7 @@ class BlockAccumulator:
     t_start : float [time]
         Start of the sampling window.
     tag : int or str
-        Names the run (see module docstring); default 0.
+        Names the run (docs/validation.md, "Block sums and the ratio estimator"); default 0.
     """
 
     STATE_VERSION = 1
@@ -206,21 +187,3 @@ class BinnedState:
         self = cls(*(state[k] for k in cls.SETTINGS), acc.block_time, acc.t_start, acc.tag)
         self.acc = acc
         return self
-
-
-def bin_edges(length: float, bins: int) -> np.ndarray:
-    """Edges of ``bins`` equal bins in x over [0, L], shape (bins + 1,) [length]."""
-    return np.linspace(0.0, length, bins + 1)
-
-
-def reachable_fraction(edges: np.ndarray, length: float) -> np.ndarray:
-    """Fraction of each bin in [d/2, L - d/2], where disk centres can be."""
-    lo = np.clip(edges[:-1], 0.5, length - 0.5)
-    hi = np.clip(edges[1:], 0.5, length - 0.5)
-    return (hi - lo) / np.diff(edges)
-
-
-def bin_index(x: np.ndarray, length: float, bins: int) -> np.ndarray:
-    """Bin of each x (shape (N,)), clipped to [0, bins - 1]."""
-    idx = np.floor(x * (bins / length)).astype(np.int64)
-    return np.clip(idx, 0, bins - 1)

@@ -1,38 +1,10 @@
 """Standard errors of time averages of correlated samples, by blocking, in bounded memory.
 
-Successive samples of a simulation are correlated: the kinetic energy of a small
-gas at a thermal wall relaxes over ~N / (wall hits per unit time), hundreds of
-time units in a box of 100 disks, and a pressure or a temperature follows it.
-The blocking transformation of H. Flyvbjerg and H. G. Petersen (J. Chem. Phys.
-91, 461 (1989)) averages neighbouring pairs of samples level after level; the
-naive variance of the mean grows with the level until the blocks are longer than
-the correlation time, then stays.  The level is chosen by the M-test of
-M. Jonsson (Phys. Rev. E 98, 043304 (2018)): the first level j at which
-
-    M_j = sum_{k >= j} n_k (gamma_k / sigma_k^2)^2
-
-(gamma_k the lag-1 autocovariance and sigma_k^2 the variance of the level-k
-series of n_k blocks) is below the 99% quantile of chi-square with as many
-degrees of freedom as levels summed: from there on the blocks are uncorrelated.
-The variance of the mean is taken two levels further, sigma_k^2 / (n_k - 1) at
-k = j + 2: blocks only just longer than the correlation time still hold
-correlated neighbours, and the variance of their means is short by about the
-correlation time over the block length.  Measured on AR(1) series of 10^4
-samples (40 seeds): at phi = 0.9 the error at level j is 0.88 of the exact one,
-at j + 2 1.00 (spread 0.11); at phi = 0.99, 0.78 and 1.01 (0.22).  When level
-j + 2 has fewer than MIN_BLOCKS blocks, the deepest level that has them is used
-and the error is marked unconverged: the series is too short for its
-correlation time (at phi = 0.99 and 10^3 samples the error is then 0.4 of the
-exact one).
-
-:class:`Blocking` does this as the samples arrive, keeping per level only sums
-(of the values, their products and lag-1 products, and the first and last value,
-which at an odd count is also the one waiting for its pair): memory grows as log2
-of the number of samples.  It takes vectors of several quantities, so that a ratio of two of them
-(a temperature: sum of v^2 over a count of disks) gets the error of the
-delta method at the chosen level, with their covariance.  Two series cannot be
-joined from their sums (the pairs across the join are lost), so independent runs
-are kept as separate series and :func:`combine` d.
+:class:`Blocking` applies the Flyvbjerg-Petersen blocking transformation as samples arrive
+(memory log2 of their number), picks the level by Jonsson's M-test and reads the error two
+levels further, marking it unconverged when the series is too short; :func:`combine` joins
+independent series.  The method and its measured accuracy: docs/validation.md ("Errors of
+correlated series by blocking").
 """
 
 from __future__ import annotations
@@ -46,7 +18,7 @@ from granlmp.analysis.measure.state import StateError, read_fields, read_state, 
 
 #: the M-test's level of significance (Jonsson 2018)
 ALPHA = 0.01
-#: levels past the M-test's that the error is read at (see the module docstring)
+#: levels past the M-test's that the error is read at (docs/validation.md, "Errors of correlated series by blocking")
 EXTRA_LEVELS = 2
 #: fewest blocks an error is read from
 MIN_BLOCKS = 8

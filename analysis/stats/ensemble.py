@@ -1,23 +1,10 @@
 """Errors of a profile against an ensemble of seeds, with the noise separated out.
 
-The reference profile is the mean of K runs that differ only in the seed
-(:class:`Ensemble`); the standard deviation sigma_i over them is the noise of one run at
-that effort, bin by bin.  For quantity q and bin i, a profile a_i against the reference
-mean b_i (:func:`profile_errors`):
-
-- ``max_abs_z``: max_i |z_i|, z_i = (a_i - b_i) / sqrt(s_a^2 + s_b^2) (Welch t mapped to a
-  normal deviate, :func:`granlmp.analysis.stats.compare.compare_quantity`); ``z_bound`` is Bonferroni's
-  bound at family-wise level 1e-3, valid whatever the correlation between bins.
-- ``chi2_dof``: sum z_i^2 / bins (about 1 when the profiles agree and bins are independent).
-- ``rel``: mean_i |a_i - b_i| / |b_i|, the plain relative error, noise included.
-- ``sys``: the noise-corrected systematic relative error,
-  sqrt(max(0, mean_i [(a_i - b_i)^2 - s_a^2 - s_b^2] / b_i^2)): the rms relative
-  difference with the expected noise variance subtracted.  Zero means "not resolved from
-  noise".
-
-Also here: the cost of a target error (:func:`wall_time_for_error`, :func:`runs_for_error`)
-and the Pareto front of cost against error (:func:`pareto_front`).  Profiles are dicts of
-arrays, shape (bins,), with ``x`` [length], a quantity and its ``<quantity>_err``.
+:func:`profile_errors` gives ``max_abs_z``, ``z_bound``, ``chi2_dof``, ``rel`` and the
+noise-corrected ``sys``; also the cost of a target error (:func:`wall_time_for_error`,
+:func:`runs_for_error`) and the Pareto front of cost against error (:func:`pareto_front`).
+Profiles are dicts of arrays with ``x``, a quantity and its ``<quantity>_err``; the definitions
+are in docs/validation.md ("Errors against a seed ensemble").
 """
 
 from __future__ import annotations
@@ -26,11 +13,11 @@ import math
 
 import numpy as np
 
-from granlmp.analysis.stats.compare import compare_quantity
+from granlmp.analysis.stats.agreement import compare_quantity
 
 
 def profile_errors(a: dict, b: dict, quantity: str, n_blocks_a: int, n_blocks_b: int) -> dict:
-    """Errors of profile ``a`` against reference ``b`` for one quantity (module docstring).
+    """Errors of profile ``a`` against reference ``b`` for one quantity (docs/validation.md, "Errors against a seed ensemble").
 
     Parameters
     ----------

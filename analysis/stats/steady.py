@@ -1,20 +1,9 @@
-"""Steady-state detection from ``timeseries.csv``.
+"""Steady-state detection from ``timeseries.csv``, and the mean of a column over its sampling window.
 
-A run averaged over a transient shows it in its sampling window.  The checks,
-on a quantity q(t) (default the temperature; also the kinetic energy), use block
-means over the sampling window t >= t_start, so correlated samples do not
-shrink the errors:
-
-1. halves: the means of the first and second half of the window differ by
-   |Delta| / sigma_Delta, sigma from the scatter of the block means of each half;
-2. drift: a weighted straight line through the block means; its slope times the
-   window length relative to the mean, and the slope's significance;
-3. tail: the mean of the last quarter of the equilibration (t < t_start) against
-   the sampling mean, relative, to flag an equilibration that was still moving
-   (reported; significant only with enough tail samples).
-
-Verdict "steady" when the halves differ by less than ``threshold`` sigma and the
-drift is below ``threshold`` sigma; otherwise "transient" with a warning string.
+:func:`steady_state` compares the halves of the window, fits a drift through block means and
+looks at the tail of the equilibration: "steady", "transient" (with a warning) or
+"undetermined"; :func:`timeseries_mean` is a column's mean with its block error.  The checks
+are described in docs/validation.md ("Steady-state detection").
 """
 
 from __future__ import annotations
@@ -51,6 +40,15 @@ def _block_means(t, q, n_blocks):
     keep = counts > 0
     centres = 0.5 * (edges[1:] + edges[:-1])
     return centres[keep], sums[keep] / counts[keep]
+
+
+def timeseries_mean(timeseries: dict, column: str, t_start: float, n_blocks: int) -> tuple[float, float]:
+    """Mean of a ``timeseries.csv`` column over t > t_start and its block standard error."""
+    t = np.asarray(timeseries["time"], float)
+    v = np.asarray(timeseries[column], float)[t > t_start + 1e-9]
+    blocks = np.array_split(v, n_blocks)
+    means = np.array([b.mean() for b in blocks])
+    return float(v.mean()), float(means.std(ddof=1) / math.sqrt(n_blocks))
 
 
 def steady_state(timeseries: dict, t_start: float, column: str = "temperature", n_blocks: int = 10,

@@ -1,26 +1,9 @@
 """Systematic errors of an extraction: the spread over a declared set of defensible analyses.
 
-An extraction (the prefactor c, the density where c_loc = 1.06, ...) depends on choices that
-the data do not fix: the fitted form, the fit range, how T_L is estimated, the window width.
-Each choice is declared as a *variant* (a label and its value, or a callable that computes
-it).  The result is
-
-    value +- stat +- syst,
-
-value and stat from the nominal variant, syst from the spread of all variants:
-
-* ``"half-range"`` (default): (max - min)/2 over the variants.  The variants are a declared
-  set of alternatives, not a random sample, so their standard deviation has no probabilistic
-  meaning; the half range is the envelope, and it does not shrink when a variant that adds
-  nothing (a value inside the envelope, or a near duplicate) is declared, which the standard
-  deviation does.
-* ``"std"``: the standard deviation (ddof = 1) of the variants, for sets that sample a
-  continuous choice (e.g. several window widths).
-
-The variants use the same data, so part of their differences is statistical and the
-half range counts it again (conservative; Barlow, arXiv:hep-ex/0207026, discusses
-subtracting it).  :func:`distance` measures a reference in units of the total error,
-(value - reference) / (stat^2 + syst^2)^(1/2).
+Each analysis choice is a declared *variant*; :func:`extract` gives value +- stat +- syst,
+value and stat from the nominal variant, syst the half range (default) or the standard
+deviation of all variants; :func:`distance` measures a reference in units of the total error.
+Why the half range: docs/validation.md ("Systematic errors over declared variants").
 """
 
 from __future__ import annotations
@@ -84,7 +67,7 @@ def _evaluate(label, variant):
 
 def extract(variants: Mapping[str, float | tuple | Callable], nominal: str | None = None,
             stat: float | None = None, spread: str = "half-range") -> Extraction:
-    """value +- stat +- syst over the declared variants (module docstring).
+    """value +- stat +- syst over the declared variants (docs/validation.md, "Systematic errors over declared variants").
 
     Parameters
     ----------

@@ -1,45 +1,9 @@
 """A kinetic-theory closure of the steady energy balance: Enskog theory of inelastic hard disks.
 
-Beside the paper's heuristic closure (eqs. pressgen, lgen and its kappa), the
-steady one-dimensional balance at rest (u = 0, P constant) of revised Enskog
-theory for smooth inelastic hard disks (d = 2, m = 1, T = <v^2>/2):
-
-    P = n T [1 + (1 + r) phi chi(phi)]                                (pressure)
-    d/dx ( kappa dT/dx ) = zeta n T                                    (energy, d/2 = 1)
-    kappa = kappa_0(T) [ 1/chi + 3 phi + (9/4 + 4/pi) phi^2 chi ]      (conductivity)
-    kappa_0 = (2 / sigma) sqrt(T / pi)                                  (dilute, first Sonine)
-    zeta = sqrt(pi) (1 - r^2) chi n sigma sqrt(T)                      (cooling rate)
-
-with n the number density, phi = pi n sigma^2 / 4, chi the pair correlation at contact.
-
-Sources and approximations
---------------------------
-* Pressure with the collisional transfer factor (1 + r)/2: Jenkins & Richman,
-  Phys. Fluids 28, 3485 (1985) (disks); Garzo & Dufty, Phys. Rev. E 59, 5895 (1999),
-  p* = 1 + 2^(d-2) (1 + alpha) chi phi at d = 2.
-* kappa: the elastic Enskog conductivity of hard disks, Gass, J. Chem. Phys. 54, 1898
-  (1971); it is Garzo & Dufty's kappa* at alpha = 1, d = 2,
-  (1/chi)(1 + 3 2^(d-1) phi chi/(d+2))^2 + 2^(2d+2)(d-1) phi^2 chi / ((d+2)^2 pi).
-  kappa_0 = d (d+2)^2 Gamma(d/2) / (16 (d-1) pi^((d-1)/2)) sigma^(1-d) sqrt(T/m) = (2/sigma) sqrt(T/(pi m)),
-  the Chapman-Enskog (first Sonine) value for disks, 4 times the disk shear viscosity
-  eta_0 = (1/(2 sigma)) sqrt(m T / pi) (Eucken ratio d(d+2)/(2(d-1)) = 4).
-* zeta: the Enskog cooling rate for a local Maxwellian, computed directly:
-  the energy lost per unit area and time is (n^2 chi sigma/2) <int dtheta Theta (g.k)^3> (1 - r^2)/4
-  = sqrt(pi) (1 - r^2) chi n^2 sigma T^(3/2); it is Garzo & Dufty's
-  zeta* = (d+2)(1 - alpha^2) chi / (4 d) at c* = 0.
-* Neglected, all O(1 - r) and vanishing in the quasi-elastic regime the paper
-  studies: the inelastic corrections to kappa, the Dufour-like term -mu dn/dx
-  of the heat flux, the Sonine (a_2) correction to zeta.
-* chi: Henderson's g(sigma) = (1 - 7 phi/16)/(1 - phi)^2 (Mol. Phys. 30, 971 (1975)),
-  default, or the contact value of Luding's global EOS, chi = (Z_Luding - 1)/(2 phi)
-  (``contact="luding"``), which diverges at close packing.
-
-In z = rho_c/n and T = (P/rho_c) f(z), f = z / (1 + (1 + r) phi chi), the balance is
-(A z')' = B with A = K(phi) f^(1/2) f'(z), B = (pi/2)(1 - r^2) chi sigma^2 rho_c^2 z^(-2) f^(3/2)
-(K the bracket of kappa), the form :mod:`granlmp.analysis.theory.hydro` solves.  In the dilute limit
-this is the paper's dilute equation with gamma alpha^2 = 16/pi, i.e. the
-dilute decay length eta sqrt(1 - r^2) = sqrt(3/(4 pi)) = 0.489 (the paper's
-fit: 0.542).
+Pressure with the collisional transfer factor, Gass's elastic conductivity and the Maxwellian
+cooling rate, with Henderson's (default) or Luding's contact value, put in the form (A z')' = B
+that :mod:`granlmp.analysis.theory.hydro` solves.  Equations, sources and approximations:
+docs/hydro.md ("The Enskog closure").
 """
 
 from __future__ import annotations
@@ -90,7 +54,7 @@ def dilute_conductivity(temperature, diameter: float = 1.0):
 
 def thermal_conductivity(number_density, temperature, restitution: float = 1.0, diameter: float = 1.0,
                          contact: str = "henderson"):
-    """Enskog kappa(n, T) [1/time] of hard disks (see module docstring); r enters at O(1 - r) only."""
+    """Enskog kappa(n, T) [1/time] of hard disks (docs/hydro.md, "The Enskog closure"); r enters at O(1 - r) only."""
     phi = math.pi * np.asarray(number_density, dtype=float) * diameter ** 2 / 4.0
     return dilute_conductivity(temperature, diameter) * conductivity_factor(phi, contact)
 

@@ -1,28 +1,9 @@
 """Equations of state of hard disks: the paper's interpolation and the literature's.
 
-Every function returns the compressibility factor Z = P / (rho T) [dimensionless],
-with T the paper's temperature <v^2>/2 (m = k_B = 1, 2D, so T is also the
-thermodynamic temperature), as a function of either
-
-* ``y = rho / rho_c`` (the paper's "normalised density", the ``density_ratio``
-  column), rho_c = 2 / (sqrt(3) d^2) the close-packing density; or
-* ``phi = pi rho d^2 / 4`` (the area fraction, ``area_fraction`` column);
-  ``phi = AREA_FRACTION_CLOSE * y`` with AREA_FRACTION_CLOSE = pi / (2 sqrt 3) = 0.9069.
-
-Exact low-density reference (the virial series of hard disks, Z = 1 + sum_k
-B_{k+1} rho^k): B2 = pi d^2 / 2, i.e. Z = 1 + 2 phi + 4 (B3/B2^2) phi^2 + 8 (B4/B2^3) phi^3 + ...
-with B3/B2^2 = 4/3 - sqrt(3)/pi = 0.782004 (Tonks 1936; Rowlinson) and
-B4/B2^3 = 0.532232 (Kratky 1976); so the phi^2 coefficient is
-16/3 - 4 sqrt(3)/pi = 3.12802 and the phi^3 one 4.25786.  (The project brief's
-"4 - 4 sqrt(3)/pi" is not this coefficient; tests/test_eos.py checks the series.)
-
-Functions
----------
-pressgen_compressibility(y)   the paper's eq. pressgen, (1 + y)/(1 - y)
-tonks_compressibility(y)      the Tonks series as quoted by the paper
-henderson_compressibility(phi)  Henderson, Mol. Phys. 30, 971 (1975)
-henderson_contact_value(phi)  its pair correlation at contact, g(d)
-luding_compressibility(phi)   Luding, Phys. Rev. E 63, 042201 (2001), global (fluid + solid)
+Every function returns the compressibility factor Z = P / (rho T) as a function of
+``y = rho / rho_c`` (``density_ratio``) or ``phi`` (``area_fraction``): pressgen, Tonks,
+Henderson (and its contact value), Luding.  The virial reference and the sources:
+docs/hydro.md ("Equations of state of hard disks").
 """
 
 from __future__ import annotations
@@ -46,11 +27,6 @@ def _asarray(a):
 def area_fraction_from_density_ratio(density_ratio):
     """phi = (pi / (2 sqrt 3)) * rho / rho_c [dimensionless]."""
     return AREA_FRACTION_CLOSE * _asarray(density_ratio)
-
-
-def density_ratio_from_area_fraction(area_fraction):
-    """rho / rho_c = phi / (pi / (2 sqrt 3)) [dimensionless]."""
-    return _asarray(area_fraction) / AREA_FRACTION_CLOSE
 
 
 def pressgen_compressibility(density_ratio):

@@ -1,72 +1,10 @@
 """Inelastic Enskog transport (Garzo & Dufty 1999) and the closure with no fitted constant.
 
-The Enskog closure of :mod:`granlmp.analysis.theory.enskog` keeps only the elastic conductivity and the
-Maxwellian cooling rate.  Here the steady balance at rest is closed with the first-Sonine
-Navier-Stokes coefficients of revised Enskog theory for smooth inelastic hard disks,
-Garzo & Dufty, Phys. Rev. E 59, 5895 (1999) (GD99), written for d dimensions
-(d = 2 here; d = 3 only to check against the published hard-sphere forms):
-
-    q = -kappa dT/dx - mu dn/dx,   kappa = kappa_0 kappa*,   mu = (T kappa_0 / n) mu*,
-    d/dx ( -q ) = (d/2) zeta n T,  zeta = zeta* nu_0,  nu_0 = n T / eta_0,
-
-kappa_0 = d (d+2) eta_0 / (2 (d-1)), eta_0 = ((d+2)/8) Gamma(d/2) pi^((1-d)/2) sqrt(m T) sigma^(1-d)
-(d = 2: kappa_0 = (2/sigma) sqrt(T/pi), nu_0 = 2 n sigma sqrt(pi T)), alpha = r the restitution,
-phi the area fraction, chi the pair correlation at contact, and (all dimensionless)
-
-    a2     = 16 (1-alpha)(1-2 alpha^2) / (9 + 24 d - alpha (41 - 8 d) + 30 alpha^2 (1-alpha))
-             (van Noije & Ernst, Granular Matter 1, 57 (1998); GD99's c* = 2 a2)
-    p*     = 1 + 2^(d-2) (1+alpha) phi chi
-    zeta*  = ((d+2)/(4d)) chi (1 - alpha^2) (1 + 3 a2/16)
-    nu_k*  = ((1+alpha)/d) chi [ (d-1)/2 + (3/16)(d+8)(1-alpha) + (4 + 5d - 3(4-d) alpha) a2/512 ]
-    kappa_k* = ((d-1)/d) {1 + 2 a2 + (3 2^(d-3)/(d+2)) phi chi (1+alpha)^2 [2 alpha - 1 + a2 (1+alpha)]}
-               / (nu_k* - 2 zeta*)
-    kappa* = kappa_k* [1 + 3 2^(d-2)/(d+2) phi chi (1+alpha)]
-             + 2^(2d+1) (d-1)/((d+2)^2 pi) phi^2 chi (1+alpha) (1 + 7 a2/16)
-    mu_k*  = 2 {(1 + phi dln chi/dphi) zeta* kappa_k* + ((d-1)/d) N_B} / (2 nu_k* - 3 zeta*),
-    N_B    = a2 (p* + phi dp*/dphi) - (3 2^(d-2)/(d+2)) phi chi (1 + (phi/2) dln chi/dphi) (1+alpha)
-             [alpha (1-alpha) + (a2/2)(2(d-1)/3 + alpha (1-alpha))]
-    mu*    = mu_k* [1 + 3 2^(d-2)/(d+2) phi chi (1+alpha)]
-
-At d = 2: a2 = 16 (1-alpha)(1-2 alpha^2)/(57 - 25 alpha + 30 alpha^2 (1-alpha)),
-zeta* = (chi/2)(1 - alpha^2)(1 + 3 a2/16), nu_k* = ((1+alpha)/2) chi [1/2 + (15/8)(1-alpha) + (7 - 3 alpha) a2/256],
-the density factors 3/8, 3/4 and 32/(16 pi) = 2/pi, and the a2 constant 2/3.
-
-Sources and checks
-------------------
-* The structure (kinetic part over nu_k* - 2 zeta* and 2 nu_k* - 3 zeta*, collisional
-  transfer factor, collisional conductivity, the log-derivative of chi from grad zeta and from
-  chi at the contact midpoint) is that of GD99's Chapman-Enskog solution; the d-dimensional
-  forms are those collected in Garzo, *Granular Gaseous Flows* (Springer, 2019), ch. 5-6.
-* tests/test_transport.py checks: at d = 3 the formulas reduce to GD99's hard-sphere
-  expressions (e.g. kappa* = kappa_k* (1 + 6/5 phi chi (1+alpha)) + 256/(25 pi) phi^2 chi (1+alpha)(1 + 7 c*/32),
-  nu_k* = (chi/3)(1+alpha)(1 + 33/16 (1-alpha) + (19 - 3 alpha) c*/1024)); at alpha = 1 and d = 2 they
-  are Gass's elastic Enskog conductivity (:func:`granlmp.analysis.theory.enskog.conductivity_factor`) and mu* = 0;
-  the dilute limit is the Boltzmann result (Brey, Dufty, Kim & Santos, PRE 58, 4638 (1998),
-  in d dimensions) kappa* = ((d-1)/d)(1 + 2 a2)/(nu_k* - 2 zeta*),
-  mu* = 2 [zeta* kappa* + ((d-1)/d) a2] / (2 nu_k* - 3 zeta*).
-* The two collisional-transfer terms (the brackets with 2 alpha - 1 and alpha (1 - alpha)), whose
-  d-dependence cannot be read from the d = 3 forms, were computed for this module by
-  projecting the Enskog collisional-transfer operator K_i[X] on (m/2) V^2 V_i for the Sonine
-  reference state (exact Gauss-Hermite moments, d = 2 and 3): d = 3 gives GD99's numbers, d = 2
-  the factors above (tests/test_transport.py repeats that computation).  The (3/16)(d+8)(1-alpha)
-  term of nu_k* was checked by a Monte Carlo collision integral in d = 2 to ~2%.
-
-The heat flux at constant pressure (the effective coefficient)
----------------------------------------------------------------
-With P = n T p*(phi) constant, 0 = dP = T d(n p*)/dn dn + n p* dT, so
-
-    dn/dx = - n p* / (T (p* + phi dp*/dphi)) dT/dx,
-    q = -[kappa - mu n p* / (T (p* + phi dp*/dphi))] dT/dx = -kappa_0 K_eff dT/dx,
-    K_eff = kappa* - mu* p* / (p* + phi dp*/dphi)      (mu n / T = kappa_0 mu*).
-
-mu* > 0 for alpha < 1 (a hot gas diffuses heat also down its density gradient, which at
-constant pressure points against dT/dx), so K_eff < kappa*.  In z = rho_c/n and
-T = (P/rho_c) f(z), f = z/p*, the balance becomes (A z')' = B with
-
-    A = K_eff f^(1/2) f'(z),   B = (pi/2)(1 - r^2)(1 + 3 a2/16) chi sigma^2 rho_c^2 z^(-2) f^(3/2),
-
-the Enskog closure's form with kappa* -> K_eff and zeta -> zeta (1 + 3 a2/16).  No constant
-is fitted: chi is Henderson's (default) or Luding's contact value, as in the Enskog closure.
+The steady balance at rest closed with GD99's first-Sonine Navier-Stokes coefficients for
+smooth inelastic hard disks (written for d dimensions; d = 3 only to check the published
+forms), including the mu dn/dx heat flux through the effective coefficient at constant
+pressure.  The formulas, their sources and checks: docs/hydro.md ("Inelastic Enskog transport
+(Garzo & Dufty 1999)").
 """
 
 from __future__ import annotations
@@ -123,7 +61,7 @@ class TransportCoefficients:
 
 
 def transport_coefficients(area_fraction, restitution, contact_value_, log_derivative, dimension: int = 2):
-    """GD99's reduced coefficients (module docstring) for given phi, alpha, chi and phi dln chi/dphi.
+    """GD99's reduced coefficients (docs/hydro.md, "Inelastic Enskog transport (Garzo & Dufty 1999)") for given phi, alpha, chi and phi dln chi/dphi.
 
     Parameters
     ----------
@@ -181,7 +119,7 @@ def garzo_dufty_coefficients(area_fraction, restitution, contact: str = "henders
 class GarzoDuftyClosure(EnskogClosure):
     """Inelastic Enskog closure (GD99, d = 2) for :func:`granlmp.analysis.theory.hydro.solve` (``closure="garzo-dufty"``).
 
-    A = K_eff f^(1/2) f'(z), B = Enskog B times (1 + 3 a2/16) (module docstring); at r = 1 it is
+    A = K_eff f^(1/2) f'(z), B = Enskog B times (1 + 3 a2/16) (docs/hydro.md, "Inelastic Enskog transport (Garzo & Dufty 1999)"); at r = 1 it is
     :class:`granlmp.analysis.theory.enskog.EnskogClosure` (a2 = 0, mu* = 0, kappa* = Gass's).
 
     Parameters

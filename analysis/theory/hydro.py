@@ -1,50 +1,10 @@
 """The paper's hydrodynamic density equation (eq. zgen + bcnorm), its limits, and closures.
 
-The steady energy balance (eq. m3 of the paper)
-
-    d/dx [ (alpha l + d)^2 / l  rho sqrt(T) dT/dx ] = (1 - r^2) rho T^(3/2) / (gamma l),
-
-closed with the equation of state (eq. pressgen, P = rho T (rho_c + rho)/(rho_c - rho), P
-constant) and the mean free path (eq. lgen, l = (rho_c - rho)/(sqrt(8) rho d (rho_c - a rho)),
-a = 1 - sqrt(3/8)), is, for z = rho_c/rho, eq. zgen:
-
-    d/dx [ A(z) dz/dx ] = B(z),
-    A(z) = (z^2 + 2z - 1) (alpha z (z - 1) + sqrt(32/3) (z - a))^2 / ((z - a) (z - 1)^(1/2) z^(3/2) (z + 1)^(5/2)),
-    B(z) = (32 / (3 d^2)) ((1 - r^2)/gamma) (z - a) / (z + 1)^(3/2) sqrt((z - 1)/z),
-
-with dz/dx = 0 at x = L and W int_0^L rho_c / z dx = N (eq. bcnorm).
-(tests/test_hydro.py checks this A and B against eq. m3 written out with the EOS and l.)
-
-Numerical method (:func:`solve`).  The coefficients are singular at z -> 1 (A ~ (z-1)^(-1/2))
-and the profile can span many decades of z - 1, so the state is
-
-    s = ln(z - 1),   p = ds/dx,
-
-in which eq. zgen reads  s' = p,  p' = R(s) - h'(s) p^2  with
-R = B / (A (z - 1)) and h' = d ln(A (z - 1)) / ds, both finite for all z > 1
-(R -> (1 - r^2)/(gamma d^2) = 1/(2 xi^2) and h' -> 1/2 as z -> 1;
-R -> 0 and h' -> 3/2 as z -> oo).  z - 1 = exp(s) is never formed by
-subtraction, so z - 1 = 1e-40 is as accurate as z - 1 = 1.  The far wall gives
-s(L) = s_L, p(L) = 0; the equation is integrated from x = L to x = 0 (DOP853,
-rtol 1e-11) together with m' = -1/z, so m(0) = int_0^L dx/z; s_L is found by a
-bracketing root find (brentq) on the normalisation rho_c W m(0) = N.  N(s_L)
-falls monotonically from rho_c W L (s_L -> -oo, close packing) to 0, and
-z_L <= N-averaged z, which gives the bracket.  At r = 1 the solution is
-uniform (R = 0, p = 0) and is returned without integration.  Closures whose T
-stays finite at close packing (Henderson's EOS, the Enskog closure with
-Henderson's contact value) have A finite and R ~ 1/(z - 1) there; they are
-integrated in the linear state (z - 1, A z') instead, with z(L) - 1 >= 1e-8.
-
-An independent method, :func:`solve_quadrature`, uses the first integral of the
-autonomous equation, (A z')^2 / 2 = int_{z_L}^{z} A B dz, and plain quadrature.
-
-Closures: ``closure="paper"`` (default; eq. zgen with the EOS ``eos``, default
-eq. pressgen), ``closure="enskog"`` (Enskog kinetic theory, :mod:`granlmp.analysis.theory.enskog`) or
-``closure="garzo-dufty"`` (inelastic Enskog transport with the mu dn/dx heat flux,
-:mod:`granlmp.analysis.theory.garzo_dufty`).
-
-Units: d = 1 by default, lengths in d, densities in 1/d^2, T in units of the
-heated wall's temperature.
+:func:`solve` integrates (A z')' = B with dz/dx = 0 at x = L and the normalisation to N, in
+s = ln(z - 1) (or linearly for closures finite at close packing); :func:`solve_quadrature`
+is an independent first-integral method.  Closures "paper" (default), "enskog" and
+"garzo-dufty"; d = 1, T in units of the heated wall's.  The equation and the numerical method:
+docs/hydro.md ("The density equation and its solver").
 """
 
 from __future__ import annotations

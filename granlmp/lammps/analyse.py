@@ -1,18 +1,7 @@
-"""``granlmp analyse DUMP --scene SCENE --out DIR``: the run directory's profiles from a LAMMPS dump alone.
-
-``granlmp analyse RUNDIR --out DIR`` does the same for a run directory: its trajectory dump
-(``lammps.lammpstrj``) with its ``scene.toml`` (``--scene`` may name another).  That is
-how a direct ``lmp`` run is analysed, under any launcher: the command of the engine's
-``lammps_command.txt`` (``cd RUNDIR && lmp -in heated_box.in -var ...``, with the launcher
-before ``lmp``) writes the dump into the run directory (docs/cluster.md).
-
-Frames are streamed from the dump through MDAnalysis
-(:func:`granlmp.analysis.measure.frames.frames_from_lammps_dump`) into the same
-:class:`granlmp.analysis.measure.sampler.SceneSampler` the engines use, at the sample
-times of the scene's sampling window (t = equilibration_time + k
-sample_interval, k = 1..n_samples); frames at other times are skipped.
-Writes ``profiles.csv`` and ``velocity_hist.npz`` (mean_free_path is empty:
-a dump holds no collisions).
+"""``granlmp analyse DUMP --scene SCENE --out DIR`` (or ``granlmp analyse RUNDIR``): a run
+directory's profiles from a LAMMPS dump alone, streamed through the engines' SceneSampler at
+the scene's sample times; writes ``profiles.csv`` and ``velocity_hist.npz``.  How a direct
+``lmp`` run is analysed: docs/lammps_engine.md ("granlmp analyse: profiles from a dump").
 """
 
 from __future__ import annotations

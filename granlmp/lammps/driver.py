@@ -436,8 +436,10 @@ def drive(scene: Scene, out_dir: Path, resume: bool, quiet: bool) -> dict | None
 
 def _drive(scene: Scene, out: Path, resume: bool, quiet: bool) -> dict | None:
     run = _Run(scene, out, resume=resume, quiet=quiet)
-    handlers = {sig: signal.signal(sig, lambda s, f: run.signals.append(s))  # every rank: mpiexec forwards
-                for sig in (signal.SIGINT, signal.SIGTERM)}                  # signals to all
+    handlers = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):  # every rank: mpiexec forwards signals to all
+        with contextlib.suppress(ValueError):  # off the main thread (a Dask worker's task): no handler
+            handlers[sig] = signal.signal(sig, lambda s, f: run.signals.append(s))
     status, error = "interrupted", None
     try:
         status = run.run()

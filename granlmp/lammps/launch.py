@@ -19,6 +19,7 @@ rank, and those would run K copies of the run into one directory.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shlex
 import shutil
@@ -33,7 +34,7 @@ from granlmp.lammps.inputs import DATA_NAME, write_data_file
 from granlmp.lammps.lifeline import (LAUNCHER_ENV, declared_world, die_with_parent, launcher_token,
                                      mpiexec_pre_exec)
 from granlmp.lammps.loader import LammpsUnavailable, finalize_mpi, load_lammps, mpi_world, mpiexec_path
-from granlmp.lammps.runstate import ENGINE_NAME, prepare_resume
+from granlmp.lammps.runstate import prepare_resume
 from granlmp.rundir import RunDir
 from granlmp.scene import Scene, SceneError
 
@@ -121,9 +122,6 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
     if resume:
         prepare_resume(out, scene)
     else:
-        if not rd.manifest_file.exists():  # a run of the Python API (the CLI wrote it already)
-            rd.write_manifest(scene, ENGINE_NAME)
-            written.append(rd.manifest_file.name)
         rd.write_scene(scene)
         write_data_file(out / DATA_NAME, scene)
         rd.summary_file.unlink(missing_ok=True)
@@ -154,7 +152,10 @@ def _run_mpi(out: Path, resume: bool, quiet: bool, prefix: list[str]) -> dict:
                                 env=dict(os.environ, **{LAUNCHER_ENV: launcher_token()}))
     except OSError as err:  # found by parse_launcher, but it would not start (no permission, bad format)
         raise SceneError("--launcher", f"{name!r} could not be started: {err.strerror or err}") from None
-    old = {s: signal.signal(s, lambda *_: stop.touch()) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {}
+    for s in (signal.SIGINT, signal.SIGTERM):
+        with contextlib.suppress(ValueError):  # off the main thread (a Dask worker's task): no handler
+            old[s] = signal.signal(s, lambda *_: stop.touch())
     lines, started = [], False
     try:
         for ln in proc.stderr:  # progress lines pass through as they come

@@ -1,22 +1,11 @@
 """Where the runs of a sweep go: processes of this machine (the default) or a Dask cluster.
 
-An executor takes a function and the tasks of a sweep and yields ``(task, result, error)``
-as each task ends; :func:`granlmp.workflows.runner.run_tasks` hands it the function that
-starts one ``granlmp run`` process (:func:`granlmp.workflows.runner.run_one`), so locking,
-manifest, reuse and resume are the same wherever the process runs.
-
-* :class:`LocalExecutor`: a pool of ``jobs`` threads here, each waiting on its process
-  (``--scheduler local``, the default: nothing to start).
-* :class:`DaskExecutor`: each run is a task of a ``distributed`` cluster; the function runs
-  on a worker and starts the process there.  ``--scheduler dask`` starts a ``LocalCluster``
-  (``--jobs`` worker processes of one thread), ``--scheduler tcp://HOST:PORT`` joins a
-  running scheduler, ``--scheduler-file PATH`` (or ``--scheduler file:PATH``) the scheduler
-  of a scheduler file (``dask scheduler --scheduler-file``, dask-jobqueue).  Worker and
-  client need one file system at the same path: :meth:`DaskExecutor.check_shared` refuses
-  a cluster without (docs/cluster.md).
-
-The sweeping commands take the executor from :func:`run_command` (``--scheduler``), which
-makes it :func:`current` for the command; ``run_tasks`` uses it when given none.
+An executor takes a picklable function and the tasks of a sweep and yields ``(task, result,
+error)`` as each task ends; :func:`granlmp.workflows.runner.run_tasks` hands it
+:func:`granlmp.workflows.runner.run_one`, which calls :func:`granlmp.runs.run`, so locking,
+manifest, reuse and resume are the same wherever the task runs.  :class:`LocalExecutor`
+is ``jobs`` processes here; :class:`DaskExecutor` a ``distributed`` cluster (docs/cluster.md).
+The sweeping commands pass the executor explicitly.
 """
 
 from __future__ import annotations
@@ -24,22 +13,27 @@ from __future__ import annotations
 import abc
 import argparse
 import contextlib
-import contextvars
+import multiprocessing
 import os
 import re
 import secrets
-from concurrent.futures import ThreadPoolExecutor, as_completed
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from granlmp.rundir import RunDirRefused
+from granlmp.rundir import STOP_WITH_PARENT, RunDirRefused
 from granlmp.scene import SceneError
 
 #: The shared file system check's token file, in the sweep's output directory.
 TOKEN_PREFIX = ".granlmp-shared-"
+#: Where a LocalCluster's dashboard listens (":0": any free port of this machine).
+DASHBOARD_ADDRESS = ":0"
 #: Seconds to wait for a scheduler to answer.
 CONNECT_TIMEOUT_S = 10
 _ADDRESS = re.compile(r"^(tcp|tls)://([^\s:/\[\]]+|\[[0-9a-fA-F:]+\]):\d{1,5}$")
-_CURRENT: contextvars.ContextVar = contextvars.ContextVar("granlmp_executor", default=None)
+#: How local worker processes start: a fresh interpreter (no state inherited from a parent
+#: that may hold threads or an initialised LLVM; each worker imports what its runs need once).
+START_METHOD = "spawn"
 
 
 class ClusterRefused(RunDirRefused):
@@ -79,9 +73,11 @@ class Executor(abc.ABC):
 
 
 class LocalExecutor(Executor):
-    """``jobs`` threads of this machine, each running one task at a time (``--jobs K``).
+    """``jobs`` worker processes of this machine, each running one task at a time (``--jobs K``).
 
-    A task's exception is raised here, as it was raised in the thread.
+    A task's exception is raised here, as it was raised in the worker.  Each worker's run
+    stops as SIGTERM stops it (interrupted, resumable) when this process is gone
+    (:data:`granlmp.rundir.STOP_WITH_PARENT`).
     """
 
     def __init__(self, jobs: int = 2):
@@ -92,10 +88,39 @@ class LocalExecutor(Executor):
 
     def map_unordered(self, fn, tasks):
         """``(task, fn(task, False), None)`` for each task, as each ends."""
-        with ThreadPoolExecutor(max_workers=self.jobs) as pool:
+        tasks = list(tasks)
+        context = multiprocessing.get_context(START_METHOD)
+        with ProcessPoolExecutor(max_workers=min(self.jobs, len(tasks)) or 1, mp_context=context,
+                                 initializer=_watch_parent, initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(fn, task, False): task for task in tasks}
             for fut in as_completed(futures):
                 yield futures[fut], fut.result(), None
+
+
+def _watch_parent(pid: int) -> None:
+    """A local worker's start: its runs stop when the process that started the pool is gone."""
+    os.environ[STOP_WITH_PARENT] = str(pid)
+
+
+def in_fresh_process(fn, *args, env: dict | None = None):
+    """``fn(*args)`` in a fresh interpreter whose environment is this one's with ``env`` over it
+    (a value None removes the variable); returns its result, raises its exception."""
+    saved = {k: os.environ.get(k) for k in (env or {})}
+    try:
+        for k, v in (env or {}).items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        pool = multiprocessing.get_context(START_METHOD).Pool(1)  # the child copies the environment now
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    with pool:
+        return pool.apply(fn, args)
 
 
 class DaskExecutor(Executor):
@@ -130,8 +155,11 @@ class DaskExecutor(Executor):
         except ImportError:
             raise SceneError(option, f"{where}: needs the distributed package (pip install distributed)") from None
         if scheduler == "dask":
-            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None)
-            return cls(Client(cluster), cluster)
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                   dashboard_address=DASHBOARD_ADDRESS if _has_bokeh() else None)
+            executor = cls(Client(cluster), cluster)
+            print(executor.dashboard_line(), file=sys.stderr)
+            return executor
         if scheduler_file is not None and not Path(scheduler_file).is_file():
             raise SceneError(option, f"{where}: no such file (a scheduler file, as `dask scheduler "
                              "--scheduler-file PATH` and dask-jobqueue write it)")
@@ -141,6 +169,13 @@ class DaskExecutor(Executor):
             return cls(Client(scheduler_file=scheduler_file, timeout=CONNECT_TIMEOUT_S))
         except (OSError, TimeoutError, ValueError, KeyError) as err:
             raise SceneError(option, f"{where}: cannot reach the scheduler ({one_line(err)})") from None
+
+    def dashboard_line(self) -> str:
+        """Where to watch the sweep: the Dask dashboard's URL, or why there is none."""
+        link = getattr(self.client, "dashboard_link", None) if _has_bokeh() else None
+        if link:
+            return f"granlmp: the Dask dashboard of this sweep: {link}"
+        return "granlmp: no Dask dashboard (it needs bokeh: pip install 'granlmp[cluster]')"
 
     def describe(self) -> str:
         info = self.client.scheduler_info()
@@ -201,6 +236,13 @@ class DaskExecutor(Executor):
                 self.cluster.close()
 
 
+def _has_bokeh() -> bool:
+    """Is bokeh, which the Dask dashboard needs, installed?"""
+    import importlib.util
+
+    return importlib.util.find_spec("bokeh") is not None
+
+
 def one_line(err: BaseException) -> str:
     """An exception's first line, or its type's name when it has no text."""
     text = str(err).strip()
@@ -255,28 +297,3 @@ def open_executor(scheduler: str, scheduler_file: str | None, jobs: int):
     if scheduler == "local" and scheduler_file is None:
         return None
     return DaskExecutor.connect(scheduler, scheduler_file, jobs)
-
-
-def current():
-    """The executor of the command running now (:func:`run_command`), or None."""
-    return _CURRENT.get()
-
-
-@contextlib.contextmanager
-def using(executor):
-    """Make ``executor`` :func:`current` inside the block."""
-    reset = _CURRENT.set(executor)
-    try:
-        yield executor
-    finally:
-        _CURRENT.reset(reset)
-
-
-def run_command(command, args) -> int:
-    """Run the sweeping ``command(args)`` with the executor of ``args.scheduler`` and
-    ``args.scheduler_file`` (``--jobs`` workers for ``dask``), closed when it returns."""
-    executor = open_executor(args.scheduler, args.scheduler_file, int(getattr(args, "jobs", None) or 2))
-    if executor is None:
-        return command(args)
-    with executor, using(executor):
-        return command(args)

@@ -7,8 +7,6 @@ import json
 import math
 import sys
 
-import numpy as np
-
 
 def fmt_cell(value, spec: str = ".3g") -> str:
     """A number for a report table cell; an empty cell for None, NaN and inf."""
@@ -25,13 +23,6 @@ def fmt_pct(value) -> str:
 def or_not_tracked(value) -> str:
     """A summary value for a table cell; "not tracked" for null."""
     return "not tracked" if value is None else str(value)
-
-
-def sigma_distance(value, err, ref) -> str:
-    """'n.n σ': the distance of value ± err from ref in units of err; "no error" without one."""
-    if not (err and np.isfinite(err) and err > 0):
-        return "no error"
-    return f"{abs(value - ref) / err:.1f} σ"
 
 
 def table_head(*columns: str) -> list[str]:

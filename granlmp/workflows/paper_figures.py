@@ -2,11 +2,11 @@
 equation of state.
 
 Each section reads its runs from ``OUT/runs/KEY``, fits or measures, draws its figure, and adds
-its markdown and its numbers to a :class:`~granlmp.workflows.report_base.Report`;
+its markdown and its numbers to a :class:`~granlmp.workflows.report_base.ReproductionReport`;
 :mod:`granlmp.workflows.report` puts them together with Figs. 2 and 3
-(:mod:`~granlmp.workflows.paper_decay`), the joint fit and the closures
+(:mod:`~granlmp.workflows.paper_fig2_fig3`), the joint fit and the closures
 (:mod:`~granlmp.workflows.paper_theory`) and the decay-length study
-(:mod:`~granlmp.workflows.decay_study`).  Fig. 4 draws the joint fit's constants.
+(:mod:`~granlmp.workflows.local_decay_study`).  Fig. 4 draws the joint fit's constants.
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ from granlmp.analysis.measure import scaling
 from granlmp.analysis.theory.constants import (ALPHA_PAPER, FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER,
                                 RHO_CLOSE, TEMPERATURE_DROP_PAPER)
 from granlmp.analysis.plots import plot_profile
-from granlmp.workflows.report_base import Report, fluid_mask, freezing_front, pyplot, read_profiles, read_scene
+from granlmp.workflows.report_base import ReproductionReport, fluid_mask, freezing_front, read_profiles, read_scene
 
-__all__ = ["Report", "pyplot", "fig4_section", "far_section", "eos_section"]
+__all__ = ["fig4_section", "far_section", "eos_section"]
 
-def fig4_section(rep: Report, out: Path, summaries):
+def fig4_section(rep: ReproductionReport, out: Path, summaries):
     keys = [k for k in ("fig4_reference", "fig4_lammps") if k in summaries]
     rep.add("## Fig. 4: N = 1000, r = 0.99, both engines against the full equation", "")
     if not keys:
@@ -100,7 +100,7 @@ def _at(positions, centre: float) -> bool:
 DROP_STARTS = (5.0, 10.0, 15.0, 25.0, 40.0)
 
 
-def _far_temperatures(rep: Report, prof: dict, result: dict) -> None:
+def _far_temperatures(rep: ReproductionReport, prof: dict, result: dict) -> None:
     """Fig. 5, T_plus and T_minus; Fig. 6, the mean free path and the temperature drop over it."""
     fig, ax = rep.plt.subplots(figsize=(6, 3.6))
     plot_profile(prof, "temperature_plus", ax=ax, label=r"$T_+$ ($v_x > 0$)", fmt="-")
@@ -131,7 +131,7 @@ def _far_temperatures(rep: Report, prof: dict, result: dict) -> None:
             "its x0.", "")
 
 
-def _far_p_vx(rep: Report, hist: dict, centres, result: dict) -> None:
+def _far_p_vx(rep: ReproductionReport, hist: dict, centres, result: dict) -> None:
     """Fig. 7: P(v_x) at three positions, with its skewness."""
     edges = hist["v_edges"]
     mids = 0.5 * (edges[1:] + edges[:-1])
@@ -149,7 +149,7 @@ def _far_p_vx(rep: Report, hist: dict, centres, result: dict) -> None:
     result["skewness"] = {f"{c:.2f}L": float(s) for c, s in zip(centres, skew)}
 
 
-def _far_collapse(rep: Report, out: Path, summaries, hist: dict, centres, length: float, result: dict) -> None:
+def _far_collapse(rep: ReproductionReport, out: Path, summaries, hist: dict, centres, length: float, result: dict) -> None:
     """Fig. 8: phi(v_x/g) at three positions and, if run, for the Maxwell wall; the collapse measure."""
     u, phi, phi_err, _ = scaling.scaled_distributions(hist, "vx")
     sets = [(u[k], phi[k], phi_err[k], f"thermal, x = {c:.1f} L")
@@ -180,7 +180,7 @@ def _far_collapse(rep: Report, out: Path, summaries, hist: dict, centres, length
             "2 for disjoint curves).", "")
 
 
-def _far_psi(rep: Report, hist: dict, centres) -> None:
+def _far_psi(rep: ReproductionReport, hist: dict, centres) -> None:
     """psi(v_y/g) at every position, against a Gaussian."""
     uy, psi, _, _ = scaling.scaled_distributions(hist, "vy")
     fig, ax = rep.plt.subplots(figsize=(6, 3.6))
@@ -202,7 +202,7 @@ def _mean_free_paths(prof: dict, x_max: float) -> float:
     return float(np.trapezoid(1.0 / l[ok], x[ok]) + x[ok][0] / l[ok][0]) if ok.sum() >= 2 else float("nan")
 
 
-def _far_velocity_scale(rep: Report, prof: dict, length: float, result: dict) -> None:
+def _far_velocity_scale(rep: ReproductionReport, prof: dict, length: float, result: dict) -> None:
     """Fig. 9: <|v|> and <v^2> against x; a straight line through <v^2> where it is one."""
     x_max = 0.95 * length
     starts = np.arange(0.05, 0.6, 0.025) * length
@@ -240,7 +240,7 @@ def _far_velocity_scale(rep: Report, prof: dict, length: float, result: dict) ->
     rep.add(text, "")
 
 
-def far_section(rep: Report, out: Path, summaries):
+def far_section(rep: ReproductionReport, out: Path, summaries):
     """Figs. 5-9: the dilute gas far from equilibrium, from the fig5to9 run (and its Maxwell-wall twin)."""
     rep.add("## Figs. 5-9: N = 1500, r = 0.95, area fraction 0.01, L = 1330", "")
     if "fig5to9" not in summaries:
@@ -280,7 +280,7 @@ def _eos_point(task, summary: dict) -> tuple[str, dict | None]:
                  "henderson": z_h, "luding": z_l, "pressgen": z_p}
 
 
-def _eos_figure(rep: Report, measured: dict) -> None:
+def _eos_figure(rep: ReproductionReport, measured: dict) -> None:
     """The equations of state against area fraction, with each engine's measured points."""
     fig, ax = rep.plt.subplots(figsize=(6, 4))
     phis = np.linspace(0.01, 0.75, 200)
@@ -300,7 +300,7 @@ def _eos_figure(rep: Report, measured: dict) -> None:
     rep.figure(fig, "eos.png", "Equation of state of hard disks: theory and the two engines")
 
 
-def eos_section(rep: Report, out: Path, tasks, summaries):
+def eos_section(rep: ReproductionReport, out: Path, tasks, summaries):
     rep.add("## The equation of state", "",
             "Z = P/(rho T) measured in elastic (r = 1) runs of both engines: P is the pressure on "
             "the middle half of the far wall (momentum transfer per unit length and time, away "

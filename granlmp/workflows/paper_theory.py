@@ -21,7 +21,7 @@ from granlmp.analysis.stats import systematics
 from granlmp.analysis.theory.closures import HydroError
 from granlmp.analysis.theory.constants import ALPHA_PAPER, FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER
 from granlmp.rundir import RunDir, scene_digest
-from granlmp.workflows.report_base import HEATED_WALL_LAYER, Report, cached, fluid_mask, read_profiles
+from granlmp.workflows.report_base import HEATED_WALL_LAYER, ReproductionReport, cached, fluid_mask, read_profiles
 from granlmp.workflows.rundata import run_profile
 
 #: the joint fit's extractions: label -> (bins: cut, contiguous, layer, walls; EOS; runs "all" or "fig4")
@@ -75,7 +75,7 @@ def joint_fit(out: Path, keys, bins, eos: str) -> dict:
     return cached(out, "joint_fit", {"runs": _digests(out, keys), "bins": list(bins), "eos": eos}, compute)
 
 
-def joint_fit_section(rep: Report, out: Path, tasks, summaries) -> None:
+def joint_fit_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
     keys = [t.key for t in tasks if t.extra.get("group") == "mixed" and t.key in summaries]
     if "fig4_reference" in summaries:
         keys.insert(0, "fig4_reference")
@@ -159,7 +159,7 @@ def model_density(out: Path, key: str, closure: str, gamma: float, alpha: float)
                                          "alpha": alpha, "contact": "henderson", "format": 2}, compute)
 
 
-def _layer_shift(rep: Report) -> str:
+def _layer_shift(rep: ReproductionReport) -> str:
     """How much leaving the heated-wall layer out moves the joint fit's gamma, as a clause ("" if not fitted)."""
     found = rep.results.get("joint_fit", {}).get("variants", {})
     labels = list(JOINT_VARIANTS)
@@ -169,7 +169,7 @@ def _layer_shift(rep: Report) -> str:
     return ""
 
 
-def closures_section(rep: Report, out: Path, tasks, summaries) -> None:
+def closures_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
     """chi2 of every closure on the same runs and bins: by group of runs and by density class."""
     groups = {"Fig. 4": ["fig4_reference"],
               "mixed": [t.key for t in tasks if t.extra.get("group") == "mixed"],

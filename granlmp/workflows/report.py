@@ -14,19 +14,19 @@ import numpy as np
 
 from granlmp.analysis.theory.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
                                 GAMMA_PAPER, TEMPERATURE_DROP_PAPER)
-from granlmp.analysis.plots import profile_figure
+from granlmp.analysis.plots import profile_figure, pyplot, save_figure
 from granlmp.rundir import RunDir, write_json
 from granlmp.workflows.markdown import or_not_tracked
-from granlmp.workflows.decay_study import decay_study_section
-from granlmp.workflows.paper_decay import fig2_section, fig3_section
+from granlmp.workflows.local_decay_study import decay_study_section
+from granlmp.workflows.paper_fig2_fig3 import fig2_section, fig3_section
 from granlmp.workflows.paper_figures import eos_section, far_section, fig4_section
 from granlmp.workflows.paper_theory import closures_section, joint_fit_section
-from granlmp.workflows.report_base import Report, pyplot
+from granlmp.workflows.report_base import ReproductionReport
 
 
 def write_runs_report(rundirs: list[Path], out: Path) -> None:
     """Profiles of each run (one series per run) and a table of their summaries."""
-    plt = pyplot()
+    pyplot()  # the Agg backend: files only, no display
     out.mkdir(parents=True, exist_ok=True)
     runs, rows = {}, []
     for path in rundirs:
@@ -42,8 +42,7 @@ def write_runs_report(rundirs: list[Path], out: Path) -> None:
     if any(np.isfinite(p["mean_free_path"]).any() for p in runs.values()):
         quantities.append("mean_free_path")
     fig = profile_figure(runs, quantities)
-    fig.savefig(out / "profiles.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "profiles.png")
     text = ["# granlmp report", "",
             "| run | engine | status | N | simulated time | wall time [s] | collisions sampled |",
             "| --- | --- | --- | --- | --- | --- | --- |", *rows, "", "![profiles](profiles.png)", ""]
@@ -192,7 +191,7 @@ def _summary(res: dict) -> list[str]:
             "| --- | --- | --- | --- |", *rows, ""]
 
 
-def _section_differences(rep: Report) -> None:
+def _section_differences(rep: ReproductionReport) -> None:
     """Where the project's numbers and the paper's differ, with what the data say about why."""
     res = rep.results
     lines = [f(res) for f in (_difference_dense, _difference_dilute, _difference_joint, _difference_closures,
@@ -225,7 +224,7 @@ def _runs_table(tasks, summaries) -> list[str]:
     return lines
 
 
-def _guarded(rep: Report, section, *args) -> None:
+def _guarded(rep: ReproductionReport, section, *args) -> None:
     """Run one section; an analysis that these runs cannot support (too short, too noisy) is said in
     the report, not fatal to the others."""
     try:
@@ -237,7 +236,7 @@ def _guarded(rep: Report, section, *args) -> None:
 def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                               command_wall_time: float) -> None:
     """report.md, results.json and the figures of ``granlmp reproduce``."""
-    rep = Report(out, quick=quick)
+    rep = ReproductionReport(out, quick=quick)
     run_wall = sum(s.get("wall_time_s") or 0.0 for s in summaries.values())
     rep.add("# The paper reproduced: Grossman, Zhou & Ben-Naim, PRE 55, 4200 (1997)", "",
             f"Made by `granlmp reproduce --out {out}{' --quick' if quick else ''} --jobs {jobs}` on "

@@ -1,17 +1,8 @@
-"""What every section of the reproduction report shares: the :class:`Report` being written, the
-readers of ``OUT/runs/KEY``, the rule that says which bins are fluid, and a cache of slow
+"""What every section of the reproduction report shares: the :class:`ReproductionReport` being
+written, the readers of ``OUT/runs/KEY``, the rule that says which bins are fluid
+(:func:`fluid_mask`: fully reachable, below the freezing density and before the freezing
+front; docs/hydro.md, "The fluid bins of the reproduction's fits"), and a cache of slow
 theory results.
-
-The fluid bins (:func:`fluid_mask`), used by every fit of a density or temperature profile:
-
-* bins reachable by disk centres in full (no bin within d/2 of a wall);
-* below the hard-disk freezing density (rho/rho_c < FREEZING_DENSITY_RATIO, area fraction 0.700):
-  there the disks order, the block errors of a frozen structure understate its scatter, and no
-  fluid closure applies;
-* and nearer the heated wall than the freezing front, the first bin at least
-  :data:`HEATED_WALL_LAYER` from the heated wall that reaches the freezing density: in a crystal
-  the 0.5 d bins cut the lattice rows, so single bins dip below the freezing density between
-  rows; the crystal is one region, not a set of bins.
 """
 
 from __future__ import annotations
@@ -22,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granlmp.analysis.measure.bins import fully_reachable
+from granlmp.analysis.plots import pyplot, save_figure
 from granlmp.analysis.theory.constants import DENSE_PREFACTOR_PAPER, FREEZING_DENSITY_RATIO
 from granlmp.rundir import RunDir, write_json
 
@@ -31,15 +24,7 @@ from granlmp.rundir import RunDir, write_json
 HEATED_WALL_LAYER = 3.0
 
 
-def pyplot():
-    """matplotlib.pyplot on the Agg backend (files only, no display)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-class Report:
+class ReproductionReport:
     """Collects markdown lines, figures and results.  ``quick``: a ``--quick`` reproduction, whose
     sections leave out the slowest theory (solves with Luding's contact value or EOS, minutes each)."""
 
@@ -55,8 +40,7 @@ class Report:
 
     def figure(self, fig, name: str, caption: str):
         fig.tight_layout()
-        fig.savefig(self.out / name, dpi=110)
-        self.plt.close(fig)
+        save_figure(fig, self.out / name)
         self.add(f"![{caption}]({name})", "", f"*{caption}*", "")
 
 
@@ -86,7 +70,7 @@ def freezing_front(profile: dict, layer: float = HEATED_WALL_LAYER) -> float:
 
 def fluid_mask(profile: dict, *, cut: float = FREEZING_DENSITY_RATIO, contiguous: bool = True,
                layer: float = 0.0) -> np.ndarray:
-    """The bins a fluid fit uses (module docstring), bool (M,).
+    """The bins a fluid fit uses (docs/hydro.md, "The fluid bins of the reproduction's fits"), bool (M,).
 
     Parameters
     ----------
@@ -97,8 +81,7 @@ def fluid_mask(profile: dict, *, cut: float = FREEZING_DENSITY_RATIO, contiguous
     """
     x = np.asarray(profile["x"], dtype=float)
     rho = np.asarray(profile["density_ratio"], dtype=float)
-    reach = np.asarray(profile.get("reachable_fraction", np.ones_like(x)), dtype=float)
-    ok = (reach >= 1.0 - 1e-12) & np.isfinite(rho) & (rho < cut) & (x >= layer)
+    ok = fully_reachable(profile.get("reachable_fraction", np.ones_like(x))) & np.isfinite(rho) & (rho < cut) & (x >= layer)
     if contiguous:
         ok &= x < freezing_front(profile)
     return ok

@@ -14,7 +14,8 @@ from pathlib import Path
 from granlmp.paths import SCENES_DIR
 from granlmp.rundir import write_json
 from granlmp.workflows.report import write_reproduction_report, write_runs_report
-from granlmp.workflows.runner import RunTask, load_task_scene, run_tasks
+from granlmp.scene import load_scene
+from granlmp.workflows.runner import RunTask, run_tasks
 
 #: restitution values of the decay-length sweeps (scene files inputs/scenes/fig2, fig3)
 SWEEP_FULL = ("0.900", "0.950", "0.970", "0.980", "0.990", "0.995")
@@ -46,7 +47,7 @@ def plan(out: Path, quick: bool) -> list[RunTask]:
     tasks: list[RunTask] = []
 
     def add(key, path, engine, overrides=None, group=""):
-        scene = load_task_scene(path, overrides)
+        scene = load_scene(path, overrides)
         tasks.append(RunTask(key, scene, engine, runs / key, extra={"group": group}))
 
     for r in (SWEEP_QUICK if quick else SWEEP_FULL):
@@ -92,19 +93,20 @@ def _plan_decay(add, quick: bool) -> None:
         _short(100.0, 300.0) if quick else None, "decay")
 
 
-def main(args) -> int:
-    out = Path(args.out)
+def reproduce(out, *, quick: bool = False, jobs: int = 2, executor=None) -> int:
+    """The paper's scenes run into ``out``/runs (``executor``, default ``jobs`` processes here)
+    and the reproduction report written to ``out``; 0 when every run completed, else 1."""
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    tasks = plan(out, args.quick)
-    summaries = run_tasks(tasks, jobs=args.jobs)
+    tasks = plan(out, quick)
+    summaries = run_tasks(tasks, jobs=jobs, executor=executor)
     wall = time.monotonic() - t0
     manifest = {"tasks": [{"key": t.key, "engine": t.engine, "dir": str(t.out.relative_to(out)),
                            "group": t.extra.get("group")} for t in tasks],
-                "quick": args.quick, "jobs": args.jobs, "command_wall_time_s": wall}
+                "quick": quick, "jobs": jobs, "command_wall_time_s": wall}
     write_json(out / "manifest.json", manifest)
-    write_reproduction_report(out, tasks, summaries, quick=args.quick, jobs=args.jobs,
-                              command_wall_time=wall)
+    write_reproduction_report(out, tasks, summaries, quick=quick, jobs=jobs, command_wall_time=wall)
     missing = [t.key for t in tasks if t.key not in summaries]
     if missing:
         print(f"granlmp reproduce: {len(missing)} runs failed: {', '.join(missing)}")
@@ -113,8 +115,7 @@ def main(args) -> int:
     return 0
 
 
-def report_main(args) -> int:
+def report(rundirs, out) -> Path:
     """``granlmp report RUNDIR ... --out DIR``: figures and a summary of any run directories."""
-    write_runs_report([Path(p) for p in args.rundirs], Path(args.out))
-    print(f"granlmp report: {Path(args.out) / 'report.md'}")
-    return 0
+    write_runs_report([Path(p) for p in rundirs], Path(out))
+    return Path(out) / "report.md"

@@ -1,22 +1,22 @@
-"""Run scenes as independent processes, reusing finished runs and resuming interrupted ones.
+"""Run scenes as independent tasks, reusing finished runs and resuming interrupted ones.
 
-This is how sweeps scale: each run is its own ``granlmp run`` process (a LAMMPS run may
-itself use MPI ranks), started by :func:`run_one` in a thread of this machine or on a
-worker of a Dask cluster (:mod:`granlmp.workflows.executors`); no parallel layer of our own.
+Each run is one call of :func:`granlmp.runs.run` (a LAMMPS run may itself use MPI ranks),
+made by :func:`run_one` in a process of this machine or on a worker of a Dask cluster
+(:mod:`granlmp.workflows.executors`); no parallel layer of our own.
 """
 
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from granlmp import runs
 from granlmp.checkpoint import scene_digest
-from granlmp.rundir import HEARTBEAT_SECONDS, HEARTBEAT_STALE_AFTER, STOP_WITH_PARENT, PathError, RunDir
-from granlmp.scene import Scene, SceneError, load_scene
+from granlmp.errors import GranlmpError
+from granlmp.rundir import HEARTBEAT_SECONDS, HEARTBEAT_STALE_AFTER, PathError, RunDir
+from granlmp.scene import Scene, SceneError
 from granlmp.workflows import executors
 
 #: Seconds a task on a cluster waits for a live lock of its directory before it starts: long
@@ -34,6 +34,8 @@ class RunTask:
     out: Path
     n_procs: int = 1
     extra: dict = field(default_factory=dict)
+    #: run it again even when its directory holds it complete (with ``overwrite``)
+    fresh: bool = False
 
 
 def run_state(task: RunTask) -> str:
@@ -56,18 +58,11 @@ def run_state(task: RunTask) -> str:
     return "interrupted"
 
 
-def command_for(task: RunTask, state: str) -> list[str]:
-    """The ``granlmp run`` command of a task: ``--resume`` for an interrupted run with a
-    checkpoint and a manifest, else the scene with ``--overwrite`` (what the directory
-    holds was checked by :func:`run_state` to be this scene's: it is started again)."""
-    base = [sys.executable, "-m", "granlmp.cli", "run", "--engine", task.engine, "--out",
-            str(task.out), "--quiet", "--np", str(task.n_procs)]
-    if state == "interrupted" and _has_checkpoint(task) and RunDir(task.out).manifest_file.exists():
-        return base + ["--resume"]
-    scene_path = task.out.parent / f".{task.out.name}.scene.toml"
-    scene_path.parent.mkdir(parents=True, exist_ok=True)
-    scene_path.write_text(task.scene.to_toml())
-    return base + [str(scene_path), "--overwrite"]
+def resumable(task: RunTask, state: str) -> bool:
+    """Is the task's directory an interrupted run to continue (a checkpoint and a manifest)?
+    Else it is started again with ``overwrite`` (:func:`run_state` checked that what the
+    directory holds is this scene's)."""
+    return state == "interrupted" and _has_checkpoint(task) and RunDir(task.out).manifest_file.exists()
 
 
 def _has_checkpoint(task: RunTask) -> bool:
@@ -77,9 +72,9 @@ def _has_checkpoint(task: RunTask) -> bool:
 
 @dataclass
 class Outcome:
-    """How one ``granlmp run`` process ended: its exit status, its stderr's last line, its wall
-    time [s]; ``resumed`` when it continued an interrupted run, ``reused`` when the directory
-    was complete when the task started (nothing was run)."""
+    """How one run ended: its exit status (as ``granlmp run``'s), its one-line message, its
+    wall time [s]; ``resumed`` when it continued an interrupted run, ``reused`` when the
+    directory was complete when the task started (nothing was run)."""
 
     returncode: int
     message: str = ""
@@ -89,40 +84,48 @@ class Outcome:
 
 
 def run_one(task: RunTask, on_cluster: bool = False) -> Outcome:
-    """Run ``task`` as a ``granlmp run`` process where this is called (a thread here, or a
+    """Run ``task`` with :func:`granlmp.runs.run` where this is called (a process here, or a
     worker of a cluster), deciding from its directory as it is now: complete, nothing to do;
-    interrupted, resumed; another scene's, refused (exit 3, nothing touched).
+    interrupted, resumed; another scene's, refused (exit 3, nothing touched).  A failure is
+    returned as the Outcome's exit status and line, never raised: the other runs go on.
 
     On a cluster the task may be a retry of one whose worker died: it first waits (up to
-    :data:`LOCK_WAIT_S`) while the directory's lock is live, until the dead run's lock goes
-    stale, and the process it starts stops when the worker is gone (:data:`STOP_WITH_PARENT`).
+    :data:`LOCK_WAIT_S`) while the directory's lock is live, until the dead run's lock goes stale.
     """
     t0 = time.monotonic()
-    env = None
     if on_cluster:
         rd = RunDir(task.out)
         while rd.live_lock() is not None and time.monotonic() - t0 < LOCK_WAIT_S:
             time.sleep(1.0)
-        env = dict(os.environ, **{STOP_WITH_PARENT: str(os.getpid())})
     state = run_state(task)
-    if state == "complete":
+    if state == "complete" and not task.fresh:
         return Outcome(0, reused=True)
     if state == "stale":
         return Outcome(3, f"{task.out}: holds a run of another scene; not touched")
-    command = command_for(task, state)
-    proc = subprocess.run(command, capture_output=True, text=True, env=env)
-    return Outcome(proc.returncode, (proc.stderr.strip().splitlines() or ["(no message)"])[-1],
-                   time.monotonic() - t0, resumed="--resume" in command)
+    resume = resumable(task, state) and not task.fresh
+    try:
+        result = runs.run(None if resume else task.scene, engine=task.engine, out=task.out, resume=resume,
+                          overwrite=not resume, ranks=task.n_procs, quiet=True)
+    except GranlmpError as err:
+        return Outcome(err.exit_status, str(err), time.monotonic() - t0, resumed=resume)
+    except OSError as err:
+        where = f"{err.filename}: " if err.filename else ""
+        return Outcome(3, f"{where}{err.strerror or err}", time.monotonic() - t0, resumed=resume)
+    if result.outcome == "interrupted":
+        return Outcome(130, f"interrupted; continue with granlmp run --resume --out {task.out}",
+                       time.monotonic() - t0, resumed=resume)
+    return Outcome(0, "", time.monotonic() - t0, resumed=resume, reused=result.outcome == "reused")
 
 
-def run_tasks(tasks: list[RunTask], jobs: int = 2, log=print, executor=None) -> dict[str, dict]:
+def run_tasks(tasks: list[RunTask], jobs: int = 2, log=print, executor=None,
+              failures: dict | None = None) -> dict[str, dict]:
     """Run what is not complete; returns summaries by key.
 
-    The runs go to ``executor`` (:mod:`granlmp.workflows.executors`), else to the executor
-    of the command (``--scheduler``), else to ``jobs`` processes of this machine at a time.
-    A failed run is reported (its stderr's last line) and left out of the result; the
-    others go on.
+    The runs go to ``executor`` (:mod:`granlmp.workflows.executors`), else to ``jobs``
+    processes of this machine at a time.  A failed run is logged, its line kept in
+    ``failures`` by key, and left out of the result; the others go on.
     """
+    failures = {} if failures is None else failures
     todo, summaries = [], {}
     for task in tasks:
         state = run_state(task)
@@ -135,7 +138,7 @@ def run_tasks(tasks: list[RunTask], jobs: int = 2, log=print, executor=None) -> 
             todo.append(task)
     if not todo:
         return summaries
-    executor = executor or executors.current() or executors.LocalExecutor(jobs)
+    executor = executor or executors.LocalExecutor(jobs)
     executor.check_shared(Path(os.path.commonpath([t.out.resolve().parent for t in todo])), log)
     log(f"{len(summaries)} runs already complete, {len(todo)} to run, {executor.describe()}")
     started = time.monotonic()
@@ -149,8 +152,10 @@ def run_tasks(tasks: list[RunTask], jobs: int = 2, log=print, executor=None) -> 
                     f"{'resumed and ' if outcome.resumed else ''}done in {outcome.wall:.0f} s")
             log(f"{head} {done}; {left} left, about {eta / 60:.1f} min at the mean pace so far")
         elif error is None:
+            failures[task.key] = outcome.message
             log(f"{head} FAILED (exit {outcome.returncode}): {outcome.message}")
         else:
+            failures[task.key] = error
             log(f"{head} FAILED (exit -): {error}")
     return summaries
 
@@ -162,8 +167,3 @@ def _complete_summary(rd: RunDir, shared: bool) -> dict:
     while rd.summary_status() != "complete" and time.monotonic() < deadline:
         time.sleep(0.5)
     return rd.read_summary()
-
-
-def load_task_scene(path, overrides: dict | None = None) -> Scene:
-    """A scene file with its overrides, validated once (see :func:`granlmp.scene.load_scene`)."""
-    return load_scene(path, overrides)

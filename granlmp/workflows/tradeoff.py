@@ -42,7 +42,7 @@ than naming a setting.
 
 Also measured: the reference engine's TC time against its effect on the profiles (runs at
 other ``reference.tc``, compared with the default one and with the seed floor); compiled
-against interpreted speed (a short run in a subprocess with ``NUMBA_DISABLE_JIT=1``); and
+against interpreted speed (a short run in a fresh process with ``NUMBA_DISABLE_JIT=1``); and
 the wall time each engine needs for a 1% density profile, from the measured error bars,
 which scale as 1/sqrt(sampling time).
 
@@ -59,10 +59,9 @@ DIR ...`` writes the summary README of several outputs), the grid and the quanti
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import os
-import subprocess
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,11 +70,14 @@ import numpy as np
 
 from granlmp.analysis.stats.agreement import compare_profile_runs
 from granlmp.analysis.stats.ensemble import Ensemble, wall_time_for_error
-from granlmp.analysis.plots import tradeoff_figure
+from granlmp.analysis.measure.bins import fully_reachable
+from granlmp.analysis.plots import save_figure, tradeoff_figure
 from granlmp.lammps import RunError, effective_restitution, time_step
+from granlmp.errors import RunStopped
 from granlmp.rundir import RunDir, write_json
 from granlmp.scene import Scene, SceneError, load_scene
-from granlmp.workflows.runner import RunTask, run_state, run_tasks
+from granlmp.workflows.executors import in_fresh_process
+from granlmp.workflows.runner import RunTask, run_one, run_state, run_tasks
 from granlmp.workflows.tradeoff_grid import (GRID_FULL, GRID_QUICK, LAMMPS_SEED_OFFSET, QUANTITIES,
                                              SEEDS_FULL, SEEDS_QUICK, SPEED_RUN_EVENTS, SPEED_RUN_MAX_TIME,
                                              SPEED_RUN_SAMPLES, TARGET_DENSITY_ERROR, TC_FULL, TC_QUICK,
@@ -91,8 +93,23 @@ AGREEMENT_COLUMNS = ("D", "D_lo", "D_hi")
 
 # ----------------------------------------------------------------------------- the plan
 @dataclass
+class TradeoffOptions:
+    """What a user asks ``granlmp tradeoff`` for (each a command-line option of the same name)."""
+
+    scene: str
+    out: Path
+    quick: bool = False
+    runs: Path | None = None
+    jobs: int = 2
+    seeds: int | None = None
+    lammps_seeds: int | None = None
+    settings: str | None = None
+    quiet: bool = True
+
+
+@dataclass
 class Options:
-    """The command's choices: LAMMPS settings, TC times, extra reference seeds, LAMMPS seeds."""
+    """The measurement's choices: LAMMPS settings, TC times, extra reference seeds, LAMMPS seeds."""
 
     quick: bool
     grid: list[Setting]
@@ -101,18 +118,17 @@ class Options:
     lammps_seeds: int
 
     @classmethod
-    def from_args(cls, args) -> "Options":
-        quick = bool(args.quick)
+    def from_options(cls, opts: TradeoffOptions) -> "Options":
+        quick = bool(opts.quick)
         grid = [Setting(*g) for g in (GRID_QUICK if quick else GRID_FULL)]
-        if getattr(args, "settings", None):
-            grid = parse_settings(args.settings)
+        if opts.settings:
+            grid = parse_settings(opts.settings)
         n_seeds = SEEDS_QUICK if quick else SEEDS_FULL
-        if getattr(args, "seeds", None):
-            if args.seeds < 3:
-                raise SceneError("--seeds", f"{args.seeds} is too few for the seed scatter; allowed >= 3")
-            n_seeds = args.seeds - 1
-        return cls(quick, grid, TC_QUICK if quick else TC_FULL, n_seeds,
-                   int(getattr(args, "lammps_seeds", None) or 1))
+        if opts.seeds:
+            if opts.seeds < 3:
+                raise SceneError("--seeds", f"{opts.seeds} is too few for the seed scatter; allowed >= 3")
+            n_seeds = opts.seeds - 1
+        return cls(quick, grid, TC_QUICK if quick else TC_FULL, n_seeds, int(opts.lammps_seeds or 1))
 
 
 @dataclass
@@ -176,26 +192,17 @@ def _speed_scene(scene: Scene, events_per_time: float | None = None) -> Scene:
 
 
 def _speed_run(scene: Scene, out: Path, interpreted: bool) -> dict:
-    """A short reference run in its own process, compiled or with NUMBA_DISABLE_JIT=1."""
+    """A short reference run in a fresh process of its own, compiled or with NUMBA_DISABLE_JIT=1."""
     task = RunTask("speed", scene, "reference", out)
     if run_state(task) == "complete":
         summary = RunDir(out).read_summary()
         if summary.get("compiled") == (not interpreted):
             return summary
-    env = dict(os.environ)
-    if interpreted:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    else:
-        env.pop("NUMBA_DISABLE_JIT", None)
-    scene_path = out.parent / f".{out.name}.scene.toml"
-    scene_path.parent.mkdir(parents=True, exist_ok=True)
-    scene_path.write_text(scene.to_toml())
-    proc = subprocess.run([sys.executable, "-m", "granlmp.cli", "run", str(scene_path), "--engine",
-                           "reference", "--out", str(out), "--quiet", "--overwrite"], env=env,
-                          capture_output=True,
-                          text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"speed run failed: {(proc.stderr.strip().splitlines() or ['?'])[-1]}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    env = {"NUMBA_DISABLE_JIT": "1" if interpreted else None}  # numba reads it when the process imports it
+    outcome = in_fresh_process(run_one, dataclasses.replace(task, fresh=True), env=env)
+    if outcome.returncode != 0:
+        raise RunStopped(f"speed run failed: {outcome.message}")
     return RunDir(out).read_summary()
 
 
@@ -236,7 +243,7 @@ def _fill_agreement(row: dict, reference: list[dict], members: list[dict], sampl
     A single run takes the reference seeds' scatter between runs as its own (same scene, same
     effort).  P_xx is compared d/2 or more from the walls; the density, whose level the
     normalisation to N fixes, by its tilt across the box (validate's ``density_tilt``)."""
-    reach = np.asarray(reference[0]["reachable_fraction"], float) >= 1
+    reach = fully_reachable(reference[0]["reachable_fraction"])
     for q in QUANTITIES:
         ag = compare_profile_runs(q, reference[0]["x"], [p[q] for p in reference], [m[q] for m in members],
                                   tolerance=1.0, mask=reach if q == "pressure_xx" else None,
@@ -377,35 +384,25 @@ def _resolvable(noise_floor: dict, ens: Ensemble, lammps_seeds: int) -> dict:
 
 
 # ----------------------------------------------------------------------------- the command
-def _failure_log(log, failures: dict[str, str]):
-    """``log``, also keeping each failed run's message by key (from the runner's lines)."""
-    def run_log(line: str) -> None:
-        log(line)
-        if " FAILED (exit " in line:
-            key = line.split("] ", 1)[1].split(" (", 1)[0]
-            failures[key] = line.split("): ", 1)[1] if "): " in line else line
-    return run_log
-
-
-def command_line(args, quick: bool) -> str:
+def command_line(args: TradeoffOptions, quick: bool) -> str:
     """The ``granlmp tradeoff`` command that made an output, as written into it."""
     return (f"granlmp tradeoff {args.scene} --out {args.out}" + (" --quick" if quick else "")
-            + (f" --runs {args.runs}" if getattr(args, "runs", None) else "")
-            + (f" --seeds {args.seeds}" if getattr(args, "seeds", None) else "")
-            + (f" --lammps-seeds {args.lammps_seeds}" if getattr(args, "lammps_seeds", None) else "")
-            + (f" --settings {args.settings}" if getattr(args, "settings", None) else ""))
+            + (f" --runs {args.runs}" if args.runs else "")
+            + (f" --seeds {args.seeds}" if args.seeds else "")
+            + (f" --lammps-seeds {args.lammps_seeds}" if args.lammps_seeds else "")
+            + (f" --settings {args.settings}" if args.settings else ""))
 
 
-def main(args) -> int:
-    """The command: ``args.scene``, ``args.out``, ``args.quick`` (and ``runs``, ``jobs``, ``seeds``,
-    ``lammps_seeds``, ``settings``, ``quiet``)."""
+def tradeoff(args: TradeoffOptions, executor=None) -> int:
+    """LAMMPS speed against accuracy on ``args.scene``, written to ``args.out``; the runs go
+    to ``executor`` (default: ``args.jobs`` processes of this machine)."""
     scene = load_scene(args.scene)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    runs_dir = Path(getattr(args, "runs", None) or out / "runs")
-    jobs = int(getattr(args, "jobs", None) or 2)
-    opt = Options.from_args(args)
-    log = print if not getattr(args, "quiet", False) else (lambda *a, **k: None)
+    runs_dir = Path(args.runs or out / "runs")
+    jobs = int(args.jobs or 2)
+    opt = Options.from_options(args)
+    log = print if not args.quiet else (lambda *a, **k: None)
     load_start = os.getloadavg()
     failures: dict[str, str] = {}
     p = plan(scene, runs_dir, opt)
@@ -413,7 +410,7 @@ def main(args) -> int:
     # a short compiled run first, so that no measured run pays for numba's compilation
     _speed_run(_speed_scene(scene), runs_dir / "speed_warmup", interpreted=False)
     n_new = sum(run_state(t) != "complete" for t in p.tasks)
-    summaries = run_tasks(p.tasks, jobs=jobs, log=_failure_log(log, failures))
+    summaries = run_tasks(p.tasks, jobs=jobs, log=log, executor=executor, failures=failures)
     if "reference" not in summaries:
         raise SceneError("SCENE", f"the reference run failed: {failures.get('reference', '?')}", args.scene)
     done = _Done(runs_dir, p.scenes, summaries, failures)
@@ -457,9 +454,6 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 def _write_plot(path: Path, rows: list[dict], floor: dict) -> None:
     """tradeoff.png: each quantity's rel against wall time, one point per completed LAMMPS run."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
     ref = [r for r in rows if r["key"] == "reference"]
     fig = tradeoff_figure(
@@ -468,5 +462,4 @@ def _write_plot(path: Path, rows: list[dict], floor: dict) -> None:
         [f"{r['stiffness']:.0e}/{r['steps_per_contact']:g}".replace("+0", "") for r in runs],
         floors=floor, reference_wall_time=ref[0]["wall_time_s"] if ref else None,
         markers={"hooke": "o", "hertz": "s"})
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)

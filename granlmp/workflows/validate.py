@@ -40,11 +40,14 @@ import numpy as np
 from granlmp.analysis.theory import hydro
 from granlmp.analysis.stats.agreement import (CONFIDENCE, Agreement, compare_profile_runs, compare_scalar_runs, error_coverage,
                                 exit_status, mean_and_error, resolution_sentence)
-from granlmp.analysis.stats.compare import energy_balance, timeseries_mean
+from granlmp.analysis.stats.balance import energy_balance
+from granlmp.analysis.stats.steady import timeseries_mean
+from granlmp.analysis.measure.bins import fully_reachable
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
-from granlmp.analysis.plots import agreement_figure, profile_figure
+from granlmp.analysis.plots import agreement_figure, profile_figure, save_figure
 from granlmp.analysis.measure.stress import momentum_balance
-from granlmp.rundir import RunDir, write_json
+from granlmp.errors import RunStopped
+from granlmp.rundir import RunDir, write_json, write_text
 from granlmp.scene import NEEDS_MEAN_FREE_PATH, VALIDATE_TOLERANCES, Scene, SceneError, check_tolerance, load_scene
 from granlmp.workflows.markdown import fmt_cell, fmt_pct, table_head
 from granlmp.workflows.runner import RunTask, run_tasks
@@ -106,7 +109,7 @@ def run_values(path) -> RunValues:
     rd = RunDir(path)
     s, scene, prof, ts = rd.read_summary(), rd.read_scene(), rd.read_profiles(), rd.read_timeseries()
     t_eq, blocks = scene.run.equilibration_time, scene.run.blocks
-    reach = np.asarray(prof["reachable_fraction"], float) >= 1
+    reach = fully_reachable(prof["reachable_fraction"])
     pxx = np.asarray(prof.get("pressure_xx", np.full(reach.shape, np.nan)), float)
     temp, temp_err = timeseries_mean(ts, "temperature", t_eq, blocks)
     eb = energy_balance(ts, t_eq, blocks)
@@ -176,20 +179,23 @@ def scene_tolerances(scene: Scene) -> dict:
     return {q: t for q, t in VALIDATE_TOLERANCES.items() if q not in skip} | dict(scene.validate)
 
 
-def seed_counts(args) -> tuple[int, int]:
-    """Seeds of the reference and of the LAMMPS engine: ``--seeds`` for both, or each by
-    ``--seeds-reference`` and ``--seeds-lammps`` (numbers or their text); at least 2, since
-    the error is their scatter."""
+def seed_counts(seeds=None, seeds_reference=None, seeds_lammps=None) -> tuple[int, int]:
+    """Seeds of the reference and of the LAMMPS engine: ``seeds`` for both (an int, or a pair),
+    or each by ``seeds_reference`` and ``seeds_lammps`` (numbers or their text); at least 2,
+    since the error is their scatter."""
+    if isinstance(seeds, (tuple, list)):
+        seeds_reference, seeds_lammps, seeds = (seeds_reference if seeds_reference is not None else seeds[0],
+                                                seeds_lammps if seeds_lammps is not None else seeds[1], None)
     counts = []
-    for option, default in (("seeds_reference", DEFAULT_SEEDS_REFERENCE), ("seeds_lammps", DEFAULT_SEEDS_LAMMPS)):
-        own = getattr(args, option, None)
-        given, name = (own, f"--{option.replace('_', '-')}") if own is not None else (getattr(args, "seeds", None), "--seeds")
+    for option, own, default in (("seeds_reference", seeds_reference, DEFAULT_SEEDS_REFERENCE),
+                                 ("seeds_lammps", seeds_lammps, DEFAULT_SEEDS_LAMMPS)):
+        given, name = (own, f"--{option.replace('_', '-')}") if own is not None else (seeds, "--seeds")
         if given is None:
             counts.append(default)
             continue
         try:
             n = int(given)
-        except ValueError:
+        except (TypeError, ValueError):
             raise SceneError(name, f"{given!r} is not an integer; allowed >= 2") from None
         if n < 2:
             raise SceneError(name, f"{n}: one run has no scatter to give an error; allowed >= 2")
@@ -213,24 +219,78 @@ def plan(scene: Scene, out: Path, n_ref: int, n_lmp: int, n_procs: int = 1) -> d
     return tasks
 
 
-def main(args) -> int:
-    scene = load_scene(args.scene)
-    tolerances, sources = parse_tolerances(scene, getattr(args, "tolerance", None))
-    n_ref, n_lmp = seed_counts(args)
-    out = Path(args.out)
+@dataclass
+class Validation:
+    """What :func:`validate` found: ``results`` (one :class:`Agreement` per quantity),
+    ``exit_status`` (0 within, 1 outside, 4 unresolved, 3 a run failed), ``out`` (where the
+    runs, report.md and figures are) and ``failed`` (keys of runs left out)."""
+
+    results: list
+    exit_status: int
+    out: Path
+    failed: list
+    _report: "ValidationReport"
+
+    @property
+    def verdicts(self):
+        """One row per quantity: quantity, difference, low, high, tolerance, verdict (relative numbers)."""
+        import pandas  # only a reader of tables pays for pandas
+
+        return pandas.DataFrame([{"quantity": r.quantity, "difference": r.relative_difference,
+                                  "low": r.interval[0], "high": r.interval[1], "tolerance": r.tolerance,
+                                  "verdict": r.verdict} for r in self.results])
+
+    def report(self, path) -> Path:
+        """Write the report's markdown to ``path`` (figures stay in :attr:`out`); returns the path."""
+        path = Path(path)
+        write_text(path, self._report.markdown())
+        return path
+
+
+def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_lammps=None, executor=None,
+             out="runs/validate", jobs: int = 2, ranks: int = 1, quiet: bool = True, label: str | None = None
+             ) -> Validation:
+    """The main job: ``scene`` on both engines, several seeds each, and the verdict per quantity.
+
+    Parameters
+    ----------
+    scene : Scene, str or Path
+        A scene, a scene file, or a bundled scene's name (``"demo"``).
+    tolerances : dict or str, optional
+        Relative tolerances by quantity, ``{"pressure_far_wall": "1%"}`` or
+        ``"pressure_far_wall=1%,density_ratio=0.02"``, over the scene's [validate] table and the defaults.
+    seeds, seeds_reference, seeds_lammps : int, optional
+        Seeds per engine (``seeds`` for both; default 16 exact, 4 LAMMPS); at least 2.
+    executor : granlmp.workflows.executors.Executor, optional
+        Where the runs go (default: ``jobs`` processes of this machine).
+    out : str or Path
+        The runs, report.md, validate.json and the figures.
+    ranks : int
+        MPI ranks of each LAMMPS run.
+    """
+    if not isinstance(scene, Scene):
+        label = label or str(scene)
+        scene = load_scene(scene)
+    label = label or scene.name
+    if isinstance(tolerances, dict):
+        tolerances = [",".join(f"{q}={v}" for q, v in tolerances.items())]
+    elif isinstance(tolerances, str):
+        tolerances = [tolerances]
+    tolerances, sources = parse_tolerances(scene, tolerances)
+    n_ref, n_lmp = seed_counts(seeds, seeds_reference, seeds_lammps)
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    log = (lambda *a: None) if args.quiet else print
+    log = (lambda *a: None) if quiet else print
     t0 = time.monotonic()
-    tasks = plan(scene, out, n_ref, n_lmp, getattr(args, "np", 1) or 1)
-    log(f"granlmp validate: scene {scene.name!r} ({args.scene}): {n_ref} reference and {n_lmp} LAMMPS seeds")
-    summaries = run_tasks(tasks["lammps"] + tasks["reference"], jobs=getattr(args, "jobs", None) or 2, log=log)
+    tasks = plan(scene, out, n_ref, n_lmp, ranks)
+    log(f"granlmp validate: scene {scene.name!r} ({label}): {n_ref} reference and {n_lmp} LAMMPS seeds")
+    summaries = run_tasks(tasks["lammps"] + tasks["reference"], jobs=jobs, log=log, executor=executor)
     failed = [t.key for ts in tasks.values() for t in ts if t.key not in summaries]
     done = {e: [t for t in tasks[e] if t.key in summaries] for e in ("reference", "lammps")}
     if failed:
         print(f"granlmp validate: runs failed: {', '.join(failed)} (see their run directories)", file=sys.stderr)
     if any(len(ts) < 2 for ts in done.values()):
-        print("granlmp validate: fewer than 2 complete runs of an engine: no comparison", file=sys.stderr)
-        return 3
+        raise RunStopped("fewer than 2 complete runs of an engine: no comparison")
     values = {e: [run_values(t.out) for t in ts] for e, ts in done.items()}
     results = compare_runs(values["reference"], values["lammps"], tolerances, scene.run.sampling_time)
     balances = {e: _balances(ts, summaries) for e, ts in done.items()}
@@ -242,14 +302,14 @@ def main(args) -> int:
     status = exit_status(results)
     if failed:
         status = 3
-    report = Report(scene, str(args.scene), results, balances, coverage,
-                    {e: [summaries[t.key] for t in ts] for e, ts in done.items()}, failed, theory is not None, status,
-                    sources)
+    report = ValidationReport(scene, label, results, balances, coverage,
+                              {e: [summaries[t.key] for t in ts] for e, ts in done.items()}, failed,
+                              theory is not None, status, sources)
     write_json(out / "validate.json", report.to_json() | {"wall_time_s": time.monotonic() - t0})
-    (out / "report.md").write_text(report.markdown())
+    write_text(out / "report.md", report.markdown())
     log(report.verdict_table())
     log(f"granlmp validate: {resolution_sentence(results)} (exit status {status}); report in {out / 'report.md'}")
-    return status
+    return Validation(results, status, out, failed, report)
 
 
 def theory_curves(scene, pressure: float | None, gamma: float, alpha: float) -> dict | None:
@@ -311,20 +371,15 @@ def _mean_profiles(values: list[RunValues]) -> dict:
 def _write_figures(out: Path, values: dict, results: list[Agreement], theory: dict | None) -> None:
     """profiles.png (both engines' seed-mean profiles, the theory where solved) and
     deviations.png (each relative difference with its interval against its tolerance band)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     means = {ENGINE_LABELS[e]: _mean_profiles(v) for e, v in values.items()}
     quantities = [q for q in PROFILES if all(q in m and np.isfinite(m[q]).any() for m in means.values())]
     with np.errstate(invalid="ignore"):
         fig = profile_figure(means, quantities, theory, theory_label=f"eq. zgen, gamma={GAMMA_PAPER}, alpha={ALPHA_PAPER}")
-    fig.savefig(out / "profiles.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "profiles.png")
     # a tilt is one number: drawn with the scalars
     fig = agreement_figure([dataclasses.replace(r, bins=None) if r.quantity in TILTS else r for r in results],
                            labels=SHORT_LABELS)
-    fig.savefig(out / "deviations.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "deviations.png")
 
 
 # ----------------------------------------------------------------------------- the report
@@ -347,7 +402,7 @@ STATUS_WORDS = {0: "every quantity is within its tolerance", 1: "LAMMPS is outsi
 
 
 @dataclass
-class Report:
+class ValidationReport:
     """What ``granlmp validate`` found, as report.md and validate.json."""
 
     scene: Scene

@@ -1,6 +1,7 @@
 """The run driver: a scene in, a run directory out (README.md, "Run directory").
 
-:func:`run_scene` advances a :class:`~reference_sim.simulation.Simulation` from
+:func:`run_scene` advances a :class:`~reference_sim.simulation.Simulation`, made from
+the scene's plain parameters (:func:`granlmp.reference.params.params_from_scene`), from
 stop to stop.  Stops are the union of the time-series grid (every
 ``sample_interval`` from t = 0), the sample grid (``equilibration_time + k
 sample_interval``, k = 1..n_samples), the trajectory grid, the start of the
@@ -37,14 +38,17 @@ from granlmp.analysis.stats.steady import steady_state_fields
 from granlmp.errors import RunError
 from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, write_checkpoint
 from granlmp.placement import initial_state
+from granlmp.reference.params import params_from_scene
 from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter
 from granlmp.scene import Scene
+import reference_sim
 from reference_sim import core, sampling
 from reference_sim.sampling import StopLoop
 from reference_sim.simulation import JIT_ENABLED, Simulation
+from reference_sim.snapshot import SnapshotError
 
 ENGINE_NAME = "reference"
-ENGINE_VERSION = "0.1.0"
+ENGINE_VERSION = reference_sim.__version__
 #: Version of the checkpoint's state (:meth:`_Run.checkpoint_state`); 1 was a pickle, 2 had
 #: no block sums of the stop loop.
 CHECKPOINT_VERSION = 3
@@ -150,12 +154,10 @@ class _Run:
         else:
             ck = None
             self.scene = scene
-            self.rd.create()
-            if not self.rd.manifest_file.exists():  # a run of the Python API (the CLI wrote it already)
-                self.rd.write_manifest(scene, ENGINE_NAME)
+            self.rd.create()  # manifest.json is granlmp.runs's to write, not the engine's
             self.rd.write_scene(scene)
             pos, vel = initial_state(scene)
-            self.sim = Simulation(scene, pos, vel, debug_overlaps=debug_overlaps)
+            self.sim = Simulation(params_from_scene(scene), pos, vel, debug_overlaps=debug_overlaps)
             self.sampler = SceneSampler.for_scene(scene)
             self.stop_index = 0
             self.last_stop_time = -math.inf
@@ -172,7 +174,7 @@ class _Run:
         if ck is not None:
             try:
                 self.loop.restore(ck["stop_loop"])
-            except StateError as err:
+            except (SnapshotError, StateError) as err:
                 raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
         self.loop.warm_up()  # the compiled loop loaded before the clock of the run starts
         self.ts_writer = _Timeseries(self.rd.timeseries_file, resume_after=self.last_stop_time if resume else None)
@@ -204,12 +206,12 @@ class _Run:
                 "simulation": dict, "sampler": dict, "stop_loop": dict, "stop_index": int,
                 "last_stop_time": float, "window_start": (dict, type(None)), "wall_time_s": float,
                 "cpu_time_s": float, "kernel_seconds": float, "trajectory_offset": int})
-            self.sim = Simulation.restore(self.scene, ck["simulation"])
+            self.sim = Simulation.restore(params_from_scene(self.scene), ck["simulation"])
             self.sampler = SceneSampler.from_state(ck["sampler"])
             if ck["window_start"] is not None:
                 read_fields(ck["window_start"], "checkpoint window_start",
                             dict.fromkeys([*self.sim.counters(), "time"], (int, float)))
-        except (CheckpointError, StateError) as err:
+        except (CheckpointError, StateError, SnapshotError) as err:
             raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
         self.stop_index = ck["stop_index"]
         self.last_stop_time = float(ck["last_stop_time"])

@@ -12,18 +12,16 @@ from pathlib import Path
 import numpy as np
 
 from granlmp.analysis.fitting import fits
-
-from granlmp.analysis.theory import hydro
-
 from granlmp.analysis.measure import order
-
+from granlmp.analysis.theory import hydro
 from granlmp.analysis.stats import systematics
 from granlmp.analysis.theory.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
                                 FREEZING_AREA_FRACTION, FREEZING_DENSITY_RATIO, GAMMA_PAPER)
+from granlmp.analysis.measure.bins import fully_reachable
 from granlmp.analysis.measure.frames import frames_from_lammps_dump
 from granlmp.analysis.plots import plot_profile
 from granlmp.rundir import RunDir
-from granlmp.workflows.report_base import (HEATED_WALL_LAYER, Report, fluid_mask, freezing_front, read_profiles,
+from granlmp.workflows.report_base import (HEATED_WALL_LAYER, ReproductionReport, fluid_mask, freezing_front, read_profiles,
                                            read_scene)
 
 #: the Fig. 2 extractions of c: label -> (form, bins, which runs); the first is the headline.
@@ -50,7 +48,7 @@ DILUTE_VARIANTS = {
 
 def _mask(prof: dict, bins: str) -> np.ndarray:
     if bins == "all":
-        return np.asarray(prof["reachable_fraction"]) >= 1.0 - 1e-12
+        return fully_reachable(prof["reachable_fraction"])
     return fluid_mask(prof, layer=HEATED_WALL_LAYER if bins == "fluid-layer" else 0.0)
 
 
@@ -154,7 +152,7 @@ def _crystal_row(out: Path, key: str) -> tuple[str, dict]:
     s = read_scene(out, key).system
     x = np.asarray(prof["x"])
     front = freezing_front(prof)
-    beyond = (x >= front) & (np.asarray(prof["reachable_fraction"]) >= 1 - 1e-12)
+    beyond = (x >= front) & fully_reachable(prof["reachable_fraction"])
     phi = float(np.mean(np.asarray(prof["area_fraction"])[beyond])) if beyond.any() else math.nan
     op = order_of_run(out, key)
     info = {"restitution": s.restitution, "length": s.length, "freezing_front": front,
@@ -222,7 +220,7 @@ def _plain_log_ticks(axis, ticks) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
-def _decay_figure(rep: Report, name: str, file: str, title: str, sets: dict, c: systematics.Extraction,
+def _decay_figure(rep: ReproductionReport, name: str, file: str, title: str, sets: dict, c: systematics.Extraction,
                   paper: float, symbol: str) -> None:
     """Decay lengths against 1 - r^2 for several extractions, the fitted band and the paper's line."""
     fig, ax = rep.plt.subplots(figsize=(5.6, 4))
@@ -248,7 +246,7 @@ def _decay_figure(rep: Report, name: str, file: str, title: str, sets: dict, c: 
     rep.figure(fig, file, title)
 
 
-def _profile_figure(rep: Report, out: Path, key: str) -> None:
+def _profile_figure(rep: ReproductionReport, out: Path, key: str) -> None:
     """One Fig. 2 box: density, temperature with the fits, and the bond order against x."""
     prof = read_profiles(out, key)
     s = read_scene(out, key).system
@@ -289,7 +287,7 @@ def _profile_figure(rep: Report, out: Path, key: str) -> None:
                "left out of the headline fit)")
 
 
-def fig2_section(rep: Report, out: Path, tasks, summaries) -> None:
+def fig2_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
     fig2 = [t.key for t in tasks if t.extra.get("group") == "fig2" and t.key in summaries]
     decay = [t.key for t in tasks if t.extra.get("group") == "decay" and t.key in summaries
              and not t.key.endswith("lammps")]
@@ -394,7 +392,7 @@ def alpha_extraction(c_ext, c_stats, g_ext, g_stats) -> systematics.Extraction:
     return systematics.Extraction(a0, a0_err, math.hypot(from_c.syst, from_g.syst), "headline", variants)
 
 
-def fig3_section(rep: Report, out: Path, tasks, summaries) -> None:
+def fig3_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
     fig3 = [t.key for t in tasks if t.extra.get("group") == "fig3" and t.key in summaries]
     rep.add("## Fig. 3: the dilute decay length eta (mean rho/rho_c = 0.1)", "",
             "Each run's z = rho_c/rho is fitted with the paper's implicit dilute solution (parameters eta and "

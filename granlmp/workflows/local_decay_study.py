@@ -14,17 +14,16 @@ the declared analysis variants (:data:`STUDY_VARIANTS`).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from granlmp.analysis.fitting import local_decay
-
+from granlmp.analysis.measure.bins import fully_reachable
 from granlmp.analysis.stats import systematics
 from granlmp.analysis.theory.constants import (ALPHA_PAPER, DENSE_PREFACTOR_PAPER, FREEZING_DENSITY_RATIO,
                                 GAMMA_PAPER)
-from granlmp.workflows.report_base import (HEATED_WALL_LAYER, Report, cached, read_profiles, read_scene,
+from granlmp.workflows.report_base import (HEATED_WALL_LAYER, ReproductionReport, cached, read_profiles, read_scene,
                                            xi_paper)
 
 #: rows of the table c_loc(rho/rho_c)
@@ -55,11 +54,12 @@ def run_local_constant(out: Path, key: str, window: float = 1.0, far_wall: str =
     prof = read_profiles(out, key)
     s = read_scene(out, key).system
     x = np.asarray(prof["x"], dtype=float)
-    mask = (np.asarray(prof["reachable_fraction"]) >= 1.0 - 1e-12) & (x >= layer)
+    mask = fully_reachable(prof["reachable_fraction"]) & (x >= layer)
     return local_decay.local_decay_constant(x, prof["temperature"], prof["temperature_err"], s.restitution,
-                                      window * xi_paper(s.restitution), length=s.length,
-                                      density_ratio=prof["density_ratio"],
-                                      density_ratio_err=prof["density_ratio_err"], far_wall=far_wall, mask=mask)
+                                            window * xi_paper(s.restitution), length=s.length,
+                                            density_ratio=prof["density_ratio"],
+                                            density_ratio_err=prof["density_ratio_err"], mask=mask,
+                                            options=local_decay.LocalDecayOptions(far_wall=far_wall))
 
 
 def local_constants(out: Path, keys: list[str], settings: dict) -> tuple[dict, dict]:
@@ -140,7 +140,7 @@ def _curve(closure: str, r: float, gamma: float, alpha: float) -> dict:
     return {"density_ratio": np.asarray(tc.density_ratio).tolist(), "c_loc": np.asarray(tc.c_loc).tolist()}
 
 
-def _figure(rep: Report, local: dict, lammps: dict, table: local_decay.DensityTable | None, curves: dict,
+def _figure(rep: ReproductionReport, local: dict, lammps: dict, table: local_decay.DensityTable | None, curves: dict,
             crossing) -> None:
     fig, ax = rep.plt.subplots(figsize=(7, 4.6))
     markers = {"r0.990_L4xi": ("o", "C0"), "r0.990_L8xi": ("s", "C0"), "r0.995_L4xi": ("o", "C1"),
@@ -175,7 +175,7 @@ def _figure(rep: Report, local: dict, lammps: dict, table: local_decay.DensityTa
                "closures with Luding's contact value); grey: above the hard-disk freezing density")
 
 
-def decay_study_section(rep: Report, out: Path, tasks, summaries) -> None:
+def decay_study_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
     """The decay-length study: the c_loc(rho) table, the figure, the density where c_loc = 1.06."""
     keys = [t.key for t in tasks if t.extra.get("group") == "decay" and t.key in summaries]
     exact = [k for k in keys if not k.endswith("lammps")]

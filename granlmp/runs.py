@@ -1,0 +1,345 @@
+"""One scene into one run directory: the run as a function, and a finished run as an object.
+
+:func:`run` is the one way a scene is run, from Python, the command line (``granlmp run``),
+the workflows and the executors (local processes, Dask workers) alike.  It alone takes
+the directory's lock, claims the directory, writes ``manifest.json``, chooses the engine
+and resumes; the engines below it only write their outputs.  :func:`open_run` opens a
+directory as a :class:`Run`: its manifest, summary, scene and profiles as a DataFrame.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shlex
+import shutil
+import signal
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from granlmp import __version__
+from granlmp.checkpoint import scene_digest
+from granlmp.errors import RunDirRefused
+from granlmp.provenance import provenance
+from granlmp.rundir import (HEARTBEAT_SECONDS, STOP_WITH_PARENT, PathError, RunDir, now_text, check_output_path,
+                            read_csv_columns, write_json)
+from granlmp.scene import Scene, SceneError, bytes_text, load_scene
+
+ENGINES = ("reference", "lammps")
+#: Output a run streams to disk [bytes]: per time-series row, and per disk and frame of
+#: a trajectory (a text line of id, position, velocity); checked against the free space.
+DISK_BYTES_PER_ROW, DISK_BYTES_PER_FRAME_DISK = 160, 100
+
+
+@dataclass(frozen=True)
+class Run:
+    """A run directory: ``path``, and how the call that returned it ended.
+
+    ``outcome`` is 'complete', 'interrupted' (stopped by a signal: continue with
+    ``run(resume=True, out=path)``), 'reused' (it was complete already: nothing ran) or
+    'opened' (:func:`open_run`).  The files are read when asked for.
+    """
+
+    path: Path
+    outcome: str = "opened"
+
+    @property
+    def _dir(self) -> RunDir:
+        return RunDir(self.path)
+
+    @property
+    def manifest(self) -> dict:
+        """manifest.json: engine, scene_sha256, granlmp_version, created."""
+        manifest = self._dir.read_manifest()
+        if manifest is None:
+            raise PathError(f"{self.path}: no manifest.json; not a run directory of granlmp")
+        return manifest
+
+    @property
+    def summary(self) -> dict:
+        """summary.json (README, "Run directory")."""
+        return self._dir.read_summary()
+
+    @property
+    def status(self) -> str | None:
+        """The summary's status: 'complete', 'interrupted', or None before there is one."""
+        return self._dir.summary_status()
+
+    @property
+    def scene(self) -> Scene:
+        """The fully resolved scene the run ran (scene.toml)."""
+        return self._dir.read_scene()
+
+    @property
+    def engine(self) -> str:
+        return self.manifest["engine"]
+
+    @property
+    def profiles(self):
+        """profiles.csv as a pandas DataFrame: one row per bin in x, each value beside its ``_err``."""
+        return _frame(read_csv_columns(self._dir.profiles_file))
+
+    @property
+    def timeseries(self):
+        """timeseries.csv as a pandas DataFrame: one row per sample, equilibration included."""
+        return _frame(read_csv_columns(self._dir.timeseries_file))
+
+
+def _frame(columns: dict):
+    import pandas  # only a reader of tables pays for pandas
+
+    return pandas.DataFrame(columns)
+
+
+def open_run(path) -> Run:
+    """The run in ``path``; :class:`~granlmp.rundir.PathError` (one line) when it holds none."""
+    path = Path(path)
+    if not path.is_dir():
+        raise PathError(f"{path}: {'is not a directory' if path.exists() else 'no such run directory'}")
+    opened = Run(path)
+    opened.manifest  # noqa: B018 (checked now, not at first use)
+    return opened
+
+
+def default_run_dir(scene: Scene, engine: str) -> Path:
+    """runs/<name>-<engine>-<hash of the resolved scene>: reruns of one scene share it."""
+    return Path("runs") / f"{scene.name}-{engine}-{scene_digest(scene)[:8]}"
+
+
+def run(scene=None, *, engine: str | None = None, seed: int | None = None, out=None, overwrite: bool = False,
+        resume: bool = False, ranks: int = 1, launcher: str | None = None, quiet: bool = True,
+        overrides: dict | None = None, call: str | None = None) -> Run:
+    """Run ``scene`` on ``engine`` into the run directory ``out``, and return it as a :class:`Run`.
+
+    Parameters
+    ----------
+    scene : Scene, str or Path
+        A scene, a scene file or a bundled scene's name (``"demo"``); None with ``resume``.
+    engine : {'reference', 'lammps'}
+        Default 'reference'; with ``resume``, the directory's (a different one is refused).
+    seed : int, optional
+        The run's seed instead of the scene's ``run.seed``.
+    out : str or Path, optional
+        The run directory (default ``runs/NAME-ENGINE-HASH``); required with ``resume``.
+    overwrite : bool
+        Replace the run ``out`` holds (granlmp's files only; other files are never removed).
+    resume : bool
+        Continue the interrupted run in ``out``.
+    ranks : int
+        MPI ranks of a LAMMPS run (the mpich wheel's mpiexec); ``launcher`` instead starts
+        them with a site's command, e.g. ``"srun -n 64"``.
+    quiet : bool
+        No progress lines on stderr.
+    overrides : dict, optional
+        Scene keys to override, e.g. ``{"system.restitution": 0.95}``.
+    call : str, optional
+        How the run was asked for, as the manifest records it (default: this process's command line).
+
+    Raises
+    ------
+    granlmp.errors.InputError
+        Bad input (exit status 2 on the command line); nothing is written.
+    granlmp.errors.RunFailure
+        The directory refused the run, or the run stopped (exit status 3).
+
+    A run refused before it wrote anything leaves nothing behind; a run stopped by a
+    signal (SIGINT, SIGTERM) keeps what it measured and returns with outcome 'interrupted'.
+    """
+    scene, engine, out = _target(scene, engine, seed, out, resume, ranks, launcher, overwrite, overrides)
+    if call is None and scene is not None:
+        call = (f"granlmp.run(scene {scene.name!r}, engine {engine!r}, out {str(out)!r}) in "
+                + shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]))
+    created = not out.exists()
+    rd = RunDir(out).create()
+    previous = _on_sigterm(_raise_interrupt)  # the lock is released on SIGTERM too
+    try:
+        with rd.lock(heartbeat=HEARTBEAT_SECONDS) as lock, _heartbeat(lock):
+            if lock.note:
+                print(f"granlmp run: note: {lock.note}", file=sys.stderr)
+            if resume:
+                target = _resume_target(rd, engine)
+                if target is None:
+                    return Run(out, "reused")
+                scene, engine = target
+                _check_ranks(engine, ranks, launcher)
+            else:
+                if rd.claim(scene, engine, overwrite=overwrite) == "complete":
+                    return Run(out, "reused")
+                _check_disk(scene, out)
+                write_manifest(rd, scene, engine, call)
+            try:
+                summary = _run_engine(scene, engine, out, resume=resume, quiet=quiet, ranks=ranks, launcher=launcher)
+            except BaseException as err:
+                if isinstance(err, OSError) and not err.filename:
+                    err.filename = str(out)  # a failed write names no file: name the run directory
+                rd.remove_temporaries()
+                if not resume and [e.name for e in rd.entries()] == [rd.manifest_file.name]:
+                    rd.manifest_file.unlink()
+                raise
+            finish_manifest(rd, "complete" if summary.get("status") == "complete" else "interrupted", resumed=resume)
+    finally:
+        _on_sigterm(previous)
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
+    return Run(out, "complete" if summary.get("status") == "complete" else "interrupted")
+
+
+# ----------------------------------------------------------------------------- the steps
+def _target(scene, engine, seed, out, resume, ranks, launcher, overwrite, overrides):
+    """(scene, engine, out), checked before anything is written; scene is None with ``resume``."""
+    if engine is not None and engine not in ENGINES:
+        raise SceneError("--engine", f"{engine!r}; allowed {', '.join(ENGINES)}")
+    if isinstance(ranks, bool) or not isinstance(ranks, int) or ranks < 1:
+        raise SceneError("--np", f"{ranks!r}; allowed an integer >= 1")
+    if resume:
+        for given, option in ((out is None, "--out"), (scene is not None, "SCENE"), (overwrite, "--overwrite"),
+                              (bool(overrides), "--set"), (seed is not None, "seed")):
+            if given:
+                raise SceneError(option, "--resume takes the run directory alone: granlmp run --resume --out DIR "
+                                 "(its scene and engine are in DIR/manifest.json)" if option == "--out" else
+                                 "not with --resume: the run directory holds the scene and the engine")
+        out = Path(out)
+        if not out.is_dir():
+            raise PathError(f"{out}: {'is not a directory' if out.exists() else 'no such run directory'}")
+        return None, engine, out
+    if scene is None:
+        raise SceneError("SCENE", "give a scene file (see inputs/scenes/), or --resume --out DIR")
+    if not isinstance(scene, Scene):
+        scene = load_scene(scene, overrides)
+    elif overrides:
+        scene = scene.with_overrides(overrides)
+    if seed is not None:
+        scene = scene.with_overrides({"run.seed": seed})
+    engine = engine or "reference"
+    _check_ranks(engine, ranks, launcher)
+    out = Path(out) if out is not None else default_run_dir(scene, engine)
+    if out.exists() and not out.is_dir():
+        raise PathError(f"{out}: exists and is not a directory; --out names a run directory")
+    return scene, engine, out
+
+
+def _check_ranks(engine: str, ranks: int, launcher) -> None:
+    """``ranks`` and ``launcher`` against the engine and each other."""
+    if launcher is not None:
+        if engine != "lammps":
+            raise SceneError("--launcher", "applies to --engine lammps only (the reference engine is serial; "
+                             "run independent scenes in parallel instead: docs/cluster.md)")
+        if ranks > 1:
+            raise SceneError("--np", f"{ranks}, and --launcher {launcher!r}: the launcher sets the rank "
+                             "count (its -n); give one of the two")
+    if ranks > 1 and engine != "lammps":
+        raise SceneError("--np", f"{ranks} ranks: --np applies to --engine lammps only (the reference "
+                         "engine is serial; run independent scenes in parallel instead)")
+
+
+def _check_disk(scene: Scene, out: Path) -> None:
+    """Refuse a run whose time series and trajectory would not fit the free space of ``out``."""
+    rows = scene.total_time / scene.run.sample_interval
+    interval = scene.measure.trajectory_interval
+    frames = scene.total_time / interval + 1 if interval > 0 else 0.0
+    need = rows * DISK_BYTES_PER_ROW + frames * scene.system.n_particles * DISK_BYTES_PER_FRAME_DISK
+    free = shutil.disk_usage(out).free
+    if need > free:
+        raise RunDirRefused(f"{out}: the run writes ~{bytes_text(need)} (time series, trajectory: "
+                            f"measure.trajectory_interval = {interval:g}) and its file system has "
+                            f"{bytes_text(free)} free")
+
+
+def write_manifest(rd: RunDir, scene: Scene, engine: str, call: str | None = None) -> dict:
+    """manifest.json, which run the directory holds and how it was made (:mod:`granlmp.provenance`),
+    written when the run starts; the only place that writes it (:func:`finish_manifest` adds the end)."""
+    check_output_path(rd.manifest_file)
+    manifest = {"engine": engine, "scene_sha256": scene_digest(scene), "granlmp_version": __version__,
+                "created": now_text(), **provenance(call), "started": now_text(), "ended": None}
+    write_json(rd.manifest_file, manifest)
+    return manifest
+
+
+def finish_manifest(rd: RunDir, status: str, resumed: bool = False) -> None:
+    """The end of a run in its manifest: ``ended`` (time) and ``status``; each resume's end is listed."""
+    manifest = rd.read_manifest()
+    if manifest is None:
+        return
+    manifest.update(ended=now_text(), status=status)
+    if resumed:
+        manifest["resumes"] = [*manifest.get("resumes", []), now_text()]
+    write_json(rd.manifest_file, manifest)
+
+
+def _resume_target(rd: RunDir, engine: str | None):
+    """(scene, engine) of the run to continue in ``rd``, from its manifest; None when complete."""
+    manifest = rd.read_manifest()
+    if manifest is None:
+        raise RunDirRefused(f"{rd.path}: no manifest.json, so not a run started by granlmp run: nothing to "
+                            "resume (start it again: granlmp run SCENE --out DIR --overwrite)")
+    if manifest["engine"] not in ENGINES:
+        raise RunDirRefused(f"{rd.manifest_file}: engine {manifest['engine']!r} is none of {', '.join(ENGINES)}")
+    if engine is not None and engine != manifest["engine"]:
+        raise SceneError("--engine", f"{engine!r}, but {rd.path} holds a {manifest['engine']!r} run "
+                         "(manifest.json); give no --engine with --resume")
+    scene = rd.read_scene()
+    if scene_digest(scene) != manifest["scene_sha256"]:
+        raise RunDirRefused(f"{rd.scene_file}: changed since the run started (its sha256 is not the one of "
+                            "manifest.json); cannot resume")
+    return None if rd.summary_status() == "complete" else (scene, manifest["engine"])
+
+
+def _run_engine(scene, engine: str, out: Path, *, resume: bool, quiet: bool, ranks: int, launcher) -> dict:
+    """The engine's run into ``out``; returns its summary."""
+    if engine == "reference":
+        from granlmp import reference  # each engine is loaded only by the runs that use it
+
+        return reference.run_scene(scene, out, resume=resume, quiet=quiet)
+    from granlmp import lammps
+
+    return lammps.run_scene(scene, out, resume=resume, quiet=quiet, n_procs=ranks, launcher=launcher)
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _on_sigterm(handler):
+    """Install ``handler`` for SIGTERM and return the previous one (None off the main thread)."""
+    if handler is None:
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:
+        return None
+
+
+@contextlib.contextmanager
+def _heartbeat(lock):
+    """While the block runs, a thread refreshes ``lock``'s heartbeat every ``lock.heartbeat``
+    seconds (a lock of another host whose heartbeat stopped is stale), and, for a run whose
+    starter asked for it (``GRANLMP_STOP_WITH_PARENT`` = the starter's pid), stops the run as
+    SIGTERM does (interrupted, resumable) within a second of the starter's end."""
+    parent = os.environ.get(STOP_WITH_PARENT)
+    stop = threading.Event()
+
+    def beat():
+        last, watching = 0.0, parent is not None
+        while not stop.wait(1.0):
+            if watching and str(os.getppid()) != parent:
+                watching = False
+                os.kill(os.getpid(), signal.SIGTERM)
+                with contextlib.suppress(OSError):  # stderr was the starter's: maybe a broken pipe
+                    print(f"granlmp run: note: the process that started this run (pid {parent}) is gone; "
+                          "stopping (resume it with --resume)", file=sys.stderr)
+            last += 1.0
+            if last >= lock.heartbeat:
+                last = 0.0
+                with contextlib.suppress(OSError):  # a file system hiccup: the next beat may pass
+                    lock.beat()
+
+    thread = threading.Thread(target=beat, name="run.lock heartbeat", daemon=True)
+    thread.start()
+    try:
+        yield lock
+    finally:
+        stop.set()
+        thread.join()
+
