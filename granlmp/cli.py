@@ -3,7 +3,8 @@
 Exit status: 0 success (also a run that is already complete in its directory; for
 ``granlmp validate``: every quantity within its tolerance); 1 ``granlmp validate`` only:
 LAMMPS is outside the tolerance in some quantity; 4 ``granlmp validate`` only: none outside,
-some unresolved at this effort (more seeds or longer runs would decide); 2 bad
+some unresolved at this effort (more seeds or longer runs would decide); 5 ``granlmp
+validate`` only: not one state (an engine's seeds are not one population); 2 bad
 input (a scene key, a parameter, a path that cannot be used: one line, no traceback);
 3 a run that stopped (LAMMPS error, lost atoms, watchdog: the partial output is marked
 interrupted), was refused (its directory is locked by another run or holds another
@@ -32,9 +33,15 @@ def cmd_run(args) -> int:
         raise SceneError("--np", f"{args.np}, and --launcher {args.launcher!r}: the launcher sets the rank "
                          "count (its -n); give one of the two")
     overrides = dict(parse_override(s) for s in args.set)
+    if (args.engine or "reference") == "reference" and not args.resume and not args.quiet:
+        from granlmp.workflows import runner  # a cold numba cache: the first run compiles the kernel
+        if runner.kernel_cache_cold():
+            print(f"granlmp run: note: the exact engine's kernel is not in numba's cache: this run compiles it, "
+                  f"once per install (about {runner.KERNEL_COMPILE_S} s on a free core)", file=sys.stderr)
     result = runs.run(args.scene, engine=args.engine, out=args.out, overwrite=args.overwrite, resume=args.resume,
                       ranks=args.np or 1, launcher=args.launcher, quiet=args.quiet, overrides=overrides or None,
-                      call=shlex.join(["granlmp", *sys.argv[1:]]) if sys.argv[1:2] == ["run"] else None)
+                      call=shlex.join(["granlmp", *sys.argv[1:]]) if sys.argv[1:2] == ["run"] else None,
+                      figure=not args.no_figure)
     if result.outcome == "reused":
         print(f"complete: {result.path} (already complete; nothing to resume)" if args.resume else
               f"complete: {result.path} (already complete: this scene on {result.engine}; --overwrite runs it again)")
@@ -65,8 +72,9 @@ def cmd_fit(args) -> int:
 
 
 def cmd_analyse(args) -> int:
-    from granlmp.lammps import analyse
-    return analyse.main(args.dump, args.scene, args.out) or 0
+    result = runs.analyse(args.dump, scene=args.scene, out=args.out, call=shlex.join(["granlmp", *sys.argv[1:]]))
+    print(f"granlmp analyse: {result.path / 'profiles.csv'}")
+    return 0
 
 
 def _executor(args):
@@ -81,13 +89,13 @@ def cmd_validate(args) -> int:
     with _executor(args) as executor:
         found = validate(args.scene, tolerances=args.tolerance, seeds=args.seeds, seeds_reference=args.seeds_reference,
                          seeds_lammps=args.seeds_lammps, executor=executor, out=args.out, jobs=args.jobs,
-                         ranks=args.np, quiet=args.quiet, label=str(args.scene))
+                         ranks=args.np, quiet=args.quiet, label=str(args.scene), trust_edited=args.trust_edited)
     return found.exit_status
 
 
 def cmd_report(args) -> int:
     from granlmp.workflows import reproduce
-    print(f"granlmp report: {reproduce.report(args.rundirs, args.out)}")
+    print(f"granlmp report: {reproduce.report(args.rundirs, args.out, trust_edited=args.trust_edited)}")
     return 0
 
 
@@ -169,6 +177,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                    help="start the LAMMPS engine's ranks with this command instead, e.g. 'srun -n 64' or "
                         "'mpiexec -f hosts -n 8' (it sets the rank count: not with --np; docs/cluster.md)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--no-figure", action="store_true",
+                   help="draw no profiles.png (the run's profiles and time series; 1-3 s of matplotlib)")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("check", help="validate a scene and print it fully resolved")
@@ -189,8 +199,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_fit)
 
     p = sub.add_parser("analyse", help="profiles of a run directory from a LAMMPS dump alone")
-    p.add_argument("dump", help="LAMMPS text dump (id type x y z vx vy vz), or a run directory holding "
-                                "lammps.lammpstrj (a direct lmp run of its lammps_command.txt)")
+    p.add_argument("dump", help="trajectory dump of either engine (id type x y z vx vy vz [radius]), or a run "
+                                "directory holding trajectory.lammpstrj or lammps.lammpstrj (e.g. a direct lmp "
+                                "run of its lammps_command.txt)")
     p.add_argument("--scene", help="the scene the dump belongs to (default: the run directory's scene.toml)")
     p.add_argument("--out", required=True, help="directory for profiles.csv and friends")
     p.set_defaults(func=cmd_analyse)
@@ -201,8 +212,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                     "each quantity D = (LAMMPS - exact) / exact with its 90%% interval (errors from the "
                     "scatter between seeds) against a relative tolerance: within, outside or unresolved "
                     "(with the effort that would decide). Report in OUT/report.md. Exit status: 0 every "
-                    "quantity within; 1 any outside; 4 none outside, some unresolved; 2 bad input; 3 a run "
-                    "failed. Tolerances: docs/validation.md.")
+                    "quantity within; 1 any outside; 4 none outside, some unresolved; 5 not one state (a seed of "
+                    "an engine is an outlier, e.g. it clustered; the report gives the verdicts with and without "
+                    "it); 2 bad input; 3 a run failed. Tolerances: docs/validation.md.")
     p.add_argument("scene", nargs="?", default=str(DEFAULT_SCENE),
                    help=f"scene file (default {DEFAULT_SCENE.relative_to(SCENES_DIR.parent.parent)})")
     p.add_argument("--out", default="runs/validate", help="output directory (default runs/validate)")
@@ -214,6 +226,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
                         "over the scene's [validate] table and the defaults)")
     p.add_argument("--jobs", type=_count, default=2, help="parallel runs (default 2)")
     p.add_argument("--np", type=_count, default=1, help="MPI ranks of each LAMMPS run")
+    p.add_argument("--trust-edited", action="store_true",
+                   help="reuse complete runs without checking their outputs against their manifests' SHA-256 "
+                        "(the report says so)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_validate)
     if command in (None, "validate"):  # the run path stays free of the workflows
@@ -222,6 +237,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="report with figures from run directories")
     p.add_argument("rundirs", nargs="+")
     p.add_argument("--out", required=True)
+    p.add_argument("--trust-edited", action="store_true",
+                   help="report runs without checking their outputs against their manifests (the report says so)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("reproduce", help="run the paper's scenes and write the reproduction report")

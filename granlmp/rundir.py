@@ -23,7 +23,6 @@ import json
 import math
 import os
 import socket
-import stat
 import sys
 import time
 from fnmatch import fnmatch
@@ -34,7 +33,8 @@ import numpy as np
 from granlmp.errors import InputError, RunDirRefused, RunStopped  # noqa: F401 (re-exported)
 from granlmp import __version__
 from granlmp.checkpoint import scene_digest
-from granlmp.paths import file_kind, read_regular_text
+from granlmp.paths import (MAX_NESTING, _TEMPORARY, PathError, _atomic_write, check_output_path,  # noqa: F401
+                           file_sha256, nesting_depth, read_regular_text, write_text)
 from granlmp.scene import Scene, load_scene
 
 PROFILE_COLUMNS = ("x", "area_fraction", "density_ratio", "temperature", "temperature_x",
@@ -61,60 +61,9 @@ STOP_WITH_PARENT = "GRANLMP_STOP_WITH_PARENT"
 #: else in a directory is not ours, and ``granlmp run`` never writes beside it.
 OWN_FILES = ("scene.toml", "summary.json", "profiles.csv", "timeseries.csv", "velocity_hist.npz",
              "trajectory.lammpstrj", MANIFEST_NAME, LOCK_NAME, "checkpoint.*", "lammps.*",
-             "lammps_command.txt", "initial.data", ".stop", ".*.tmp")
-#: A CSV of the run directory larger than this is refused before it is read [bytes].
-MAX_CSV_BYTES = 1 << 30
-
-
-class PathError(InputError):
-    """An input or output path that cannot be used: a run file that is not what the
-    contract says (empty, binary, truncated, non-numeric), or an output that is not a
-    regular file.  ``str(err)`` is one line naming the path; the command line exits 2."""
-
-
-def check_output_path(path) -> Path:
-    """``path`` as an output file: absent, or a regular file (never a device, a directory,
-    a FIFO or a symbolic link, which a rename would replace); raise :class:`PathError`."""
-    path = Path(path)
-    try:
-        mode = os.lstat(path).st_mode
-    except FileNotFoundError:
-        mode = None
-    except OSError as err:
-        raise PathError(f"{path}: {err.strerror}") from None
-    if mode is not None and not stat.S_ISREG(mode):
-        raise PathError(f"{path}: is {file_kind(mode)}; an output is written only as a new or a regular file")
-    parent = path.parent
-    if parent.exists() and not parent.is_dir():
-        raise PathError(f"{path}: {parent} is not a directory")
-    return path
-
-
-def _atomic_write(path: Path, data: bytes | str) -> None:
-    """Write ``data`` to a temporary file beside ``path`` and rename it into place.
-
-    The temporary file is named for this process (two writers never share one) and
-    removed when the write fails (a full disk leaves no 0-byte ``.NAME.tmp``)."""
-    path = check_output_path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    raw = data if isinstance(data, bytes) else data.encode()
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o666)
-        with open(fd, "wb") as fh:
-            fh.write(raw)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException as err:
-        tmp.unlink(missing_ok=True)
-        if isinstance(err, OSError) and err.filename in (None, str(tmp)):
-            err.filename = str(path)  # name what was being written, not its temporary
-        raise
-
-
-def write_text(path, text: str) -> None:
-    """A text file written atomically (see :func:`_atomic_write`)."""
-    _atomic_write(Path(path), text)
+             "lammps_command.txt", "initial.data", ".stop", ".*.tmp", "profiles.png")
+#: A CSV, or a JSON file, of the run directory larger than this is refused before it is read [bytes].
+MAX_CSV_BYTES, MAX_JSON_BYTES = 1 << 30, 64 << 20
 
 
 def _clean(value):
@@ -237,18 +186,47 @@ class RunDir:
                 if not e.is_file(follow_symlinks=False) or not any(fnmatch(e.name, p) for p in OWN_FILES)]
 
     def clear(self) -> list[str]:
-        """Remove granlmp's files (never the lock, never anything else); returns their names."""
-        if self.foreign():
-            raise RunDirRefused(f"{self.path}: holds files granlmp did not write; not cleared")
-        names = [e.name for e in self.entries()]
-        for name in names:
-            (self.path / name).unlink(missing_ok=True)
-        return names
-
-    def remove_temporaries(self) -> None:
-        """Remove ``.NAME.tmp`` files a failed write left (a full disk, a kill)."""
+        """Remove what the run here wrote: the files its manifest lists (``files``) with the same
+        SHA-256 (for a run killed before its end, which listed none: the files of granlmp's names
+        written since it started), the temporaries of its processes (``.NAME.PID.tmp``, ``pids``)
+        and the manifest; returns their names.  Anything else (a file the manifest does not list, or one edited since)
+        is kept and refused in one line (:class:`RunDirRefused`) before anything is removed."""
+        manifest = self.read_manifest() or {}
+        listed, pids = manifest.get("files") or {}, {str(p) for p in manifest.get("pids") or []}
+        # a run killed before its end listed no files: what it wrote carries granlmp's names and
+        # was written after it started (a file of the user's from before is kept)
+        since = manifest.get("started_epoch") if "files" not in manifest else None
+        since = since if isinstance(since, (int, float)) and not isinstance(since, bool) else None
+        remove, kept = [], []
         for e in self.entries():
-            if fnmatch(e.name, ".*.tmp"):
+            temporary = _TEMPORARY.fullmatch(e.name)
+            if not e.is_file(follow_symlinks=False):
+                kept.append(e.name + "/" * e.is_dir(follow_symlinks=False))
+            elif e.name in listed and file_sha256(e.path) != listed[e.name]:
+                raise RunDirRefused(f"{e.path}: edited since the run wrote it (its sha256 is not the one of "
+                                    "manifest.json); nothing removed: move it away, or empty the directory yourself")
+            elif e.name in listed or (temporary and temporary.group(1) in pids) or (manifest and e.name == MANIFEST_NAME):
+                remove.append(e.name)
+            elif since is not None and any(fnmatch(e.name, p) for p in OWN_FILES) and \
+                    e.stat(follow_symlinks=False).st_mtime >= since:
+                remove.append(e.name)  # an unfinished run's own output: granlmp's name, written since it started
+            else:
+                kept.append(e.name)
+        if kept:
+            shown = ", ".join(kept[:3]) + (f" and {len(kept) - 3} more" if len(kept) > 3 else "")
+            raise RunDirRefused(f"{self.path}: holds {shown}, which its manifest.json does not list as written by "
+                                "the run (a run killed before its end lists none); nothing removed: resume it, or "
+                                "empty the directory yourself")
+        for name in sorted(remove, key=lambda n: n == MANIFEST_NAME):  # the manifest last
+            (self.path / name).unlink(missing_ok=True)
+        return remove
+
+    def remove_temporaries(self, pid: int | None = None) -> None:
+        """Remove the ``.NAME.PID.tmp`` files that a failed write of process ``pid`` (default this
+        one) left (a full disk, an error); never another's."""
+        for e in self.entries():
+            temporary = _TEMPORARY.fullmatch(e.name)
+            if temporary and temporary.group(1) == str(os.getpid() if pid is None else pid):
                 Path(e.path).unlink(missing_ok=True)
 
     def claim(self, scene: Scene, engine: str, overwrite: bool = False) -> str:
@@ -330,7 +308,10 @@ def read_csv_columns(path) -> dict[str, np.ndarray]:
     cell that is not a number.  A header alone gives empty columns.
     """
     path = Path(path)
-    text = _read_text(path, MAX_CSV_BYTES)
+    return _parse_csv(path, _read_text(path, MAX_CSV_BYTES))
+
+
+def _parse_csv(path: Path, text: str) -> dict[str, np.ndarray]:
     if not text:
         raise PathError(f"{path}: empty; expected a CSV header and numeric rows")
     if "\x00" in text:
@@ -364,7 +345,10 @@ def _read_text(path: Path, limit: int) -> str:
 
 
 def _read_json_object(path: Path) -> dict:
-    text = _read_text(path, MAX_CSV_BYTES)
+    text = _read_text(path, MAX_JSON_BYTES)
+    depth = nesting_depth(text, "json")
+    if depth > MAX_NESTING:
+        raise PathError(f"{path}: nested {depth} deep; allowed <= {MAX_NESTING} (not a file granlmp wrote)")
     try:
         data = json.loads(text)
     except json.JSONDecodeError as err:
@@ -538,25 +522,23 @@ class RunLock:
 
 
 class TimeseriesWriter:
-    """Appends rows to ``timeseries.csv`` as the run goes, flushed per row.
+    """Appends rows to ``timeseries.csv`` as the run goes, flushed per row, never through a link.
 
-    On resume, rows later than the checkpoint's time are dropped first, so a
-    resumed run writes each time once.
+    On resume (``resume_after``: the time of the checkpoint's last stop) the rows up to that
+    time are kept (a last row cut short is dropped), written to a temporary file renamed into
+    place, then appended to: a failed resume loses no row.  The kept rows must be the contract's
+    (else :class:`PathError`) and, given ``expected_times``, have exactly those times (else
+    :class:`RunDirRefused`): never a series with a gap.
     """
 
-    def __init__(self, path, resume_after: float | None = None):
-        self.path = Path(path)
-        if resume_after is not None and self.path.exists():
-            kept = []
-            with open(self.path, newline="") as fh:
-                for i, row in enumerate(csv.reader(fh)):
-                    if i == 0 or float(row[0]) <= resume_after + 1e-12:
-                        kept.append(row)
-            with open(self.path, "w", newline="") as fh:
-                csv.writer(fh, lineterminator="\n").writerows(kept)
-            self._fh = open(self.path, "a", newline="")
+    def __init__(self, path, resume_after: float | None = None, expected_times=None):
+        self.path = check_output_path(path)
+        expected = None if expected_times is None else [float(t) for t in expected_times]
+        if resume_after is not None and (os.path.lexists(self.path) or expected):
+            _atomic_write(self.path, _kept_rows(self.path, resume_after, expected))
+            self._fh = _open_new(self.path, append=True)
         else:
-            self._fh = open(self.path, "w", newline="")
+            self._fh = _open_new(self.path, append=False)
             self._fh.write(",".join(TIMESERIES_COLUMNS) + "\n")
         self._writer = csv.writer(self._fh, lineterminator="\n")
 
@@ -574,3 +556,28 @@ class TimeseriesWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _open_new(path: Path, append: bool):
+    """``path`` opened to write (appending, or emptied), never through a symbolic link (O_NOFOLLOW)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_CLOEXEC | os.O_NOFOLLOW | (os.O_APPEND if append else os.O_TRUNC)
+    return open(os.open(check_output_path(path), flags, 0o666), "a", newline="")
+
+
+def _kept_rows(path: Path, resume_after: float, expected: list | None) -> str:
+    """timeseries.csv's header and rows up to ``resume_after`` (see :class:`TimeseriesWriter`)."""
+    text = _read_text(path, MAX_CSV_BYTES) if os.path.lexists(path) else ""
+    text = text[:text.rfind("\n") + 1]  # a last row cut short (an append that failed): dropped
+    columns = _parse_csv(path, text)
+    if tuple(columns) != TIMESERIES_COLUMNS:
+        raise PathError(f"{path}: line 1 is not the header {','.join(TIMESERIES_COLUMNS)}")
+    t = columns["time"]
+    k = int(np.sum(t <= resume_after + 1e-12))
+    if not (np.all(t[:k] <= resume_after + 1e-12) and np.all(np.diff(t[:k]) > 0)):
+        raise PathError(f"{path}: times out of order before t = {resume_after!r}; allowed increasing")
+    if expected is not None and t[:k].tolist() != expected:
+        gap = next((i for i, (a, b) in enumerate(zip(t[:k].tolist(), expected)) if a != b), min(k, len(expected)))
+        raise RunDirRefused(f"{path}: {k} rows up to t = {resume_after!r} (the checkpoint's last stop), expected "
+                            f"{len(expected)}, the first missing or extra at row {gap + 1} (cut by a failed "
+                            "write?); cannot resume (start again with --overwrite)")
+    return "".join(text.splitlines(keepends=True)[:k + 1])

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import contextlib
 import os
+from fnmatch import fnmatch
 import shlex
 import shutil
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,8 +25,8 @@ from granlmp import __version__
 from granlmp.checkpoint import scene_digest
 from granlmp.errors import RunDirRefused
 from granlmp.provenance import provenance
-from granlmp.rundir import (HEARTBEAT_SECONDS, STOP_WITH_PARENT, PathError, RunDir, now_text, check_output_path,
-                            read_csv_columns, write_json)
+from granlmp.rundir import (HEARTBEAT_SECONDS, MANIFEST_NAME, OWN_FILES, STOP_WITH_PARENT, PathError,
+                            RunDir, check_output_path, file_sha256, now_text, read_csv_columns, write_json)
 from granlmp.scene import Scene, SceneError, bytes_text, load_scene
 
 ENGINES = ("reference", "lammps")
@@ -93,14 +95,48 @@ def _frame(columns: dict):
     return pandas.DataFrame(columns)
 
 
-def open_run(path) -> Run:
-    """The run in ``path``; :class:`~granlmp.rundir.PathError` (one line) when it holds none."""
+def open_run(path, verify: bool = False) -> Run:
+    """The run in ``path``; :class:`~granlmp.rundir.PathError` (one line) when it holds none.
+
+    With ``verify``, the run must be complete and its outputs the ones it wrote
+    (:func:`verify_run`): :class:`~granlmp.errors.RunDirRefused` (one line) otherwise."""
     path = Path(path)
     if not path.is_dir():
         raise PathError(f"{path}: {'is not a directory' if path.exists() else 'no such run directory'}")
     opened = Run(path)
     opened.manifest  # noqa: B018 (checked now, not at first use)
+    if verify:
+        verify_run(RunDir(path))
     return opened
+
+
+#: what a verified run must hold among the files its manifest lists (an analysed dump has no time series)
+VERIFIED_FILES = ("scene.toml", "summary.json", "profiles.csv")
+
+
+def verify_run(rd: RunDir) -> dict:
+    """Check a complete run's outputs against its manifest: complete (manifest and summary), every
+    file the manifest lists (``files``) present, a regular file, with its SHA-256.  Returns the
+    manifest; raises :class:`~granlmp.errors.RunDirRefused`, one line naming the file, otherwise."""
+    manifest = rd.read_manifest()
+    if manifest is None:
+        raise RunDirRefused(f"{rd.path}: no manifest.json; not a run of granlmp run, nothing to verify")
+    files = manifest.get("files")
+    if manifest.get("status") != "complete" or not isinstance(files, dict):
+        raise RunDirRefused(f"{rd.manifest_file}: status {manifest.get('status')!r} with "
+                            f"{'no' if not isinstance(files, dict) else 'a'} file list; a verified run is complete "
+                            "and lists its files (a run killed before its end, or of an older granlmp: run it again)")
+    for name in sorted(set(files) | set(VERIFIED_FILES)):
+        path = rd.path / name
+        if name not in files or not path.is_file() or path.is_symlink():
+            raise RunDirRefused(f"{path}: {'not listed in' if name not in files else 'missing, or not a regular file, though listed in'} "
+                                "manifest.json; the run is not whole")
+        if file_sha256(path) != files[name]:
+            raise RunDirRefused(f"{path}: edited since the run wrote it (its sha256 is not the one manifest.json "
+                                "lists); run it again, or restore the file")
+    if rd.summary_status() != "complete":
+        raise RunDirRefused(f"{rd.summary_file}: status {rd.summary_status()!r}; a verified run is complete")
+    return manifest
 
 
 def default_run_dir(scene: Scene, engine: str) -> Path:
@@ -110,7 +146,7 @@ def default_run_dir(scene: Scene, engine: str) -> Path:
 
 def run(scene=None, *, engine: str | None = None, seed: int | None = None, out=None, overwrite: bool = False,
         resume: bool = False, ranks: int = 1, launcher: str | None = None, quiet: bool = True,
-        overrides: dict | None = None, call: str | None = None) -> Run:
+        overrides: dict | None = None, call: str | None = None, figure: bool = False) -> Run:
     """Run ``scene`` on ``engine`` into the run directory ``out``, and return it as a :class:`Run`.
 
     Parameters
@@ -134,6 +170,9 @@ def run(scene=None, *, engine: str | None = None, seed: int | None = None, out=N
         No progress lines on stderr.
     overrides : dict, optional
         Scene keys to override, e.g. ``{"system.restitution": 0.95}``.
+    figure : bool
+        Also draw ``profiles.png`` (the profiles and the time series; 1-3 s of matplotlib), as
+        ``granlmp run`` does unless ``--no-figure``.
     call : str, optional
         How the run was asked for, as the manifest records it (default: this process's command line).
 
@@ -177,7 +216,12 @@ def run(scene=None, *, engine: str | None = None, seed: int | None = None, out=N
                 rd.remove_temporaries()
                 if not resume and [e.name for e in rd.entries()] == [rd.manifest_file.name]:
                     rd.manifest_file.unlink()
+                elif rd.manifest_file.exists():
+                    with contextlib.suppress(Exception):  # the list of what it wrote, for --overwrite
+                        finish_manifest(rd, None, resumed=resume)
                 raise
+            if figure:
+                write_run_figure(out)
             finish_manifest(rd, "complete" if summary.get("status") == "complete" else "interrupted", resumed=resume)
     finally:
         _on_sigterm(previous)
@@ -252,20 +296,32 @@ def write_manifest(rd: RunDir, scene: Scene, engine: str, call: str | None = Non
     written when the run starts; the only place that writes it (:func:`finish_manifest` adds the end)."""
     check_output_path(rd.manifest_file)
     manifest = {"engine": engine, "scene_sha256": scene_digest(scene), "granlmp_version": __version__,
-                "created": now_text(), **provenance(call), "started": now_text(), "ended": None}
+                "created": now_text(), **provenance(call), "started": now_text(), "started_epoch": time.time(),
+                "ended": None, "pids": [os.getpid()]}
     write_json(rd.manifest_file, manifest)
     return manifest
 
 
-def finish_manifest(rd: RunDir, status: str, resumed: bool = False) -> None:
-    """The end of a run in its manifest: ``ended`` (time) and ``status``; each resume's end is listed."""
+def finish_manifest(rd: RunDir, status: str | None, resumed: bool = False) -> None:
+    """The end of a run in its manifest: ``ended`` (time) and ``status`` (None: a run stopped by an
+    error, which keeps its status), each resume's end, the pids of the processes that wrote it
+    (``pids``: their ``.NAME.PID.tmp``) and ``files``: name -> SHA-256 of every file the run wrote
+    (a regular file of granlmp's names), which ``--overwrite`` removes and :func:`verify_run` checks."""
     manifest = rd.read_manifest()
     if manifest is None:
         return
-    manifest.update(ended=now_text(), status=status)
-    if resumed:
-        manifest["resumes"] = [*manifest.get("resumes", []), now_text()]
-    write_json(rd.manifest_file, manifest)
+    before = dict(manifest)
+    if status is not None:
+        manifest.update(ended=now_text(), status=status)
+    if status is not None:  # (a run stopped by an error removed its temporaries itself)
+        manifest["pids"] = sorted({*manifest.get("pids", []), os.getpid()})
+        if resumed:
+            manifest["resumes"] = [*manifest.get("resumes", []), now_text()]
+    manifest["files"] = {e.name: file_sha256(e.path) for e in rd.entries()
+                         if e.is_file(follow_symlinks=False) and e.name != MANIFEST_NAME
+                         and not fnmatch(e.name, ".*.tmp") and any(fnmatch(e.name, p) for p in OWN_FILES)}
+    if status is not None or manifest != before:  # a run refused before it wrote anything leaves it as it was
+        write_json(rd.manifest_file, manifest)
 
 
 def _resume_target(rd: RunDir, engine: str | None):
@@ -279,6 +335,10 @@ def _resume_target(rd: RunDir, engine: str | None):
     if engine is not None and engine != manifest["engine"]:
         raise SceneError("--engine", f"{engine!r}, but {rd.path} holds a {manifest['engine']!r} run "
                          "(manifest.json); give no --engine with --resume")
+    links = [e.name for e in rd.entries() if e.is_symlink()]
+    if links:
+        raise RunDirRefused(f"{rd.path / links[0]}: is a symbolic link; a run writes its files only as regular "
+                            "files of its own directory, never through a link: cannot resume")
     scene = rd.read_scene()
     if scene_digest(scene) != manifest["scene_sha256"]:
         raise RunDirRefused(f"{rd.scene_file}: changed since the run started (its sha256 is not the one of "
@@ -343,3 +403,49 @@ def _heartbeat(lock):
         stop.set()
         thread.join()
 
+
+
+#: The figure of one run, in its run directory (:func:`write_run_figure`)
+RUN_FIGURE = "profiles.png"
+
+
+def write_run_figure(run_dir) -> Path | None:
+    """``RUN_DIR/profiles.png``: the run's profiles and time series (:func:`granlmp.analysis.plots.run_figure`),
+    from its profiles.csv, timeseries.csv and scene.toml; returns the path, or None for a run
+    stopped before its first sample (no profiles.csv, or no row of timeseries.csv yet)."""
+    from granlmp.analysis.plots import run_figure, save_figure  # only a run that draws pays for matplotlib
+
+    rd = RunDir(run_dir)
+    if not rd.profiles_file.is_file() or not rd.timeseries_file.is_file():
+        return None
+    scene = rd.read_scene()
+    ts = read_csv_columns(rd.timeseries_file)
+    if not len(ts["time"]):
+        return None
+    end = min(scene.total_time, max(float(t) for t in ts["time"] if t == t))
+    fig = run_figure(read_csv_columns(rd.profiles_file), ts, equilibration_time=scene.run.equilibration_time,
+                     end_time=end, title=f"{scene.name}: N = {scene.system.n_particles}, {scene.system.length:g} x "
+                                         f"{scene.system.width:g} d, r = {scene.system.restitution:g}")
+    return save_figure(fig, rd.path / RUN_FIGURE)
+
+
+def analyse(source, *, scene=None, out, call: str | None = None) -> Run:
+    """``granlmp analyse``: a trajectory dump of either engine (or a run directory holding one)
+    analysed into the run directory ``out``, under its lock, with its manifest (engine
+    ``<engine>-analysed``), so that ``granlmp report`` and ``granlmp fit`` take it as a run."""
+    from granlmp.lammps import analyse as dump_analysis  # loaded only by the calls that analyse
+
+    src = dump_analysis.dump_and_scene(source, scene)
+    out = dump_analysis.check_out(out, src)
+    resolved = load_scene(src.scene_file)
+    created = not out.exists()
+    rd = RunDir(out).create()
+    try:
+        with rd.lock():
+            dump_analysis.analyse_dump(src.dump, src.scene_file, out, run_dir=src.run_dir)
+            write_manifest(rd, resolved, rd.read_summary()["engine"], call)
+            finish_manifest(rd, "complete")
+    finally:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # a refused dump leaves nothing behind
+    return Run(out, "complete")

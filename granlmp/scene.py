@@ -27,7 +27,7 @@ from typing import Any
 
 from granlmp.errors import InputError
 from granlmp.lattice import lattice_capacity
-from granlmp.paths import read_regular_text, scene_path
+from granlmp.paths import MAX_NESTING, nesting_depth, read_regular_text, scene_path
 
 #: Close-packing density of disks of diameter 1, rho_c = 2 / (sqrt(3) d^2).
 RHO_CLOSE = 2.0 / math.sqrt(3.0)
@@ -103,7 +103,7 @@ class SystemConfig:
     length: float = _spec(lo=0.0, lo_open=True, doc="L, extent in x [d]; heated wall at x = 0")
     width: float = _spec(lo=0.0, lo_open=True, doc="W, extent in y [d]")
     restitution: float = _spec(lo=0.0, hi=1.0, doc="r, normal coefficient of restitution")
-    initial_temperature: float = _spec(1.0, lo=0.0, doc="variance of each Gaussian velocity component at t = 0 [energy]")
+    initial_temperature: float = _spec(1.0, lo=0.0, lo_open=True, doc="variance of each Gaussian velocity component at t = 0 [energy]; > 0: disks at rest never reach the heated wall, whatever the wall")
     placement: str = _spec("auto", choices=PLACEMENTS,
                            doc="initial positions: random insertion, hexagonal lattice with random vacancies, or auto (random below area fraction 0.3)")
 
@@ -509,9 +509,11 @@ def scene_from_toml(text: str, source: str | None = None) -> Scene:
 
 
 def _parse_toml(text: str, source: str | None) -> dict:
+    if (depth := nesting_depth(text, "toml")) > MAX_NESTING:
+        raise SceneError("(toml)", f"arrays or inline tables nested {depth} deep; allowed <= {MAX_NESTING}", source)
     try:
         return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
+    except (tomllib.TOMLDecodeError, RecursionError) as err:  # (a nesting the count above missed)
         raise SceneError("(toml)", f"not valid TOML: {err}", source) from None
 
 
@@ -591,8 +593,8 @@ def _toml_value(value) -> str:
         if math.isinf(value):
             return "inf" if value > 0 else "-inf"
         return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)
+    if isinstance(value, str):  # a TOML basic string: any Unicode as itself, controls and DEL escaped
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")

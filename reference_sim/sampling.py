@@ -33,15 +33,17 @@ import numpy as np
 
 from reference_sim import core
 from reference_sim.core import jit
-from reference_sim.snapshot import read_state, state_array
+from reference_sim.snapshot import SnapshotError, read_state, state_array
 
 # ----- indices ----------------------------------------------------------------------------
 # float parameters ``sp``
 S_LENGTH, S_WIDTH, S_BIN_SCALE, S_T0, S_BLOCK_TIME, S_MARGIN, S_HALF_SLAB = range(7)
 N_SP = 7
 # int parameters and counters ``si``
-J_N, J_BINS, J_BLOCKS, J_SLABS, J_VBINS, J_STOP, J_TS, J_ROWS, J_MAX_STOPS = range(9)
-N_SI = 9
+# (J_EVENT_LIMIT: the event count at which the loop returns, kept across the calls that
+# refill the random numbers, so a call's budget of events does not restart at a refill)
+J_N, J_BINS, J_BLOCKS, J_SLABS, J_VBINS, J_STOP, J_TS, J_ROWS, J_MAX_STOPS, J_EVENT_LIMIT = range(10)
+N_SI = 10
 #: columns of a time-series row (:data:`granlmp.rundir.TIMESERIES_COLUMNS`)
 TS_COLUMNS = 6
 #: columns of a series row: time, disks in the bulk, their sum of v^2, momenta of
@@ -222,9 +224,9 @@ def run_stops(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, c
               key, tree, cx, cy, head, nxt, prv, fl_t0, fl_x0, fl_y0, buf_x, buf_len, buf_t,
               stress, urand, acc, cnt, prm, iprm,
               times, flags, sp, si, inv, centres, v_edges, s_prof, s_hist, s_mom, b_prof, b_hist,
-              b_mom, b_bulk, b_stress, b_flights, ts_rows, rows, w_mom, max_events):
-    """Advance from stop ``si[J_STOP]`` on, doing each stop's compiled actions, for at most
-    ``max_events`` events (and ``si[J_MAX_STOPS]`` stops, if > 0).
+              b_mom, b_bulk, b_stress, b_flights, ts_rows, rows, w_mom):
+    """Advance from stop ``si[J_STOP]`` on, doing each stop's compiled actions, until the event
+    count reaches ``si[J_EVENT_LIMIT]`` (and for ``si[J_MAX_STOPS]`` stops, if > 0).
 
     Returns ALL_DONE (every stop done), PYTHON_STOP (the kernel is at stop ``si[J_STOP]``,
     whose flags need the interpreter; nothing of it is done yet), BUFFER_FULL, STOP_BUDGET,
@@ -232,7 +234,7 @@ def run_stops(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, c
     return.
     """
     n_stops = len(times)
-    events0 = cnt[core.C_EVENTS]
+    limit = si[J_EVENT_LIMIT]
     stops_done = 0
     cap = len(rows)
     while si[J_STOP] < n_stops:
@@ -242,7 +244,7 @@ def run_stops(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, c
             code = core.advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount,
                                 cross_t, cross_dir, key, tree, cx, cy, head, nxt, prv, fl_t0, fl_x0,
                                 fl_y0, buf_x, buf_len, buf_t, stress, urand, acc, cnt, prm, iprm,
-                                t_stop, max_events - (cnt[core.C_EVENTS] - events0))
+                                t_stop, limit - cnt[core.C_EVENTS])
             bin_flights(buf_x, buf_len, buf_t, cnt, sp, si, b_flights)
             if code != core.FLUSH_FLIGHTS:
                 break
@@ -259,7 +261,7 @@ def run_stops(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, c
         stops_done += 1
         if si[J_MAX_STOPS] > 0 and stops_done >= si[J_MAX_STOPS]:
             return STOP_BUDGET
-        if cnt[core.C_EVENTS] - events0 >= max_events:
+        if cnt[core.C_EVENTS] >= limit:
             return core.MAX_EVENTS
     return ALL_DONE
 
@@ -333,9 +335,12 @@ class StopLoop:
         self.arrays["si"][J_STOP] = value
 
     def run(self, max_events: int, max_stops: int = 0) -> int:
-        """Advance through the stops for at most ``max_events`` events (and ``max_stops`` stops, if > 0)."""
-        self.arrays["si"][J_MAX_STOPS] = max_stops
-        return self.sim.call(run_stops, *self._args, int(max_events))
+        """Advance through the stops for at most ``max_events`` events (and ``max_stops`` stops, if > 0),
+        however many times the random numbers are refilled on the way."""
+        si = self.arrays["si"]
+        si[J_MAX_STOPS] = max_stops
+        si[J_EVENT_LIMIT] = int(self.sim.kernel_arrays()["cnt"][core.C_EVENTS]) + int(max_events)
+        return self.sim.call(run_stops, *self._args)
 
     def warm_up(self) -> None:
         """Compile (or load from the cache) the loop and the stop actions, doing no event."""
@@ -413,5 +418,14 @@ class StopLoop:
         SnapshotError (:mod:`reference_sim.snapshot`) if they do not fit."""
         kind = "StopLoop"
         read_state(state, kind, self.STATE_VERSION, dict.fromkeys((*BLOCK_SUMS, "w_mom"), np.ndarray))
-        for k in (*BLOCK_SUMS, "w_mom"):
-            self.arrays[k][...] = state_array(state, kind, k, float, self.arrays[k].shape)
+        restored = {k: state_array(state, kind, k, float, self.arrays[k].shape) for k in (*BLOCK_SUMS, "w_mom")}
+        for k, value in restored.items():
+            if not np.isfinite(value).all():
+                bad = int(np.flatnonzero(~np.isfinite(value.ravel()))[0])
+                raise SnapshotError(f"{kind} state: key {k!r} holds {float(value.flat[bad])!r} at flat [{bad}]; "
+                                    "allowed finite sums")
+            if k in ("b_bulk", "b_flights") and (value < 0).any():  # counts, v^2 and flight lengths
+                raise SnapshotError(f"{kind} state: key {k!r} holds a negative sum of counts or squares; "
+                                    "allowed >= 0")
+        for k, value in restored.items():
+            self.arrays[k][...] = value

@@ -19,7 +19,7 @@ import numpy as np
 
 from reference_sim import core
 from reference_sim.params import EngineParams
-from reference_sim.snapshot import SnapshotError, read_state, state_array
+from reference_sim.snapshot import SnapshotError, check_state, read_state, state_array
 
 #: Approach-velocity tolerance, in units of sqrt(T_w): a pair is predicted to
 #: collide only if dr . dv < -APPROACH_TOLERANCE sqrt(T_w).  Round-off in b is of
@@ -34,7 +34,7 @@ FLIGHT_BUFFER = 1 << 16
 
 JIT_ENABLED = not numba.config.DISABLE_JIT
 #: Version of :meth:`Simulation.snapshot`'s layout.
-SNAPSHOT_VERSION = 1
+SNAPSHOT_VERSION = 2  # 1 held the tournament tree
 
 _FLOAT_STATE = ("rx", "ry", "vx", "vy", "tloc", "last_coll", "coll_t", "cross_t", "key",
                 "fl_t0", "fl_x0", "fl_y0")
@@ -44,8 +44,16 @@ _KERNEL_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "last_coll", "coll_t",
                  "pcount", "cross_t", "cross_dir", "key", "tree", "cx", "cy", "head", "nxt",
                  "prv", "fl_t0", "fl_x0", "fl_y0", "buf_x", "buf_len", "buf_t", "stress", "urand", "acc",
                  "cnt", "prm", "iprm")
+#: derived from the rest and rebuilt on restore: the tournament tree of the event calendar
+#: (leaf i's key is min(coll_t[i], cross_t[i]); every update replays the matches a full
+#: build plays, so a rebuilt tree is the stored one bit for bit)
+_REBUILT = ("key", "tree")
 #: the arrays of a snapshot, in order (flights are flushed before a checkpoint)
-_SNAPSHOT_ORDER = tuple(k for k in _KERNEL_ORDER if k not in _FLIGHT_BUFFERS)
+_SNAPSHOT_ORDER = tuple(k for k in _KERNEL_ORDER if k not in _FLIGHT_BUFFERS + _REBUILT)
+#: Tolerance [length] of a restored state's geometry: a centre this far outside the box or
+#: its cell, or two disks overlapping by this much, is refused.  A run's own round-off
+#: overlaps are below 1e-9 (APPROACH_TOLERANCE per unit time at most); 1e-6 keeps clear of them.
+RESTORE_TOLERANCE = 1.0e-6
 
 _INIT_ORDER = ("rx", "ry", "vx", "vy", "tloc", "count", "coll_t", "partner", "pcount", "cross_t",
                "cross_dir", "key", "tree", "cx", "cy", "head", "nxt", "prv", "prm", "iprm")
@@ -127,13 +135,9 @@ class Simulation:
         self.params = params
         self.n = n
         self.rng = rng if rng is not None else params.new_rng()
-        target = cell_width(n / (s.length * s.width))
-        nx, cell_x = cell_grid(s.length, target)
-        ny, cell_y = cell_grid(s.width, target)
-        self.grid = (nx, ny)
-        m = 1
-        while m < n:
-            m *= 2
+        self.grid, (cell_x, cell_y), prm, iprm = _parameters(s, debug_overlaps)
+        nx, ny = self.grid
+        m = int(iprm[core.I_TREE])
         # Disks are stored in the order of their starting cells (row-major), so that
         # neighbours in space are neighbours in memory: at N = 1e5 a random order leaves
         # every pair search to miss the cache.  ``order[k]`` is the disk stored at k.
@@ -160,23 +164,6 @@ class Simulation:
         # collisional momentum transfer per profile bin since the last take_stress()
         st["stress"] = np.zeros(s.bins)
         st["urand"] = self._draw(RANDOM_BLOCK)
-        prm = np.zeros(core.N_PRM)
-        prm[core.P_LENGTH], prm[core.P_WIDTH] = s.length, s.width
-        prm[core.P_CELL_X], prm[core.P_CELL_Y] = cell_x, cell_y
-        prm[core.P_RESTITUTION] = s.restitution
-        prm[core.P_TC] = s.tc
-        prm[core.P_TOL] = APPROACH_TOLERANCE * math.sqrt(s.wall_temperature)
-        prm[core.P_TWALL] = s.wall_temperature
-        prm[core.P_ACCOMMODATION] = s.accommodation
-        prm[core.P_FLIGHTS_FROM] = s.flights_from
-        prm[core.P_WD_WINDOW] = s.watchdog_window
-        prm[core.P_STRESS_BIN] = s.length / s.bins
-        iprm = np.zeros(core.N_IPRM, dtype=np.int64)
-        iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY] = n, m, nx, ny
-        iprm[core.I_WALL_KIND] = s.wall_kind_index
-        iprm[core.I_FLIGHTS] = int(s.flights)
-        iprm[core.I_WD_EVENTS] = s.watchdog_events
-        iprm[core.I_DEBUG] = int(debug_overlaps)
         acc = np.zeros(core.N_ACC)
         acc[core.A_TIME] = time
         acc[core.A_WD_T0] = time
@@ -202,8 +189,17 @@ class Simulation:
 
     # ----- kernel -------------------------------------------------------------
     def advance(self, t_stop: float, max_events: int) -> int:
-        """Run the kernel; refill randoms itself; return DONE, MAX_EVENTS, WATCHDOG or FLUSH_FLIGHTS."""
-        return self.call(core.advance, float(t_stop), int(max_events))
+        """Run the kernel for at most ``max_events`` events, however many refills of the random numbers
+        that takes; return DONE, MAX_EVENTS, WATCHDOG or FLUSH_FLIGHTS."""
+        st = self._state
+        limit = int(st["cnt"][core.C_EVENTS]) + int(max_events)
+        while True:
+            with np.errstate(all="ignore"):
+                code = core.advance(*[st[k] for k in _KERNEL_ORDER], float(t_stop),
+                                    limit - int(st["cnt"][core.C_EVENTS]))
+            if code != core.NEED_RANDOM:
+                return code
+            self._refill()
 
     def call(self, kernel, *extra) -> int:
         """``kernel(*arrays, *extra)``: a compiled function of the kernel's arrays (in the order of
@@ -329,41 +325,103 @@ class Simulation:
 
     @classmethod
     def restore(cls, params: EngineParams, snap: dict) -> "Simulation":
-        """The simulation of :meth:`snapshot`; SnapshotError (a ValueError, one line naming the
-        key) for a snapshot of another version or of another run's sizes."""
+        """The simulation of :meth:`snapshot`, rebuilt and checked before any kernel sees it.
+
+        The physics is the scene's: ``prm``/``iprm`` and the grid are computed from
+        ``params`` and a snapshot whose stored ones differ is refused.  The tournament tree is
+        rebuilt; every index array is checked against its bounds (the kernels index without
+        checks), the cell lists walked (each disk once, in its own cell), the state checked
+        (finite, centres inside the box and their cells, no overlap, pending events not before
+        the time: :data:`RESTORE_TOLERANCE`).  SnapshotError (a ValueError, one line naming the
+        key and the bound) for anything else, or a snapshot of another version or sizes.
+        """
         kind = "Simulation"
         read_state(snap, kind, SNAPSHOT_VERSION, {"arrays": dict, "rng_state": dict, "grid": list,
                                                   "order": np.ndarray})
         self = cls.__new__(cls)
         self.params = params
-        self.n = params.n_particles
+        self.n = n = params.n_particles
         if len(snap["grid"]) != 2 or not all(isinstance(g, int) and g > 0 for g in snap["grid"]):
             raise SnapshotError(f"{kind} state: key 'grid' must be a list of 2 ints > 0")
-        self.grid = tuple(snap["grid"])
-        self.order = state_array(snap, kind, "order", np.int64, (self.n,))
+        self.order = state_array(snap, kind, "order", np.int64, (n,))
+        self.grid, _, prm, iprm = _parameters(params, False)
+        if tuple(snap["grid"]) != self.grid:
+            raise SnapshotError(f"{kind} state: key 'grid' is {snap['grid']}, the scene's cells are "
+                                f"{list(self.grid)}")
+        if not np.array_equal(np.sort(self.order), np.arange(n)):
+            raise SnapshotError(f"{kind} state: key 'order' is not a permutation of 0 <= k < {n}")
         self.rng = _generator(snap["rng_state"])
         arrays = snap["arrays"]
         if list(arrays) != list(_SNAPSHOT_ORDER):
             raise SnapshotError(f"{kind} state: key 'arrays' must hold {list(_SNAPSHOT_ORDER)}")
         # the kernels index by these sizes without bounds checks: each is the run's
         nx, ny = self.grid
-        m = 1 << max(0, (self.n - 1).bit_length())
-        sizes = dict.fromkeys(_FLOAT_STATE + _INT_STATE, self.n)
-        sizes.update(key=2 * m, tree=2 * m, head=nx * ny, stress=params.bins, urand=None,
-                     prm=core.N_PRM, iprm=core.N_IPRM, acc=core.N_ACC, cnt=core.N_CNT)
+        m = int(iprm[core.I_TREE])
+        sizes = dict.fromkeys(_FLOAT_STATE + _INT_STATE, n)
+        sizes.update(stress=params.bins, urand=None, prm=core.N_PRM, iprm=core.N_IPRM, acc=core.N_ACC,
+                     cnt=core.N_CNT, head=nx * ny)
         st = {}
-        for k in _SNAPSHOT_ORDER:
-            dtype = np.int64 if k in ("cnt", "iprm") + _INT_STATE else float
-            st[k] = state_array(arrays, kind, k, dtype, (sizes[k],))
-        iprm = st["iprm"]
-        if (iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY]) != (self.n, m, nx, ny):
-            raise SnapshotError(f"{kind} state: key 'iprm' does not match the scene's N and cells")
-        if int(st["cnt"][core.C_FLIGHTS]) != 0:
-            raise SnapshotError(f"{kind} state: snapshot taken with unflushed flights")
-        for k in _FLIGHT_BUFFERS:
-            st[k] = np.zeros(FLIGHT_BUFFER)
+        for k in _KERNEL_ORDER:
+            if k in _FLIGHT_BUFFERS:
+                st[k] = np.zeros(FLIGHT_BUFFER)
+            elif k in _REBUILT:
+                st[k] = np.zeros(2 * m, dtype=np.int64 if k == "tree" else float)
+            else:
+                dtype = np.int64 if k in ("cnt", "iprm") + _INT_STATE else float
+                st[k] = state_array(arrays, kind, k, dtype, (sizes[k],))
+        _same_parameters(kind, st["prm"], prm, st["iprm"], iprm)
+        check_state(kind, st, self.grid, RESTORE_TOLERANCE)
+        st["key"][m:m + n] = np.minimum(st["coll_t"], st["cross_t"])
+        core.tree_build(st["tree"], st["key"], n, m)
         self._state = self._containers(_one_block(st))
         return self
+
+
+def _parameters(params: EngineParams, debug_overlaps: bool):
+    """The cells and the kernels' parameters of ``params``: (grid (nx, ny), cell widths, prm, iprm)."""
+    s, n = params, params.n_particles
+    target = cell_width(n / (s.length * s.width))
+    nx, cell_x = cell_grid(s.length, target)
+    ny, cell_y = cell_grid(s.width, target)
+    m = 1 << max(0, (n - 1).bit_length())  # leaves of the tournament tree: n rounded up to a power of 2
+    prm = np.zeros(core.N_PRM)
+    prm[core.P_LENGTH], prm[core.P_WIDTH] = s.length, s.width
+    prm[core.P_CELL_X], prm[core.P_CELL_Y] = cell_x, cell_y
+    prm[core.P_RESTITUTION] = s.restitution
+    prm[core.P_TC] = s.tc
+    prm[core.P_TOL] = APPROACH_TOLERANCE * math.sqrt(s.wall_temperature)
+    prm[core.P_TWALL] = s.wall_temperature
+    prm[core.P_ACCOMMODATION] = s.accommodation
+    prm[core.P_FLIGHTS_FROM] = s.flights_from
+    prm[core.P_WD_WINDOW] = s.watchdog_window
+    prm[core.P_STRESS_BIN] = s.length / s.bins
+    iprm = np.zeros(core.N_IPRM, dtype=np.int64)
+    iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY] = n, m, nx, ny
+    iprm[core.I_WALL_KIND] = s.wall_kind_index
+    iprm[core.I_FLIGHTS] = int(s.flights)
+    iprm[core.I_WD_EVENTS] = s.watchdog_events
+    iprm[core.I_DEBUG] = int(debug_overlaps)
+    return (nx, ny), (cell_x, cell_y), prm, iprm
+
+
+_PRM_NAMES = ("length", "width", "cell_x", "cell_y", "restitution", "tc", "approach_tolerance",
+              "wall_temperature", "accommodation", "flights_from", "watchdog_window", "stress_bin")
+_IPRM_NAMES = ("n", "tree", "nx", "ny", "wall_kind", "flights", "watchdog_events", "debug")
+
+
+def _same_parameters(kind: str, prm, want_prm, iprm, want_iprm) -> None:
+    """Refuse stored parameters other than the scene's (the debug flag alone is the run's: 0 or 1)."""
+    assert len(_PRM_NAMES) == core.N_PRM and len(_IPRM_NAMES) == core.N_IPRM
+    for k, name in enumerate(_PRM_NAMES):
+        if not prm[k] == want_prm[k]:  # bit for bit: both come from the same scene numbers
+            raise SnapshotError(f"{kind} state: key 'prm' [{name}] is {float(prm[k])!r}, the scene's is "
+                                f"{float(want_prm[k])!r}; a checkpoint never changes the physics")
+    for k, name in enumerate(_IPRM_NAMES):
+        if name == "debug" and iprm[k] in (0, 1):
+            continue
+        if iprm[k] != want_iprm[k]:
+            raise SnapshotError(f"{kind} state: key 'iprm' [{name}] is {int(iprm[k])}, the scene's is "
+                                f"{int(want_iprm[k])}{' (allowed 0 or 1)' if name == 'debug' else ''}")
 
 
 def _ints_as_strings(value):

@@ -133,3 +133,30 @@ def test_the_manifest_records_how_the_run_was_made(reference_run):
     assert {"numpy", "scipy", "numba", "lammps", "mpich"} <= {k for k, v in manifest["versions"].items() if v}
     assert manifest["command"].startswith("granlmp.run(scene 'demo', engine 'reference'")
     assert manifest["host"] and manifest["started"] <= manifest["ended"]
+
+
+def test_overwrite_of_a_killed_run_removes_its_files_and_keeps_the_user_s(tmp_path):
+    """A run killed before its end (SIGKILL: no file list in its manifest) is started again with
+    overwrite: its own files (granlmp's names, written since it started) go; a file of the user's
+    from before the run, even with a granlmp-like name, is kept and the overwrite refused."""
+    import time
+
+    from granlmp.runs import write_manifest
+
+    scene = granlmp.load_scene("demo", SHORT)
+    for user_file in (None, "lammps.in"):
+        out = tmp_path / f"killed-{user_file}"
+        out.mkdir()
+        if user_file:
+            (out / user_file).write_text("the user's")
+            time.sleep(0.01)
+        write_manifest(RunDir(out), scene, "reference")
+        (out / "scene.toml").write_text(scene.to_toml())
+        (out / "timeseries.csv").write_text("time,temperature\n0,1\n")
+        if user_file:
+            with pytest.raises(granlmp.RunFailure, match="lammps.in"):
+                granlmp.run(scene, out=out, overwrite=True)
+            assert sorted(p.name for p in out.iterdir()) == ["lammps.in", "manifest.json", "scene.toml",
+                                                             "timeseries.csv"]
+        else:
+            assert granlmp.run(scene, out=out, overwrite=True).outcome == "complete"

@@ -246,3 +246,24 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_with_one_line(interrupted, t
         code, err = _resume_cli(out, capsys)
         assert code == 3 and err.count("\n") == 1 and name in err, err
 
+
+
+def test_the_rebuilt_event_calendar_is_the_running_one_bit_for_bit():
+    """The tournament tree is not stored: rebuilt on restore from the leaves' keys
+    (min(coll_t, cross_t)), it equals the tree the run had, node for node, after thousands of
+    events of every kind (collisions, wall hits, crossings, stale predictions)."""
+    from reference_sim import core
+    from granlmp.placement import initial_state
+
+    scene = _scene()
+    params = params_from_scene(scene)
+    sim = Simulation(params, *initial_state(scene))
+    for t in (0.7, 3.1, 9.9):
+        sim.advance(t, 10 ** 6)
+        restored = Simulation.restore(params, sim.snapshot())
+        for name in ("tree", "key"):
+            assert np.array_equal(np.asarray(restored.kernel_arrays()[name]), np.asarray(sim.kernel_arrays()[name])), name
+        assert restored.advance(t + 1.0, 10 ** 6) == sim.advance(t + 1.0, 10 ** 6) == core.DONE
+        assert _same(restored.snapshot(), sim.snapshot())
+    counts = sim.counters()
+    assert min(counts["collisions"], counts["cell_crossings"], counts["stale_events"]) > 100 and counts["heated_wall_hits"] > 10

@@ -120,3 +120,22 @@ def test_run_engine_defaults_to_reference(tmp_path):
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["engine"] == "reference"
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["engine"] == "reference"
+
+
+def test_run_draws_its_profiles_figure_unless_asked_not_to(tmp_path):
+    """granlmp run writes profiles.png beside profiles.csv (a PNG of the run's profiles and time
+    series); --no-figure writes none; the figure is granlmp's file (a second run reuses the directory)."""
+    import matplotlib.image
+
+    for extra, drawn in (((), True), (("--no-figure",), False)):
+        out = tmp_path / f"run{len(extra)}"
+        proc = run_cli("run", "demo", "--set", "run.sampling_time=20", "--set", "run.equilibration_time=10",
+                       "--out", str(out), "--quiet", *extra)
+        assert proc.returncode == 0, proc.stderr
+        assert (out / "profiles.png").is_file() == drawn
+        if drawn:
+            image = matplotlib.image.imread(out / "profiles.png")
+            assert image.shape[0] > 300 and (image[..., :3] < 0.9).mean() > 0.03
+    again = run_cli("run", "demo", "--set", "run.sampling_time=20", "--set", "run.equilibration_time=10",
+                    "--out", str(tmp_path / "run0"), "--quiet")
+    assert again.returncode == 0 and "already complete" in again.stdout, again.stderr

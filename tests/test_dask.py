@@ -116,7 +116,9 @@ def test_a_worker_killed_mid_run_loses_no_run_and_runs_none_twice(uninterrupted_
         sweep = threading.Thread(target=lambda: result.update(run_tasks(tasks, log=lines.append, executor=executor)))
         sweep.start()
         t0 = time.monotonic()
-        while not (lock.exists() and timeseries.exists() and timeseries.read_text().count("\n") > 100):
+        checkpoint = tmp_path / "long" / "checkpoint.npz"  # the kill lands after the run's first checkpoint
+        while not (lock.exists() and timeseries.exists() and timeseries.read_text().count("\n") > 100
+                   and checkpoint.exists()):
             assert sweep.is_alive() and time.monotonic() - t0 < TIMEOUT_S, lines
             time.sleep(0.05)
         worker_pid = json.loads(lock.read_text())["pid"]
@@ -126,7 +128,7 @@ def test_a_worker_killed_mid_run_loses_no_run_and_runs_none_twice(uninterrupted_
         first = list(lines)
         again = run_tasks(tasks, log=lines.append, executor=executor)
     if allowed_failures:
-        assert set(result) == {"long", "short"}
+        assert set(result) == {"long", "short"}, first
         assert lines[len(first):] == [], "the rerun ran something again"
     else:
         assert set(result) == {"short"}

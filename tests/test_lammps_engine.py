@@ -402,7 +402,8 @@ thermo_modify lost error
 
 
 def test_no_contact_tracking_without_mean_free_path(tmp_path):
-    """measure.mean_free_path = false: LAMMPS runs without compute contact/atom or the contacts dump.
+    """measure.mean_free_path = false: LAMMPS runs without contact tracking (no fix flight/tally,
+    no compute contact/atom or contacts dump).
 
     The collision count is then not tracked (null in summary.json, empty in
     timeseries.csv, the mean free path column empty), while the wall tallies,
@@ -414,13 +415,14 @@ def test_no_contact_tracking_without_mean_free_path(tmp_path):
     summary = run_scene(scene, tmp_path / "plain", quiet=True)
     assert summary["status"] == "complete" and summary["collisions_sampled"] is None
     assert not (tmp_path / "plain" / "lammps.contacts.events").exists()
-    assert (tmp_path / "tracked" / "lammps.contacts.events").exists()
+    # the tracked run counts its contacts in fix flight/tally (the plugin), without the dump
+    assert not (tmp_path / "tracked" / "lammps.contacts.events").exists()
     import re
     executed = [ln for ln in (tmp_path / "plain" / "lammps.log").read_text().splitlines()
                 if not ln.lstrip().startswith("#")]
-    assert not any(re.match(r"(compute\s+ncontact|dump\s+contacts)\b", ln) for ln in executed)
+    assert not any(re.match(r"(compute\s+ncontact|dump\s+contacts|fix\s+ftally)\b", ln) for ln in executed)
     tracked_log = (tmp_path / "tracked" / "lammps.log").read_text().splitlines()
-    assert any(re.match(r"compute\s+ncontact\b", ln) for ln in tracked_log)
+    assert any(re.match(r"fix\s+ftally\s+all\s+flight/tally\b", ln) for ln in tracked_log)
     ts = RunDir(tmp_path / "plain").read_timeseries()
     assert np.all(np.isnan(ts["collisions"]))
     assert np.all(np.isnan(RunDir(tmp_path / "plain").read_profiles()["mean_free_path"]))

@@ -1,8 +1,8 @@
-"""The LAMMPS plugin (fix wall/tally, compute stress/xline): built once into a per-user cache,
-atomically; its wall tallies equal the event dump's on the same trajectory, on 1 and 2
-ranks, and its P_xx(x) equals compute stress/cartesian's; without a compiler the engine
-falls back to the dump with a one-line notice; a scene asking for the mean free path still
-gets its event dumps and flights (real LAMMPS and g++, no mocks)."""
+"""The LAMMPS plugin (fix wall/tally, fix flight/tally, compute stress/xline): built once into a
+per-user cache, atomically; its wall tallies and its free flights and collisions equal those
+of the event dumps on the same trajectory, on 1 and 2 ranks, and its P_xx(x) equals compute
+stress/cartesian's; without a compiler the engine falls back to the dumps with a one-line
+notice (real LAMMPS and g++, no mocks)."""
 
 import subprocess
 import sys
@@ -12,8 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granlmp.lammps import run_scene
+from granlmp.checkpoint import read_checkpoint, scene_digest
+from granlmp.lammps import run_scene, time_step
+from granlmp.lammps.events import FlightTracker, flight_tally, read_events
 from granlmp.lammps.inputs import INPUT_FILE, command_line, input_variables, write_data_file
+from granlmp.lammps.runstate import CHECKPOINT_VERSION, ENGINE_NAME
 from granlmp.lammps.loader import load_lammps
 from granlmp.lammps.plugin import (PluginUnavailable, cache_dir, lammps_version, library_name, register,
                                    wall_tally_library)
@@ -113,11 +116,14 @@ def test_stress_xline_equals_stress_cartesian(tmp_path, monkeypatch):
         lmp.close()
 
 
-def test_mean_free_path_scene_gets_event_dumps_and_flights(tmp_path):
-    """Asking for the mean free path keeps both event dumps: collisions counted, flights binned."""
+def test_mean_free_path_scene_gets_flights_without_event_dumps(tmp_path):
+    """Asking for the mean free path with the plugin: no event dump at all (fix flight/tally),
+    collisions counted, flights binned."""
     summary = run_scene(wall_scene(mean_free_path=True), tmp_path / "run", quiet=True)
-    assert (tmp_path / "run" / "lammps.walls.events").exists()
-    assert (tmp_path / "run" / "lammps.contacts.events").exists()
+    assert not (tmp_path / "run" / "lammps.walls.events").exists()
+    assert not (tmp_path / "run" / "lammps.contacts.events").exists()
+    assert any(ln.startswith("fix ftally all flight/tally wtally0")
+               for ln in (tmp_path / "run" / "lammps.log").read_text().splitlines())
     assert summary["collisions_sampled"] > 100
     prof = RunDir(tmp_path / "run").read_profiles()
     assert np.isfinite(prof["mean_free_path"]).sum() >= 6
@@ -155,9 +161,11 @@ def test_build_is_cached_atomic_and_keyed(tmp_path, monkeypatch):
         wall_tally_library(version)
 
 
-def test_plain_lmp_loads_the_plugin(tmp_path):
-    """The documented plain run: lmp -var walls plugin -var plugin FILE (plugin load) completes."""
-    scene = wall_scene()
+@pytest.mark.parametrize("mean_free_path", [False, True])
+def test_plain_lmp_loads_the_plugin(tmp_path, mean_free_path):
+    """The documented plain run: lmp -var walls plugin -var plugin FILE (plugin load) completes,
+    with fix flight/tally when the scene asks for the mean free path (-var flights 1)."""
+    scene = wall_scene(mean_free_path)
     library = wall_tally_library(lammps_version())
     write_data_file(tmp_path / "initial.data", scene)
     variables = input_variables(scene, "w", start="data", data="initial.data", drive="lmp", events=1,
@@ -168,4 +176,110 @@ def test_plain_lmp_loads_the_plugin(tmp_path):
                    check=True, cwd=tmp_path)
     log = (tmp_path / "log").read_text()
     assert "Loading plugin: fix wall/tally" in log and "fix wtally all wall/tally after wtally0" in log
-    assert not (tmp_path / "w.walls.events").exists()
+    defined = any(ln.startswith("fix ftally all flight/tally wtally0") for ln in log.splitlines())
+    assert defined == mean_free_path  # (the input's if line names it either way)
+    assert not (tmp_path / "w.walls.events").exists() and not (tmp_path / "w.contacts.events").exists()
+
+
+# ----- fix flight/tally against the event dumps and FlightTracker ---------------------------------
+#: Relative tolerance of a sum of flight lengths, plugin against event dumps.  Both see the same
+#: flights with the same lengths (the same doubles: positions at the end of the step, the same
+#: hypot), summed in another order (C++: step by step over the local disks; Python: numpy over
+#: the flights sorted by disk and step), so they differ by rounding only: at most ~n eps
+#: relative for n terms of one sign (n <= 10^3 per bin here: 2e-13), measured 1e-16.
+SUM_RTOL = 1e-12
+
+
+def flight_sums(scene, lmp_dir, walls: str, steps: int):
+    """One LAMMPS instance from the scene's start, one continuous run of ``steps`` steps.
+
+    ``walls = "plugin"``: fix flight/tally's vector (collisions, sums (3, bins)); ``walls = "dump"``:
+    the same from the two event dumps through FlightTracker.
+    """
+    lammps = load_lammps()
+    library = wall_tally_library(lammps_version())
+    lmp_dir.mkdir()
+    write_data_file(lmp_dir / "initial.data", scene)
+    bins = scene.measure.bins
+    variables = input_variables(scene, str(lmp_dir / "e"), start="data", data=str(lmp_dir / "initial.data"),
+                                walls=walls, pxx="plugin")
+    lmp = lammps.lammps(cmdargs=["-screen", "none", "-log", "none", "-nocite"] + command_line(variables))
+    try:
+        register(lmp, library)
+        lmp.file(str(INPUT_FILE))
+        lmp.command("${heat_fix}")
+        lmp.command("${event_forces}")
+        lmp.command(f"run {steps} post no")
+        if walls == "plugin":
+            values = [lmp.extract_fix("ftally", lammps.LMP_STYLE_GLOBAL, lammps.LMP_TYPE_VECTOR, k)
+                      for k in range(1 + 3 * bins)]
+            return flight_tally(np.array(values), bins)
+        lmp.command("undump walls")
+        lmp.command("undump contacts")
+    finally:
+        lmp.close()
+    wsteps, wrows = read_events(lmp_dir / "e.walls.events", 11)
+    csteps, crows = read_events(lmp_dir / "e.contacts.events", 3)
+    start_x, lengths = FlightTracker(scene.system.n_particles).update(
+        np.concatenate([wsteps, csteps]), np.concatenate([wrows[:, 0], crows[:, 0]]),
+        np.concatenate([wrows[:, 1:3], crows[:, 1:3]]))
+    idx = np.clip(np.floor(start_x * (bins / scene.system.length)).astype(int), 0, bins - 1)
+    sums = np.stack([np.bincount(idx, minlength=bins).astype(float), np.bincount(idx, lengths, minlength=bins),
+                     np.bincount(idx, lengths ** 2, minlength=bins)])
+    return 0.5 * len(crows), sums
+
+
+def test_flight_tally_equals_the_event_dumps_on_the_same_trajectory(tmp_path):
+    """Serial, one continuous run of 12 time units from the same start: fix flight/tally's
+    collisions and per-bin flights (count, sum of lengths, sum of squares) against the event
+    dumps read by FlightTracker, the Python path of before.  The measurements do not touch the
+    dynamics, so both instances follow the same trajectory: counts equal exactly, sums to
+    SUM_RTOL (summation order)."""
+    scene = wall_scene(mean_free_path=True)
+    steps = 12 * time_step(scene).steps_per_sample
+    c_plugin, s_plugin = flight_sums(scene, tmp_path / "plugin", "plugin", steps)
+    c_dump, s_dump = flight_sums(scene, tmp_path / "dump", "dump", steps)
+    assert c_plugin == c_dump > 500
+    np.testing.assert_array_equal(s_plugin[0], s_dump[0])
+    assert s_plugin[0].sum() > c_plugin  # two flights end at each collision but a disk's first
+    np.testing.assert_allclose(s_plugin[1:], s_dump[1:], rtol=SUM_RTOL)
+
+
+def flight_blocks(run_dir: Path) -> np.ndarray:
+    """The sampler's per-block flight sums of a run (checkpoint.npz): shape (blocks, 2, bins)."""
+    rd = RunDir(run_dir)
+    ck = read_checkpoint(rd.checkpoint_file, engine=ENGINE_NAME, version=CHECKPOINT_VERSION,
+                         scene_sha256=scene_digest(rd.read_scene()))
+    return np.asarray(ck["sampler"]["flights"]["acc"]["sums"])
+
+
+@pytest.mark.parametrize("n_procs", [1, 2])
+def test_engine_flights_with_the_plugin_equal_the_fallback(tmp_path, monkeypatch, capfd, n_procs):
+    """The engine, plugin against fallback (no compiler: event dumps and FlightTracker), same
+    seed, on 1 and 2 ranks (disks migrate between the ranks; onsets of pairs across the rank
+    boundary are counted once per disk, on its own rank).  The trajectory is the same (profiles
+    equal exactly), so: the collisions of every interval equal, the flights of every block and
+    bin equal, their length sums to SUM_RTOL; the plugin run writes no event dump, the
+    fallback says so in one line (serially: granlmp.lammps.launch passes on only the progress
+    lines of an MPI run's rank 0)."""
+    scene = wall_scene(mean_free_path=True)
+    plugin = run_scene(scene, tmp_path / "plugin", quiet=True, n_procs=n_procs)
+    assert not list((tmp_path / "plugin").glob("*.events"))
+    capfd.readouterr()
+    without_compiler(monkeypatch, tmp_path)
+    dump = run_scene(scene, tmp_path / "dump", quiet=True, n_procs=n_procs)
+    notice = [ln for ln in capfd.readouterr().err.splitlines() if "plugin" in ln]
+    if n_procs == 1:  # under mpiexec the launcher passes on only the progress lines of rank 0
+        assert len(notice) == 1 and "free flights" in notice[0] and "event dumps" in notice[0], notice
+    assert (tmp_path / "dump" / "lammps.contacts.events").exists()
+    assert plugin["collisions_sampled"] == dump["collisions_sampled"] > 500
+    a, b = RunDir(tmp_path / "plugin"), RunDir(tmp_path / "dump")
+    np.testing.assert_array_equal(a.read_timeseries()["collisions"], b.read_timeseries()["collisions"])
+    pa, pb = a.read_profiles(), b.read_profiles()
+    np.testing.assert_array_equal(pa["temperature"], pb["temperature"])
+    np.testing.assert_array_equal(pa["flights"], pb["flights"])
+    np.testing.assert_allclose(pa["mean_free_path"], pb["mean_free_path"], rtol=SUM_RTOL)
+    ba, bb = flight_blocks(tmp_path / "plugin"), flight_blocks(tmp_path / "dump")
+    np.testing.assert_array_equal(ba[:, 0], bb[:, 0])
+    np.testing.assert_allclose(ba[:, 1], bb[:, 1], rtol=SUM_RTOL)
+    assert ba[:, 0].min() > 0

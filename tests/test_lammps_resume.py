@@ -140,6 +140,30 @@ def test_resume_is_bit_identical_with_the_wall_plugin(tmp_path):
     assert_same_run(tmp_path / "whole", tmp_path / "part")
 
 
+def test_flights_under_way_carry_over_between_the_plugin_and_the_fallback(tmp_path, monkeypatch):
+    """Interrupted without the plugin (no compiler: event dumps and FlightTracker), resumed with it
+    (fix flight/tally): the flights under way at the checkpoint (FlightTracker's state, scattered into
+    the fix) complete, so the run counts what the uninterrupted plugin run counts: the same
+    collisions in every interval and flights in every bin, the mean free path to rounding (the
+    same lengths summed in another order)."""
+    scene = resume_scene(total=14.0)
+    run_scene(scene, tmp_path / "whole", quiet=True)
+    with monkeypatch.context() as m:
+        m.setenv("CXX", str(tmp_path / "no-such-compiler"))
+        m.setenv("XDG_CACHE_HOME", str(tmp_path / "empty-cache"))
+        interrupt(scene, tmp_path / "part", rows=5)
+    assert (tmp_path / "part" / "lammps.contacts.events").exists()
+    run_scene(None, tmp_path / "part", resume=True, quiet=True)
+    a, b = RunDir(tmp_path / "whole"), RunDir(tmp_path / "part")
+    assert a.read_summary()["collisions_sampled"] == b.read_summary()["collisions_sampled"] > 1000
+    assert np.array_equal(a.read_timeseries()["collisions"], b.read_timeseries()["collisions"])
+    pa, pb = a.read_profiles(), b.read_profiles()
+    assert np.array_equal(pa["flights"], pb["flights"])
+    np.testing.assert_allclose(pa["mean_free_path"], pb["mean_free_path"], rtol=1e-12)
+    assert np.array_equal(pa["temperature"], pb["temperature"])
+
+
+@pytest.mark.slow  # 48 s; the one-rank resume is bit-identical in the default run, and 2 ranks agree with 1 in test_lammps_engine
 def test_two_rank_resume_is_bit_identical(tmp_path):
     """Under mpiexec -n 2 too (measured: two uninterrupted 2-rank runs are identical, and so is
     one interrupted by SIGINT to the launcher, through .stop, and resumed on 2 ranks)."""

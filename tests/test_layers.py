@@ -98,7 +98,7 @@ def _layer(module: str) -> str:
 BELOW = {"errors": set(), "reference": set(), "analysis": {"errors"}, "contract": {"errors"}}
 BELOW["lammps"] = {"contract", "analysis", "errors"}
 BELOW["adapter"] = {"contract", "analysis", "reference", "errors"}
-BELOW["runs"] = {"lammps", "adapter", "contract", "errors"}
+BELOW["runs"] = {"lammps", "adapter", "contract", "analysis", "errors"}
 BELOW["workflows"] = BELOW["runs"] | {"runs", "analysis"}
 BELOW["cli"] = BELOW["workflows"] | {"workflows"}
 BELOW["benchmarks"] = BELOW["cli"] | {"cli", "reference"}

@@ -86,3 +86,39 @@ def test_a_snapshot_of_other_sizes_is_a_snapshot_error():
     with pytest.raises(SnapshotError, match="key 'version' is 9"):
         Simulation.restore(params_from_scene(scene), dict(snap, version=9))
     assert issubclass(SnapshotError, ValueError)
+
+
+@pytest.mark.parametrize("state, fields", [
+    ({"version": 1, "a": 1.5}, {"a": float}),
+    ({"version": 1, "a": True}, {"a": int}),
+    ({"version": 2, "a": 1}, {"a": int}),
+    ({"version": 1}, {"a": float}),
+    ([1, 2], {"a": float}),
+    ({"version": 1, "a": np.zeros(3)}, {"a": np.ndarray}),
+    ({"version": 1, "a": np.array(["x"])}, {"a": np.ndarray}),
+    ({"version": 1, "a": None}, {"a": (float, type(None))}),
+])
+def test_the_engine_s_copy_of_the_state_checks_agrees_with_the_observables(state, fields):
+    """reference_sim keeps its own copy of the plain-data state checks (it imports nothing of
+    granlmp); both accept the same states and refuse the others with the same line."""
+    from granlmp.analysis.measure import state as observables_state
+    from reference_sim import snapshot
+
+    outcomes = []
+    for module, error in ((snapshot, snapshot.SnapshotError), (observables_state, observables_state.StateError)):
+        try:
+            module.read_state(state, "X", 1, fields)
+            outcomes.append("ok")
+        except error as err:
+            outcomes.append(str(err))
+    assert outcomes[0] == outcomes[1]
+    if isinstance(state, dict) and isinstance(state.get("a"), np.ndarray) and state["a"].dtype.kind == "f":
+        assert np.array_equal(snapshot.state_array(state, "X", "a", float, (3,)),
+                              observables_state.state_array(state, "X", "a", float, (3,)))
+        for shape in ((4,), (3, 1)):
+            lines = []
+            for module in (snapshot, observables_state):
+                with pytest.raises(ValueError) as err:
+                    module.state_array(state, "X", "a", float, shape)
+                lines.append(str(err.value))
+            assert lines[0] == lines[1]

@@ -41,6 +41,7 @@ import time
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from granlmp.cli import main
@@ -87,7 +88,9 @@ def _cap_memory():
 
 
 def cli(*args, cwd=None, timeout=TIMEOUT_S, capped=False, env=None):
-    """``python -m granlmp.cli ARGS`` (a hang is a failure)."""
+    """``python -m granlmp.cli ARGS`` (a hang is a failure); a run draws no figure (its 1-3 s of
+    matplotlib are tested once, in tests/test_figures.py, not in every run here)."""
+    args = (*args, "--no-figure") if args[:1] == ("run",) else args
     try:
         return subprocess.run([sys.executable, "-m", "granlmp.cli", *map(str, args)], capture_output=True,
                               text=True, timeout=timeout, cwd=cwd, env=env,
@@ -698,3 +701,347 @@ def test_wheel_installs_into_a_clean_venv_and_runs_outside_the_checkout(tmp_path
 def test_checkout_reads_its_own_inputs():
     """From a checkout (editable or PYTHONPATH) the inputs are the tree's own inputs/."""
     assert INPUTS == REPO / "inputs" and DEFAULT_SCENE.is_file()
+
+
+# ----------------------------------------------------------------------------- 9. hostile checkpoints
+FORGE_SCENE = TINY.replace("sampling_time = 20.0", "sampling_time = 40.0")
+
+
+@pytest.fixture(scope="module")
+def interrupted_run(tmp_path_factory) -> Path:
+    """A reference run of the tiny scene stopped at t > 21 with its checkpoint, as `granlmp run` leaves it."""
+    import granlmp.reference
+    import granlmp.runs
+    from granlmp.scene import scene_from_toml
+
+    scene = scene_from_toml(FORGE_SCENE)
+    out = tmp_path_factory.mktemp("forge") / "run"
+    RunDir(out).create()
+    granlmp.runs.write_manifest(RunDir(out), scene, "reference")
+    summary = granlmp.reference.run_scene(scene, out, quiet=True, _stop_requested=lambda sim: sim.time > 21.0)
+    assert summary["status"] == "interrupted"
+    granlmp.runs.finish_manifest(RunDir(out), "interrupted")
+    return out
+
+
+def _forge(out: Path, edit) -> None:
+    """Edit the checkpoint's state and write it back with a recomputed checksum (a forger's file)."""
+    import granlmp.runs
+    from granlmp.checkpoint import read_checkpoint, write_checkpoint
+    from granlmp.reference.engine import CHECKPOINT_VERSION
+
+    path = RunDir(out).checkpoint_file
+    state = read_checkpoint(path, engine="reference", version=CHECKPOINT_VERSION)
+    edit(state, state["simulation"]["arrays"])
+    write_checkpoint(path, state, engine="reference", version=CHECKPOINT_VERSION,
+                     scene_sha256=scene_digest(RunDir(out).read_scene()))
+    granlmp.runs.finish_manifest(RunDir(out), None)  # the forger lists its file's hash too
+
+
+def _overlap(state, a):
+    """Disk 1 moved 0.3 d from disk 0, into disk 0's cell list (the lists stay whole)."""
+    t = float(a["acc"][7])  # core.A_TIME
+    nx, ny = state["simulation"]["grid"]
+    ny_cells, cell_x = ny, a["prm"][2]
+    head, nxt, prv, cx, cy = a["head"], a["nxt"], a["prv"], a["cx"], a["cy"]
+    k, i = 1, 0
+    p, q = prv[k], nxt[k]
+    if p >= 0:
+        nxt[p] = q
+    else:
+        head[cx[k] * ny_cells + cy[k]] = q
+    if q >= 0:
+        prv[q] = p
+    c = cx[i] * ny_cells + cy[i]
+    nxt[k], prv[k] = head[c], -1
+    if head[c] >= 0:
+        prv[head[c]] = k
+    head[c] = k
+    cx[k], cy[k] = cx[i], cy[i]
+    xi, yi = a["rx"][i] + a["vx"][i] * (t - a["tloc"][i]), a["ry"][i] + a["vy"][i] * (t - a["tloc"][i])
+    up = xi + 0.3 <= (cx[i] + 1) * cell_x and xi + 0.3 <= 9.5
+    a["rx"][k], a["ry"][k], a["tloc"][k] = xi + (0.3 if up else -0.3), yi, t
+    a["cross_dir"][k], a["cross_t"][k] = -1, np.inf
+
+
+FORGED = {  # case: (edit(state, arrays), what the one line names)
+    "head out of range": (lambda st, a: a["head"].__setitem__(0, 10 ** 9), "key 'head' holds 1000000000"),
+    "nxt out of range": (lambda st, a: a["nxt"].__setitem__(3, -7), "key 'nxt' holds -7"),
+    "partner out of range": (lambda st, a: a["partner"].__setitem__(2, 30 + 5), "key 'partner' holds 35"),
+    "cx out of range": (lambda st, a: a["cx"].__setitem__(4, 999), "key 'cx' holds 999"),
+    "cy negative": (lambda st, a: a["cy"].__setitem__(4, -3), "key 'cy' holds -3"),
+    "a tree stored (the calendar is rebuilt, never read)": (
+        lambda st, a: a.update(tree=np.full(64, 10 ** 6)), "key 'arrays' must hold"),
+    "a cycle in the cell lists": (lambda st, a: a["nxt"].__setitem__(int(a["head"][a["head"] >= 0][0]),
+                                                                      int(a["head"][a["head"] >= 0][0])), "'nxt'"),
+    "NaN position": (lambda st, a: a["rx"].__setitem__(0, np.nan), "key 'rx' holds nan"),
+    "infinite velocity": (lambda st, a: a["vx"].__setitem__(0, np.inf), "key 'vx' holds inf"),
+    "velocity 1e300": (lambda st, a: a["vy"].__setitem__(0, 1e300), "key 'vx, vy' holds 1e+300"),
+    "a disk at x = 1e6": (lambda st, a: a["rx"].__setitem__(5, 1e6), "key 'rx' holds 1000000.0"),
+    "two disks overlapping": (_overlap, "overlapping by 0.7"),
+    "prm[restitution] = 0.5 (the scene's 0.9)": (lambda st, a: a["prm"].__setitem__(4, 0.5),
+                                                "key 'prm' [restitution] is 0.5, the scene's is 0.9"),
+    "time NaN": (lambda st, a: a["acc"].__setitem__(7, np.nan), "key 'acc' holds nan"),
+    "the random-number cursor past its buffer": (lambda st, a: a["cnt"].__setitem__(7, 10 ** 8),
+                                                "'cnt' [random-number cursor] is 100000000"),
+    "stop index of another schedule": (lambda st, a: st.update(stop_index=3), "'last_stop_time'"),
+    "block sums NaN": (lambda st, a: st["stop_loop"]["b_prof"].__setitem__((0, 1, 0), np.nan), "key 'b_prof' holds nan"),
+}
+
+
+@pytest.mark.parametrize("case", list(FORGED))
+def test_a_forged_checkpoint_is_refused_before_any_kernel_sees_it(case, interrupted_run, tmp_path):
+    """A checkpoint with a valid checksum whose arrays would index out of bounds (once a write fault,
+    exit 139, run.lock left) or hold another physics: one line naming the key and the bound, exit 3,
+    the lock released, the directory as it was."""
+    out = _copy_run(interrupted_run, tmp_path / "run")
+    edit, needle = FORGED[case]
+    _forge(out, edit)
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir())
+    proc = cli("run", "--resume", "--out", out, "--quiet", capped=True, timeout=60)
+    line = refused(proc, 3, f"cannot resume from {out}", needle)
+    record(9, f"a forged checkpoint (checksum recomputed): {case}", "granlmp run --resume --out DIR",
+           proc.returncode, line, {out: "DIR"})
+    assert not (out / "run.lock").exists()
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before
+
+
+def test_a_zip_bomb_checkpoint_is_refused_before_it_is_inflated(interrupted_run, tmp_path):
+    """A checkpoint of ~70 kB whose one deflated member inflates to 64 MiB, past the bound the scene
+    allows (4 x its run's memory plan + 16 MiB = ~17 MB for the tiny scene): refused from the zip's
+    central directory, before anything is inflated (the process runs under a 3 GiB address-space cap)."""
+    from granlmp.checkpoint import checkpoint_bound
+
+    out = _copy_run(interrupted_run, tmp_path / "run")
+    path = RunDir(out).checkpoint_file
+    with zipfile.ZipFile(path) as zf:
+        members = {info.filename: zf.read(info) for info in zf.infolist()}
+    chunk = bytes(1 << 20)  # streamed: the test never holds more than 1 MiB of it
+    with zipfile.ZipFile(path, "w") as zf:  # the archive's own members, stored; one more, deflated
+        for name, data in members.items():
+            zf.writestr(name, data)
+        bomb = zipfile.ZipInfo("a999.npy")
+        bomb.compress_type = zipfile.ZIP_DEFLATED
+        with zf.open(bomb, "w", force_zip64=True) as fh:
+            for _ in range(64):
+                fh.write(chunk)
+    size = path.stat().st_size
+    assert size < 2 << 20
+    bound = checkpoint_bound(load_scene(out / "scene.toml"))
+    assert bound < 64 << 20
+    proc = cli("run", "--resume", "--out", out, "--quiet", capped=True, timeout=60)
+    line = refused(proc, 3, "inflates to", f"allowed <= {bound} bytes for this scene")
+    record(9, f"a zip bomb checkpoint ({size / 1e3:.0f} kB on disk, a member inflating to 64 MiB)",
+           "granlmp run --resume --out DIR", proc.returncode, line, {out: "DIR"})
+    assert not (out / "run.lock").exists()
+
+
+def test_an_array_header_claiming_more_than_its_member_is_refused(interrupted_run, tmp_path):
+    """A stored member whose .npy header declares 10^12 floats in a few bytes: refused before numpy
+    allocates the array it declares."""
+    out = _copy_run(interrupted_run, tmp_path / "run")
+    path = RunDir(out).checkpoint_file
+    with zipfile.ZipFile(path) as zf:
+        members = {info.filename: zf.read(info) for info in zf.infolist()}
+    header = b"{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000,), }"
+    header += b" " * (118 - len(header)) + b"\n"
+    members["a0.npy"] = b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header + bytes(64)
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    proc = cli("run", "--resume", "--out", out, "--quiet", capped=True, timeout=60)
+    line = refused(proc, 3, "declares shape (1000000000000,)")
+    record(9, "a checkpoint member whose array header declares 10^12 floats", "granlmp run --resume --out DIR",
+           proc.returncode, line, {out: "DIR"})
+
+
+# ----------------------------------------------------------------------------- 10. writes, links, deletes, stops
+@pytest.fixture(scope="module")
+def uninterrupted_run(tmp_path_factory) -> Path:
+    """The run of :func:`interrupted_run`, not interrupted."""
+    import granlmp.reference
+    from granlmp.scene import scene_from_toml
+
+    out = tmp_path_factory.mktemp("whole") / "run"
+    granlmp.reference.run_scene(scene_from_toml(FORGE_SCENE), out, quiet=True)
+    return out
+
+
+def _file_size_limit(limit: int):
+    def apply():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    return apply
+
+
+@pytest.mark.parametrize("where", ["rewriting the kept rows", "appending the new rows"])
+def test_a_resume_under_a_file_size_limit_loses_no_row(where, interrupted_run, uninterrupted_run, tmp_path):
+    """``ulimit -f``: once, a resume rewrote timeseries.csv in place, the limit cut it mid-row, and
+    the next resume said "complete" with the rows missing.  Now the kept rows go to a temporary
+    file renamed into place: a limit below the file's size leaves it as it was; one that cuts the
+    appended rows leaves a cut last row, which the next resume drops.  Either way the next resume,
+    without the limit, ends with the uninterrupted run's files, bit for bit."""
+    out = _copy_run(interrupted_run, tmp_path / "run")
+    series = (out / "timeseries.csv").read_bytes()
+    limit = len(series) // 2 if where.startswith("rewriting") else len(series) + 300
+    proc = subprocess.run([sys.executable, "-m", "granlmp.cli", "run", "--resume", "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=TIMEOUT_S, preexec_fn=_file_size_limit(limit))
+    line = refused(proc, 3, "File too large")
+    record(10, f"--resume under a file-size limit (ulimit -f) {where}", "granlmp run --resume --out DIR",
+           proc.returncode, line, {out: "DIR"})
+    if where.startswith("rewriting"):
+        assert (out / "timeseries.csv").read_bytes() == series
+    assert not list(out.glob(".*.tmp")) and not (out / "run.lock").exists()
+    proc = cli("run", "--resume", "--out", out, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    for name in ("timeseries.csv", "profiles.csv", "velocity_hist.npz"):
+        assert (out / name).read_bytes() == (uninterrupted_run / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("case", ["a row missing", "a garbage row", "a blank row"])
+def test_a_time_series_with_a_gap_is_refused_on_resume(case, interrupted_run, tmp_path):
+    """The rows up to the checkpoint's last stop must all be there, whole: never "complete" with a gap."""
+    out = _copy_run(interrupted_run, tmp_path / "run")
+    lines = (out / "timeseries.csv").read_text().splitlines(True)
+    lines[5] = {"a row missing": "", "a garbage row": "12,abc,,,\n", "a blank row": "\n"}[case]
+    (out / "timeseries.csv").write_text("".join(lines))
+    proc = cli("run", "--resume", "--out", out, "--quiet")
+    status, needle = (3, "expected 44, the first missing or extra at row 5") if case == "a row missing" else (2, "line 6")
+    line = refused(proc, status, "timeseries.csv", needle)
+    record(10, f"--resume with timeseries.csv: {case}", "granlmp run --resume --out DIR", proc.returncode, line,
+           {out: "DIR"})
+    assert RunDir(out).summary_status() == "interrupted" and not (out / "run.lock").exists()
+
+
+def test_a_symbolic_link_in_a_run_directory_is_never_written_through(interrupted_run, tmp_path):
+    out = _copy_run(interrupted_run, tmp_path / "run")
+    outside = tmp_path / "outside.csv"
+    outside.write_bytes((out / "timeseries.csv").read_bytes())
+    before = outside.read_bytes()
+    (out / "timeseries.csv").unlink()
+    (out / "timeseries.csv").symlink_to(outside)
+    proc = cli("run", "--resume", "--out", out, "--quiet")
+    line = refused(proc, 3, "timeseries.csv: is a symbolic link")
+    record(10, "--resume of a directory whose timeseries.csv is a symbolic link to a file outside",
+           "granlmp run --resume --out DIR", proc.returncode, line, {out: "DIR"})
+    assert outside.read_bytes() == before and (out / "timeseries.csv").is_symlink()
+
+
+@pytest.mark.parametrize("case", ["user files with granlmp-like names", "an edited run file"])
+def test_overwrite_removes_only_what_the_manifest_lists(case, tiny, complete_run, tmp_path):
+    """--overwrite once deleted a user's lammps.in, checkpoint.docx and .draft.tmp (the patterns of
+    OWN_FILES): now it removes the files the manifest lists with their SHA-256, and refuses, before
+    removing anything, a directory with anything else or a listed file edited since."""
+    out = _copy_run(complete_run, tmp_path / "run")
+    if case.startswith("user"):
+        for name in ("lammps.in", "checkpoint.docx", ".draft.tmp"):
+            (out / name).write_text("mine\n")
+        needle = "holds .draft.tmp, checkpoint.docx, lammps.in, which its manifest.json does not list"
+    else:
+        (out / "profiles.csv").write_text((out / "profiles.csv").read_text() + "\n")
+        needle = "profiles.csv: edited since the run wrote it"
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    proc = cli("run", tiny, "--set", "run.seed=2", "--out", out, "--quiet", "--overwrite")
+    line = refused(proc, 3, needle)
+    record(10, f"--overwrite beside {case}", f"granlmp run tiny.toml --set run.seed=2 --out {out} --overwrite",
+           proc.returncode, line, {out: "DIR", tiny: "tiny.toml"})
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_complete_run_is_verified_against_its_manifest(complete_run, interrupted_run, tmp_path):
+    import granlmp.runs
+    from granlmp.errors import RunDirRefused
+
+    manifest = granlmp.runs.verify_run(RunDir(complete_run))
+    assert set(granlmp.runs.VERIFIED_FILES) <= set(manifest["files"])
+    assert granlmp.runs.open_run(complete_run, verify=True).status == "complete"
+    out = _copy_run(complete_run, tmp_path / "run")
+    summary = json.loads((out / "summary.json").read_text())
+    summary["pressure_far_wall"] *= 2
+    (out / "summary.json").write_text(json.dumps(summary))
+    with pytest.raises(RunDirRefused, match="summary.json: edited since the run wrote it") as err:
+        granlmp.runs.open_run(out, verify=True)
+    record(10, "a complete run whose summary.json was edited, opened with verify", "granlmp.open_run(DIR, "
+           "verify=True)", 3, str(err.value), {out: "DIR"})
+    with pytest.raises(RunDirRefused, match="status 'interrupted'"):
+        granlmp.runs.open_run(interrupted_run, verify=True)
+
+
+def test_sigint_is_honoured_within_seconds_whatever_the_sample_interval(tmp_path):
+    """The thermal wall refills the random numbers every ~10^4 wall hits; the budget of events of a
+    kernel call once restarted at every refill, so with stops 1e8 apart SIGINT went unheard for
+    30 s and more.  Now the budget holds across refills: exit 130 within 5 s, and a checkpoint that
+    restores."""
+    from granlmp.checkpoint import read_checkpoint
+    from granlmp.reference import params_from_scene
+    from granlmp.reference.engine import CHECKPOINT_VERSION
+    from reference_sim.simulation import Simulation
+
+    scene_file = tmp_path / "long.toml"
+    scene_file.write_text(TINY.replace("sampling_time = 20.0", "sampling_time = 4e8")
+                          .replace("sample_interval = 0.5", "sample_interval = 1e8"))
+    out = tmp_path / "run"
+    proc = _start_run(scene_file, out)
+    _wait_for(lambda: RunDir(out).timeseries_file.exists(), proc=proc)
+    time.sleep(1.5)  # in the event loop, between two stops 1e8 apart
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        pytest.fail("SIGINT not honoured within 5 s")
+    waited = time.monotonic() - sent
+    assert proc.returncode == 130, proc.stderr.read()
+    rd = RunDir(out)
+    assert rd.summary_status() == "interrupted" and not rd.lock_file.exists()
+    ck = read_checkpoint(rd.checkpoint_file, engine="reference", version=CHECKPOINT_VERSION)
+    sim = Simulation.restore(params_from_scene(rd.read_scene()), ck["simulation"])
+    assert sim.time > 0
+    record(10, "SIGINT with the thermal wall and sample_interval = 1e8", f"granlmp run long.toml --out DIR "
+           f"(SIGINT after 1.5 s)", proc.returncode, f"(checked: exit within {waited:.1f} s, summary "
+           "interrupted, the checkpoint restores)", {out: "DIR"})
+
+
+def test_a_unicode_description_round_trips_and_zero_temperature_is_refused(tiny, tmp_path):
+    scene_file = tmp_path / "smile.toml"
+    scene_file.write_text(TINY.replace('name = "tiny"', 'name = "tiny"\ndescription = "😀 ünïcode \\u007f"'))
+    out = tmp_path / "run"
+    proc = cli("run", scene_file, "--out", out, "--quiet", "--set", "run.sampling_time=5",
+               "--set", "run.equilibration_time=1", "--set", "run.blocks=2")
+    assert proc.returncode == 0, proc.stderr
+    proc = cli("check", out / "scene.toml")
+    assert proc.returncode == 0 and "😀" in (out / "scene.toml").read_text(encoding="utf-8"), proc.stderr
+    record(10, "a scene description \"😀\": the run's scene.toml is read back", "granlmp check DIR/scene.toml",
+           proc.returncode, "(checked: exit 0)", {out: "DIR"})
+    proc = cli("check", tiny, "--set", "system.initial_temperature=0")
+    line = refused(proc, 2, "system.initial_temperature", "allowed > 0")
+    record(10, "system.initial_temperature = 0 (disks at rest never reach the heated wall)",
+           "granlmp check tiny.toml --set system.initial_temperature=0", proc.returncode, line, {tiny: "tiny.toml"})
+
+
+@pytest.mark.parametrize("kind", ["summary.json", "scene.toml"])
+def test_a_tree_nested_deeper_than_granlmp_reads_is_one_line(kind, complete_run, tmp_path):
+    out = _copy_run(complete_run, tmp_path / "run")
+    if kind == "summary.json":
+        (out / kind).write_text('{"a": ' + "[" * 200_000 + "]" * 200_000 + "}")
+        proc = cli("fit", out, "--out", tmp_path / "fit.json")
+        status = 2
+    else:
+        (out / kind).write_text((out / kind).read_text() + "deep = " + "[" * 5000 + "]" * 5000 + "\n")
+        proc = cli("check", out / kind)
+        status = 2
+    line = refused(proc, status, "nested", "allowed <= 64")
+    record(10, f"{kind} nested 200,000 (JSON) or 5,000 (TOML) deep", f"granlmp {'fit' if kind == 'summary.json' else 'check'} "
+           f"DIR/{kind}", proc.returncode, line, {out: "DIR", tmp_path: "TMP"})
+
+
+def test_reading_a_small_file_allocates_what_it_holds(tmp_path):
+    """Every CSV or JSON read once pre-allocated its 1 GiB limit: under a 1.2 GiB address-space cap
+    a 3-line file failed with a MemoryError."""
+    path = tmp_path / "small.csv"
+    path.write_text("a,b\n1,2\n")
+    code = ("import resource; resource.setrlimit(resource.RLIMIT_AS, (1200 << 20, 1200 << 20)); "
+            f"from granlmp.paths import read_regular_text; print(len(read_regular_text({str(path)!r}, 1 << 30)))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "8", proc.stderr

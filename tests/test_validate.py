@@ -6,11 +6,13 @@ Bad input gives one line naming the field, exit status 2, before any run starts.
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from granlmp.paths import DEFAULT_SCENE
 from granlmp.scene import VALIDATE_TOLERANCES, SceneError, load_scene, scene_from_dict
-from granlmp.workflows.validate import PROFILES, SCALARS, TILTS, _signed_pct, parse_tolerances
+from granlmp.workflows.validate import PROFILES, SCALARS, TILTS, parse_tolerances
+from granlmp.workflows.validate_report import _signed_pct
 
 SMALL = {"name": "small", "system": {"n_particles": 40, "length": 10.0, "width": 6.0, "restitution": 0.9}}
 
@@ -107,3 +109,54 @@ def test_signed_percentages_give_a_rounded_zero_no_sign_of_its_own():
     assert _signed_pct(-1e-17, 0.0036) == _signed_pct(1e-17, 0.0036) == "+0.00% ± 0.36%"
     assert _signed_pct(-0.0129) == "-1.29%" and _signed_pct(-0.00004) == "+0.00%"
     assert _signed_pct(float("nan")) == ""
+
+
+def test_time_left_comes_from_each_engines_measured_cost():
+    """Issue 27: the old estimate was (elapsed / runs done) x runs left, so one LAMMPS run of
+    374 s made 7 runs left "44 min" when 6 of them were exact runs of 5 s.  The time left is
+    each engine's mean cost times its runs left over the slots (a full queue), a run in flight
+    counts its cost less what it has run, and an engine with no finished run is named apart."""
+    from granlmp.workflows.runner import _left_words, time_left
+    walls = {"reference": [0.3, 0.5], "lammps": [90.0, 110.0]}
+    seconds, untimed = time_left(walls, [], ["lammps", "lammps"] + ["reference"] * 4, 2)
+    assert seconds == pytest.approx((0.4 * 4 + 100.0 * 2) / 2) and untimed == {}
+    assert time_left({"reference": [10.0]}, [], ["reference"], 4)[0] == pytest.approx(10.0)  # one run: one slot
+    assert time_left({"lammps": [374.0]}, [("lammps", 300.0)], [], 2)[0] == pytest.approx(74.0)
+    seconds, untimed = time_left({"lammps": [374.0], "reference": []}, [("lammps", 374.0)], ["reference"] * 6, 2)
+    assert seconds == 0.0 and untimed == {"reference": 6}
+    words = _left_words({"reference": [20.0], "lammps": []}, [], ["reference"] * 2 + ["lammps"] * 4, 2)
+    assert words.startswith("about 0.3 min at the measured cost") and words.endswith("plus 4 lammps runs not timed yet")
+
+
+def test_the_kernel_cache_is_cold_in_an_empty_numba_cache_dir(tmp_path, monkeypatch):
+    from granlmp.workflows.runner import kernel_cache_cold
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert kernel_cache_cold()
+
+
+def test_validate_figures_are_labelled_in_words(tmp_path):
+    """deviations.png's axes say which quantity in words, profiles.png's with units."""
+    import matplotlib.pyplot as plt
+    from granlmp.analysis.stats.agreement import compare_profile_runs, compare_scalar_runs
+    from granlmp.workflows import validate as v
+    rng = np.random.default_rng(0)
+    x = np.linspace(0.5, 9.5, 10)
+    runs = {e: [v.RunValues(x, np.ones(10, bool), {"density_ratio": 1 + 0.01 * rng.standard_normal(10)},
+                            {"pressure_far_wall": 1 + 0.01 * rng.standard_normal()}) for _ in range(4)]
+            for e in ("reference", "lammps")}
+    results = [compare_profile_runs("density_ratio", x, [r.profiles["density_ratio"] for r in runs["reference"]],
+                                    [r.profiles["density_ratio"] for r in runs["lammps"]], 0.02),
+               compare_scalar_runs("pressure_far_wall", [r.scalars["pressure_far_wall"] for r in runs["reference"]],
+                                   [r.scalars["pressure_far_wall"] for r in runs["lammps"]], 0.02)]
+    captured = []
+    monkeypatch = pytest.MonkeyPatch()
+    monkeypatch.setattr(v, "save_figure", lambda fig, path: captured.append(fig))
+    try:
+        v._write_figures(tmp_path, runs, results, None)
+    finally:
+        monkeypatch.undo()
+    profiles, deviations = captured
+    assert profiles.axes[0].get_ylabel() == r"density $\rho/\rho_c$"
+    assert deviations.axes[0].get_ylabel() == "D of the density profile rho/rho_c [%]"
+    assert [t.get_text() for t in deviations.axes[1].get_yticklabels()] == ["far-wall pressure"]
+    plt.close("all")

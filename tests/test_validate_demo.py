@@ -29,6 +29,8 @@ def test_the_demo_is_within_every_default_tolerance(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     results = json.loads((tmp_path / "validate.json").read_text())
     assert results["status"] == 0
+    # one state: the median/MAD rule flags none of the 16 + 4 seeds (docs/validation.md, "One state")
+    assert results["outliers"] == [] and all(st["tested"] and not st["outliers"] for st in results["one_state"].values())
     agreements = {a["quantity"]: a for a in results["agreements"]}
     assert set(agreements) == set(VALIDATE_TOLERANCES)
     for q, a in agreements.items():

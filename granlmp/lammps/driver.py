@@ -6,11 +6,12 @@ rank 0 extracts the frame in-process into the engine-agnostic
 :class:`granlmp.analysis.measure.sampler.SceneSampler`, takes the interval's wall tallies and flights and
 writes a timeseries row; at the end it writes the profiles, histograms and summary.json.
 
-What is measured follows the scene: with ``measure.mean_free_path`` the walls and the
-contact onsets are read from the interval's event dumps (:mod:`granlmp.lammps.events`);
-without it the walls are tallied inside LAMMPS by ``fix wall/tally``
-(:mod:`granlmp.lammps.plugin`) and no event dump is written, or, when the plugin cannot
-be built, from the walls dump alone (a one-line notice says so).
+What is measured follows the scene, and is tallied inside LAMMPS by the plugin
+(:mod:`granlmp.lammps.plugin`) without any event dump: the walls by ``fix wall/tally`` and,
+with ``measure.mean_free_path``, the collisions and free flights by ``fix flight/tally``
+(binned sums per interval).  When the plugin cannot be built (a one-line notice says so)
+they are read from the interval's event dumps instead (:mod:`granlmp.lammps.events`: the
+walls dump, and the contacts dump for the flights, :class:`FlightTracker`).
 
 Times are counted from t = 0 on the grid t = k sample_interval, k = 1, 2, ... (the
 equilibration time is a whole number of intervals, :func:`~granlmp.lammps.contact.time_step`);
@@ -51,7 +52,7 @@ from granlmp.analysis.measure.sampler import SceneSampler
 from granlmp.analysis.stats.steady import steady_state_fields
 from granlmp.checkpoint import scene_digest, write_checkpoint
 from granlmp.lammps.contact import MAX_OVERLAP, RunError, time_step
-from granlmp.lammps.events import (FlightTracker, WallTally, read_events, read_stress, read_virial,
+from granlmp.lammps.events import (FlightTracker, WallTally, flight_tally, read_events, read_stress, read_virial,
                                    scale_to_total, wall_tally)
 from granlmp.lammps.inputs import (DATA_NAME, INPUT_FILE, LOG_NAME, PREFIX, RESTART_NAME, TRAJECTORY_NAME,
                                    bare_command, command_line, input_variables, trajectory_dump_every)
@@ -148,8 +149,8 @@ class _Run:
             restart_in = verified_restart(self.out, sha256).name
         self.flights = scene.measure.mean_free_path  # contacts are tracked only for the mean free path
         library, notice = self.plugin_library()
-        self.plugin = library is not None and not self.flights  # the walls by fix wall/tally
-        self.dumps = ("walls", "contacts") if self.flights else () if self.plugin else ("walls",)
+        self.plugin = library is not None  # walls by fix wall/tally, flights by fix flight/tally
+        self.dumps = () if self.plugin else ("walls", "contacts") if self.flights else ("walls",)
         # LAMMPS runs in the run directory (drive) and is given fixed relative names only
         log = f"lammps.resume{int(time.time())}.log" if resume else LOG_NAME
         self.variables = input_variables(scene, PREFIX, start="restart" if resume else "data", data=DATA_NAME,
@@ -184,8 +185,8 @@ class _Run:
     def plugin_library(self) -> tuple[Path | None, str]:
         """(the plugin library to use, or None; the notice when it cannot be built).
 
-        Its fix wall/tally tallies the walls when the scene asks for no per-collision data,
-        its compute stress/xline gives P_xx(x) in every run.  Every rank builds or finds the
+        Its fix wall/tally tallies the walls, its fix flight/tally the collisions and flights
+        (with the mean free path), its compute stress/xline gives P_xx(x).  Every rank builds or finds the
         same cached library (the build is atomic, so concurrent ranks are safe).
         """
         try:
@@ -203,6 +204,8 @@ class _Run:
         (:func:`verified_restart`).
         """
         self.lmp.command(f"write_restart {RESTART_TMP}")
+        if self.plugin and self.flights:  # fix flight/tally's flight starts, by id (collective)
+            self.state.flights.load_starts(self.flight_starts())
         if self.rank == 0:
             tmp = self.out / RESTART_TMP
             trajectory = self.out / TRAJECTORY_NAME
@@ -231,6 +234,8 @@ class _Run:
                                 flights=FlightTracker(self.n), time=0.0, ke0=ke0,
                                 ke_window_start=ke0 if self.scene.run.equilibration_time == 0 else float("nan"))
         state = self.state
+        if self.plugin and self.flights and self.resume:  # the flights under way, into fix flight/tally
+            self.set_flight_starts(state.flights.starts())
         if self.rank == 0:
             self.writer = TimeseriesWriter(self.rd.timeseries_file, resume_after=state.time if self.resume else None)
             if not self.resume:
@@ -291,9 +296,10 @@ class _Run:
         vel = _gather(lmp, "v", n)
         stop_all = float(lmp.extract_compute("stopred", self.lammps.LMP_STYLE_GLOBAL,
                                              self.lammps.LMP_TYPE_SCALAR)) > 0.5
-        tally = self.plugin_tally() if self.plugin else None  # collective: every rank reads it
+        tally = self.plugin_tally() if self.plugin else None  # collective: every rank reads them
+        flights = self.plugin_flights() if self.plugin and self.flights else None
         if self.rank == 0:
-            self.record(t, pos, vel, tally)
+            self.record(t, pos, vel, tally, flights)
         if overlap > MAX_OVERLAP:
             raise RunError(f"overlap {overlap:.3g} d at t = {t:g} exceeds {MAX_OVERLAP:g} d; "
                            "raise lammps.stiffness")
@@ -308,18 +314,35 @@ class _Run:
         return WallTally(energy_injected=sums[0], heated_hits=int(round(sums[1])), impulse_far=sums[2],
                          impulse_side=sums[4], impulse_far_mid=sums[3])
 
+    def plugin_flights(self) -> tuple[float, np.ndarray]:
+        """The interval's (collisions, flight sums (3, bins)) from fix flight/tally (:func:`flight_tally`)."""
+        values = [float(self.lmp.extract_fix("ftally", self.lammps.LMP_STYLE_GLOBAL, self.lammps.LMP_TYPE_VECTOR, k))
+                  for k in range(1 + 3 * self.scene.measure.bins)]
+        return flight_tally(np.array(values), self.scene.measure.bins)
+
+    def flight_starts(self) -> np.ndarray:
+        """fix flight/tally's per-atom (x, y, started) of every disk, by id, shape (n, 3) (collective)."""
+        return np.ctypeslib.as_array(self.lmp.gather("f_ftally", 1, 3)).reshape(self.n, 3).copy()
+
+    def set_flight_starts(self, starts: np.ndarray) -> None:
+        """Give fix flight/tally the per-atom (x, y, started) of every disk, by id (collective)."""
+        data = np.ascontiguousarray(starts, dtype=float).reshape(-1)
+        self.lmp.scatter("f_ftally", 1, 3, np.ctypeslib.as_ctypes(data))
+
     # ----- rank 0: tallies, samples, the timeseries ------------------------------
-    def record(self, t: float, pos: np.ndarray, vel: np.ndarray, tally: WallTally | None) -> None:
+    def record(self, t: float, pos: np.ndarray, vel: np.ndarray, tally: WallTally | None,
+               binned: tuple[float, np.ndarray] | None = None) -> None:
         """The interval's wall and flight tallies, its sample when in the window, its timeseries row.
 
-        ``tally``: the plugin's; None: from the walls event dump.
+        ``tally``: the plugin's; None: from the walls event dump.  ``binned``: the plugin's
+        (collisions, flight sums); None: from the event dumps (when the flights are tracked).
         """
         state, t_eq = self.state, self.scene.run.equilibration_time
         wsteps, wrows = np.zeros(0, dtype=np.int64), np.zeros((0, 11))
         if tally is None:
             wsteps, wrows = read_events(self.walls_file, 11)
             tally = wall_tally(wrows, 0.5 * self.ts.dt, self.scene.system.length, self.scene.system.width)
-        collisions, flights = self.read_flights(wsteps, wrows)
+        collisions, flights = binned if binned is not None else self.read_flights(wsteps, wrows)
         state.collisions += collisions
         state.injected += tally.energy_injected
         state.hits += tally.heated_hits
@@ -333,7 +356,8 @@ class _Run:
         self.progress.update(t)
 
     def read_flights(self, wsteps: np.ndarray, wrows: np.ndarray):
-        """(collisions, (start_x, length) of the flights completed) of the interval; (NaN, None) untracked."""
+        """(collisions, (start_x, length) of the flights completed) of the interval, from the event dumps
+        (the fallback without the plugin); (NaN, None) untracked."""
         if not self.flights:  # the counts stay NaN (null in summary.json, empty in timeseries.csv)
             return float("nan"), None
         csteps, crows = read_events(self.contacts_file, 3)
@@ -355,8 +379,11 @@ class _Run:
         sampler.sample(Frame(time=t, length=length, width=width, positions=pos[:, :2].copy(),
                              velocities=vel[:, :2].copy()))
         sampler.add_wall_momentum(t, interval, [tally.impulse_far, tally.impulse_far_mid, tally.impulse_side])
-        # flights that ended in this interval, in the block of its middle
-        if flights is not None:
+        # flights that ended in this interval, in the block of its middle: binned by fix
+        # flight/tally (count, length sum, square sum per bin), or (start x, length) each
+        if isinstance(flights, np.ndarray):
+            sampler.add_binned(t - 0.5 * interval, None, flights=flights[:2])
+        elif flights is not None:
             sampler.add_flights(*flights, t - 0.5 * interval)
         # the interval's collisional transfer: P_xx,coll x bin area x interval
         pxx, self.stress_offset = read_stress(self.stress_file, self.scene.measure.bins, self.stress_offset)

@@ -1,8 +1,9 @@
 """Readers of the files heated_box.in writes during a run, and the tallies made from them.
 
-* the event dumps (``PREFIX.walls.events``, ``PREFIX.contacts.events``):
-  :func:`read_events`; the wall transfers from the walls dump (:func:`wall_tally`)
-  and the free flights from both (:class:`FlightTracker`);
+* the event dumps (``PREFIX.walls.events``, ``PREFIX.contacts.events``), written only where
+  the plugin cannot be built: :func:`read_events`; the wall transfers from the walls dump
+  (:func:`wall_tally`) and the free flights from both (:class:`FlightTracker`);
+* the plugin's flight sums (``fix flight/tally``'s global vector): :func:`flight_tally`;
 * the collisional stress (``PREFIX.stress``, :func:`read_stress`) and the exact
   pair virial (``PREFIX.virial``, :func:`read_virial`), read block by block from a
   byte offset, and :func:`scale_to_total`, which makes the one add up to the other.
@@ -138,6 +139,21 @@ def wall_tally(values: np.ndarray, half_dt: float, length: float, width: float =
                      float(np.abs(by - ay)[side].sum()), float((ax - bx)[far_mid].sum()))
 
 
+def flight_tally(values: np.ndarray, bins: int) -> tuple[float, np.ndarray]:
+    """(collisions, per-bin sums) from fix flight/tally's global vector of one interval.
+
+    ``values``: shape (1 + 3 bins,): the disk-disk collisions (half the contact onsets),
+    then for each bin b of the flights' start x: the flights completed, the sum of their
+    lengths [length] and of their squares [length^2].  Returns the collisions and the sums
+    as shape (3, bins): counts, length sums, square sums (the first two are what
+    :meth:`granlmp.analysis.measure.observables.FlightObservable.update_binned` takes).
+    """
+    values = np.asarray(values, dtype=float)
+    if values.shape != (1 + 3 * bins,):
+        raise RunError(f"fix flight/tally gave {values.size} values, not 1 + 3 x {bins} bins")
+    return float(values[0]), values[1:].reshape(bins, 3).T.copy()
+
+
 class FlightTracker:
     """Free flights from event positions, the reference engine's definition at step resolution.
 
@@ -174,6 +190,17 @@ class FlightTracker:
         self.last = state_array(state, kind, "last", float, (self.n + 1, 2))
         self.started = state_array(state, kind, "started", bool, (self.n + 1,))
         return self
+
+    def starts(self) -> np.ndarray:
+        """Per disk, by id (1..n): (x, y) of its last event and 1.0 once it has one, shape (n, 3):
+        fix flight/tally's per-atom array, the start of each disk's current flight."""
+        return np.column_stack([self.last[1:], self.started[1:].astype(float)])
+
+    def load_starts(self, starts: np.ndarray) -> None:
+        """Take the state of :meth:`starts` (fix flight/tally's per-atom array, gathered by id)."""
+        starts = np.asarray(starts, dtype=float).reshape(self.n, 3)
+        self.last[1:] = starts[:, :2]
+        self.started[1:] = starts[:, 2] != 0.0
 
     def update(self, steps: np.ndarray, ids: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Add events; return (start_x, length) of the flights they complete."""

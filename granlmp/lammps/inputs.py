@@ -46,8 +46,9 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
     ``prefix``, ``data`` and ``restart_in`` are given to LAMMPS as input text: plain
     relative names (the engine's are :data:`PREFIX`, :data:`DATA_NAME`, :data:`RESTART_NAME`).
     ``resume``: the run continues from ``restart_in`` and appends to its trajectory dump.
-    ``walls``: ``dump`` (the walls event dump) or ``plugin`` (fix wall/tally, which the
-    engine registers, :mod:`granlmp.lammps.plugin`; used only without the mean free path).
+    ``walls``: ``dump`` (the event dumps: walls, and contacts with the mean free path) or
+    ``plugin`` (fix wall/tally and, with the mean free path, fix flight/tally: sums inside
+    LAMMPS, no event dump; the engine registers them, :mod:`granlmp.lammps.plugin`).
     ``pxx``: the collisional P_xx(x) by ``cartesian`` (compute stress/cartesian) or
     ``plugin`` (compute stress/xline of the same plugin: the same values, cheaper).
     """
@@ -114,9 +115,9 @@ def bare_command(variables: dict[str, str], run_dir=None) -> str:
     """The shell command that runs the same physics with ``lmp`` alone (``drive lmp``), in
     ``run_dir`` when given (the engine's variables name files relative to it).
 
-    The wall tallies of a bare run come from the walls dump and its P_xx from compute
-    stress/cartesian (``-var walls dump -var pxx cartesian``: the same trajectory, tallies
-    and profiles as the plugin's, without a library to load)."""
+    The wall tallies and flights of a bare run come from the event dumps and its P_xx from
+    compute stress/cartesian (``-var walls dump -var pxx cartesian``: the same trajectory,
+    tallies and profiles as the plugin's, without a library to load)."""
     bare = command_line(dict(variables, drive="lmp", resume="0", walls="dump", pxx="cartesian"))
     cd = f"cd {shlex.quote(str(run_dir))} && " if run_dir is not None else ""
     return cd + "lmp -in " + shlex.quote(str(INPUT_FILE)) + " " + " ".join(shlex.quote(a) for a in bare)

@@ -1,11 +1,12 @@
 """The LAMMPS plugin of granlmp: ``inputs/lammps/fix_wall_tally.cpp`` built once per user, then loaded.
 
-It defines two styles.  ``fix wall/tally`` sums, inside LAMMPS, the kicks B - A the
+It defines three styles.  ``fix wall/tally`` sums, inside LAMMPS, the kicks B - A the
 reflecting walls give to the disks: the energy the heated wall injects, its hits, the
 momentum the far wall receives (all and middle half) and that of the side walls (the
-source says exactly what).  The engine uses it when the scene asks for no per-collision
-data (``measure.mean_free_path = false``); the wall tallies then need no event dump.
-``compute stress/xline`` is compute stress/cartesian's collisional P_xx(x) from a copy of
+source says exactly what).  ``fix flight/tally`` (with ``measure.mean_free_path``) finds
+each disk's events, contact onsets and wall kicks, step by step, and sums the free flights
+between them per bin of their start x (count, lengths, squared lengths) and the
+collisions.  With them the engine writes no event dump.  ``compute stress/xline`` is compute stress/cartesian's collisional P_xx(x) from a copy of
 the pair style's neighbor list (stress/cartesian builds one of its own at every call);
 the engine uses it in every run.
 
@@ -24,8 +25,8 @@ same process would lack the style).  A plain ``lmp`` run loads the same library 
 
 When it cannot be built (no compiler, no headers, a compiler error),
 :func:`wall_tally_library` raises :class:`PluginUnavailable` with one line saying why;
-the engine then tallies the walls from the event dump and takes P_xx from compute
-stress/cartesian (docs/lammps_engine.md, "The wall-tally plugin").
+the engine then tallies the walls and the flights from the event dumps and takes P_xx
+from compute stress/cartesian (docs/lammps_engine.md, "The wall-tally plugin").
 """
 
 from __future__ import annotations
@@ -49,8 +50,8 @@ FIX_STYLE = "wall/tally"
 #: Compiler flags (part of the cache key).
 CXXFLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC")
 #: What the fallback costs, for the one-line notice (docs/lammps_engine.md, "Performance").
-FALLBACK_COST = ("the wall tallies come from the per-step event dump and P_xx from compute stress/cartesian "
-                 "instead, about 2x slower without the mean free path")
+FALLBACK_COST = ("the wall tallies and free flights come from the per-step event dumps and P_xx from compute "
+                 "stress/cartesian instead, about 2x slower (2.5-3x with the mean free path)")
 
 _registered: dict[str, ctypes.CDLL] = {}
 
@@ -151,7 +152,7 @@ def wall_tally_library(version: int | str) -> Path:
 
 
 def register(lmp, library: Path) -> None:
-    """Add ``fix wall/tally`` and ``compute stress/xline`` to the LAMMPS instance ``lmp`` (a ``lammps.lammps``).
+    """Add ``fix wall/tally``, ``fix flight/tally`` and ``compute stress/xline`` to the LAMMPS instance ``lmp`` (a ``lammps.lammps``).
 
     The library resolves its LAMMPS and MPI symbols from those already loaded into the
     process (liblammps is loaded with RTLD_GLOBAL by the lammps module, libmpi by
@@ -170,5 +171,5 @@ def register(lmp, library: Path) -> None:
 
 
 def fallback_notice(reason: str) -> str:
-    """The one line a run prints when it tallies the walls without the plugin."""
+    """The one line a run prints when it tallies the walls (and flights) without the plugin."""
     return f"lammps: wall-tally plugin unavailable ({reason}); {FALLBACK_COST}"

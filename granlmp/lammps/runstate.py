@@ -18,7 +18,7 @@ from pathlib import Path
 
 from granlmp.analysis.measure.sampler import SceneSampler
 from granlmp.analysis.measure.state import StateError, read_fields, read_state
-from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest
+from granlmp.checkpoint import CheckpointError, checkpoint_bound, read_checkpoint, scene_digest
 from granlmp.lammps.contact import RunError
 from granlmp.lammps.events import FlightTracker
 from granlmp.lammps.inputs import RESTART_NAME, TRAJECTORY_NAME
@@ -119,7 +119,7 @@ def load_checkpoint(out: Path, scene: Scene) -> tuple[RunState, str]:
         raise RunError(f"cannot resume from {out}: no {ck_file.name}{older}; run without --resume")
     try:
         ck = read_checkpoint(ck_file, engine=ENGINE_NAME, version=CHECKPOINT_VERSION,
-                             scene_sha256=scene_digest(scene))
+                             scene_sha256=scene_digest(scene), max_bytes=checkpoint_bound(scene))
         return RunState.from_plain(ck, scene), ck["restart_sha256"]
     except (CheckpointError, StateError) as err:
         raise RunError(f"cannot resume from {out}: {err}") from None

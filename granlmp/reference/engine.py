@@ -22,6 +22,7 @@ import contextlib
 import gc
 import io
 import math
+import os
 import signal
 import sys
 import time as _time
@@ -36,10 +37,11 @@ from granlmp.analysis.measure.sampler import SceneSampler
 from granlmp.analysis.measure.state import StateError, read_fields, read_state
 from granlmp.analysis.stats.steady import steady_state_fields
 from granlmp.errors import RunError
-from granlmp.checkpoint import CheckpointError, read_checkpoint, scene_digest, write_checkpoint
+from granlmp.checkpoint import (CheckpointError, checkpoint_bound, read_checkpoint, scene_digest,
+                                write_checkpoint)
 from granlmp.placement import initial_state
 from granlmp.reference.params import params_from_scene
-from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter
+from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter, check_output_path
 from granlmp.scene import Scene
 import reference_sim
 from reference_sim import core, sampling
@@ -50,8 +52,8 @@ from reference_sim.snapshot import SnapshotError
 ENGINE_NAME = "reference"
 ENGINE_VERSION = reference_sim.__version__
 #: Version of the checkpoint's state (:meth:`_Run.checkpoint_state`); 1 was a pickle, 2 had
-#: no block sums of the stop loop.
-CHECKPOINT_VERSION = 3
+#: no block sums of the stop loop, 3 stored the event calendar's tournament tree.
+CHECKPOINT_VERSION = 4
 #: LAMMPS dumps need integer steps: a frame at time t is written as step round(t / DUMP_TIME_UNIT).
 DUMP_TIME_UNIT = 1.0e-3
 #: Wall seconds between progress lines and between periodic checkpoints.
@@ -167,9 +169,8 @@ class _Run:
             self.traj_offset = 0
             self.status_reason = None
         self.times, self.flags = stop_schedule(self.scene)
-        if resume and not (0 <= self.stop_index <= len(self.times) and self.traj_offset >= 0):
-            raise RunError(f"cannot resume from {self.rd.path}: checkpoint keys 'stop_index', "
-                           "'trajectory_offset' out of range")
+        if resume:
+            self._check_progress()
         self.loop = StopLoop(self.sim, self.sampler, self.times, self.flags, self.stop_index)
         if ck is not None:
             try:
@@ -177,17 +178,21 @@ class _Run:
             except (SnapshotError, StateError) as err:
                 raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
         self.loop.warm_up()  # the compiled loop loaded before the clock of the run starts
-        self.ts_writer = _Timeseries(self.rd.timeseries_file, resume_after=self.last_stop_time if resume else None)
+        done = self.flags[:self.stop_index] & 1 != 0  # the time-series rows the checkpoint follows
+        self.ts_writer = _Timeseries(self.rd.timeseries_file, resume_after=self.last_stop_time if resume else None,
+                                     expected_times=self.times[:self.stop_index][done] if resume else None)
         self.traj = None
         if self.scene.measure.trajectory_interval > 0:
-            path = self.rd.trajectory_file
-            if resume and path.exists():
-                with open(path, "r+b") as fh:
-                    fh.truncate(self.traj_offset)
-                self.traj = open(path, "ab")
-            else:
-                self.traj = open(path, "wb")
+            path = check_output_path(self.rd.trajectory_file)
+            held = path.stat().st_size if path.exists() else 0
+            if resume and held < self.traj_offset:
+                raise RunError(f"cannot resume from {self.rd.path}: {path.name} holds {held} bytes, the checkpoint "
+                               f"follows {self.traj_offset} (frames lost); start again with --overwrite")
+            if not resume:
                 self.traj_offset = 0
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+            os.ftruncate(fd, self.traj_offset)  # the frames after the checkpoint (all, on a fresh run) dropped
+            self.traj = open(fd, "ab")
         self.setup_seconds = _time.perf_counter() - start
         self.checkpoint_seconds = 0.0
 
@@ -201,7 +206,7 @@ class _Run:
             raise RunError(f"cannot resume from {self.rd.path}: {err}") from None
         try:
             ck = read_checkpoint(self.rd.checkpoint_file, engine=ENGINE_NAME, version=CHECKPOINT_VERSION,
-                                 scene_sha256=scene_digest(self.scene))
+                                 scene_sha256=scene_digest(self.scene), max_bytes=checkpoint_bound(self.scene))
             read_state(ck, "checkpoint", CHECKPOINT_VERSION, {
                 "simulation": dict, "sampler": dict, "stop_loop": dict, "stop_index": int,
                 "last_stop_time": float, "window_start": (dict, type(None)), "wall_time_s": float,
@@ -222,6 +227,30 @@ class _Run:
         self.traj_offset = ck["trajectory_offset"]
         self.status_reason = None
         return ck
+
+    def _check_progress(self) -> None:
+        """Where a restored run is against the scene's stops: the stop index in [0, S], the last
+        stop's time that of the stop before it, the simulation's time between the two and every
+        counter of time finite; RunError (one line naming the key and the bound) otherwise."""
+        where, k, times = f"cannot resume from {self.rd.path}: checkpoint key", self.stop_index, self.times
+        if not 0 <= k <= len(times):
+            raise RunError(f"{where} 'stop_index' is {k}; allowed 0 <= stop_index <= {len(times)} (the scene's stops)")
+        last = float(times[k - 1]) if k > 0 else -math.inf
+        if self.last_stop_time != last:
+            raise RunError(f"{where} 'last_stop_time' is {self.last_stop_time!r}; allowed {last!r}, the time of "
+                           f"stop {k - 1} (the stop before 'stop_index')")
+        t, next_stop = self.sim.time, float(times[k]) if k < len(times) else self.scene.total_time
+        if not 0.0 <= t <= next_stop:  # the kernel never passes the stop it runs to
+            raise RunError(f"{where} 'simulation' has time {t!r}; allowed 0 <= time <= {next_stop!r} (the next stop)")
+        bad = [key for key, value in (self.window_start or {}).items() if not math.isfinite(value)]
+        if bad:
+            raise RunError(f"{where} 'window_start' [{bad[0]}] is {self.window_start[bad[0]]!r}; allowed finite")
+        for key in ("wall_time_before", "cpu_time_before", "kernel_seconds"):
+            if not (math.isfinite(getattr(self, key)) and getattr(self, key) >= 0):
+                raise RunError(f"{where} {key.replace('_before', '_s')!r} is {getattr(self, key)!r}; allowed "
+                               "finite, >= 0")
+        if self.traj_offset < 0:
+            raise RunError(f"{where} 'trajectory_offset' is {self.traj_offset}; allowed >= 0")
 
     def checkpoint_state(self, wall_time: float, cpu_time: float) -> dict:
         """The run's state as plain data: the simulation's snapshot, the sampler's state, the

@@ -25,8 +25,8 @@ GROUPS = {
     2: ("What a run directory holds",
         "`manifest.json` (engine, sha256 of the resolved scene, granlmp version, creation time) is written "
         "when a run starts. A directory holding another run, files without a manifest or files granlmp did "
-        "not write is refused; `--overwrite` removes granlmp's own files and never anything else; the same "
-        "scene into its own complete directory runs nothing."),
+        "not write is refused; `--overwrite` removes only the files the manifest lists with their SHA-256 "
+        "(and never anything else); the same scene into its own complete directory runs nothing."),
     3: ("`--resume` from the manifest",
         "`granlmp run --resume --out DIR` takes the engine and the scene from the directory."),
     4: ("`granlmp fit` and `granlmp solve`: what they read and what they replace",
@@ -44,6 +44,19 @@ GROUPS = {
         "One line naming the path: exit 3 for a run that could not write (and a full disk for any "
         "command), 2 for a path that cannot be used."),
     8: ("The installed wheel", "The package works installed, away from the checkout."),
+    9: ("Forged checkpoints",
+        "A checkpoint whose checksum was recomputed by whoever edited it is data to check, not to trust: "
+        "the event calendar's tree is rebuilt, every index array is checked against its bounds and the "
+        "cell lists walked before any kernel sees them; the physics is the scene's (stored parameters "
+        "that differ are refused); positions finite, inside the box and their cells, no overlap, velocities "
+        "and time finite. Member sizes are read from the zip's central directory and array shapes from their "
+        "headers, and refused past a bound from the scene before anything is inflated."),
+    10: ("Writes at a limit, links, what `--overwrite` removes, stops, trees, Unicode",
+         "The time series is rewritten through a temporary file and checked for gaps on resume; no run file "
+         "is written through a symbolic link; `--overwrite` removes what the manifest lists with the same "
+         "SHA-256 and refuses anything else; `granlmp.open_run(DIR, verify=True)` checks a complete run's "
+         "files against the manifest; a signal is honoured within a second whatever the sample interval; "
+         "JSON and TOML nest at most 64 deep."),
 }
 
 

@@ -1,5 +1,6 @@
 """Reports: of any run directories (``granlmp report``) and of the reproduction
-(``granlmp reproduce``): figures (PNG, matplotlib), ``report.md`` and ``results.json``.
+(``granlmp reproduce``): figures (PNG, matplotlib), ``report.md`` and ``results.json``; and the
+figure of one run is :func:`granlmp.runs.write_run_figure`.
 
 The reproduction's sections, one per figure of the paper, are :mod:`granlmp.workflows.paper_figures`.
 """
@@ -14,8 +15,10 @@ import numpy as np
 
 from granlmp.analysis.theory.constants import (ALPHA_DILUTE_PAPER, ALPHA_PAPER, DENSE_PREFACTOR_PAPER, DILUTE_PREFACTOR_PAPER,
                                 GAMMA_PAPER, TEMPERATURE_DROP_PAPER)
-from granlmp.analysis.plots import profile_figure, pyplot, save_figure
-from granlmp.rundir import RunDir, write_json
+from granlmp.analysis.plots import (profile_figure, pyplot, save_figure, style, timeseries_figure,
+                                   velocity_histogram_figure)
+from granlmp.rundir import PathError, RunDir, write_json, write_text
+from granlmp.runs import verify_run
 from granlmp.workflows.markdown import or_not_tracked
 from granlmp.workflows.local_decay_study import decay_study_section
 from granlmp.workflows.paper_fig2_fig3 import fig2_section, fig3_section
@@ -24,29 +27,132 @@ from granlmp.workflows.paper_theory import closures_section, joint_fit_section
 from granlmp.workflows.report_base import ReproductionReport
 
 
-def write_runs_report(rundirs: list[Path], out: Path) -> None:
-    """Profiles of each run (one series per run) and a table of their summaries."""
+def histogram_a2(edges, p, p_err) -> tuple[float, float]:
+    """The fourth cumulant of one velocity component from its histogram: a2 = <c^4> / (3 <c^2>^2) - 1,
+    c = v - <v> (0 for a Maxwellian), and its error.
+
+    The moments are of the bin centres, over the histogram's range (the overflow beyond it is
+    left out), with Sheppard's corrections for the bin width h (mu2 - h^2/12, mu4 - h^2 mu2/2 +
+    7 h^4/240); the error propagates each bin's error as independent of the others'.
+    (NaN, NaN) for an empty histogram or one whose bins are wider than half its standard deviation.
+    """
+    edges = np.asarray(edges, float)
+    h = float(np.mean(np.diff(edges)))
+    v = 0.5 * (edges[1:] + edges[:-1])
+    w = np.nan_to_num(np.asarray(p, float)) * np.diff(edges)
+
+    def a2(weights):
+        total = weights.sum()
+        if total <= 0:
+            return math.nan
+        q = weights / total
+        c = v - (q * v).sum()
+        m2, m4 = (q * c ** 2).sum(), (q * c ** 4).sum()
+        if h * h > 0.25 * m2:  # bins wider than half a standard deviation: no fourth moment to speak of
+            return math.nan
+        mu2, mu4 = m2 - h * h / 12.0, m4 - 0.5 * h * h * m2 + 7.0 * h ** 4 / 240.0
+        return mu4 / (3.0 * mu2 * mu2) - 1.0
+
+    value = a2(w)
+    if not math.isfinite(value):
+        return math.nan, math.nan
+    err = np.nan_to_num(np.asarray(p_err, float)) * np.diff(edges)
+    step = 1e-6 * max(w.sum(), 1e-300)
+    grad = np.array([(a2(w + step * (np.arange(w.size) == i)) - value) / step for i in range(w.size)])
+    return value, float(np.sqrt(np.sum((grad * err) ** 2)))
+
+
+def _histogram_a2(hist: dict) -> list[dict]:
+    """Per slab {"vx": (a2, err), "vy": (a2, err)} (:func:`histogram_a2`)."""
+    return [{q: histogram_a2(hist["v_edges"], hist[f"p_{q}"][k], hist[f"p_{q}_err"][k]) for q in ("vx", "vy")}
+            for k in range(len(hist["centres"]))]
+
+
+def read_histograms(rd: RunDir) -> dict | None:
+    """velocity_hist.npz's arrays (plain data, no pickle); None when the run wrote none."""
+    if not rd.histograms_file.is_file():
+        return None
+    try:
+        with np.load(rd.histograms_file, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError) as err:
+        raise PathError(f"{rd.histograms_file}: not a velocity-histogram npz ({err})") from None
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text)
+
+
+def write_runs_report(rundirs: list[Path], out: Path, trust_edited: bool = False) -> None:
+    """Profiles of each run (one series per run; T on a log axis where it spans a decade), their
+    time series with the sampling windows, the velocity histograms against the Maxwellian with
+    a2, and a table of their summaries.  Each run is first checked against its manifest
+    (:func:`granlmp.runs.verify_run`) unless ``trust_edited``, which the report then says."""
     pyplot()  # the Agg backend: files only, no display
     out.mkdir(parents=True, exist_ok=True)
-    runs, rows = {}, []
+    runs, rows, series, histograms = {}, [], {}, {}
     for path in rundirs:
         rd = RunDir(path)
+        if not trust_edited:
+            verify_run(rd)
         summary = rd.read_summary()
         label = f"{path.name} ({summary['engine']})"
         runs[label] = rd.read_profiles()
         rows.append(f"| {path} | {summary['engine']} | {summary['status']} | "
                     f"{summary['n_particles']} | {summary['simulated_time']:.4g} | "
                     f"{summary['wall_time_s']:.1f} | {or_not_tracked(summary['collisions_sampled'])} |")
+        scene = rd.read_scene() if rd.scene_file.is_file() else None
+        if scene is not None and rd.timeseries_file.is_file():
+            ts = rd.read_timeseries()
+            end = min(scene.total_time, float(summary.get("simulated_time") or scene.total_time))
+            series[label] = (ts, scene.run.equilibration_time, end)
+        hist = read_histograms(rd)
+        if hist is not None and len(hist.get("centres", ())):
+            histograms[label] = hist
     quantities = ["density_ratio", "temperature", "temperature_plus", "temperature_minus",
                   "mean_speed"]
     if any(np.isfinite(p["mean_free_path"]).any() for p in runs.values()):
         quantities.append("mean_free_path")
-    fig = profile_figure(runs, quantities)
-    save_figure(fig, out / "profiles.png")
-    text = ["# granlmp report", "",
-            "| run | engine | status | N | simulated time | wall time [s] | collisions sampled |",
-            "| --- | --- | --- | --- | --- | --- | --- |", *rows, "", "![profiles](profiles.png)", ""]
-    (out / "report.md").write_text("\n".join(text))
+    with style():
+        save_figure(profile_figure(runs, quantities), out / "profiles.png")
+        text = ["# granlmp report", "",
+                "| run | engine | status | N | simulated time | wall time [s] | collisions sampled |",
+                "| --- | --- | --- | --- | --- | --- | --- |", *rows, "",
+                "Every run's outputs were checked against the SHA-256 its manifest.json lists." if not trust_edited
+                else "**Not checked against their manifests (`--trust-edited`): an edited run would pass unnoticed.**",
+                "", "![profiles](profiles.png)", ""]
+        if series:
+            save_figure(timeseries_figure(series), out / "timeseries.png")
+            text += ["## Time series", "",
+                     "The temperature of all disks and the energy balance (injected minus dissipated since t = 0, "
+                     "beside the change of the kinetic energy, which it equals when energy is conserved); "
+                     "the shaded span is each run's sampling window.", "", "![time series](timeseries.png)", ""]
+        if histograms:
+            text += _histogram_section(histograms, out)
+    write_text(out / "report.md", "\n".join(text))
+
+
+def _histogram_section(histograms: dict, out: Path) -> list[str]:
+    """One figure per run of P(v_x|x), P(v_y|x) against the Maxwellian, and the table of a2."""
+    text = ["## Velocity distributions", "",
+            "P(v_x) and P(v_y) in each slab against the Maxwellian of the slab's temperature "
+            "T = (<v_x^2> + <v_y^2>)/2. a2 is the fourth cumulant of one component, "
+            "a2 = <c^4>/(3<c^2>^2) - 1 with c = v - <v> (0 for a Maxwellian), from the histogram "
+            "(bin centres with Sheppard's corrections, the overflow beyond the range left out; the "
+            "error propagates each bin's block error as independent).", "",
+            "| run | slab centre x [d] | T | a2 of v_x | a2 of v_y |", "| --- | --- | --- | --- | --- |"]
+    figures = []
+    for label, hist in histograms.items():
+        a2 = _histogram_a2(hist)
+        name = f"velocity_{_slug(label.split(' (')[0])}.png"
+        save_figure(velocity_histogram_figure(hist, a2, title=label), out / name)
+        figures += [f"![velocity distributions of {label}]({name})", ""]
+        for k, c in enumerate(hist["centres"]):
+            temp = 0.5 * (float(hist["mean_vx2"][k]) + float(hist["mean_vy2"][k]))
+            cells = [f"{v:+.4f} ± {e:.4f}" if math.isfinite(v) else "not measurable (too few or too coarse bins)"
+                     for v, e in (a2[k]["vx"], a2[k]["vy"])]
+            text.append(f"| {label} | {float(c):.4g} | {temp:.4g} | {cells[0]} | {cells[1]} |")
+    return [*text, "", *figures]
 
 
 # ----------------------------------------------------------------------------- reproduction
@@ -235,7 +341,14 @@ def _guarded(rep: ReproductionReport, section, *args) -> None:
 
 def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                               command_wall_time: float) -> None:
-    """report.md, results.json and the figures of ``granlmp reproduce``."""
+    """report.md, results.json and the figures of ``granlmp reproduce`` (every figure drawn in the
+    project's style, :func:`granlmp.analysis.plots.style`)."""
+    with style():
+        _write_reproduction_report(out, tasks, summaries, quick=quick, jobs=jobs, command_wall_time=command_wall_time)
+
+
+def _write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
+                               command_wall_time: float) -> None:
     rep = ReproductionReport(out, quick=quick)
     run_wall = sum(s.get("wall_time_s") or 0.0 for s in summaries.values())
     rep.add("# The paper reproduced: Grossman, Zhou & Ben-Naim, PRE 55, 4200 (1997)", "",

@@ -39,7 +39,8 @@ class ReproductionReport:
         self.lines.extend(lines)
 
     def figure(self, fig, name: str, caption: str):
-        fig.tight_layout()
+        if fig.get_layout_engine() is None:  # a figure made in the style has constrained layout already
+            fig.tight_layout()
         save_figure(fig, self.out / name)
         self.add(f"![{caption}]({name})", "", f"*{caption}*", "")
 

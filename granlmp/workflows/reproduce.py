@@ -115,7 +115,7 @@ def reproduce(out, *, quick: bool = False, jobs: int = 2, executor=None) -> int:
     return 0
 
 
-def report(rundirs, out) -> Path:
+def report(rundirs, out, trust_edited: bool = False) -> Path:
     """``granlmp report RUNDIR ... --out DIR``: figures and a summary of any run directories."""
-    write_runs_report([Path(p) for p in rundirs], Path(out))
+    write_runs_report([Path(p) for p in rundirs], Path(out), trust_edited=trust_edited)
     return Path(out) / "report.md"

@@ -1,35 +1,21 @@
-"""``granlmp validate``: the main job.
+"""``granlmp validate``: the main job (docs/validation.md says what each step rests on).
 
-Runs one scene (the bundled demo by default) on both engines, several seeds each (seeds
-``run.seed + k``; the runs go in parallel processes, finished ones are reused, interrupted
-ones resumed), and says quantity by quantity how far LAMMPS is from the exact engine:
-the relative difference D = (LAMMPS - exact) / exact with its 90% interval, against a
-relative tolerance, and one of three verdicts (:mod:`granlmp.analysis.stats.agreement`, the project's one
-definition of agreement): ``within`` (the interval inside the tolerance), ``outside`` (the
-interval beyond it, with the sign of D) or ``unresolved`` (the interval straddles it; the
-report says how many more runs, or how much longer ones, would decide).
-
-Errors come from the scatter between the seeds of each engine, never from the blocks of
-one run: a run's block and blocking errors do not cover the seed scatter of the wall
-pressures and of the mean P_xx (measured in docs/validation.md, tested in
-tests/test_validation_coverage.py); the report shows each per-run claim beside the scatter.
-
-Quantities (:data:`PROFILES`, :data:`SCALARS`), with default tolerances from
-:data:`granlmp.scene.VALIDATE_TOLERANCES` (docs/validation.md), set per scene in its
-``[validate]`` table and on the command line (``--tolerance pressure_far_wall=1%``).  Also
-checked and reported: each engine's energy balance and momentum balance, and the paper's
-density equation for the scene (gamma = 2.26, alpha = 1.15).  Writes ``report.md``,
-``validate.json`` (every verdict's numbers) and figures to the output directory.
+Runs one scene (the demo by default) on both engines, several seeds each (``run.seed + k``;
+finished runs reused, interrupted ones resumed), tests that each engine's seeds are one
+population (:mod:`granlmp.analysis.stats.outliers`), and says quantity by quantity how far
+LAMMPS is from the exact engine: D = (LAMMPS - exact) / exact with its 90% interval from the
+seed scatter against a tolerance, ``within``, ``outside`` or ``unresolved``
+(:mod:`granlmp.analysis.stats.agreement`).  Writes ``report.md``, ``validate.json`` and figures.
 
 Exit status: 0 every quantity within its tolerance; 1 any outside; 4 none outside but some
-unresolved at this effort; 2 bad input; 3 a run failed (the report covers the rest).
+unresolved at this effort; 5 not one state (an engine's seeds hold an outlier, e.g. a seed that
+clustered; the report gives the verdicts with and without it); 2 bad input; 3 a run failed.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import platform
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,6 +27,7 @@ from granlmp.analysis.theory import hydro
 from granlmp.analysis.stats.agreement import (CONFIDENCE, Agreement, compare_profile_runs, compare_scalar_runs, error_coverage,
                                 exit_status, mean_and_error, resolution_sentence)
 from granlmp.analysis.stats.balance import energy_balance
+from granlmp.analysis.stats.outliers import one_state, seed_diagnostics
 from granlmp.analysis.stats.steady import timeseries_mean
 from granlmp.analysis.measure.bins import fully_reachable
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
@@ -48,9 +35,11 @@ from granlmp.analysis.plots import agreement_figure, profile_figure, save_figure
 from granlmp.analysis.measure.stress import momentum_balance
 from granlmp.errors import RunStopped
 from granlmp.rundir import RunDir, write_json, write_text
+from granlmp.runs import verify_run
 from granlmp.scene import NEEDS_MEAN_FREE_PATH, VALIDATE_TOLERANCES, Scene, SceneError, check_tolerance, load_scene
-from granlmp.workflows.markdown import fmt_cell, fmt_pct, table_head
-from granlmp.workflows.runner import RunTask, run_tasks
+from granlmp.workflows.runner import RunTask, progress_log, run_tasks
+from granlmp.workflows.validate_report import (CLAIMED, DESCRIPTIONS, NOT_ONE_STATE, TILTS,  # noqa: F401 (re-exported)
+                                              ValidationReport)
 
 ENGINE_LABELS = {"reference": "event-driven (exact)", "lammps": "LAMMPS (soft spheres)"}
 #: Names of the engines in the verdict sentences (A, B of :mod:`granlmp.analysis.stats.agreement`).
@@ -62,25 +51,13 @@ DEFAULT_SEEDS_LAMMPS = 4
 #: Profiles compared (profiles.csv columns), as a per-run weighted mean over the bins.
 PROFILES = ("density_ratio", "temperature", "temperature_plus", "temperature_minus", "mean_free_path",
             "pressure_xx")
-#: Profiles compared by their tilt (:func:`granlmp.analysis.stats.agreement.compare_profile_runs` with
-#: ``tilt``): the density is normalised to N, so its level hardly moves and its shape is the test.
-TILTS = {"density_tilt": "density_ratio"}
 #: Scalars compared, one number per run (:func:`run_values`).
 SCALARS = ("pressure_far_wall", "pressure_side_walls", "mean_pressure_xx", "compressibility_far_wall_mid",
            "heated_wall_power", "mean_temperature", "collision_rate")
-DESCRIPTIONS = {
-    "density_ratio": "density profile rho/rho_c", "density_tilt": "tilt of the density profile across the box",
-    "temperature": "temperature profile T",
-    "temperature_plus": "T+ profile (v_x > 0)", "temperature_minus": "T- profile (v_x < 0)",
-    "mean_free_path": "mean free path profile", "pressure_xx": "P_xx(x) profile (kinetic + collisional)",
-    "pressure_far_wall": "far-wall pressure", "pressure_side_walls": "side-wall pressure",
-    "mean_pressure_xx": "mean P_xx over the bins", "compressibility_far_wall_mid": "bulk Z = P / (rho T)",
-    "heated_wall_power": "heated-wall power", "mean_temperature": "mean temperature",
-    "collision_rate": "collision rate"}
-#: The per-run error each scalar's run claims (summary key, or how it is computed), for the
-#: table of per-run errors against the seed scatter.
-CLAIMED = {"pressure_far_wall": "blocking", "pressure_side_walls": "blocking", "compressibility_far_wall_mid": "blocking",
-           "mean_pressure_xx": "bins as independent", "mean_temperature": "blocks", "heated_wall_power": "blocks"}
+#: The profiles' axis labels in profiles.png, in words with units (reduced: d, T_w, m = 1).
+FIGURE_LABELS = {"density_ratio": r"density $\rho/\rho_c$", "temperature": r"temperature $T$ [$T_w$]",
+                 "temperature_plus": r"$T_+$, from $v_x > 0$ [$T_w$]", "temperature_minus": r"$T_-$, from $v_x < 0$ [$T_w$]",
+                 "mean_free_path": r"mean free path $l$ [$d$]", "pressure_xx": r"$P_{xx}$, kinetic + collisional [$T_w/d^2$]"}
 
 
 # ----------------------------------------------------------------------------- one run's numbers
@@ -97,15 +74,10 @@ class RunValues:
 
 
 def run_values(path) -> RunValues:
-    """The compared quantities of one complete run directory.
-
-    Scalars: ``pressure_far_wall``, ``pressure_side_walls`` and ``compressibility_far_wall_mid``
-    (the bulk Z) from summary.json; ``mean_pressure_xx``, the plain mean of P_xx over the bins
-    at least d/2 from a wall [energy/length^2]; ``heated_wall_power``, energy injected per
-    unit time over the sampling window [energy/time]; ``mean_temperature``, the mean of the
-    time series after equilibration [energy]; ``collision_rate``, collisions_sampled /
-    sampling_time [1/time] (NaN where the engine did not count them).
-    """
+    """The compared quantities of one complete run directory.  Scalars: the wall pressures and
+    the bulk Z from summary.json; ``mean_pressure_xx``, the mean of P_xx over the bins d/2 from
+    a wall [energy/length^2]; ``heated_wall_power`` [energy/time]; ``mean_temperature`` of the
+    time series after equilibration [energy]; ``collision_rate`` [1/time] (NaN if not counted)."""
     rd = RunDir(path)
     s, scene, prof, ts = rd.read_summary(), rd.read_scene(), rd.read_profiles(), rd.read_timeseries()
     t_eq, blocks = scene.run.equilibration_time, scene.run.blocks
@@ -222,14 +194,18 @@ def plan(scene: Scene, out: Path, n_ref: int, n_lmp: int, n_procs: int = 1) -> d
 @dataclass
 class Validation:
     """What :func:`validate` found: ``results`` (one :class:`Agreement` per quantity),
-    ``exit_status`` (0 within, 1 outside, 4 unresolved, 3 a run failed), ``out`` (where the
-    runs, report.md and figures are) and ``failed`` (keys of runs left out)."""
+    ``exit_status`` (0 within, 1 outside, 4 unresolved, 5 not one state, 3 a run failed), ``out``
+    (where the runs, report.md and figures are), ``failed`` (keys of runs left out),
+    ``outliers`` (the seeds left out of ``results_without``, by engine) and ``results_without``
+    (the verdicts without them; None when every engine's seeds are one population)."""
 
     results: list
     exit_status: int
     out: Path
     failed: list
     _report: "ValidationReport"
+    outliers: dict = field(default_factory=dict)
+    results_without: list | None = None
 
     @property
     def verdicts(self):
@@ -248,8 +224,8 @@ class Validation:
 
 
 def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_lammps=None, executor=None,
-             out="runs/validate", jobs: int = 2, ranks: int = 1, quiet: bool = True, label: str | None = None
-             ) -> Validation:
+             out="runs/validate", jobs: int = 2, ranks: int = 1, quiet: bool = True, label: str | None = None,
+             trust_edited: bool = False) -> Validation:
     """The main job: ``scene`` on both engines, several seeds each, and the verdict per quantity.
 
     Parameters
@@ -267,6 +243,8 @@ def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_
         The runs, report.md, validate.json and the figures.
     ranks : int
         MPI ranks of each LAMMPS run.
+    trust_edited : bool
+        Use complete runs without checking their outputs against their manifests (the report says so).
     """
     if not isinstance(scene, Scene):
         label = label or str(scene)
@@ -280,44 +258,53 @@ def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_
     n_ref, n_lmp = seed_counts(seeds, seeds_reference, seeds_lammps)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    log = (lambda *a: None) if quiet else print
+    log, answer = ((lambda *a: None),) * 2 if quiet else (progress_log, print)  # progress on stderr, the answer on stdout
     t0 = time.monotonic()
     tasks = plan(scene, out, n_ref, n_lmp, ranks)
     log(f"granlmp validate: scene {scene.name!r} ({label}): {n_ref} reference and {n_lmp} LAMMPS seeds")
-    summaries = run_tasks(tasks["lammps"] + tasks["reference"], jobs=jobs, log=log, executor=executor)
+    summaries = run_tasks(tasks["lammps"] + tasks["reference"], jobs=jobs, log=log, executor=executor, progress=not quiet)
     failed = [t.key for ts in tasks.values() for t in ts if t.key not in summaries]
     done = {e: [t for t in tasks[e] if t.key in summaries] for e in ("reference", "lammps")}
+    for t in (t for ts in done.values() for t in ts if not trust_edited):
+        verify_run(RunDir(t.out))  # its outputs are the ones its manifest lists, unedited (one line if not)
     if failed:
         print(f"granlmp validate: runs failed: {', '.join(failed)} (see their run directories)", file=sys.stderr)
     if any(len(ts) < 2 for ts in done.values()):
         raise RunStopped("fewer than 2 complete runs of an engine: no comparison")
     values = {e: [run_values(t.out) for t in ts] for e, ts in done.items()}
     results = compare_runs(values["reference"], values["lammps"], tolerances, scene.run.sampling_time)
+    diagnostics = {e: [seed_diagnostics(summaries[t.key]) for t in ts] for e, ts in done.items()}
+    states = {e: one_state(d) for e, d in diagnostics.items()}
+    outliers = {e: [diagnostics[e][i]["seed"] for i in st.outliers] for e, st in states.items()}
+    kept = {e: [v for v, d in zip(vs, diagnostics[e]) if d["seed"] not in outliers[e]] for e, vs in values.items()}
+    without = None
+    if any(outliers.values()) and all(len(v) >= 2 for v in kept.values()):
+        without = compare_runs(kept["reference"], kept["lammps"], tolerances, scene.run.sampling_time)
     balances = {e: _balances(ts, summaries) for e, ts in done.items()}
     coverage = {e: {q: error_coverage([v.scalars[q] for v in vs], [v.claimed.get(q, math.nan) for v in vs])
                     for q in CLAIMED} for e, vs in values.items()}
     pressure = mean_and_error([v.scalars["pressure_far_wall"] for v in values["reference"]])[0]
     theory = theory_curves(scene, pressure, GAMMA_PAPER, ALPHA_PAPER)
     _write_figures(out, values, results, theory)
-    status = exit_status(results)
+    status = NOT_ONE_STATE if any(outliers.values()) else exit_status(results)
     if failed:
         status = 3
     report = ValidationReport(scene, label, results, balances, coverage,
                               {e: [summaries[t.key] for t in ts] for e, ts in done.items()}, failed,
-                              theory is not None, status, sources)
+                              theory is not None, status, sources, diagnostics, states, without,
+                              verified=not trust_edited)
     write_json(out / "validate.json", report.to_json() | {"wall_time_s": time.monotonic() - t0})
     write_text(out / "report.md", report.markdown())
-    log(report.verdict_table())
-    log(f"granlmp validate: {resolution_sentence(results)} (exit status {status}); report in {out / 'report.md'}")
-    return Validation(results, status, out, failed, report)
+    answer(report.verdict_table())
+    for line in report.outlier_sentences():
+        answer(f"granlmp validate: not one state: {line}")
+    answer(f"granlmp validate: {resolution_sentence(results)} (exit status {status}); report in {out / 'report.md'}")
+    return Validation(results, status, out, failed, report, outliers, without)
 
 
 def theory_curves(scene, pressure: float | None, gamma: float, alpha: float) -> dict | None:
-    """The paper's density equation for this scene: {column: (x, y)}, or None if unsolvable.
-
-    The temperature follows from the equation of state (eq. pressgen) at the measured
-    far-wall pressure.
-    """
+    """The paper's density equation for this scene, and the temperature from the equation of
+    state (eq. pressgen) at the measured far-wall pressure: {column: (x, y)}; None if unsolvable."""
     s = scene.system
     sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, gamma, alpha, grid=401)
     if not sol.success:
@@ -370,177 +357,21 @@ def _mean_profiles(values: list[RunValues]) -> dict:
 
 def _write_figures(out: Path, values: dict, results: list[Agreement], theory: dict | None) -> None:
     """profiles.png (both engines' seed-mean profiles, the theory where solved) and
-    deviations.png (each relative difference with its interval against its tolerance band)."""
+    deviations.png (each relative difference with its interval against its tolerance band),
+    their axes labelled in words with units (:data:`FIGURE_LABELS`, :data:`DESCRIPTIONS`)."""
     means = {ENGINE_LABELS[e]: _mean_profiles(v) for e, v in values.items()}
     quantities = [q for q in PROFILES if all(q in m and np.isfinite(m[q]).any() for m in means.values())]
     with np.errstate(invalid="ignore"):
         fig = profile_figure(means, quantities, theory, theory_label=f"eq. zgen, gamma={GAMMA_PAPER}, alpha={ALPHA_PAPER}")
+    for ax, q in zip(fig.axes, quantities):
+        ax.set_ylabel(FIGURE_LABELS.get(q, DESCRIPTIONS.get(q, q)))
     save_figure(fig, out / "profiles.png")
-    # a tilt is one number: drawn with the scalars
-    fig = agreement_figure([dataclasses.replace(r, bins=None) if r.quantity in TILTS else r for r in results],
-                           labels=SHORT_LABELS)
+    drawn = [dataclasses.replace(r, bins=None) if r.quantity in TILTS else r for r in results]  # a tilt is one number
+    fig = agreement_figure(drawn, labels=SHORT_LABELS)
+    panels = [r.quantity for r in drawn if r.bins is not None and "largest_deviation" in r.bins]
+    for ax, q in zip(fig.axes, panels):
+        ax.set_ylabel(f"D of the {DESCRIPTIONS.get(q, q)} [%]")
+    if len(fig.axes) > len(panels) and len(panels) < len(drawn):  # the scalars' panel
+        fig.axes[len(panels)].set_yticklabels([DESCRIPTIONS.get(r.quantity, r.quantity) for r in drawn
+                                               if r.bins is None])
     save_figure(fig, out / "deviations.png")
-
-
-# ----------------------------------------------------------------------------- the report
-def _value(v: float, err: float | None = None) -> str:
-    """A mean and its error for a table cell ("0.8338 ± 0.0048"); empty when not measured."""
-    return "" if not math.isfinite(v) else f"{v:.4g}" + ("" if err is None else f" ± {fmt_cell(err, '.2g')}")
-
-
-def _signed_pct(v: float, err: float | None = None) -> str:
-    """A fraction as a signed percentage ("+0.85%"), with its error ("± 0.44%"); empty for NaN."""
-    if not math.isfinite(v):
-        return ""
-    cell = f"{100 * v:+.2f}%".replace("-0.00%", "+0.00%")  # a zero's round-off sign is not a result
-    return cell + ("" if err is None or not math.isfinite(err) else f" ± {100 * err:.2f}%")
-
-
-STATUS_WORDS = {0: "every quantity is within its tolerance", 1: "LAMMPS is outside the tolerance in at least one quantity",
-                4: "nothing is outside, but this effort cannot tell for some quantities",
-                3: "a run failed; the verdicts cover the runs that completed"}
-
-
-@dataclass
-class ValidationReport:
-    """What ``granlmp validate`` found, as report.md and validate.json."""
-
-    scene: Scene
-    scene_path: str
-    results: list[Agreement]
-    balances: dict
-    coverage: dict
-    summaries: dict
-    failed: list[str]
-    have_theory: bool
-    status: int
-    sources: dict = field(default_factory=dict)
-
-    def to_json(self) -> dict:
-        return {"scene": self.scene.name, "status": self.status, "verdicts": resolution_sentence(self.results),
-                "agreements": [r.to_dict() for r in self.results],
-                "tolerances": {r.quantity: r.tolerance for r in self.results}, "tolerance_sources": self.sources,
-                "seeds": {e: [s.get("seed") for s in ss] for e, ss in self.summaries.items()},
-                "failed_runs": self.failed, "balances": self.balances, "per_run_error_coverage": self.coverage,
-                "summaries": self.summaries}
-
-    def verdict_table(self) -> str:
-        """The lead table: quantity, both engines' means, D with its interval, tolerance, verdict."""
-        lines = table_head("quantity", "exact engine", "LAMMPS", f"difference D ({100 * CONFIDENCE:.0f}% interval)",
-                           "tolerance", "verdict")
-        for r in self.results:
-            lo, hi = r.interval
-            value = _signed_pct if r.quantity in TILTS else _value
-            what = f"{DESCRIPTIONS.get(r.quantity, r.quantity)} (`{r.quantity}`)"
-            if r.quantity in TILTS:  # a slope: about 0 for the exact engine
-                what += ", change of D from the first bin to the last"
-            elif r.bins is not None:  # a profile: the per-run weighted mean over bins, about 1 for the exact engine
-                what += ", weighted mean over bins"
-            verdict = f"**{r.verdict}**" + ("" if r.verdict != "unresolved" else f": {r.effort.sentence(r.labels)}")
-            lines.append(f"| {what} | {value(r.a, r.a_err)} | {value(r.b, r.b_err)} | "
-                         f"{_signed_pct(r.relative_difference)} ({_signed_pct(lo)} .. {_signed_pct(hi)}) | "
-                         f"±{100 * r.tolerance:g}% | {verdict} |")
-        return "\n".join(lines)
-
-    def markdown(self) -> str:
-        sc = self.scene
-        n_ref, n_lmp = (len(self.summaries[e]) for e in ("reference", "lammps"))
-        lines = [f"# granlmp validate: {sc.name}", "",
-                 f"Scene `{self.scene_path}`: N = {sc.system.n_particles}, L = {sc.system.length:g}, "
-                 f"W = {sc.system.width:g}, r = {sc.system.restitution:g}, area fraction {sc.area_fraction:.3f}, "
-                 f"heated wall `{sc.heated_wall.kind}`; every run samples {sc.run.sampling_time:g} after "
-                 f"{sc.run.equilibration_time:g} of equilibration. LAMMPS: {sc.lammps.normal_model}, stiffness "
-                 f"{sc.lammps.stiffness:.3g}, {sc.lammps.steps_per_contact:g} steps per contact. "
-                 f"{n_ref} runs of the exact engine and {n_lmp} of LAMMPS, seeds {sc.run.seed} .. "
-                 f"{sc.run.seed + max(n_ref, n_lmp) - 1}.", "",
-                 f"**Verdict: {STATUS_WORDS[self.status]}** ({resolution_sentence(self.results)}; exit status "
-                 f"{self.status}).", "",
-                 "D = (LAMMPS - exact) / exact. Each engine's value is the mean over its runs, its error the scatter "
-                 f"between the runs (s / sqrt(n)); the {100 * CONFIDENCE:.0f}% interval of D uses Student's t with "
-                 "Welch's degrees of freedom. *within*: the whole interval inside ± the tolerance (two one-sided "
-                 f"tests at {100 * (1 - CONFIDENCE) / 2:.0f}%); *outside*: the whole interval beyond it; *unresolved*: "
-                 "the interval straddles it, and the effort that would decide is given. A profile is compared by "
-                 "the weighted mean over its bins formed in each run (bins of one run are correlated, so they "
-                 "count once), so its engine columns hold that mean of q / (the exact engine's mean profile), 1 for "
-                 "the exact engine, and the tilt's the slope of that ratio across the box, 0 for the exact engine; "
-                 "bin by bin below. docs/validation.md says what each tolerance rests on.", "",
-                 self.verdict_table(), "", "![deviations](deviations.png)", "",
-                 "deviations.png: D per bin of each profile (error bars: one standard error of the bin), its "
-                 "weighted mean with its interval (band), the tolerance (dashed); last panel the scalars.", ""]
-        lines += self._tolerances() + self._bins() + ["![profiles](profiles.png)", ""]
-        lines += self._coverage() + self._balances() + self._runs()
-        if self.have_theory:
-            lines += ["The solid line in the density panel is the paper's density equation (eq. zgen with "
-                      f"bcnorm) for this scene with the paper's gamma = {GAMMA_PAPER:g} and alpha = {ALPHA_PAPER:g}; "
-                      "in the temperature panel the equation of state (eq. pressgen) at the exact engine's "
-                      "far-wall pressure.", ""]
-        return "\n".join(lines)
-
-    def _tolerances(self) -> list[str]:
-        where = {"default": "default (docs/validation.md)", "scene": "the scene's [validate] table",
-                 "command line": "--tolerance"}
-        lines = ["## Tolerances", "", *table_head("quantity", "tolerance", "from")]
-        lines += [f"| `{r.quantity}` | ±{100 * r.tolerance:g}% | {where[self.sources.get(r.quantity, 'default')]} |"
-                  for r in self.results]
-        return lines + [""]
-
-    def _bins(self) -> list[str]:
-        lines = ["## Profiles bin by bin", "",
-                 "The largest relative difference of a bin and the bin furthest from zero in its own errors "
-                 "(from the seed scatter of that bin; with few LAMMPS seeds these errors are themselves "
-                 "uncertain, so a few errors in one of 20 bins is no finding).", "",
-                 *table_head("profile", "bins compared", "largest abs D of a bin", "furthest bin: x, D, in errors")]
-        for r in self.results:
-            if r.bins is None or "largest_deviation" not in r.bins or r.quantity in TILTS:
-                continue
-            ld = r.bins["largest_deviation"]
-            lines.append(f"| `{r.quantity}` | {int(np.count_nonzero(r.bins['weight']))} | "
-                         f"{fmt_pct(r.bins['largest_relative_difference'])} | x = {ld['x']:g}: "
-                         f"{_signed_pct(ld['relative_difference'])}, {ld['in_errors']:.1f} |")
-        return lines + [""]
-
-    def _coverage(self) -> list[str]:
-        lines = ["## Per-run errors against the scatter between runs", "",
-                 "What one run claims for its own error, against the scatter of the values between independent "
-                 "runs (ratio 1: the claims are honest; with n runs the ratio is uncertain by about "
-                 "1/sqrt(2(n - 1))). The verdicts above use the scatter, not the claims.", "",
-                 *table_head("quantity", "claimed error", *(f"{e}: scatter / claimed, chi2 / dof" for e in self.coverage))]
-        for q, how in CLAIMED.items():
-            cells = [f"{fmt_cell(c['ratio'], '.2f')}, {fmt_cell(c['chi2'], '.1f')} / {c['dof']}"
-                     for c in (self.coverage[e][q] for e in self.coverage)]
-            lines.append(f"| `{q}` | {how} | " + " | ".join(cells) + " |")
-        return lines + [""]
-
-    def _balances(self) -> list[str]:
-        lines = ["## Energy and momentum balance", "",
-                 "Energy: (injected - dissipated) / injected over the sampling window, zero in a steady state; the "
-                 "largest deviation of one run in its own block errors; the bookkeeping injected - dissipated - "
-                 "Delta KE, relative, zero for exact accounting. Momentum: (mean P_xx - far-wall pressure) / "
-                 "far-wall pressure, zero by the momentum balance, and the mean over runs of chi2 / dof of P_xx(x) "
-                 "about its mean (flatness, the run's block errors). Means over the runs, errors from their scatter.", "",
-                 *table_head("engine", "energy imbalance", "largest run, in block errors", "bookkeeping",
-                             "mean P_xx against the far wall", "P_xx(x) chi2 / dof")]
-        for e, b in self.balances.items():
-            lines.append(f"| {e} | {_signed_pct(b['energy_relative_imbalance'], b['energy_relative_imbalance_err'])} | "
-                         f"{b['energy_largest_block_deviation']:.2f} | {b['bookkeeping_largest']:.1e} | "
-                         f"{_signed_pct(b['momentum_relative_difference'], b['momentum_relative_difference_err'])} | "
-                         f"{fmt_cell(b['momentum_chi2_dof_mean'], '.2f')} |")
-        lines += ["", "Both engines spread each contact's momentum transfer along the segment between the two centres: "
-                  "the exact engine bins each collision's impulse, LAMMPS samples compute stress/cartesian every few "
-                  "contact times, scaled to the exact pair virial of the same samples (docs/lammps_engine.md).", ""]
-        return lines
-
-    def _runs(self) -> list[str]:
-        lines = ["## Runs", "", *table_head("engine", "runs", "version", "wall time per run [s], mean", "speed")]
-        for e, ss in self.summaries.items():
-            wall = float(np.mean([s.get("wall_time_s", math.nan) for s in ss]))
-            if e == "lammps":
-                speed = (f"{np.mean([s.get('atom_steps_per_second') or math.nan for s in ss]):.3g} atom-steps/s, "
-                         f"dt = {fmt_cell(ss[0].get('timestep'), '.4g')}, largest overlap "
-                         f"{fmt_cell(max(s.get('max_overlap') or 0.0 for s in ss), '.3g')} d")
-            else:
-                speed = f"{np.mean([s.get('collisions_per_second') or math.nan for s in ss]):.3g} collisions/s"
-            lines.append(f"| {e} | {len(ss)} | {ss[0].get('engine_version')} | {wall:.1f} | {speed} |")
-        if self.failed:
-            lines += ["", f"Failed runs, left out: {', '.join(self.failed)} (see their run directories)."]
-        return lines + ["", f"Python {platform.python_version()} on {platform.machine()}.", ""]

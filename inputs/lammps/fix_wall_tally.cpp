@@ -1,4 +1,4 @@
-/* The granlmp LAMMPS plugin: fix wall/tally and compute stress/xline (further below).
+/* The granlmp LAMMPS plugin: fix wall/tally, fix flight/tally and compute stress/xline (further below).
 
    fix wall/tally -- what the reflecting walls of heated_box.in give to the disks, tallied exactly.
 
@@ -48,7 +48,9 @@
 #include "error.h"
 #include "fix.h"
 #include "force.h"
+#include "group.h"
 #include "lammps.h"
+#include "memory.h"
 #include "modify.h"
 #include "neigh_list.h"
 #include "neighbor.h"
@@ -170,6 +172,12 @@ class FixWallTally : public Fix {
     return sums_all[n];
   }
 
+  // "before": the disks kept this step (local indices, valid until the step's neighbor
+  // decision), their half-step velocities A (x, y pairs); read by fix flight/tally
+  bool is_before() const { return before; }
+  const std::vector<int> &kept() const { return index; }
+  const std::vector<double> &kept_a() const { return ahalf; }
+
   double memory_usage() override
   {
     return before ? (2.0 * sizeof(int) + 2.0 * sizeof(double)) * index.capacity() + sizeof(int) * near.capacity()
@@ -261,6 +269,274 @@ class FixWallTally : public Fix {
 Fix *wall_tally_creator(LAMMPS *lmp, int narg, char **arg)
 {
   return new FixWallTally(lmp, narg, arg);
+}
+
+/* fix flight/tally -- the disks' free flights, tallied inside LAMMPS (no event dump).
+
+     fix ID group flight/tally ID_BEFORE BINS LENGTH
+
+   A flight of a disk runs from one event to its next, an event being a contact onset or
+   a wall reflection (the paper's definition: a flight ends at any collision, with a disk
+   or a wall); its length is the displacement between the two event positions (x, y at
+   the end of the step), its bin that of its start x, floor(x BINS / LENGTH) clipped to
+   [0, BINS - 1] (granlmp.analysis.measure.bins.bin_index).  The events are those of the
+   event dumps of heated_box.in, step for step:
+
+   - a contact onset of disk i at step n: its contact count (compute contact/atom's: the
+     neighbors j with |x_i - x_j| <= r_i + r_j) is larger than at step n - 1 (dump_modify
+     thresh c_ncontact > LAST).  Two new contacts of one disk in one step are one event, and
+     the collision count is half the number of onsets (each onset is counted on both disks);
+   - a wall reflection: a disk the walls kicked in this step, |B_x - A_x| + |B_y - A_y| >
+     1e-9, with A its half-step velocity before the walls (kept by fix wall/tally before
+     ID_BEFORE) and B the velocity the walls left (read here, in post_integrate: this fix
+     must be defined after every wall fix);
+   - an onset and a wall hit of one disk in one step are one event.
+
+   The contact counts come from a perpetual half neighbor list of the pair style's kind (a
+   copy of its list): with newton off a pair with a ghost is on both ranks and each rank
+   counts its own disk (as compute contact/atom does), with newton on the ghosts' counts
+   are sent back (reverse communication).  The count of the previous step, the start
+   (x, y) of the current flight and whether it has started, and the step's wall-hit flag
+   are per-atom arrays that migrate with the disks (exchange, sorting).  At the set-up of
+   every run the counts are taken anew (the dump's first snapshot of a run stores them).
+
+   Global vector, sums over the steps of the current run (reset when a run starts),
+   reduced over the ranks when first read (a collective call):
+     1            disk-disk collisions (half the contact onsets)
+     2 + 3 b      flights completed, started in bin b (b = 0 .. BINS - 1)
+     3 + 3 b      the sum of their lengths
+     4 + 3 b      the sum of their squared lengths
+   Per-atom array (3 columns): the start x, y of the disk's current flight and 1 once it
+   has one (0 before its first event); the granlmp engine gathers it for its checkpoint and
+   scatters it back on resume, so no restart data is needed. */
+class FixFlightTally : public Fix {
+ public:
+  FixFlightTally(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
+  {
+    if (narg != 6) error->all(FLERR, "Illegal fix flight/tally command: flight/tally ID_BEFORE BINS LENGTH");
+    walls_id = arg[3];
+    nbins = utils::inumeric(FLERR, arg[4], false, lmp);
+    length = utils::numeric(FLERR, arg[5], false, lmp);
+    if (nbins < 1) error->all(FLERR, "fix flight/tally: BINS must be >= 1");
+    if (!(length > 0.0)) error->all(FLERR, "fix flight/tally: LENGTH must be > 0");
+    if (!atom->radius_flag) error->all(FLERR, "fix flight/tally requires atom attribute radius");
+    scale = nbins / length;
+    vector_flag = 1;
+    size_vector = 1 + 3 * nbins;
+    global_freq = 1;
+    extvector = 1;
+    peratom_flag = 1;
+    size_peratom_cols = 3;
+    peratom_freq = 1;
+    comm_reverse = 1;
+    maxexchange = 5;
+    dynamic_group_allow = 0;
+    sums.assign(size_vector, 0.0);
+    sums_all.assign(size_vector, 0.0);
+    grow_arrays(atom->nmax);
+    atom->add_callback(Atom::GROW);
+    for (int i = 0; i < atom->nlocal; ++i) set_arrays(i);
+  }
+
+  ~FixFlightTally() override
+  {
+    atom->delete_callback(id, Atom::GROW);
+    memory->destroy(start);
+    memory->destroy(prev);
+    memory->destroy(hit);
+  }
+
+  int setmask() override { return POST_INTEGRATE | END_OF_STEP; }
+
+  void init() override
+  {
+    partner = dynamic_cast<FixWallTally *>(modify->get_fix_by_id(walls_id));
+    if (!partner || !partner->is_before())
+      error->all(FLERR, "fix flight/tally: {} is not a fix wall/tally before", walls_id);
+    const auto &fixes = modify->get_fix_list();
+    int self = -1;
+    for (int k = 0; k < (int) fixes.size(); ++k)
+      if (fixes[k] == this) self = k;
+    for (int k = 0; k < (int) fixes.size(); ++k)
+      if ((utils::strmatch(fixes[k]->style, "^wall/reflect") || fixes[k] == partner) && k > self)
+        error->all(FLERR, "fix flight/tally: fix {} ({}) must be defined before fix {}", fixes[k]->id,
+                   fixes[k]->style, id);
+    if (force->pair == nullptr) error->all(FLERR, "fix flight/tally requires a pair style");
+    neighbor->add_request(this, NeighConst::REQ_SIZE);
+  }
+
+  void init_list(int, NeighList *ptr) override { list = ptr; }
+
+  void setup(int) override
+  {
+    count_contacts();
+    for (int i = 0; i < atom->nlocal; ++i) {
+      prev[i] = count[i];
+      hit[i] = 0.0;
+    }
+    std::fill(sums.begin(), sums.end(), 0.0);
+    reduced = false;
+  }
+
+  // after the walls: the disks they kicked in this step
+  void post_integrate() override
+  {
+    double **v = atom->v;
+    const std::vector<int> &idx = partner->kept();
+    const std::vector<double> &a = partner->kept_a();
+    for (int k = 0; k < (int) idx.size(); ++k) {
+      const int i = idx[k];
+      if (std::fabs(v[i][0] - a[2 * k]) + std::fabs(v[i][1] - a[2 * k + 1]) > HIT_TOLERANCE) hit[i] = 1.0;
+    }
+  }
+
+  void end_of_step() override
+  {
+    count_contacts();
+    double **x = atom->x;
+    const int *mask = atom->mask;
+    for (int i = 0; i < atom->nlocal; ++i) {
+      if (!(mask[i] & groupbit)) continue;
+      const bool onset = count[i] > prev[i];
+      prev[i] = count[i];
+      if (onset) sums[0] += 0.5;
+      if (onset || hit[i] != 0.0) {
+        if (start[i][2] != 0.0) {
+          const double len = std::hypot(x[i][0] - start[i][0], x[i][1] - start[i][1]);
+          int b = (int) std::floor(start[i][0] * scale);
+          b = b < 0 ? 0 : (b >= nbins ? nbins - 1 : b);
+          sums[1 + 3 * b] += 1.0;
+          sums[2 + 3 * b] += len;
+          sums[3 + 3 * b] += len * len;
+        }
+        start[i][0] = x[i][0];
+        start[i][1] = x[i][1];
+        start[i][2] = 1.0;
+      }
+      hit[i] = 0.0;
+    }
+    reduced = false;    // on every rank at every step: the reduction is collective
+  }
+
+  double compute_vector(int n) override
+  {
+    if (!reduced) {
+      MPI_Allreduce(sums.data(), sums_all.data(), size_vector, MPI_DOUBLE, MPI_SUM, world);
+      reduced = true;
+    }
+    return sums_all[n];
+  }
+
+  void grow_arrays(int nmax) override
+  {
+    memory->grow(start, nmax, 3, "flight/tally:start");
+    memory->grow(prev, nmax, "flight/tally:prev");
+    memory->grow(hit, nmax, "flight/tally:hit");
+    array_atom = start;
+  }
+
+  void copy_arrays(int i, int j, int) override
+  {
+    for (int k = 0; k < 3; ++k) start[j][k] = start[i][k];
+    prev[j] = prev[i];
+    hit[j] = hit[i];
+  }
+
+  void set_arrays(int i) override
+  {
+    start[i][0] = start[i][1] = start[i][2] = 0.0;
+    prev[i] = 0.0;
+    hit[i] = 0.0;
+  }
+
+  int pack_exchange(int i, double *buf) override
+  {
+    buf[0] = start[i][0];
+    buf[1] = start[i][1];
+    buf[2] = start[i][2];
+    buf[3] = prev[i];
+    buf[4] = hit[i];
+    return 5;
+  }
+
+  int unpack_exchange(int nlocal, double *buf) override
+  {
+    start[nlocal][0] = buf[0];
+    start[nlocal][1] = buf[1];
+    start[nlocal][2] = buf[2];
+    prev[nlocal] = buf[3];
+    hit[nlocal] = buf[4];
+    return 5;
+  }
+
+  int pack_reverse_comm(int n, int first, double *buf) override
+  {
+    for (int i = first; i < first + n; ++i) *buf++ = count[i];
+    return n;
+  }
+
+  void unpack_reverse_comm(int n, int *which, double *buf) override
+  {
+    for (int k = 0; k < n; ++k) count[which[k]] += buf[k];
+  }
+
+  double memory_usage() override
+  {
+    return 5.0 * sizeof(double) * atom->nmax + sizeof(double) * count.capacity();
+  }
+
+ private:
+  static constexpr double HIT_TOLERANCE = 1.0e-9;    // as granlmp.lammps.events.HIT_TOLERANCE
+  std::string walls_id;
+  FixWallTally *partner = nullptr;
+  NeighList *list = nullptr;
+  int nbins = 1;
+  double length = 1.0, scale = 1.0;
+  double **start = nullptr;    // per atom: x, y of the current flight's start; 1 once started
+  double *prev = nullptr;      // per atom: contact count at the previous step
+  double *hit = nullptr;       // per atom: 1 if a wall kicked it in this step
+  std::vector<double> count;   // contact count of every local and ghost atom, this step
+  std::vector<double> sums, sums_all;
+  bool reduced = false;
+
+  // compute contact/atom's count: neighbors within r_i + r_j (<=), tallied for both disks.
+  // With newton off only the local disks' counts are kept (a pair with a ghost is also on
+  // the ghost's own rank, which counts it there); with newton on the ghosts' are sent back.
+  void count_contacts()
+  {
+    const int nlocal = atom->nlocal, newton = force->newton_pair;
+    const int nkept = newton ? nlocal + atom->nghost : nlocal;
+    count.assign(nkept, 0.0);
+    double **x = atom->x;
+    const double *radius = atom->radius;
+    const int *mask = atom->mask;
+    const bool everyone = group->bitmask[0] == groupbit;    // group all: no mask to test
+    for (int ii = 0; ii < list->inum; ++ii) {
+      const int i = list->ilist[ii];
+      const bool in_i = everyone || (mask[i] & groupbit);
+      const double xi = x[i][0], yi = x[i][1], zi = x[i][2], ri = radius[i];
+      const int *jlist = list->firstneigh[i];
+      const int jnum = list->numneigh[i];
+      double ci = 0.0;
+      for (int jj = 0; jj < jnum; ++jj) {
+        const int j = jlist[jj] & NEIGHMASK;
+        const double dx = xi - x[j][0], dy = yi - x[j][1], dz = zi - x[j][2];
+        const double rsq = dx * dx + dy * dy + dz * dz;
+        const double radsum = ri + radius[j];
+        if (rsq <= radsum * radsum) {
+          if (in_i) ci += 1.0;    // as compute contact/atom (its group2 all): each disk of the group
+          if (j < nkept && (everyone || (mask[j] & groupbit))) count[j] += 1.0;
+        }
+      }
+      count[i] += ci;
+    }
+    if (newton) comm->reverse_comm(this);
+  }
+};
+
+Fix *flight_tally_creator(LAMMPS *lmp, int narg, char **arg)
+{
+  return new FixFlightTally(lmp, narg, arg);
 }
 
 /* compute stress/xline -- the collisional P_xx(x) of compute stress/cartesian (1-d, in x:
@@ -408,6 +684,8 @@ extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
             "compute stress/xline: collisional P_xx(x), line contour (granlmp)", (void *) &stress_xline_creator);
   add_style(lmp, handle, regfunc, "fix", "wall/tally",
             "fix wall/tally: exact wall kicks of reflecting walls (granlmp)", (void *) &wall_tally_creator);
+  add_style(lmp, handle, regfunc, "fix", "flight/tally",
+            "fix flight/tally: free flights between collisions, binned (granlmp)", (void *) &flight_tally_creator);
 }
 
 // granlmp registers the styles in each LAMMPS instance directly: LAMMPS's plugin list is
@@ -415,6 +693,7 @@ extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 extern "C" int granlmp_register_wall_tally(void *lmp)
 {
   (*static_cast<LAMMPS *>(lmp)->modify->fix_map)["wall/tally"] = &wall_tally_creator;
+  (*static_cast<LAMMPS *>(lmp)->modify->fix_map)["flight/tally"] = &flight_tally_creator;
   (*static_cast<LAMMPS *>(lmp)->modify->compute_map)["stress/xline"] = &stress_xline_creator;
   return 0;
 }
