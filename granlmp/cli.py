@@ -109,7 +109,8 @@ def cmd_tradeoff(args) -> int:
     from granlmp.workflows import tradeoff
     options = tradeoff.TradeoffOptions(scene=args.scene, out=args.out, quick=args.quick, runs=args.runs,
                                        jobs=args.jobs, seeds=args.seeds, lammps_seeds=args.lammps_seeds,
-                                       settings=args.settings, quiet=False)
+                                       settings=args.settings, tolerance=args.tolerance, budget=args.budget,
+                                       quiet=False)
     with _executor(args) as executor:
         return tradeoff.tradeoff(options, executor=executor)
 
@@ -258,6 +259,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_count, help="reference seeds of the reference profile (default 8; --quick 3)")
     p.add_argument("--lammps-seeds", type=int, help="LAMMPS seeds per setting, compared as their mean (default 1)")
     p.add_argument("--settings", help="LAMMPS settings instead of the grid, e.g. hooke:1e5:15,hertz:1e5:5")
+    p.add_argument("--tolerance", action="append", metavar="QUANTITY=TOL,...",
+                   help="answer the question: the cheapest setting within these tolerances (validate's syntax, "
+                        "e.g. density_ratio=1%%,pressure_far_wall=2%%; a bare quantity takes validate's default; "
+                        "repeatable)")
+    p.add_argument("--budget", metavar="DURATION",
+                   help="wall time for all the runs of the answer together, e.g. 45s, 30m, 2h (default 30m)")
     p.set_defaults(func=cmd_tradeoff)
     if command in (None, "tradeoff"):  # the run path stays free of the workflows
         add_scheduler_arguments(p)

@@ -174,7 +174,8 @@ def test_a_cluster_without_a_shared_file_system_is_refused(tmp_path):
             p.terminate()
             p.wait(timeout=60)
     assert proc.returncode == 3, proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if "granlmp" in line]
+    # progress goes to stderr too (the plan's line); the refusal is one line of its own
+    lines = [line for line in proc.stderr.splitlines() if "granlmp" in line and "refused" in line]
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert re.fullmatch(
         rf"granlmp validate: refused: {re.escape(str(out / 'validate'))}: the cluster needs a file system shared "

@@ -113,17 +113,20 @@ def test_either_engines_run_analysed_into_a_run_directory_fit_and_report_accept(
 
 
 def test_radius_column_read_by_both_readers(runs, tmp_path):
-    """The dump with a radius column appended (what both engines are to write): the same frames."""
-    dump = runs / "reference" / "trajectory.lammpstrj"
+    """Both engines write the radius column (d/2, as LAMMPS's granular dumps name it); a dump
+    without it (an older run's) gives the same frames."""
+    with_radius = runs / "reference" / "trajectory.lammpstrj"
+    assert "ITEM: ATOMS id type x y z vx vy vz radius" in with_radius.read_text()
+    assert "ITEM: ATOMS id type x y z vx vy vz radius" in (runs / "lammps" / "lammps.lammpstrj").read_text()
     lines = []
-    for line in dump.read_text().splitlines():
+    for line in with_radius.read_text().splitlines():
         if line.startswith("ITEM: ATOMS"):
-            line += " radius"
-        elif len(line.split()) == 8:
-            line += " 0.5"
+            line = line.removesuffix(" radius")
+        elif len(line.split()) == 9:
+            line = line.rsplit(" ", 1)[0]
         lines.append(line)
-    with_radius = tmp_path / "trajectory.lammpstrj"
-    with_radius.write_text("\n".join(lines) + "\n")
+    dump = tmp_path / "trajectory.lammpstrj"
+    dump.write_text("\n".join(lines) + "\n")
     index = scan_lammps_dump(with_radius)
     assert index.columns[-1] == "radius" and index.radius == 0.5 and list(index.steps) == list(range(0, 9000, 1000))
     a = list(frames_from_lammps_dump(dump, 10.0, 5.0, 1e-3))
@@ -173,7 +176,7 @@ def test_dump_without_velocities_refused(runs, tmp_path, capsys):
     for line in (runs / "reference" / "trajectory.lammpstrj").read_text().splitlines():
         if line.startswith("ITEM: ATOMS"):
             line = "ITEM: ATOMS id type x y z"
-        elif len(line.split()) == 8:
+        elif len(line.split()) == 9:
             line = " ".join(line.split()[:5])
         lines.append(line)
     dump = tmp_path / "positions.lammpstrj"

@@ -254,7 +254,8 @@ def test_wall_pressures_equal_the_engine_counters(tmp_path):
 def test_granlmp_run_imports_no_workflow_fit_or_plot(tmp_path):
     # a run loads what it runs: not the workflows (whose fits import scipy.optimize), not
     # scipy.stats (the M-test's quantiles are written out), matplotlib or MDAnalysis; numba
-    # itself imports scipy.linalg for its BLAS check
+    # itself imports scipy.linalg for its BLAS check (profiles.png, which --no-figure spares, is
+    # what loads matplotlib)
     data = scene_dict(n=40, total=20.0, measure={"trajectory_interval": 0.0})
     code = textwrap.dedent(f"""
         import sys
@@ -262,7 +263,8 @@ def test_granlmp_run_imports_no_workflow_fit_or_plot(tmp_path):
         from granlmp import cli
         from granlmp.scene import scene_from_dict
         Path(sys.argv[1], "scene.toml").write_text(scene_from_dict({data!r}).to_toml())
-        assert cli.main(["run", str(Path(sys.argv[1], "scene.toml")), "--out", sys.argv[1] + "/run", "--quiet"]) == 0
+        assert cli.main(["run", str(Path(sys.argv[1], "scene.toml")), "--out", sys.argv[1] + "/run", "--quiet",
+                         "--no-figure"]) == 0
         print(" ".join(sorted(sys.modules)))
     """)
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, cwd=REPO,

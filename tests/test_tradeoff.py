@@ -144,3 +144,119 @@ def test_settings_cells_use_the_verdicts():
     assert tightest_verdict(text_row, "density_ratio") == "within 1%"
     assert tightest_verdict(off, "density_ratio") == "within 10%"
     assert tightest_verdict({"density_ratio_D_lo": "", "density_ratio_D_hi": ""}, "density_ratio") == "unresolved at 10%"
+
+
+# ----------------------------------------------------------------------------- the answer (--tolerance, --budget)
+def _answer_options(tmp_path, text=TINY, **kw):
+    from granlmp.workflows.tradeoff import TradeoffOptions
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(text)
+    base = dict(scene=str(scene), out=tmp_path / "out", tolerance="density_ratio=5%", budget="10m",
+                settings="hooke:1e5:15,hertz:1e5:5", reference_seeds=4, max_looks=2)
+    base.update(kw)
+    return TradeoffOptions(**base)
+
+
+@pytest.mark.parametrize("field, kw, match", [
+    ("--tolerance", {"tolerance": "mean_free_path=3%", "text": TINY + "mean_free_path = false\n"},
+     "does not measure"),
+    ("--tolerance", {"tolerance": "density=1%"}, "unknown quantity"),
+    ("--budget", {"budget": "soon"}, "not a duration"),
+    ("--budget", {"budget": "0.1s"}, "less than one LAMMPS run"),
+    ("--settings", {"settings": ""}, "empty"),
+    ("--settings", {"settings": "hooke:1e3:15"}, "no setting LAMMPS runs"),
+])
+def test_answer_bad_input_names_the_field(tmp_path, field, kw, match):
+    """Each bad input is one SceneError (exit 2) naming the field, before any run."""
+    from granlmp.workflows.tradeoff import tradeoff
+    opts = _answer_options(tmp_path, **kw)
+    with pytest.raises(SceneError, match=match) as err:
+        tradeoff(opts)
+    assert str(err.value).startswith(field) and "\n" not in str(err.value)
+    assert not (tmp_path / "out" / "runs").exists()
+
+
+def test_parse_budget_and_tolerances():
+    from granlmp.scene import load_scene
+    from granlmp.workflows.tradeoff_grid import answer_tolerances, parse_budget
+    assert [parse_budget(t) for t in ("45s", "30m", "2h", "90")] == [45.0, 1800.0, 7200.0, 90.0]
+    scene = load_scene("inputs/scenes/demo.toml")
+    tol = answer_tolerances(scene, "density_ratio=1%,pressure_far_wall=2%")
+    assert tol == pytest.approx({"density_ratio": 0.01, "pressure_far_wall": 0.02})
+    assert answer_tolerances(scene, "temperature") == {"temperature": 0.05}  # validate's default
+    assert set(answer_tolerances(scene, None)) == {"density_ratio", "pressure_far_wall"}
+
+
+def _tradeoff_cli(args: list[str]) -> int:
+    """`granlmp tradeoff` through granlmp.cli.main where its parser takes --budget, else the
+    same options straight to granlmp.workflows.tradeoff.tradeoff."""
+    from granlmp import cli
+    sub = cli.build_parser("tradeoff")._subparsers._group_actions[0].choices["tradeoff"]
+    if any("--budget" in a.option_strings for a in sub._actions):
+        return cli.main(["tradeoff"] + args)
+    from granlmp.workflows.tradeoff import TradeoffOptions, tradeoff
+    opt = dict(zip(args[1::2], args[2::2]))
+    return tradeoff(TradeoffOptions(scene=args[0], out=opt["--out"], tolerance=opt["--tolerance"],
+                                    budget=opt["--budget"], settings=opt["--settings"], quiet=False))
+
+
+@pytest.mark.slow
+def test_answer_tiny_scene_budget_then_resumed(tmp_path, capsys, monkeypatch):
+    """A real tiny scene: a budget spent by the reference runs (unresolved, no LAMMPS run),
+    then the same OUT with a budget that lets the rule run out its looks (the reference runs
+    reused, untouched), then once more (every run reused, the same answer)."""
+    from granlmp.analysis.stats import sequential
+    from granlmp.analysis.stats.sequential import ANSWERS
+    monkeypatch.setattr(sequential, "MAX_LOOKS", 2)  # 3 + 2 LAMMPS seeds a candidate, 5 reference seeds
+    scene = tmp_path / "tiny.toml"
+    scene.write_text(TINY)
+    out = tmp_path / "out"
+    args = [str(scene), "--tolerance", "density_ratio=5%", "--settings", "hooke:1e5:15,hertz:1e5:5",
+            "--out", str(out)]
+    assert _tradeoff_cli(args + ["--budget", "1s"]) == 0
+    first = json.loads((out / "answer.json").read_text())
+    assert first["answer"] == "unresolved" and first["budget_stopped"] and first["runs"]["lammps"] == 0
+    stdout = capsys.readouterr().out
+    assert stdout.splitlines()[0] == (out / "tradeoff.md").read_text().splitlines()[0]
+    assert stdout.startswith("unresolved within the budget")
+    ref_summary = out / "runs" / "reference_seed3" / "summary.json"
+    stamp = ref_summary.stat().st_mtime_ns
+
+    assert _tradeoff_cli(args + ["--budget", "10m"]) == 0
+    second = json.loads((out / "answer.json").read_text())
+    assert ref_summary.stat().st_mtime_ns == stamp  # reused, not run again
+    assert second["answer"] in ANSWERS and second["runs"]["reference_full_length"] == 5
+    assert second["runs"]["reference"] == 5 + 8  # and the short runs of the noise's scaling
+    assert second["runs"]["lammps"] in (6, 8, 10)  # first round 3 + 3, then 2 more to the open ones
+    for q in ("difference", "low", "high", "tolerance", "verdict"):
+        assert q in second["quantities"]["density_ratio"]
+    assert second["quantities"]["density_ratio"]["tolerance"] == pytest.approx(0.05)
+    if second["answer"] == "certified":
+        assert second["setting"] in ("hooke:1e5:15", "hertz:1e5:5") and second["cost_per_run_s"] > 0
+        assert capsys.readouterr().out.startswith("cheapest within tolerances: ")
+    # the pairing, measured on these real runs (6 pairs or more), and used only where it helps
+    pair = second["pairing"]["density_ratio"]
+    assert pair["paired_over_unpaired_error"] > 0
+    assert pair["used"] == (pair["paired_over_unpaired_error"] < sequential.PAIRING_GAIN)
+    assert (out / "tradeoff.png").stat().st_size > 0
+
+    lammps_summary = next((out / "runs").glob("lammps_*_seed3/summary.json"))
+    stamp = lammps_summary.stat().st_mtime_ns
+    assert _tradeoff_cli(args + ["--budget", "10m"]) == 0
+    third = json.loads((out / "answer.json").read_text())
+    assert lammps_summary.stat().st_mtime_ns == stamp
+    assert (third["answer"], third["runs"], third["quantities"]) == (second["answer"], second["runs"],
+                                                                      second["quantities"])
+    assert third["wall_s"] < second["wall_s"]
+
+
+def test_readme_leads_with_the_answers(tmp_path):
+    """The summary README puts each answer's line (from its answer.json) first."""
+    from granlmp.workflows.tradeoff_report import readme
+    d = tmp_path / "demo"
+    d.mkdir()
+    line = "unresolved within the budget: about 40 min more would decide between A and B; 3 LAMMPS runs"
+    (d / "answer.json").write_text(json.dumps({"line": line, "command": "granlmp tradeoff demo.toml"}))
+    text = readme([str(d)])
+    assert f"- [demo](demo/tradeoff.md): {line} (`granlmp tradeoff demo.toml`)" in text
+    assert text.index("The answer") < text.index("| scene |")

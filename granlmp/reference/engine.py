@@ -474,7 +474,8 @@ class _Run:
 
 
 def write_dump_frame(fh, frame: Frame) -> int:
-    """Append one LAMMPS ``dump custom`` frame (id type x y z vx vy vz, z = 0); return bytes written.
+    """Append one LAMMPS ``dump custom`` frame (id type x y z vx vy vz radius, z = 0, radius d/2, as
+    LAMMPS's granular dumps name it for OVITO and ASE); return bytes written.
 
     The box is [0, L] x [0, W] x [-0.5, 0.5], boundaries ``ff ff pp``; the step is
     round(t / DUMP_TIME_UNIT).
@@ -483,14 +484,14 @@ def write_dump_frame(fh, frame: Frame) -> int:
     head = (f"ITEM: TIMESTEP\n{int(round(frame.time / DUMP_TIME_UNIT))}\n"
             f"ITEM: NUMBER OF ATOMS\n{n}\n"
             f"ITEM: BOX BOUNDS ff ff pp\n0 {frame.length!r}\n0 {frame.width!r}\n-0.5 0.5\n"
-            "ITEM: ATOMS id type x y z vx vy vz\n")
+            "ITEM: ATOMS id type x y z vx vy vz radius\n")
     buf = io.StringIO()
     buf.write(head)
     table = np.column_stack([frame.positions, frame.velocities])
     np.savetxt(buf, table, fmt="%.17g")
     rows = buf.getvalue().split("\n")
     body = rows[-n - 1:-1]  # the n table rows
-    lines = [f"{k + 1} 1 {x} {y} 0 {vx} {vy} 0" for k, (x, y, vx, vy) in
+    lines = [f"{k + 1} 1 {x} {y} 0 {vx} {vy} 0 0.5" for k, (x, y, vx, vy) in
              enumerate(row.split(" ") for row in body)]
     data = (head + "\n".join(lines) + "\n").encode()
     fh.write(data)

@@ -1,64 +1,35 @@
 """``granlmp tradeoff``: LAMMPS speed against accuracy, measured against the exact engine.
 
-One scene, run on the reference (event-driven, exact) engine and on a grid of LAMMPS
-settings (normal model, stiffness, steps per contact), every run with the same
-statistical effort: the same scene, equilibration, sampling time, sample interval and
-blocks.  For each LAMMPS run: wall time, atom-steps per second, the effective restitution
-(head-on collisions at that setting, averaged over the contact phase,
-:func:`granlmp.lammps.effective_restitution`), the largest overlap, and the error
-of the density, temperature and mean-free-path profiles against the reference run.
+With ``--tolerance`` or ``--budget`` (:func:`answer`): the cheapest LAMMPS setting within the
+tolerances, decided within the budget.  Reference seeds first, until the reference's own error
+is small against the tolerances, and short reference runs to measure how the noise falls with
+sampling time; then LAMMPS seeds in rounds by the sequential rule of
+:mod:`granlmp.analysis.stats.sequential` (same seeds as the reference: same initial state, so
+pairs where pairing measurably lowers the error); the answer line first, on stdout and atop
+``OUT/tradeoff.md``, with ``OUT/answer.json`` and the Pareto figure
+(:mod:`granlmp.workflows.tradeoff_figure`).  A second call with the same OUT reuses every
+finished run.
 
-Errors, and how noise is separated from them
---------------------------------------------
-The reference engine is cheap, so the reference profile is the mean of K reference runs
-that differ only in the seed (:class:`granlmp.analysis.stats.ensemble.Ensemble`); the standard deviation sigma_i over them
-is the noise of one run at this effort, bin by bin.  Block errors are not used for the
-comparison: in a dense, cold gas the blocks can be shorter than the correlation time, and
-the check of the block errors against the seed scatter is reported instead.  For
-quantity q and bin i, a LAMMPS run a_i against the reference mean b_i:
-
-- ``max_abs_z``: max_i |z_i|, z_i = (a_i - b_i) / sqrt(sigma_i^2 + sigma_i^2 / K) (Welch t
-  with K - 1 degrees of freedom mapped to a normal deviate,
-  :func:`granlmp.analysis.stats.ensemble.profile_errors`); ``z_bound`` is Bonferroni's bound at
-  family-wise level 1e-3, valid whatever the correlation between bins.
-- ``chi2_dof``: sum z_i^2 / bins (about 1 when the engines agree and bins are independent).
-- ``rel``: mean_i |a_i - b_i| / |b_i|, the plain relative error.  It contains the noise of
-  the run, so the same statistic of one reference seed against the mean of the others
-  (``noise floor``) is reported beside it: a LAMMPS run cannot look better than that floor.
-- ``sys``: the noise-corrected systematic relative error,
-  sqrt(max(0, mean_i [(a_i - b_i)^2 - s_a^2 - s_b^2] / b_i^2)): the rms relative
-  difference with the expected noise variance subtracted.  Zero means "not resolved from
-  noise"; values much below the noise floor are not resolved either.
-
-The settings table ("within 1% / 3% / 10%") uses the verdicts of ``granlmp validate``
-(:mod:`granlmp.analysis.stats.agreement`): per quantity, D = (run - reference) / reference, the weighted
-mean over the bins formed in each run (for the density, whose level is fixed by N, its tilt
-across the box), with its 90% interval against the reference seeds
-(columns ``D``, ``D_lo``, ``D_hi``; a single LAMMPS run takes the reference seeds' scatter
-as its error), and the cheapest completed setting whose whole interval lies within the
-tolerance.  Where none is within and some setting is not outside, the interval is too wide
-for that tolerance at this effort, and the table says "unresolved at this effort" rather
-than naming a setting.
-
-Also measured: the reference engine's TC time against its effect on the profiles (runs at
-other ``reference.tc``, compared with the default one and with the seed floor); compiled
-against interpreted speed (a short run in a fresh process with ``NUMBA_DISABLE_JIT=1``); and
-the wall time each engine needs for a 1% density profile, from the measured error bars,
-which scale as 1/sqrt(sampling time).
-
-Outputs in ``--out``: ``tradeoff.csv`` (one row per run), ``tradeoff.png`` (error against
-wall time, Pareto front marked), ``tradeoff.md`` (tables), ``tradeoff.json`` (the numbers of
-the tables).  Runs go to ``--runs`` (default OUT/runs); complete runs are reused.
-
-The runs are planned, run and collected into rows here; the tables are
-:mod:`granlmp.workflows.tradeoff_report` (``python -m granlmp.workflows.tradeoff_report readme
-DIR ...`` writes the summary README of several outputs), the grid and the quantities
-:mod:`granlmp.workflows.tradeoff_grid`.
+Without them, the fixed grid: the reference run and K - 1 other seeds (their mean is the
+reference profile, their scatter sigma_i the noise of one run at this effort; block errors are
+not used, and their check against the seed scatter is reported), the TC scan, and each
+LAMMPS setting of the grid (with ``--lammps-seeds`` seeds).  Per LAMMPS run and quantity:
+``max_abs_z`` (Welch z per bin against Bonferroni's ``z_bound`` at family-wise level 1e-3),
+``chi2_dof``, ``rel`` (mean |relative difference|; the same statistic of one reference seed
+against the others is the ``noise floor``), ``sys`` (the noise-corrected rms relative
+difference, :func:`granlmp.analysis.stats.ensemble.profile_errors`), and validate's D with its
+90% interval (columns ``D``, ``D_lo``, ``D_hi``; a single LAMMPS run takes the reference
+seeds' scatter as its error; the density by its tilt), whose settings table gives the
+cheapest setting *within* 1% / 3% / 10% or says "unresolved at this effort".  Also: the
+compiled against interpreted speed of the reference engine, and the wall time each engine
+needs for a 1% density profile.  Outputs in ``--out``: ``tradeoff.csv``, ``tradeoff.png``,
+``tradeoff.md``, ``tradeoff.json`` (tables: :mod:`granlmp.workflows.tradeoff_report`; grid and
+quantities: :mod:`granlmp.workflows.tradeoff_grid`).  Runs go to ``--runs`` (default OUT/runs).
 """
 
 from __future__ import annotations
 
-import csv
+import sys
 import dataclasses
 import math
 import os
@@ -68,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 
+from granlmp.analysis.stats import sequential
 from granlmp.analysis.stats.agreement import compare_profile_runs
 from granlmp.analysis.stats.ensemble import Ensemble, wall_time_for_error
 from granlmp.analysis.measure.bins import fully_reachable
-from granlmp.analysis.plots import save_figure, tradeoff_figure
 from granlmp.lammps import RunError, effective_restitution, time_step
 from granlmp.errors import RunStopped
 from granlmp.rundir import RunDir, write_json
@@ -81,8 +52,12 @@ from granlmp.workflows.runner import RunTask, run_one, run_state, run_tasks
 from granlmp.workflows.tradeoff_grid import (GRID_FULL, GRID_QUICK, LAMMPS_SEED_OFFSET, QUANTITIES,
                                              SEEDS_FULL, SEEDS_QUICK, SPEED_RUN_EVENTS, SPEED_RUN_MAX_TIME,
                                              SPEED_RUN_SAMPLES, TARGET_DENSITY_ERROR, TC_FULL, TC_QUICK,
-                                             Setting, parse_settings)
-from granlmp.workflows.tradeoff_report import Measurement, tables
+                                             DEFAULT_SETTING, GRID_ANSWER, SHORT_SEEDS, Setting, Statistic,
+                                             answer_tolerances, noise_scaling, parse_budget, parse_settings,
+                                             relative_sd, short_scene)
+from granlmp.workflows.validate import run_values
+from granlmp.workflows.tradeoff_figure import Answer, grid_figure
+from granlmp.workflows.tradeoff_report import Measurement, tables, write_csv
 
 #: the error columns of every row, per quantity
 ERROR_COLUMNS = ("max_abs_z", "chi2_dof", "rel", "sys")
@@ -105,6 +80,13 @@ class TradeoffOptions:
     lammps_seeds: int | None = None
     settings: str | None = None
     quiet: bool = True
+    #: the answer (:func:`answer`): --tolerance specs and --budget; either
+    #: one given asks for it instead of the fixed grid
+    tolerance: list | str | None = None
+    budget: str | float | None = None
+    #: the answer's reference seeds at the least and looks per candidate (tests make them small)
+    reference_seeds: int | None = None
+    max_looks: int | None = None
 
 
 @dataclass
@@ -121,7 +103,7 @@ class Options:
     def from_options(cls, opts: TradeoffOptions) -> "Options":
         quick = bool(opts.quick)
         grid = [Setting(*g) for g in (GRID_QUICK if quick else GRID_FULL)]
-        if opts.settings:
+        if opts.settings is not None:
             grid = parse_settings(opts.settings)
         n_seeds = SEEDS_QUICK if quick else SEEDS_FULL
         if opts.seeds:
@@ -395,7 +377,10 @@ def command_line(args: TradeoffOptions, quick: bool) -> str:
 
 def tradeoff(args: TradeoffOptions, executor=None) -> int:
     """LAMMPS speed against accuracy on ``args.scene``, written to ``args.out``; the runs go
-    to ``executor`` (default: ``args.jobs`` processes of this machine)."""
+    to ``executor`` (default: ``args.jobs`` processes of this machine).  With a tolerance or a
+    budget: the cheapest setting within them (:func:`answer`)."""
+    if args.tolerance is not None or args.budget is not None:
+        return answer(args, executor=executor)
     scene = load_scene(args.scene)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -425,41 +410,184 @@ def tradeoff(args: TradeoffOptions, executor=None) -> int:
         block_check=block_check, resolvable=_resolvable(noise_floor, ens, opt.lammps_seeds), speed=speed,
         sigma_density=sigma_density, n_seeds=ens.k, lammps_seeds=opt.lammps_seeds, ran=(n_new, len(p.tasks)),
         elapsed=time.monotonic() - started, load=(load_start[0], load_end[0])))
-    _write_csv(out / "tradeoff.csv", rows)
+    write_csv(out / "tradeoff.csv", rows)
     write_json(out / "tradeoff.json", result["json"])
     (out / "tradeoff.md").write_text(result["md"])
-    _write_plot(out / "tradeoff.png", rows, noise_floor)
+    grid_figure(out / "tradeoff.png", rows, noise_floor)
     log(f"wrote {out}/tradeoff.csv, tradeoff.md, tradeoff.png, tradeoff.json")
     return 0
 
 
-# ----------------------------------------------------------------------------- outputs
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    keys = list(rows[0])
-    for r in rows[1:]:
-        keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(keys)
-        for r in rows:
-            cells = []
-            for k in keys:
-                v = r.get(k, "")
-                if isinstance(v, float):
-                    cells.append(repr(v) if math.isfinite(v) else "")
-                else:
-                    cells.append(str(v))
-            w.writerow(cells)
 
 
-def _write_plot(path: Path, rows: list[dict], floor: dict) -> None:
-    """tradeoff.png: each quantity's rel against wall time, one point per completed LAMMPS run."""
-    runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
-    ref = [r for r in rows if r["key"] == "reference"]
-    fig = tradeoff_figure(
-        [r["wall_time_s"] for r in runs], {q: [r[f"{q}_rel"] for r in runs] for q in QUANTITIES},
-        [r["normal_model"] for r in runs],
-        [f"{r['stiffness']:.0e}/{r['steps_per_contact']:g}".replace("+0", "") for r in runs],
-        floors=floor, reference_wall_time=ref[0]["wall_time_s"] if ref else None,
-        markers={"hooke": "o", "hertz": "s"})
-    save_figure(fig, path)
+# ----------------------------------------------------------------------------- the answer
+#: reference seeds of the first batch (at least the LAMMPS seeds a candidate can get, so every
+#: LAMMPS run has its pair), the most, and the reference's error aimed at: this share of the tolerance
+REF_MAX, REF_SHARE = 64, 0.2
+#: LAMMPS speeds [atom-steps/s]: a guess before any run is measured, and an upper bound
+#: (benchmarks/results/lammps.md: at most 40 M) for the least one run can cost
+GUESS_ATOM_STEPS, FAST_ATOM_STEPS = 5e6, 1e8
+#: the least wall time of one LAMMPS run [s], its instance's start (measured 0.35 s at N = 40)
+LAMMPS_START_S = 0.2
+
+
+
+def _atom_steps(scene: Scene) -> float:
+    return scene.system.n_particles * (scene.run.equilibration_time + scene.run.sampling_time) / time_step(scene).dt
+
+
+def _seeded(scene: Scene, seed: int) -> Scene:
+    return scene if seed == scene.run.seed else scene.with_overrides({"run.seed": seed}, source="tradeoff")
+
+
+def _run_values(tasks, summaries, stat=None):
+    """{seed: RunValues} (or the Statistic's numbers) of the tasks that completed."""
+    out = {}
+    for t in tasks:
+        if t.key in summaries:
+            v = run_values(t.out)
+            out[t.scene.run.seed] = stat.of(v) if stat else v
+    return out
+
+
+def answer(args: TradeoffOptions, executor=None) -> int:
+    """The cheapest LAMMPS setting within ``args.tolerance`` on ``args.scene``, decided within
+    ``args.budget`` by the sequential rule (:mod:`granlmp.analysis.stats.sequential`); the
+    answer line on stdout and atop ``OUT/tradeoff.md``, ``OUT/answer.json``, ``OUT/tradeoff.png``
+    (:mod:`granlmp.workflows.tradeoff_figure`)."""
+    started = time.monotonic()
+    scene = load_scene(args.scene)
+    tolerances = answer_tolerances(scene, args.tolerance)
+    budget = parse_budget(args.budget if args.budget is not None else "30m")
+    grid = parse_settings(args.settings) if args.settings is not None else [Setting(*g) for g in GRID_ANSWER]
+    scenes, refused = {}, {}
+    for st in grid:
+        sc = scene.with_overrides(st.overrides(), source="tradeoff")
+        msg = _refusal(sc)
+        (refused.__setitem__(st.key, msg) if msg else scenes.__setitem__(st.key, sc))
+    if not scenes:
+        raise SceneError("--settings", f"no setting LAMMPS runs: {next(iter(refused.values()))}")
+    settings = {st.key: st for st in grid}
+    steps = {k: _atom_steps(sc) for k, sc in scenes.items()}
+    least = LAMMPS_START_S + min(steps.values()) / FAST_ATOM_STEPS
+    if budget < least:
+        raise SceneError("--budget", f"{budget:g} s is less than one LAMMPS run of this scene can take (at least "
+                         f"{least:.3g} s: {LAMMPS_START_S:g} s to start, {FAST_ATOM_STEPS:.0e} atom-steps/s); allowed more")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs_dir = Path(args.runs or out / "runs")
+    jobs = int(args.jobs or 2)
+    log = (lambda *a, **k: None) if args.quiet else (lambda *a, **k: print(*a, file=sys.stderr, **k))
+    max_looks = int(args.max_looks or sequential.MAX_LOOKS)
+    k_min = int(args.reference_seeds or sequential.FIRST_SEEDS + sequential.STEP_SEEDS * (max_looks - 1))
+    seed0 = scene.run.seed
+
+    def ref_tasks(seeds, sc=scene, tag="reference"):
+        return [RunTask(f"{tag}_seed{seed0 + k}", _seeded(sc, seed0 + k), "reference",
+                        runs_dir / f"{tag}_seed{seed0 + k}") for k in seeds]
+
+    # the reference: a first batch, and short runs for the noise's scaling with sampling time
+    short = short_scene(scene)
+    first, shorts = ref_tasks(range(k_min)), ref_tasks(range(SHORT_SEEDS), short, "reference_short") if short else []
+    reused = [0]  # runs complete before this call (a second call with the same OUT goes on from them)
+
+    def run(tasks, **kw):
+        reused[0] += sum(run_state(t) == "complete" for t in tasks)
+        return run_tasks(tasks, jobs=jobs, log=log, executor=executor, **kw)
+
+    sums = run(first + shorts)
+    values = _run_values(first, sums)
+    if len(values) < 3:
+        raise RunStopped(f"only {len(values)} of {len(first)} reference runs completed; the seed scatter needs 3")
+    stat = Statistic(tolerances, list(values.values()))
+    ref = {s: stat.of(v) for s, v in values.items()}
+    ref_cost = float(np.median([sums[t.key]["wall_time_s"] for t in first if t.key in sums]))
+    sd = {q: relative_sd(ref, q) for q in tolerances}
+    k_need = max([len(ref)] + [math.ceil((sd[q] / (REF_SHARE * t)) ** 2) for q, t in tolerances.items()
+                               if math.isfinite(sd[q])])
+    k_afford = len(ref) + int(0.2 * budget * jobs / max(ref_cost, 1e-3))
+    k_ref = min(k_need, REF_MAX, k_afford)
+    if k_ref > len(first):
+        more = ref_tasks(range(len(first), k_ref))
+        sums.update(run(more))
+        ref.update(_run_values(more, sums, stat))
+        first += more
+    short_values = _run_values(shorts, sums, stat)
+    scaling = noise_scaling({q: [v[q] for v in ref.values()] for q in tolerances},
+                            {q: [v[q] for v in short_values.values()] for q in tolerances})
+
+    # LAMMPS in rounds
+    rate = [1.0 / GUESS_ATOM_STEPS]  # s per atom-step, measured from the runs as they come
+    search = sequential.Search({k: steps[k] * rate[0] for k in scenes}, tolerances,
+                               {q: {s: v[q] for s, v in ref.items()} for q in tolerances}, max_looks=max_looks)
+    walls: dict = {k: {} for k in scenes}
+
+    def lammps_tasks(plan):
+        tasks = []
+        for key, n in plan:
+            have = len(search.candidates[key].runs)
+            tasks += [(key, RunTask(f"{key}_seed{seed0 + j}", _seeded(scenes[key], seed0 + j), "lammps",
+                                    runs_dir / f"{key}_seed{seed0 + j}")) for j in range(have, have + n)]
+        return tasks
+
+    def predict(plan):
+        todo = [(k, t) for k, t in lammps_tasks(plan) if run_state(t) != "complete"]
+        return sum(search.candidates[k].cost for k, _ in todo) / jobs
+
+    def run_round(plan):
+        t0 = time.monotonic()
+        tasks = lammps_tasks(plan)
+        failures: dict = {}
+        done = run([t for _, t in tasks], failures=failures)
+        for key, t in tasks:
+            if t.key not in done:
+                search.fail(key, failures.get(t.key, "failed"))
+                continue
+            search.observe(key, t.scene.run.seed, _run_values([t], done, stat)[t.scene.run.seed])
+            walls[key][t.scene.run.seed] = done[t.key]["wall_time_s"]
+        per_step = [w / steps[k] for k in walls for w in walls[k].values()]
+        if per_step:
+            rate[0] = float(np.median(per_step))
+        for k in scenes:
+            search.set_cost(k, float(np.mean(list(walls[k].values()))) if walls[k] else steps[k] * rate[0])
+        return time.monotonic() - t0
+
+    spent = time.monotonic() - started
+    if budget < spent + search.by_cost()[0].cost:
+        log(f"the budget {budget:g} s leaves less than one LAMMPS run of the cheapest setting "
+            f"(about {search.by_cost()[0].cost:.3g} s) after the reference runs ({spent:.0f} s)")
+
+    def on_look(sr):
+        log("look: " + "; ".join(f"{settings[c.name].spec} {c.status} ({len(c.runs)} runs, {c.cost:.3g} s a run)"
+                                 for c in sr.by_cost() if c.runs))
+
+    result = sequential.drive(search, run_round, budget, jobs, spent_s=spent, predict=predict, on_look=on_look)
+    wall = time.monotonic() - started
+    page = Answer(
+        scene=scene, search=search, decision=result["decision"], settings=settings, refused=refused,
+        tolerances=tolerances, reference_runs=len(ref), short_runs=len(short_values), reference_cost=ref_cost,
+        scaling=scaling,
+        budget_s=budget, wall_s=wall, budget_stopped=result["budget_stopped"], jobs=jobs, reused=reused[0],
+        default_cost=_default_cost(scene, search, steps, rate[0]), sampling_time=scene.run.sampling_time,
+        equilibration_time=scene.run.equilibration_time, command=_answer_command(args))
+    line = page.write(out)
+    print(line)
+    log(f"wrote {out}/tradeoff.md, answer.json, tradeoff.png")
+    return 0
+
+
+def _default_cost(scene: Scene, search, steps: dict, rate: float) -> tuple[float, bool]:
+    """The default setting's cost per run [s] and whether it was measured (else from its
+    atom-steps at the measured rate)."""
+    key = DEFAULT_SETTING.key
+    c = search.candidates.get(key)
+    if c is not None and c.runs:
+        return c.cost, True
+    return _atom_steps(scene.with_overrides(DEFAULT_SETTING.overrides(), source="tradeoff")) * rate, False
+
+
+def _answer_command(args: TradeoffOptions) -> str:
+    tol = args.tolerance if isinstance(args.tolerance, str) else ",".join(args.tolerance or [])
+    return (f"granlmp tradeoff {args.scene}" + (f" --tolerance {tol}" if tol else "")
+            + (f" --budget {args.budget}" if args.budget is not None else "") + f" --out {args.out}"
+            + (f" --settings {args.settings}" if args.settings else ""))

@@ -351,15 +351,29 @@ class _Output:
 
 
 def readme(dirs: list[str]) -> str:
-    """The summary README of several ``granlmp tradeoff`` outputs (from their tradeoff.json)."""
-    outputs = [_Output(d, json.loads((Path(d) / "tradeoff.json").read_text())) for d in dirs]
+    """The summary README of several ``granlmp tradeoff`` outputs (from their tradeoff.json; an
+    answer's output, with answer.json only, by its answer line)."""
+    answers = [d for d in dirs if (Path(d) / "answer.json").exists() and not (Path(d) / "tradeoff.json").exists()]
+    outputs = [_Output(d, json.loads((Path(d) / "tradeoff.json").read_text())) for d in dirs if d not in answers]
     resolved = _resolved_errors(outputs)
-    lines = (_readme_head(dirs) + [_summary_row(o) for o in outputs] + ["", _ONE_PERCENT_NOTE]
+    lines = (_readme_head(dirs)[:-2] + _answers(answers) + _readme_head(dirs)[-2:]
+             + [_summary_row(o) for o in outputs] + ["", _ONE_PERCENT_NOTE]
              + _noise_scaling(outputs) + _which_engine(outputs) + _defaults_table(outputs)
              + ["", "Errors resolved (noise-corrected sys above twice what the measurement resolves):", ""]
              + (resolved or ["- none"]) + _pxx_note(outputs) + _rule(resolved)
              + ["", "## Commands", ""] + [f"- `{o.js.get('command', '?')}`" for o in outputs])
     return "\n".join(lines) + "\n"
+
+
+def _answers(dirs: list[str]) -> list[str]:
+    """The answers (``granlmp tradeoff --tolerance --budget``), each its answer line and command."""
+    if not dirs:
+        return []
+    lines = ["## The answer: the cheapest setting within tolerances, decided within a budget", ""]
+    for d in dirs:
+        js = json.loads((Path(d) / "answer.json").read_text())
+        lines.append(f"- [{Path(d).name}]({Path(d).name}/tradeoff.md): {js['line']} (`{js['command']}`)")
+    return lines + ["", "## The fixed grid", ""]
 
 
 _ONE_PERCENT_NOTE = ("1% density: the number of independent runs like the measured one whose mean has a 1% error "
@@ -557,3 +571,22 @@ if __name__ == "__main__":
         print("usage: python -m granlmp.workflows.tradeoff_report readme DIR ...  "
               "(the command is `granlmp tradeoff`)", file=sys.stderr)
         sys.exit(2)
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """tradeoff.csv: one line per row, every column any row has (empty where NaN)."""
+    keys = list(rows[0])
+    for r in rows[1:]:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(keys)
+        for r in rows:
+            cells = []
+            for k in keys:
+                v = r.get(k, "")
+                if isinstance(v, float):
+                    cells.append(repr(v) if math.isfinite(v) else "")
+                else:
+                    cells.append(str(v))
+            w.writerow(cells)

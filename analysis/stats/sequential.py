@@ -1,0 +1,335 @@
+"""The sequential stopping rule of ``granlmp tradeoff``: which setting is the cheapest one
+within the tolerances, with LAMMPS seeds given in rounds where the answer is decided.
+
+Candidates (a cost per run) and quantities (a tolerance each); per quantity D = (LAMMPS -
+exact)/exact with :mod:`granlmp.analysis.stats.agreement`'s interval (Welch dof, t quantile),
+its confidence corrected for the repeated looks by Bonferroni alpha-spending over at most
+``max_looks`` looks per candidate (Dunn 1961, "Multiple comparisons among means", JASA 56, 52;
+the union bound needs no independence between looks): each look's two-sided interval has
+confidence 1 - (1 - 0.90)/max_looks, so under optional stopping a quantity whose true D sits
+on the tolerance is called ``within`` with probability at most 5%.  The Welch dof is bounded
+by the LAMMPS runs' n - 1 (Welch's conservative bound): with 3 runs, Welch-Satterthwaite grows
+with a small sample variance, and measured (tests/test_sequential.py) the false-within rate
+was then 4.1% of 1000 draws, with it 0.8% (tests/test_sequential.py).  Arrays and numbers only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from scipy import stats
+
+from granlmp.analysis.stats.agreement import CONFIDENCE, relative_difference, verdict
+
+ANSWERS = ("certified", "none", "unresolved")
+#: looks per candidate the error rate is spent over (and the most a candidate gets)
+MAX_LOOKS = 8
+#: LAMMPS seeds of a candidate's first round, and of each round after it
+FIRST_SEEDS, STEP_SEEDS = 3, 2
+#: candidates funded per round, cheapest first
+WIDTH = 2
+#: pairing is used where the paired standard error is below this fraction of the unpaired one
+PAIRING_GAIN = 0.8
+#: pairs (over all candidates) before pairing is decided
+PAIRING_PAIRS = 6
+
+
+def look_confidence(max_looks: int = MAX_LOOKS, confidence: float = CONFIDENCE) -> float:
+    """Two-sided confidence of each look's interval: 1 - (1 - confidence) / max_looks."""
+    return 1.0 - (1.0 - confidence) / max(int(max_looks), 1)
+
+
+@dataclass
+class Estimate:
+    """D of one quantity of one candidate at one look, its interval and verdict."""
+
+    difference: float
+    error: float
+    dof: float
+    low: float
+    high: float
+    tolerance: float
+    verdict: str
+    paired: bool
+    runs: int
+
+    def to_dict(self) -> dict:
+        return {"difference": self.difference, "low": self.low, "high": self.high, "tolerance": self.tolerance,
+                "verdict": self.verdict, "error": self.error, "dof": self.dof, "paired": self.paired,
+                "lammps_runs": self.runs}
+
+
+def _finite(values: dict) -> dict:
+    return {k: float(v) for k, v in values.items() if v is not None and math.isfinite(float(v))}
+
+
+def _mean_sd(v: list) -> tuple[float, float]:
+    """Mean and sample standard deviation (ddof 1) of a short list (plain floats: fast)."""
+    n = len(v)
+    m = math.fsum(v) / n
+    return m, math.sqrt(math.fsum((x - m) ** 2 for x in v) / (n - 1)) if n > 1 else math.nan
+
+
+@lru_cache(maxsize=4096)
+def _t_isf(p: float, dof: float) -> float:
+    return float(stats.t.isf(p, dof))
+
+
+def estimate(reference: dict, lammps: dict, tolerance: float, confidence: float, paired: bool = False) -> Estimate:
+    """D, its interval at ``confidence`` and the verdict, from per-run values by seed.
+
+    Unpaired: agreement.py's D = (mean_L - mean_R)/mean_R with the delta-method error and
+    Welch dof (:func:`~granlmp.analysis.stats.agreement.relative_difference`), the dof at most
+    n - 1.  Paired: over the seeds both engines ran, d_j = (L_j - R_j)/mean_R, D = mean d_j,
+    error sd(d)/sqrt(n), n - 1 dof (the error of mean_R in the denominator, second order, is
+    left out)."""
+    return _estimate(_finite(reference), _finite(lammps), tolerance, confidence, paired)
+
+
+def _estimate(ref: dict, lmp: dict, tolerance: float, confidence: float, paired: bool) -> Estimate:
+    """:func:`estimate` of values already finite."""
+    r = list(ref.values())
+    nan = math.nan
+    rbar, rsd = _mean_sd(r) if r else (nan, nan)
+    if paired:
+        d = [(lmp[s] - ref[s]) / rbar for s in ref.keys() & lmp.keys()]
+        n = len(d)
+        diff, sd = _mean_sd(d) if n else (nan, nan)
+        se, dof = sd / math.sqrt(n) if n > 1 else nan, n - 1.0
+    else:
+        lv = list(lmp.values())
+        n = len(lv)
+        lbar, lsd = _mean_sd(lv) if n else (nan, nan)
+        if n < 2 or len(r) < 2:
+            diff, se, dof = (lbar - rbar) / rbar if n and r else nan, nan, nan
+        else:
+            diff, se, dof = relative_difference(rbar, rsd / math.sqrt(len(r)), len(r), lbar, lsd / math.sqrt(n), n)
+            dof = min(dof, n - 1.0)  # Welch's lower bound: see the module docstring
+    if math.isfinite(se) and math.isfinite(dof) and dof > 0:
+        half = _t_isf((1 - confidence) / 2, dof) * se
+    else:
+        half = math.inf
+    lo, hi = diff - half, diff + half
+    return Estimate(diff, se, dof, lo, hi, tolerance, verdict(lo, hi, tolerance), paired, int(n))
+
+
+def pairing_gain(pairs: list[tuple[dict, dict]]) -> float:
+    """Paired over unpaired standard error of D, pooled over (reference, lammps) value dicts
+    by seed (one per candidate with 2 or more pairs; NaN below :data:`PAIRING_PAIRS` pairs in
+    all): below 1 where starting both engines from the same state makes their runs correlate.
+    Variances pooled with weights n_c - 1, at the mean number of runs n of a candidate:
+    sqrt(var(L - R) / (var(L) + var(R) n / K)), K the reference runs."""
+    num = den = var_r = 0.0
+    ns = []
+    for reference, lammps in pairs:
+        ref, lmp = _finite(reference), _finite(lammps)
+        common = sorted(set(ref) & set(lmp))
+        if len(common) < 2 or len(ref) < 2:
+            continue
+        d = np.array([lmp[s] - ref[s] for s in common])
+        lv = np.array([lmp[s] for s in common])
+        num += d.var(ddof=1) * (d.size - 1)
+        den += lv.var(ddof=1) * (d.size - 1)
+        r = np.array(list(ref.values()))
+        var_r, k = r.var(ddof=1), r.size
+        ns.append(d.size)
+    if sum(ns) < PAIRING_PAIRS or den <= 0:
+        return math.nan
+    n = float(np.mean(ns))
+    w = sum(m - 1 for m in ns)
+    return float(math.sqrt((num / w) / (den / w + var_r * n / k)))
+
+
+@dataclass
+class Candidate:
+    """One setting: its name and cost per run [s] (estimated, then measured)."""
+
+    name: str
+    cost: float
+    runs: dict = field(default_factory=dict)  # seed -> {quantity: value}
+    looks: int = 0
+    max_looks: int = MAX_LOOKS
+    fresh: bool = False  # runs added since the last look
+    failed: str = ""  # why its runs failed: out of the search
+    estimates: dict = field(default_factory=dict)  # quantity -> Estimate at the last look
+
+    @property
+    def status(self) -> str:
+        """failed, within (every quantity), outside (any), exhausted (looks spent) or open."""
+        if self.failed:
+            return "failed"
+        v = [e.verdict for e in self.estimates.values()]
+        if v and "outside" in v:
+            return "outside"
+        if v and all(x == "within" for x in v):
+            return "within"
+        return "exhausted" if self.looks >= self.max_looks else "open"
+
+
+@dataclass
+class Decision:
+    """The answer: ``certified`` (``chosen`` within, every cheaper one outside), ``none``
+    (every candidate outside; ``closest`` the least far) or ``unresolved`` (``open``: the
+    candidates the next rounds go to, cheapest first, and the cheapest within if any;
+    ``more_runs``: LAMMPS runs each of them needs; ``waiting``: dearer undecided ones)."""
+
+    answer: str
+    chosen: str | None
+    closest: str | None
+    open: list
+    more_runs: dict
+    waiting: list = field(default_factory=list)  # dearer undecided candidates behind ``open``
+
+
+class Search:
+    """The stopping rule over ``candidates`` (name -> cost per run [s]) and ``tolerances``
+    (quantity -> relative tolerance) against ``reference`` (quantity -> {seed: value}).
+
+    ``pairing``: quantity -> True/False, or left out to decide it once :data:`PAIRING_PAIRS`
+    pairs are in (:func:`pairing_gain` < :data:`PAIRING_GAIN`; unpaired until then), then
+    fixed for the whole search (from variances only, not from D).  ``corrected=False`` uses the plain
+    90% interval at every look (for comparison only: its error rate under optional stopping
+    exceeds 5%)."""
+
+    def __init__(self, candidates: dict, tolerances: dict, reference: dict, *, max_looks: int = MAX_LOOKS,
+                 confidence: float = CONFIDENCE, pairing: dict | None = None, corrected: bool = True,
+                 first: int = FIRST_SEEDS, step: int = STEP_SEEDS, width: int = WIDTH):
+        if not candidates:
+            raise ValueError("no candidates")
+        self.candidates = {n: Candidate(n, float(c), max_looks=max_looks) for n, c in candidates.items()}
+        self.tolerances = dict(tolerances)
+        self.reference = {q: _finite(reference[q]) for q in self.tolerances}
+        self.confidence = look_confidence(max_looks, confidence) if corrected else confidence
+        self.pairing = dict(pairing or {})
+        self.pairing_measured: dict = {}
+        self.first, self.step, self.width = first, step, width
+
+    # ------------------------------------------------------------------ data
+    def set_cost(self, name: str, cost: float) -> None:
+        self.candidates[name].cost = float(cost)
+
+    def observe(self, name: str, seed, values: dict) -> None:
+        """One finished LAMMPS run of candidate ``name``: its value of each quantity."""
+        c = self.candidates[name]
+        c.runs[seed] = {q: values.get(q, math.nan) for q in self.tolerances}
+        c.fresh = True
+
+    def fail(self, name: str, why: str) -> None:
+        """Candidate ``name`` could not run (LAMMPS refused, or a run failed): out of the search."""
+        self.candidates[name].failed = why or "failed"
+
+    def lammps_values(self, name: str, quantity: str) -> dict:
+        return {s: v[quantity] for s, v in self.candidates[name].runs.items()}
+
+    def _decide_pairing(self) -> None:
+        for q in self.tolerances:
+            if q in self.pairing:
+                continue
+            g = pairing_gain([(self.reference[q], self.lammps_values(c.name, q)) for c in self.candidates.values()])
+            if math.isfinite(g):
+                self.pairing_measured[q] = g
+                self.pairing[q] = g < PAIRING_GAIN
+
+    def look(self) -> None:
+        """A look at every candidate with new runs: one of its ``max_looks`` spent."""
+        self._decide_pairing()
+        for c in self.candidates.values():
+            if not c.fresh or len(c.runs) < 2 or c.status != "open":
+                continue
+            c.estimates = {q: _estimate(self.reference[q], _finite(self.lammps_values(c.name, q)), t,
+                                        self.confidence, bool(self.pairing.get(q, False)))
+                           for q, t in self.tolerances.items()}
+            c.looks += 1
+            c.fresh = False
+
+    # ------------------------------------------------------------------ the rule
+    def by_cost(self) -> list[Candidate]:
+        return sorted(self.candidates.values(), key=lambda c: (c.cost, c.name))
+
+    def best_within(self) -> Candidate | None:
+        return next((c for c in self.by_cost() if c.status == "within"), None)
+
+    def _cheaper(self) -> list[Candidate]:
+        """The candidates cheaper than the cheapest within (all, when none is)."""
+        w = self.best_within()
+        return [c for c in self.by_cost() if w is None or c.cost < w.cost]
+
+    def next_round(self) -> list[tuple[str, int]]:
+        """(candidate, new seeds) of the next round: the ``width`` cheapest open candidates
+        that could still be the cheapest within; empty when the rule has stopped."""
+        open_ = [c for c in self._cheaper() if c.status == "open"][: self.width]
+        return [(c.name, self.first if not c.runs else self.step) for c in open_]
+
+    def decision(self, jobs: int = 1) -> Decision:
+        w = self.best_within()
+        cheaper = self._cheaper()
+        undecided = [c.name for c in cheaper if c.status in ("open", "exhausted")]
+        if w is not None and not undecided:
+            return Decision("certified", w.name, w.name, [], {})
+        if w is None and all(c.status in ("outside", "failed") for c in self.candidates.values()):
+            return Decision("none", None, self.closest(), [], {})
+        frontier = undecided[: self.width]  # where the next rounds go; the dearer ones wait behind them
+        more = {n: self.runs_to_decide(n) for n in frontier}
+        return Decision("unresolved", None, self.closest(), frontier + ([w.name] if w else []), more,
+                        undecided[self.width:])
+
+    def closest(self) -> str | None:
+        """The candidate of least max over quantities of |D| / tolerance at its last look."""
+        def far(c):
+            r = [abs(e.difference) / e.tolerance for e in c.estimates.values() if math.isfinite(e.difference)]
+            return max(r) if r else math.inf
+        looked = [c for c in self.by_cost() if c.estimates]
+        return min(looked, key=far).name if looked else None
+
+    def runs_to_decide(self, name: str) -> int:
+        """More LAMMPS runs of ``name`` after which its widest undecided interval, shrinking
+        as 1/sqrt(runs) at today's quantile, clears the tolerance (agreement.py's effort)."""
+        c = self.candidates[name]
+        if not c.estimates:
+            return self.first
+        need = len(c.runs)
+        for e in c.estimates.values():
+            if e.verdict != "unresolved":
+                continue
+            margin = abs(e.tolerance - abs(e.difference))
+            half = (e.high - e.low) / 2
+            if margin <= 0 or not math.isfinite(half):
+                return -1  # no finite effort decides
+            need = max(need, math.ceil(len(c.runs) * (half / margin) ** 2))
+        return need - len(c.runs)
+
+    def seconds_to_decide(self, decision: Decision, jobs: int = 1) -> float:
+        """Wall time [s] of the runs that would decide the open candidates (inf if none would)."""
+        if any(v < 0 for v in decision.more_runs.values()):
+            return math.inf
+        return sum(v * self.candidates[n].cost for n, v in decision.more_runs.items()) / max(jobs, 1)
+
+
+def drive(search: Search, run_round, budget_s: float | None = None, jobs: int = 1, spent_s: float = 0.0,
+          predict=None, on_look=None) -> dict:
+    """Rounds until the rule stops or the next round would overrun ``budget_s``.
+
+    ``run_round([(candidate, seeds)])`` runs them and returns the wall time it took [s],
+    having called ``search.observe`` for each finished run (and ``search.set_cost``).  The
+    predicted wall time of a round is its runs' costs over ``jobs`` (or ``predict(plan)`` [s],
+    e.g. leaving out runs already complete); ``on_look(search)`` after each look.  Returns the decision,
+    the rounds made, the wall time spent and whether the budget stopped it."""
+    rounds, stopped = 0, False
+    while True:
+        plan = search.next_round()
+        if not plan:
+            break
+        predicted = (predict(plan) if predict else
+                     sum(n * search.candidates[c].cost for c, n in plan) / max(jobs, 1))
+        if budget_s is not None and spent_s + predicted > budget_s:
+            stopped = True
+            break
+        spent_s += float(run_round(plan))
+        rounds += 1
+        search.look()
+        if on_look:
+            on_look(search)
+    return {"decision": search.decision(jobs), "rounds": rounds, "spent_s": spent_s, "budget_stopped": stopped}
