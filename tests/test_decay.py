@@ -47,7 +47,7 @@ def test_zgen_solution_local_value_from_the_first_integral():
     """On eq. zgen's solution the windowed estimate equals the closure's pointwise c_loc, computed
     from z and the first integral (A z')^2 = 2 int A B dz by quadrature, not from the ODE."""
     r = 0.99
-    sol = hydro.solve(1000.0, 20.0, LENGTH, r, grid=6001)
+    sol = hydro.solve(1000.0, 20.0, LENGTH, r, grid=6001, domain="box")  # an artificial box: the paper's domain
     xi = float(hydro.dense_decay_length(r))
     x = _bins(n=240)
     eps_far = sol.z_far_wall - 1.0

@@ -92,3 +92,118 @@ def test_temperature_pressure_roundtrip():
     np.testing.assert_allclose(eos.temperature_from_pressure(1.0, y), z * (z - 1) / (eos.RHO_CLOSE * (z + 1)))
     with pytest.raises(ValueError):
         eos.compressibility("ideal", 0.1)
+
+
+# ----------------------------------------------------------------------------- the measured EOS
+#: Reduced virial coefficients of hard disks B_k / B_2^(k-1), k = 2..10: Clisby & McCoy, "Ninth and tenth
+#: order virial coefficients for hard spheres in D dimensions", J. Stat. Phys. 122, 15 (2006), Table 1
+#: (B3 and B4 exact; B5..B10 Monte Carlo, errors in the last digit below 1e-6).  Z = sum_k b_k (2 phi)^(k-1).
+CLISBY_MCCOY = (1.0, 0.782004, 0.53223180, 0.33355604, 0.1988425, 0.1148728, 0.0649930, 0.0362193, 0.0199537)
+
+
+def clisby_mccoy_compressibility(phi):
+    """The virial series to B10 (B2 rho = 2 phi); the next terms add ~1e-4 at phi = 0.3 (B11 ~ 0.011: 7e-5)."""
+    return 1.0 + sum(b * (2.0 * phi) ** (k + 1) for k, b in enumerate(CLISBY_MCCOY))
+
+
+def _table():
+    from granlmp.analysis.theory import eos_measured
+
+    return eos_measured, eos_measured.read_table()
+
+
+def test_clisby_mccoy_series_is_henderson_at_low_density():
+    """The series as transcribed: its first terms are the exact B3, B4, and at phi = 0.3 it is within
+    0.05% of Henderson's EOS (accurate there to ~0.1%) and 2.0773 at phi = 0.3023."""
+    assert CLISBY_MCCOY[1] == pytest.approx(eos.VIRIAL_REDUCED[3], abs=1e-6)
+    assert CLISBY_MCCOY[2] == pytest.approx(eos.VIRIAL_REDUCED[4], abs=1e-7)
+    assert clisby_mccoy_compressibility(0.3) == pytest.approx(eos.henderson_compressibility(0.3), rel=5e-4)
+
+
+def test_measured_eos_within_half_a_percent_of_clisby_mccoy_at_phi_0_3():
+    """The check of the measurement itself: the exact engine's Z at area fraction ~0.30 (N = 1000, 4000
+    time units) against Clisby & McCoy's virial series at the measured bulk area fraction: within 0.5%,
+    and within 3 of its errors (the error, Z's and the area fraction's, resolves 0.5%)."""
+    _, t = _table()
+    k = int(np.argmin(np.abs(t.area_fraction - 0.30)))
+    phi, phi_err = t.area_fraction[k], t.area_fraction_err[k]
+    assert abs(phi - 0.30) < 0.01 and t.converged[k] == 1
+    series = clisby_mccoy_compressibility(phi)
+    slope = (clisby_mccoy_compressibility(phi + 1e-4) - clisby_mccoy_compressibility(phi - 1e-4)) / 2e-4
+    err = math.hypot(t.compressibility_err[k], slope * phi_err)
+    assert err / series < 0.0025
+    assert abs(t.compressibility[k] / series - 1) < 0.005
+    assert abs(t.compressibility[k] - series) < 3 * err
+
+
+def test_measured_table_covers_the_range_and_names_its_runs():
+    """Area fraction 0.50 to 0.85, steps of 0.01 or finer from 0.68 to 0.74, N >= 1000, chi = (Z - 1)/(2 phi),
+    every row's scene and seed those of a scene file, the commit and the finite-size caveat in the header."""
+    from pathlib import Path
+
+    from granlmp.scene import load_scene
+
+    eos_measured, t = _table()
+    phi = t.area_fraction
+    assert phi.min() < 0.505 and phi.max() > 0.84
+    hexatic = phi[(phi > 0.675) & (phi < 0.745)]
+    assert hexatic.min() < 0.685 and hexatic.max() > 0.735 and np.max(np.diff(hexatic)) <= 0.0105
+    np.testing.assert_allclose(t.contact_value, (t.compressibility - 1) / (2 * phi), rtol=1e-12)
+    assert np.all(t.compressibility_err > 0) and np.all(t.contact_value_err > 0)
+    text = eos_measured.TABLE.read_text()
+    assert any(line.startswith("# commit: ") for line in text.splitlines())
+    assert "Bernard & Krauth" in text and "0.700-0.716" in text
+    rows = [line.split(",") for line in text.splitlines() if line and not line.startswith("#")]
+    head, rows = rows[0], rows[1:]
+    repo = Path(__file__).resolve().parents[1]
+    for r in rows:
+        scene = load_scene(repo / r[head.index("scene")])
+        assert scene.run.seed == int(r[head.index("seed")]) and scene.system.n_particles >= 1000
+        assert scene.system.restitution == 1.0
+
+
+def test_measured_contact_value_interpolates_the_table():
+    """The interpolant passes through the measured points above 0.40 (a monotone cubic in beta P), is
+    Henderson's below 0.40 (within 0.5% of the measured point at 0.30), is continuous at the table's last
+    point (Luding's scaled to meet it), keeps the pressure increasing, and gives Z = 1 + 2 phi chi."""
+    eos_measured, t = _table()
+    above = t.area_fraction > eos_measured.JOIN_HENDERSON
+    np.testing.assert_allclose(eos_measured.contact_value(t.area_fraction[above]), t.contact_value[above], rtol=1e-12)
+    k = int(np.argmin(np.abs(t.area_fraction - 0.30)))
+    assert eos_measured.contact_value(t.area_fraction[k]) == pytest.approx(t.contact_value[k], rel=0.01)
+    grid = np.linspace(0.05, t.area_fraction[-1], 4000)
+    assert np.all(np.diff(eos_measured.compressibility(grid) * grid) > 0)  # beta P increases
+    low = np.linspace(0.01, 0.4, 40)
+    np.testing.assert_allclose(eos_measured.contact_value(low), eos.henderson_contact_value(low), rtol=1e-14)
+    top = t.area_fraction[-1]
+    assert eos_measured.contact_value(top + 1e-9) == pytest.approx(t.contact_value[-1], rel=1e-6)
+    chi, err = eos_measured.contact_value(t.area_fraction, with_error=True)
+    # chi's error from beta P's: Z's error alone (the table's adds the area fraction's, ~1% of it)
+    np.testing.assert_allclose(err[above], t.compressibility_err[above] / (2 * t.area_fraction[above]), rtol=1e-12)
+    np.testing.assert_allclose(err[above], t.contact_value_err[above], rtol=0.02)
+    np.testing.assert_allclose(eos_measured.compressibility(t.area_fraction[above]), t.compressibility[above],
+                               rtol=1e-12)
+
+
+def test_measured_contact_value_in_the_closures():
+    """The kinetic closures with contact="measured": in a dilute box (phi < 0.40 everywhere) the profile is
+    Henderson's to the solver's tolerance (the interpolant is Henderson's there)."""
+    from granlmp.analysis.theory import hydro
+
+    a = hydro.solve(100, 20.0, 40.0, 0.97, closure="enskog", contact="measured", grid=41)
+    b = hydro.solve(100, 20.0, 40.0, 0.97, closure="enskog", contact="henderson", grid=41)
+    assert a.success and a.density_ratio.max() * eos.AREA_FRACTION_CLOSE < 0.40
+    np.testing.assert_allclose(a.density_ratio, b.density_ratio, rtol=1e-7)
+
+
+@pytest.mark.slow
+def test_paper_closure_with_the_measured_eos():
+    """eos="measured" in the paper closure (~10 s): a normalised profile reaching area fraction 0.45, within
+    2% of the same closure with Luding's EOS (the two Z differ by under 1% below 0.55)."""
+    from granlmp.analysis.theory import hydro
+
+    c = hydro.solve(100, 10.0, 20.0, 0.99, eos="measured", grid=41)
+    d = hydro.solve(100, 10.0, 20.0, 0.99, eos="luding", grid=41)
+    assert c.success and abs(c.normalisation_error) < 1e-9 and c.max_residual < 1e-4
+    assert c.density_ratio.max() * eos.AREA_FRACTION_CLOSE > 0.44
+    np.testing.assert_allclose(c.density_ratio, d.density_ratio, rtol=0.02)

@@ -3,6 +3,7 @@
 import argparse
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,9 @@ from granlmp.analysis.measure.bins import fully_reachable, reachable_fraction
 
 from granlmp.analysis.theory import hydro
 from granlmp.analysis.theory.constants import close_packing_density
+from granlmp.errors import RunDirRefused
+from granlmp.rundir import RunDir
+from granlmp.runs import finish_manifest, write_manifest
 from granlmp.workflows import commands
 
 RHO_C = close_packing_density()
@@ -142,6 +146,9 @@ def test_fit_command_writes_json(tmp_path):
     for k, (run, cols) in enumerate(runs):
         d = tmp_path / f"run{k}"
         _write_rundir(d, int(run.n_particles), run.width, run.length, run.restitution, cols)
+        rd = RunDir(d)  # the manifest a run writes: which files it wrote, with their SHA-256
+        write_manifest(rd, rd.read_scene(), rd.read_summary()["engine"])
+        finish_manifest(rd, "complete")
         dirs.append(str(d))
     parser = argparse.ArgumentParser()
     commands.add_fit_arguments(parser)
@@ -149,6 +156,16 @@ def test_fit_command_writes_json(tmp_path):
     args = parser.parse_args(dirs + ["--out", str(out)])
     assert commands.fit_main(args) == 0
     data = json.loads(out.read_text())
+    assert data["runs_verified"] is True
+    # an edited run is refused, in one line naming the file; --trust-edited fits it and says so
+    edited = Path(dirs[0]) / "profiles.csv"
+    text = edited.read_text()
+    edited.write_text(text[:-1] + "7\n")  # one more digit in the last cell: still a numeric CSV
+    with pytest.raises(RunDirRefused, match="profiles.csv: edited since the run wrote it"):
+        commands.fit_main(args)
+    trusted = parser.parse_args(dirs + ["--out", str(tmp_path / "trusted.json"), "--trust-edited"])
+    assert commands.fit_main(trusted) == 0
+    assert json.loads((tmp_path / "trusted.json").read_text())["runs_verified"] is False
     for key in ("gamma", "gamma_err", "alpha", "alpha_err", "chi2", "dof"):
         assert data[key] is not None
     assert abs(data["gamma"] - 2.26) < 3 * data["gamma_err_unscaled"]

@@ -90,12 +90,13 @@ def test_dense_limit_decay_length():
     """Near close packing the solver's T = (z - 1) x const follows cosh^2((L - x)/2 xi).
 
     Mean density 0.999 rho_c, so z - 1 <~ 1e-2 and the corrections to the dense limit
-    are O(z - 1): the fitted xi is within 1% (it is within 0.3%).
+    are O(z - 1): the fitted xi is within 1% (it is within 0.3%).  On the paper's box [0, L], where
+    the limit's formulas are written.
     """
     r, length = 0.99, 40.0
     xi = float(hydro.dense_decay_length(r))
     n = 0.999 * RHO_C * 10.0 * length
-    sol = solve(n, 10.0, length, r, grid=401)
+    sol = solve(n, 10.0, length, r, grid=401, domain="box")
     assert sol.z_minus_one.max() < 2e-2
     temp = sol.temperature(pressure=1.0)
     from scipy.optimize import curve_fit
@@ -104,8 +105,14 @@ def test_dense_limit_decay_length():
                                    p0=(temp[-1], 5.0))
     assert xi_fit == pytest.approx(xi, rel=1e-2)
     # and the normalised dense-limit profile itself
-    z_far, _ = hydro.dense_limit_solution(n, 10.0, length, r)
+    z_far, _ = hydro.dense_limit_solution(n, 10.0, length, r, domain="box")
     assert z_far - 1 == pytest.approx(sol.z_far_wall - 1, rel=2e-2)
+    # the same on the centres' domain [d/2, L - d/2]: the dense limit is that of a box L - d long
+    n_c = 0.999 * RHO_C * 10.0 * (length - 1.0)
+    centres = solve(n_c, 10.0, length, r, grid=401)
+    z_far_c, _ = hydro.dense_limit_solution(n_c, 10.0, length, r)
+    assert z_far_c - 1 == pytest.approx(centres.z_far_wall - 1, rel=2e-2)
+    assert centres.x[0] == 0.5 and centres.x[-1] == length - 0.5
 
 
 def test_dilute_limit_implicit_formula():
@@ -143,9 +150,12 @@ def test_dilute_linear_near_heated_wall():
 
 # ----------------------------------------------------------------------------- extremes
 def test_elastic_limit_is_uniform_without_division_by_zero():
+    """r = 1: uniform at N / ((L - d) W rho_c) on the centres' domain (closed form), N / (L W rho_c) on the box."""
     exact = solve(1000, 20.0, 60.0, 1.0)
     assert exact.success and exact.sol is None
-    np.testing.assert_allclose(exact.density_ratio, 1000 / (RHO_C * 20 * 60), rtol=1e-15)
+    np.testing.assert_allclose(exact.density_ratio, 1000 / (RHO_C * 20 * 59), rtol=1e-15)
+    box = solve(1000, 20.0, 60.0, 1.0, domain="box")
+    np.testing.assert_allclose(box.density_ratio, 1000 / (RHO_C * 20 * 60), rtol=1e-15)
     assert exact.max_residual == 0.0
     near = solve(1000, 20.0, 60.0, 1 - 1e-12)
     # z varies by O((1 - r^2) L^2/xi^2 ...) ~ 1e-9: continuous with r = 1
@@ -162,11 +172,13 @@ def test_small_restitution(r):
     assert abs(sol.normalisation_error) < 1e-9 and sol.max_residual < 1e-6
 
 
+@pytest.mark.parametrize("domain, length", [("centres", 59.0), ("box", 60.0)])
 @pytest.mark.parametrize("gap", [1e-6, 1e-12])
-def test_close_packing(gap):
-    """Mean density (1 - gap) rho_c: z - 1 ~ gap, represented without cancellation."""
-    n = (1 - gap) * RHO_C * 20 * 60
-    sol = solve(n, 20.0, 60.0, 0.99)
+def test_close_packing(gap, domain, length):
+    """Mean density (1 - gap) rho_c over the domain (L - d = 59 for centres, L = 60 for the box): z - 1 ~ gap,
+    represented without cancellation."""
+    n = (1 - gap) * RHO_C * 20 * length
+    sol = solve(n, 20.0, 60.0, 0.99, domain=domain)
     assert sol.success and np.all(sol.z_minus_one > 0) and np.all(np.isfinite(sol.z_minus_one))
     assert sol.z_minus_one.max() < 1e4 * gap
     assert abs(sol.normalisation_error) < 1e-9

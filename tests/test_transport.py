@@ -196,8 +196,8 @@ def test_solution_satisfies_the_dimensional_energy_balance():
 def test_solves_across_densities(restitution):
     length = float(round(4 * 1.06 / math.sqrt(1 - restitution ** 2)))  # the Fig. 2 boxes, 4 xi_paper
     width = 20.0
-    for fill in (0.1, 0.3, 0.5, 0.8):
-        n_particles = fill * close_packing_density() * width * length
+    for fill in (0.1, 0.3, 0.5, 0.8):  # of close packing of the centres' domain [d/2, L - d/2]
+        n_particles = fill * close_packing_density() * width * (length - 1.0)
         sol = hydro.solve(n_particles, width, length, restitution, closure="garzo-dufty")
         assert sol.success and abs(sol.normalisation_error) < 1e-9
         assert sol.max_residual < 1e-6

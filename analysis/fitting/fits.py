@@ -3,7 +3,8 @@
 Weighted least squares with the profiles' block errors; errors unscaled and scaled by
 max(1, chi2/dof).  Wall bins (``reachable_fraction`` < 1) are excluded by default
 (``walls="exclude"``, :func:`~granlmp.analysis.measure.bins.fully_reachable`) or corrected
-(``walls="correct"``).  The fits: docs/hydro.md ("Fits of the paper's constants").
+(``walls="correct"``).  :func:`fit_constants` solves on the centres' domain [d/2, L - d/2] by
+default (``domain="box"``: the paper's [0, L]).  The fits: docs/hydro.md ("Fits of the paper's constants").
 """
 
 from __future__ import annotations
@@ -271,13 +272,17 @@ CONSTANT_FREE_CLOSURES = ("enskog", "garzo-dufty")
 
 def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER, *,
                   closure: str = "paper", eos: str = "pressgen", walls: str = "exclude",
-                  contact: str = "henderson") -> FitResult:
+                  contact: str = "henderson", domain: str = "centres") -> FitResult:
     """(gamma, alpha) by weighted least squares of eq. zgen + bcnorm to density profiles.
 
     The model of each bin is the bin average of the solver's rho/rho_c (the
     measured density_ratio is a bin average per unit area of the bin's full
     extent); the residuals (model - data)/err of all runs are fitted together.
-    Wall bins: docs/hydro.md, "Fits of the paper's constants" (default: excluded).
+    Wall bins: docs/hydro.md, "Fits of the paper's constants" (default: excluded,
+    :func:`~granlmp.analysis.measure.bins.fully_reachable`; there the model is the same per unit
+    of the bin and per unit of its reachable part).  ``walls="correct"`` compares per unit of
+    reachable area: the data divided by ``reachable_fraction`` and, on the centres' domain, the
+    model averaged over the bin's part in [d/2, L - d/2] (on the box, over the whole bin, as before).
 
     Parameters
     ----------
@@ -288,6 +293,7 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
     eos : EOS of the paper closure (``granlmp.analysis.theory.eos.EOS_BY_NAME``)
     walls : "exclude" or "correct"
     contact : the kinetic closures' contact value ("henderson" or "luding")
+    domain : "centres" (default: N over [d/2, L - d/2]) or "box" (the paper's [0, L])
 
     Returns
     -------
@@ -297,6 +303,8 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
     runs = list(runs)
     if not runs:
         raise FitError("fit_constants: no runs")
+    hydro.domain_bounds(1.0, 1.0, domain)  # one line naming domain if it is not one of hydro.DOMAINS
+    per = "reachable" if (walls == "correct" and domain == "centres") else "bin"
     data = []
     for run in runs:
         mask, reach = _wall_mask({"x": run.edges[:-1], "reachable_fraction": run.reachable_fraction}, walls)
@@ -311,9 +319,10 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
         out = []
         for k, (run, mask, y, err) in enumerate(data):
             sol = hydro.solve(run.n_particles, run.width, run.length, run.restitution, gamma, alpha,
-                              closure=closure, eos=eos, contact=contact, grid=2, s_guess=guesses[k])
+                              closure=closure, eos=eos, contact=contact, grid=2, s_guess=guesses[k],
+                              domain=domain)
             guesses[k] = sol.parameters.get("ln_z_far_minus_one")
-            model = sol.bin_density_ratio(run.edges)
+            model = sol.bin_density_ratio(run.edges, per=per)
             out.append(((model - y) / err)[mask])
         return np.concatenate(out)
 
@@ -322,7 +331,8 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
         sizes = np.cumsum([0] + [int(m.sum()) for _, m, _, _ in data])
         per_run = [float(np.sum(res[a:b] ** 2)) for a, b in zip(sizes[:-1], sizes[1:])]
         return FitResult({}, {}, {}, np.zeros((0, 0)), float(np.sum(res ** 2)), n_points,
-                         {"closure": closure, "contact": contact, "points": n_points, "chi2_per_run": per_run})
+                         {"closure": closure, "contact": contact, "points": n_points, "chi2_per_run": per_run,
+                          "domain": domain})
     if n_points <= 2:
         raise FitError(f"fit_constants: needs more than 2 bins with finite errors, got {n_points}")
     lower, upper = 1e-3, 1e3
@@ -332,7 +342,8 @@ def fit_constants(runs, gamma0: float = GAMMA_PAPER, alpha0: float = ALPHA_PAPER
     at_bound = [name for name, v in zip(("gamma", "alpha"), res.x)
                 if v <= lower * (1 + 1e-6) or v >= upper * (1 - 1e-6)]
     out = _result_from_lsq(res, ("gamma", "alpha"), n_points,
-                           extra={"closure": closure, "eos": eos, "walls": walls, "points": n_points,
+                           extra={"closure": closure, "eos": eos, "walls": walls, "domain": domain,
+                                  "points": n_points,
                                   "runs": [r.name for r in runs], "nfev": int(res.nfev),
                                   "at_bound": at_bound})
     return out

@@ -474,8 +474,9 @@ def theory_c_loc(closure: str, restitution: float, density_ratios, *, gamma: flo
     if length is None:
         length = 12.0 * 1.06 / math.sqrt(1.0 - restitution ** 2)
     n_particles = fill * hydro.close_packing_density() * width * length
+    # an artificial box for a curve c_loc(rho/rho_c): the paper's domain keeps the report's curves as they were
     sol = hydro.solve(n_particles, width, length, restitution, gamma, alpha, closure=closure, eos=eos,
-                      contact=contact, grid=grid)
+                      contact=contact, grid=grid, domain="box")
     eps, flux = sol.sol(sol.x)
     a = sol.closure.flux_coefficients(eps)[0]
     c = closure_decay_constant(sol.closure, restitution, eps, flux / a, sol.z_far_wall - 1.0)

@@ -14,8 +14,12 @@ import numpy as np
 
 from granlmp.errors import InputError
 from granlmp.analysis.theory import eos as _eos
+from granlmp.analysis.theory import eos_measured
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
 
+#: EOS names of the paper closure: those of ``eos.EOS_BY_NAME`` and "measured", the exact engine's own
+#: (:mod:`granlmp.analysis.theory.eos_measured`)
+PAPER_EOS = (*_eos.EOS_BY_NAME, "measured")
 #: The paper's constant in eq. lgen, a = 1 - sqrt(3/8).
 A_LGEN = 1.0 - math.sqrt(3.0 / 8.0)
 #: sqrt(32/3), from the mean free path in units of d.
@@ -136,6 +140,8 @@ class PaperClosure(Closure):
         z = 1.0 + eps
         if self.eos == "pressgen":
             return z * eps / (z + 1.0)
+        if self.eos == "measured":
+            return z / eos_measured.compressibility_of_z(eps)
         return z / _eos.compressibility_of_z(self.eos, eps)
 
     def _f_prime(self, eps):

@@ -1,7 +1,8 @@
 """A kinetic-theory closure of the steady energy balance: Enskog theory of inelastic hard disks.
 
 Pressure with the collisional transfer factor, Gass's elastic conductivity and the Maxwellian
-cooling rate, with Henderson's (default) or Luding's contact value, put in the form (A z')' = B
+cooling rate, with Henderson's (default), Luding's or the exact engine's measured contact value
+(:mod:`granlmp.analysis.theory.eos_measured`), put in the form (A z')' = B
 that :mod:`granlmp.analysis.theory.hydro` solves.  Equations, sources and approximations:
 docs/hydro.md ("The Enskog closure").
 """
@@ -13,10 +14,11 @@ import math
 import numpy as np
 
 from granlmp.analysis.theory import eos as _eos
+from granlmp.analysis.theory import eos_measured
 from granlmp.analysis.theory.closures import Closure, HydroError, derivative_step
 from granlmp.analysis.theory.constants import close_packing_density
 
-CONTACT_VALUES = ("henderson", "luding")
+CONTACT_VALUES = ("henderson", "luding", "measured")
 
 
 def contact_value(area_fraction, contact: str = "henderson"):
@@ -26,6 +28,8 @@ def contact_value(area_fraction, contact: str = "henderson"):
         return _eos.henderson_contact_value(phi)
     if contact == "luding":
         return (_eos.luding_compressibility(phi) - 1.0) / (2.0 * phi)
+    if contact == "measured":
+        return eos_measured.contact_value(phi)
     raise HydroError(f"contact: must be one of {list(CONTACT_VALUES)}, got {contact!r}")
 
 
@@ -37,6 +41,8 @@ def _contact_value_of_z(eps, contact):
         return _eos.henderson_contact_value(phi)
     if contact == "luding":
         return (_eos.compressibility_of_z("luding", eps) - 1.0) / (2.0 * phi)
+    if contact == "measured":
+        return eos_measured.contact_value_of_z(eps)
     raise HydroError(f"contact: must be one of {list(CONTACT_VALUES)}, got {contact!r}")
 
 
@@ -81,7 +87,7 @@ class EnskogClosure(Closure):
     ----------
     restitution : float
     diameter : float
-    contact : "henderson" or "luding"
+    contact : one of :data:`CONTACT_VALUES`
     """
 
     name = "enskog"
@@ -92,8 +98,9 @@ class EnskogClosure(Closure):
         self.restitution, self.diameter, self.contact = restitution, diameter, contact
         self.rho_c = close_packing_density(diameter)
         self.dissipative = restitution < 1.0
-        # Luding's chi diverges at close packing, so T -> 0 there: log variables
-        self.log_variables = contact == "luding"
+        # Luding's chi (and the measured one beyond its table, Luding's scaled) diverges at close
+        # packing, so T -> 0 there: log variables
+        self.log_variables = contact in ("luding", "measured")
 
     def _phi(self, eps):
         return _eos.AREA_FRACTION_CLOSE / (1.0 + eps)

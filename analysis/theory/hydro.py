@@ -3,8 +3,9 @@
 :func:`solve` integrates (A z')' = B with dz/dx = 0 at x = L and the normalisation to N, in
 s = ln(z - 1) (or linearly for closures finite at close packing); :func:`solve_quadrature`
 is an independent first-integral method.  Closures "paper" (default), "enskog" and
-"garzo-dufty"; d = 1, T in units of the heated wall's.  The equation and the numerical method:
-docs/hydro.md ("The density equation and its solver").
+"garzo-dufty"; d = 1, T in units of the heated wall's.  ``domain="centres"`` (default) spreads the N
+disk centres over [d/2, L - d/2], where centres live; ``domain="box"`` over the paper's [0, L].  The
+equation, the domains and the numerical method: docs/hydro.md ("The density equation and its solver").
 """
 
 from __future__ import annotations
@@ -17,13 +18,24 @@ import numpy as np
 from scipy.integrate import cumulative_simpson, solve_ivp
 from scipy.optimize import brentq
 
-from granlmp.analysis.theory import eos as _eos
-from granlmp.analysis.theory.closures import Closure, HydroError, PaperClosure, five_point_derivative
+from granlmp.analysis.theory.closures import PAPER_EOS, Closure, HydroError, PaperClosure, five_point_derivative
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER, close_packing_density
 from granlmp.analysis.theory.enskog import EnskogClosure
 from granlmp.analysis.theory.garzo_dufty import GarzoDuftyClosure
 
 CLOSURES = ("paper", "enskog", "garzo-dufty")
+#: where the N disks are spread: "centres", [d/2, L - d/2] (the measured profiles' density is that of
+#: centres; the default), or "box", the paper's [0, L] (to reproduce the paper's numbers as it computed them)
+DOMAINS = ("centres", "box")
+
+
+def domain_bounds(length: float, diameter: float = 1.0, domain: str = "centres") -> tuple[float, float]:
+    """(x_lo, x_hi) [length] of the solution: (d/2, L - d/2) for "centres", (0, L) for "box"."""
+    if domain == "centres":
+        return 0.5 * diameter, length - 0.5 * diameter
+    if domain == "box":
+        return 0.0, float(length)
+    raise HydroError(f"domain: must be one of {', '.join(DOMAINS)}, got {domain!r}")
 
 
 def dense_decay_length(restitution, gamma=GAMMA_PAPER, diameter: float = 1.0):
@@ -117,8 +129,8 @@ def make_closure(closure: str, restitution: float, gamma: float, alpha: float, d
                  eos: str = "pressgen", contact: str = "henderson") -> Closure:
     """The closure object for ``solve`` (one of :data:`CLOSURES`)."""
     if closure == "paper":
-        if eos not in _eos.EOS_BY_NAME:
-            raise HydroError(f"eos: must be one of {sorted(_eos.EOS_BY_NAME)}, got {eos!r}")
+        if eos not in PAPER_EOS:
+            raise HydroError(f"eos: must be one of {sorted(PAPER_EOS)}, got {eos!r}")
         return PaperClosure(restitution, gamma, alpha, diameter, eos)
     if closure == "enskog":
         return EnskogClosure(restitution, diameter=diameter, contact=contact)
@@ -138,19 +150,25 @@ class HydroSolution:
     status : int
         0 converged; 1 the root find on z(L) stopped before the normalisation reached 1e-9.
     message : str
-    x : ndarray (K,) [length]
+    x : ndarray (K,) [length], the lab position, x = 0 at the heated wall, on the solution's domain
+        [x_lo, x_hi] (``parameters["x_lo"], parameters["x_hi"]``): [d/2, L - d/2] on the centres' domain,
+        where the solution is the density of disk centres; [0, L] on the paper's box
     z : ndarray (K,), rho_c / rho
     z_minus_one : ndarray (K,), z - 1 without cancellation (dense profiles)
     density_ratio : ndarray (K,), rho / rho_c = 1 / z
-    z_heated_wall, z_far_wall : float, z(0) and z(L)
+    z_heated_wall, z_far_wall : float, z(x_lo) and z(x_hi) (z(0) and z(L) on the box)
     residual : ndarray (K,)
         Relative residual of eq. zgen in conservative form, |(A z')' - B| / (|(A z')'| + |B|),
         (A z')' from the dense interpolant by central differences; 0 where both vanish.
     max_residual : float
-    normalisation_error : float, rho_c W int dx/z / N - 1
-    parameters : dict
-    sol : callable, sol(x) -> (z - 1, A dz/dx) from the dense output, or None when uniform
+    normalisation_error : float, rho_c W int_{x_lo}^{x_hi} dx/z / N - 1
+    parameters : dict (the inputs, ``domain``, ``x_lo``, ``x_hi``, ``rho_close``)
+    sol : callable, sol(x) -> (z - 1, A dz/dx) from the dense output (x outside the domain: the
+        value at its nearest end), or None when uniform
     closure : Closure
+
+    Every function of x below takes lab positions; outside [x_lo, x_hi] it gives the value at the
+    nearest end, except :meth:`bin_density_ratio`, for which no centre is there.
     """
 
     success: bool
@@ -170,27 +188,40 @@ class HydroSolution:
     closure: Closure | None = field(repr=False, default=None)
 
     def z_minus_one_of(self, x):
-        """z(x) - 1 at any x in [0, L]."""
+        """z(x) - 1 at any x in [x_lo, x_hi]."""
         x = np.asarray(x, dtype=float)
         if self.sol is None:
             return np.full(x.shape, self.z_far_wall - 1.0)
         return self.sol(x)[0]
 
     def z_of(self, x):
-        """z(x) = rho_c / rho(x) at any x in [0, L]."""
+        """z(x) = rho_c / rho(x) at any x in [x_lo, x_hi]."""
         return 1.0 + self.z_minus_one_of(x)
 
     def density_ratio_of(self, x):
-        """rho(x)/rho_c at any x in [0, L]."""
+        """rho(x)/rho_c at any x in [x_lo, x_hi]."""
         return 1.0 / self.z_of(x)
 
-    def bin_density_ratio(self, edges):
-        """Bin averages (1/dx) int_bin rho/rho_c dx over bins with the given edges [length]."""
+    def bin_density_ratio(self, edges, per: str = "bin"):
+        """Bin averages of rho/rho_c over bins with the given edges [length], shape (len(edges) - 1,).
+
+        ``per="bin"`` (default): (1/dx) int_{bin and [x_lo, x_hi]} rho/rho_c dx, per unit of the bin's
+        full extent, no density outside the domain: the normalisation of the measured ``density_ratio``
+        (centres counted over the bin's whole area).  ``per="reachable"``: per unit of the part of the
+        bin inside the domain (nan for a bin wholly outside), the measured density divided by its
+        ``reachable_fraction``.  On the box every bin inside [0, L] gives the same either way.
+        """
+        if per not in ("bin", "reachable"):
+            raise HydroError(f"per: must be 'bin' or 'reachable', got {per!r}")
         edges = np.asarray(edges, dtype=float)
         nodes, weights = np.polynomial.legendre.leggauss(12)
-        lo, hi = edges[:-1, None], edges[1:, None]
+        x_lo, x_hi = self.parameters["x_lo"], self.parameters["x_hi"]
+        lo, hi = np.clip(edges[:-1], x_lo, x_hi)[:, None], np.clip(edges[1:], x_lo, x_hi)[:, None]
         xs = 0.5 * (hi - lo) * nodes[None, :] + 0.5 * (hi + lo)
-        return (self.density_ratio_of(xs.ravel()).reshape(xs.shape) * weights[None, :]).sum(axis=1) / 2.0
+        inside = (self.density_ratio_of(xs.ravel()).reshape(xs.shape) * weights[None, :]).sum(axis=1) / 2.0
+        if per == "reachable":
+            return np.where(hi[:, 0] > lo[:, 0], inside, np.nan)
+        return inside * ((hi - lo)[:, 0] / np.diff(edges))  # exactly 1 for a bin inside the domain
 
     def pressure_from_temperature(self, x_reference: float, temperature: float) -> float:
         """P [energy/length^2] such that T(x_reference) = temperature, from the closure's EOS."""
@@ -213,7 +244,7 @@ class HydroSolution:
         return pressure / self.parameters["rho_close"] * self.closure.temperature_factor(self.z_minus_one_of(x))
 
 
-def _check_inputs(n_particles, width, length, restitution, gamma, alpha, diameter, grid):
+def _check_inputs(n_particles, width, length, restitution, gamma, alpha, diameter, grid, domain):
     def need(cond, name, value, allowed):
         if not cond:
             raise HydroError(f"{name}: must be {allowed}, got {value!r}")
@@ -225,10 +256,16 @@ def _check_inputs(n_particles, width, length, restitution, gamma, alpha, diamete
     need(isinstance(restitution, (int, float, np.integer, np.floating)) and 0.0 <= restitution <= 1.0,
          "restitution", restitution, "in [0, 1]")
     need(isinstance(grid, (int, np.integer)) and grid >= 2, "grid", grid, "an integer >= 2")
-    capacity = close_packing_density(diameter) * width * length
+    x_lo, x_hi = domain_bounds(length, diameter, domain)
+    if domain == "centres" and not x_hi > x_lo:
+        raise HydroError(f"length: must be > d = {diameter:g} on the centres' domain [d/2, L - d/2], "
+                         f"got {length!r}")
+    capacity = close_packing_density(diameter) * width * (x_hi - x_lo)
+    what = "rho_c W L" if domain == "box" else "rho_c W (L - d), the centres' domain"
     if not n_particles < capacity:
-        raise HydroError(f"n_particles: must be below close packing of the box, rho_c W L = {capacity:.6g} "
+        raise HydroError(f"n_particles: must be below close packing of the box, {what} = {capacity:.6g} "
                          f"(W = {width:g}, L = {length:g}), got {n_particles!r}: no solution exists")
+    return x_lo, x_hi
 
 
 def _shoot(closure: Closure, length: float, start: float, dense: bool = False, rtol: float = 1e-11):
@@ -255,10 +292,12 @@ def _shoot(closure: Closure, length: float, start: float, dense: bool = False, r
                      atol=atol, dense_output=dense)
 
 
-def _accessor(closure: Closure, sol):
-    """x -> (z - 1, A dz/dx) from the dense output of :func:`_shoot`."""
+def _accessor(closure: Closure, sol, x_lo: float = 0.0, x_hi: float | None = None):
+    """Lab x -> (z - 1, A dz/dx) from the dense output of :func:`_shoot` (integrated in x - x_lo over
+    [0, x_hi - x_lo]; x clipped to [x_lo, x_hi] when x_hi is given)."""
     def state(x):
-        y = sol(np.asarray(x, dtype=float))
+        x = np.asarray(x, dtype=float)
+        y = sol(x if x_hi is None else np.clip(x, x_lo, x_hi) - x_lo)
         if closure.log_variables:
             eps = np.exp(y[0])
             return eps, closure.flux_coefficients(eps)[0] * eps * y[1]
@@ -301,8 +340,13 @@ def _bracket_low(mismatch, s_hi, f_hi, s_guess=None, floor=-745.0):
 def solve(n_particles: float, width: float, length: float, restitution: float,
           gamma: float = GAMMA_PAPER, alpha: float = ALPHA_PAPER, *, diameter: float = 1.0,
           closure: str = "paper", eos: str = "pressgen", contact: str = "henderson",
-          grid: int = 201, s_guess: float | None = None, rtol: float | None = None) -> HydroSolution:
-    """Solve eq. zgen with dz/dx = 0 at x = L and W int_0^L rho_c/z dx = N (eq. bcnorm).
+          grid: int = 201, s_guess: float | None = None, rtol: float | None = None,
+          domain: str = "centres") -> HydroSolution:
+    """Solve eq. zgen with dz/dx = 0 at x = x_hi and W int_{x_lo}^{x_hi} rho_c/z dx = N (eq. bcnorm).
+
+    [x_lo, x_hi] is ``domain``'s: [d/2, L - d/2] ("centres", default: the density of disk centres,
+    which is what a measured profile bins) or [0, L] ("box", the paper's).  The equation is autonomous,
+    so the centres' solution is the box solution of length L - d shifted by d/2.
 
     Parameters
     ----------
@@ -314,12 +358,13 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
     closure : "paper" (eq. zgen with ``eos``), "enskog" (:mod:`granlmp.analysis.theory.enskog`) or
         "garzo-dufty" (:mod:`granlmp.analysis.theory.garzo_dufty`)
     eos : name in ``granlmp.analysis.theory.eos.EOS_BY_NAME`` for the paper closure (default eq. pressgen)
-    contact : pair correlation at contact for the kinetic closures ("henderson" or "luding")
-    grid : int, points of the returned grid on [0, L]
+    contact : pair correlation at contact for the kinetic closures ("henderson", "luding" or "measured")
+    grid : int, points of the returned grid on [x_lo, x_hi]
     s_guess : float, optional, a guess of ln(z(L) - 1) (speeds up fits)
     rtol : float, optional, relative tolerance of the integration; default 1e-11 for eq. zgen
         (closed-form coefficients), 1e-9 for closures with finite-difference derivatives
-        (their rounding noise, ~1e-10, must stay below the tolerance)
+        (their rounding noise, ~1e-10, must stay below the tolerance), 1e-10 with the measured EOS
+    domain : "centres" (default) or "box", see above
 
     Returns
     -------
@@ -336,17 +381,21 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
     >>> abs(sol.normalisation_error) < 1e-9
     True
     """
-    _check_inputs(n_particles, width, length, restitution, gamma, alpha, diameter, grid)
+    x_lo, x_hi = _check_inputs(n_particles, width, length, restitution, gamma, alpha, diameter, grid, domain)
+    span = x_hi - x_lo
     rho_c = close_packing_density(diameter)
     cl = make_closure(closure, float(restitution), float(gamma), float(alpha), float(diameter), eos, contact)
     if rtol is None:
         rtol = 1e-11 if (closure == "paper" and eos == "pressgen") else 1e-9
+        if "measured" in ((eos,) if closure == "paper" else (contact,)):
+            rtol = 1e-10  # the measured EOS is a C1 spline: its second derivative jumps at the knots
     params = dict(n_particles=float(n_particles), width=float(width), length=float(length),
                   restitution=float(restitution), gamma=float(gamma), alpha=float(alpha),
                   diameter=float(diameter), closure=closure, eos=eos if closure == "paper" else None,
-                  contact=contact if closure != "paper" else None, rho_close=rho_c)
-    x = np.linspace(0.0, length, grid)
-    capacity = rho_c * width * length
+                  contact=contact if closure != "paper" else None, rho_close=rho_c, domain=domain,
+                  x_lo=float(x_lo), x_hi=float(x_hi))
+    x = np.linspace(x_lo, x_hi, grid)
+    capacity = rho_c * width * span
     z_mean_minus_one = capacity / n_particles - 1.0  # z of the uniform state, minus 1, exact
     if not cl.dissipative:
         eps = np.full(grid, z_mean_minus_one)
@@ -355,16 +404,16 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
                              np.zeros(grid), 0.0, 0.0, params, None, cl)
 
     def mismatch(start):
-        res = _shoot(cl, length, start, rtol=rtol)
+        res = _shoot(cl, span, start, rtol=rtol)
         if not res.success:
             raise HydroError(f"integration failed from z(L) - 1 = {math.exp(start) if cl.log_variables else start:.6g}: "
                              f"{res.message}")
         return rho_c * width * res.y[2, -1] / n_particles - 1.0
 
     too_dense = (f"n_particles: N = {n_particles!r} is too close to close packing of the box "
-                 f"(rho_c W L = {capacity:.6g}) for closure {closure!r}{'' if closure != 'paper' else ' with eos ' + eos}: "
+                 f"({'rho_c W L' if domain == 'box' else 'rho_c W (L - d)'} = {capacity:.6g}) for closure {closure!r}{'' if closure != 'paper' else ' with eos ' + eos}: "
                  f"no profile with z(L) - 1 >= {math.exp(cl.min_log_eps):.3g} holds N particles; need a smaller "
-                 f"N/(rho_c W L) (now {n_particles / capacity:.17g})")
+                 f"N/capacity (now {n_particles / capacity:.17g})")
     if cl.log_variables:
         s_hi = math.log(z_mean_minus_one)  # z(L) <= mean z: mismatch(s_hi) <= 0
         f_hi = mismatch(s_hi)
@@ -386,11 +435,11 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
             raise HydroError(too_dense)
         start = hi if f_hi == 0.0 else brentq(mismatch, lo, hi, xtol=1e-14 * hi, rtol=4 * np.finfo(float).eps,
                                                maxiter=200)
-    res = _shoot(cl, length, start, dense=True, rtol=rtol)
+    res = _shoot(cl, span, start, dense=True, rtol=rtol)
     norm_err = rho_c * width * res.y[2, -1] / n_particles - 1.0
-    state = _accessor(cl, res.sol)
+    state = _accessor(cl, res.sol, x_lo, x_hi)
     eps = state(x)[0]
-    residual = _residual(cl, state, x, length)
+    residual = _residual(cl, state, x, x_lo, x_hi)
     status = 0 if abs(norm_err) < 1e-9 else 1
     message = "converged" if status == 0 else f"normalisation error {norm_err:.3g} above 1e-9"
     s_far = start if cl.log_variables else math.log(start)
@@ -399,15 +448,15 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
                          float(norm_err), {**params, "ln_z_far_minus_one": float(s_far)}, state, cl)
 
 
-def _residual(cl: Closure, state, x, length):
+def _residual(cl: Closure, state, x, x_lo, x_hi):
     """|(A z')' - B| / (|(A z')'| + |B|) from the dense interpolant (see HydroSolution)."""
-    h = 1e-6 * max(length, 1.0)
+    h = 1e-6 * max(x_hi - x_lo, 1.0)
 
     def flux(xx):
         xx = np.asarray(xx, dtype=float)
-        return state(np.clip(xx.ravel(), 0.0, length))[1].reshape(xx.shape)
+        return state(np.clip(xx.ravel(), x_lo, x_hi))[1].reshape(xx.shape)
 
-    xin = np.clip(x, 2 * h, length - 2 * h)
+    xin = np.clip(x, x_lo + 2 * h, x_hi - 2 * h)
     dflux = five_point_derivative(flux, xin, h)
     _, big_b = cl.flux_coefficients(state(xin)[0])
     scale = np.abs(dflux) + np.abs(big_b)
@@ -474,24 +523,26 @@ def _quadrature_profile(cl: Closure, length: float, eps_far: float, points: int 
 def solve_quadrature(n_particles: float, width: float, length: float, restitution: float,
                      gamma: float = GAMMA_PAPER, alpha: float = ALPHA_PAPER, *, diameter: float = 1.0,
                      closure: str = "paper", eos: str = "pressgen", contact: str = "henderson",
-                     points: int = 4001) -> QuadratureProfile:
+                     points: int = 4001, domain: str = "centres") -> QuadratureProfile:
     """An independent solution of eq. zgen + bcnorm by quadrature of the first integral.
 
+    On ``domain``'s [x_lo, x_hi] (see :func:`solve`); x of the result in lab positions.
     The equation is autonomous: multiplying (A z')' = B by A z' gives
     (A z')^2 / 2 = int_{z_L}^{z} A B dz (A z' = 0 at x = L), so x(z) is a
     quadrature, and the normalisation fixes z_L (brentq on ln(z_L - 1)).
     No ODE integrator is used.  Meant for moderate profiles (tests); the main
     method is :func:`solve`.
     """
-    _check_inputs(n_particles, width, length, restitution, gamma, alpha, diameter, 2)
+    x_lo, x_hi = _check_inputs(n_particles, width, length, restitution, gamma, alpha, diameter, 2, domain)
+    span = x_hi - x_lo
     if restitution == 1.0:
         raise HydroError("restitution: solve_quadrature needs r < 1 (r = 1 is uniform)")
     rho_c = close_packing_density(diameter)
     cl = make_closure(closure, float(restitution), float(gamma), float(alpha), float(diameter), eos, contact)
-    z_mean_minus_one = rho_c * width * length / n_particles - 1.0
+    z_mean_minus_one = rho_c * width * span / n_particles - 1.0
 
     def mismatch(s):
-        return rho_c * width * _quadrature_profile(cl, length, math.exp(s), points)[2] / n_particles - 1.0
+        return rho_c * width * _quadrature_profile(cl, span, math.exp(s), points)[2] / n_particles - 1.0
 
     s_hi = math.log(z_mean_minus_one)
     s_lo = s_hi - 1.0
@@ -500,17 +551,19 @@ def solve_quadrature(n_particles: float, width: float, length: float, restitutio
         if s_lo < -200:
             raise HydroError("solve_quadrature: no bracket for z(L)")
     s = brentq(mismatch, s_lo, s_hi, xtol=1e-12)
-    x, eps, mass = _quadrature_profile(cl, length, math.exp(s), points)
-    return QuadratureProfile(x, eps, 1.0 + math.exp(s), rho_c * width * mass / n_particles - 1.0)
+    x, eps, mass = _quadrature_profile(cl, span, math.exp(s), points)
+    return QuadratureProfile(x + x_lo, eps, 1.0 + math.exp(s), rho_c * width * mass / n_particles - 1.0)
 
 
 def dense_limit_solution(n_particles: float, width: float, length: float, restitution: float,
-                         gamma: float = GAMMA_PAPER, diameter: float = 1.0):
-    """z_L of the dense-limit profile z = 1 + (z_L - 1) cosh^2((L - x)/2 xi) normalised by eq. bcnorm.
+                         gamma: float = GAMMA_PAPER, diameter: float = 1.0, domain: str = "centres"):
+    """z(x_hi) of the dense-limit profile z = 1 + (z_L - 1) cosh^2((x_hi - x)/2 xi) normalised by eq. bcnorm
+    on ``domain``'s [x_lo, x_hi] (see :func:`solve`).
 
     Returns (z_far_wall, decay_length).
     """
-    _check_inputs(n_particles, width, length, restitution, gamma, 1.0, diameter, 2)
+    x_lo, x_hi = _check_inputs(n_particles, width, length, restitution, gamma, 1.0, diameter, 2, domain)
+    length = x_hi - x_lo  # the profile is a function of x_hi - x
     xi = float(dense_decay_length(restitution, gamma, diameter))
     rho_c = close_packing_density(diameter)
     nodes, weights = np.polynomial.legendre.leggauss(200)

@@ -4,7 +4,8 @@
 ``add_fit_arguments(parser)`` add the arguments to a subparser, and
 ``solve_main(args)`` / ``fit_main(args)`` take the parsed Namespace and return an
 exit code.  Bad input raises :class:`granlmp.analysis.theory.closures.HydroError` (one line naming
-the parameter and its allowed range); the CLI prints it and exits 2.
+the parameter and its allowed range); the CLI prints it and exits 2.  ``--domain``
+(both commands): ``centres`` (default, N over [d/2, L - d/2]) or ``box`` (the paper's [0, L]).
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ from granlmp.analysis.fitting import fits
 from granlmp.analysis.theory import hydro
 from granlmp.analysis.theory.closures import HydroError
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
+from granlmp.analysis.theory.enskog import CONTACT_VALUES
 from granlmp.checkpoint import scene_digest
 from granlmp.rundir import PathError, RunDir, check_output_path, write_json, write_text
+from granlmp.runs import verify_run
 from granlmp.workflows.rundata import run_profile
 
 #: Largest ``granlmp solve --grid``: the grid is only where the solution is written (the ODE
@@ -30,6 +33,36 @@ from granlmp.workflows.rundata import run_profile
 MAX_GRID = 10**6
 #: Columns of profiles.csv that ``granlmp fit`` reads.
 FIT_COLUMNS = ("x", "density_ratio", "density_ratio_err", "temperature", "temperature_err")
+DOMAIN_HELP = ("where the N disks are spread: centres (default), [d/2, L - d/2], where disk centres live "
+               "and which the measured density counts; box, the paper's [0, L]")
+
+
+def add_domain_argument(parser) -> None:
+    """``--domain centres|box``, checked by :func:`domain_of` (one line and exit 2, not argparse's usage)."""
+    parser.add_argument("--domain", default="centres", help=DOMAIN_HELP)
+
+
+def add_contact_argument(parser) -> None:
+    """``--contact henderson|luding|measured``: the kinetic closures' contact value, checked by :func:`contact_of`."""
+    parser.add_argument("--contact", default="henderson",
+                        help="contact value chi of the enskog and garzo-dufty closures: henderson (default), luding, "
+                             "or measured (the exact engine's, analysis/theory/data/eos_measured.csv)")
+
+
+def contact_of(args) -> str:
+    """``args.contact`` if it is one of the kinetic closures' contact values, else HydroError naming --contact."""
+    contact = getattr(args, "contact", "henderson")
+    if contact not in CONTACT_VALUES:
+        raise HydroError(f"--contact: must be one of {', '.join(CONTACT_VALUES)}, got {contact!r}")
+    return contact
+
+
+def domain_of(args) -> str:
+    """``args.domain`` if it is one of :data:`hydro.DOMAINS`, else HydroError naming --domain."""
+    domain = getattr(args, "domain", "centres")
+    if domain not in hydro.DOMAINS:
+        raise HydroError(f"--domain: must be one of {', '.join(hydro.DOMAINS)}, got {domain!r}")
+    return domain
 
 
 def add_solve_arguments(parser) -> None:
@@ -42,13 +75,19 @@ def add_solve_arguments(parser) -> None:
     parser.add_argument("--alpha", type=float, default=ALPHA_PAPER, help="the paper's alpha (1.15)")
     parser.add_argument("--closure", choices=hydro.CLOSURES, default="paper",
                         help="paper: eq. zgen; enskog: Enskog kinetic theory (granlmp.analysis.theory.enskog)")
-    parser.add_argument("--eos", default="pressgen", help="EOS of the paper closure: pressgen, tonks, henderson, luding")
-    parser.add_argument("--grid", type=int, default=201, help=f"points on [0, L] (2 to {MAX_GRID})")
+    parser.add_argument("--eos", default="pressgen",
+                        help="EOS of the paper closure: pressgen, tonks, henderson, luding, measured")
+    add_contact_argument(parser)
+    parser.add_argument("--grid", type=int, default=201,
+                        help=f"points on the domain, [d/2, L - d/2] or [0, L] (2 to {MAX_GRID})")
+    add_domain_argument(parser)
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--pressure", type=float, default=None, help="P [energy/d^2] for the temperature column")
-    group.add_argument("--temperature-far-wall", type=float, default=None, help="T(L) for the temperature column")
+    group.add_argument("--temperature-far-wall", type=float, default=None,
+                       help="T at the domain's far end (x = L - d/2 or L) for the temperature column")
     group.add_argument("--temperature-heated-wall", type=float, default=None,
-                       help="T(0) for the temperature column (default 1, the heated wall's temperature)")
+                       help="T at the domain's heated end (x = d/2 or 0) for the temperature column "
+                            "(default 1, the heated wall's temperature)")
     parser.add_argument("--out", required=True, help="output CSV")
 
 
@@ -57,19 +96,25 @@ def add_fit_arguments(parser) -> None:
     parser.add_argument("rundirs", nargs="+", help="run directories (profiles.csv + scene.toml)")
     parser.add_argument("--closure", choices=hydro.CLOSURES, default="paper")
     parser.add_argument("--eos", default="pressgen", help="EOS of the paper closure")
+    add_contact_argument(parser)
     parser.add_argument("--walls", choices=("exclude", "correct"), default="exclude",
                         help="bins within d/2 of a wall: exclude them (default) or divide by reachable_fraction")
+    add_domain_argument(parser)
     parser.add_argument("--out", default="fit.json", help="output JSON (default fit.json)")
+    parser.add_argument("--trust-edited", action="store_true",
+                        help="fit runs without checking their outputs against their manifests (the JSON says so)")
 
 
 def solve_main(args) -> int:
     """``granlmp solve``: write x, z, density_ratio, temperature, z_minus_one to ``args.out``.
 
     The temperature column is T = (P/rho_c) f(z) from the closure's EOS, with P
-    from --pressure, or fixed by --temperature-far-wall T(L) or
-    --temperature-heated-wall T(0); default T(0) = 1 (the heated wall's temperature;
-    the measured T(0) is lower, the paper's Sec. III).
+    from --pressure, or fixed by --temperature-far-wall T(x_hi) or
+    --temperature-heated-wall T(x_lo); default T(x_lo) = 1 (the heated wall's temperature;
+    the measured one is lower, the paper's Sec. III).  x: lab positions on the domain,
+    [d/2, L - d/2] (centres) or [0, L] (box).
     """
+    domain, contact = domain_of(args), contact_of(args)
     check_output_path(args.out)
     grid = getattr(args, "grid", 201)
     if not 2 <= grid <= MAX_GRID:
@@ -78,7 +123,7 @@ def solve_main(args) -> int:
     sol = hydro.solve(args.n_particles, args.width, args.length, args.restitution,
                       getattr(args, "gamma", GAMMA_PAPER), getattr(args, "alpha", ALPHA_PAPER),
                       closure=getattr(args, "closure", "paper"), eos=getattr(args, "eos", "pressgen") or "pressgen",
-                      grid=grid)
+                      grid=grid, domain=domain, contact=contact)
     pressure = getattr(args, "pressure", None)
     t_far = getattr(args, "temperature_far_wall", None)
     t_heated = getattr(args, "temperature_heated_wall", None)
@@ -89,9 +134,9 @@ def solve_main(args) -> int:
     if pressure is not None:
         temp = sol.temperature(pressure=pressure)
     elif t_far is not None:
-        temp = sol.temperature(reference=(args.length, t_far))
+        temp = sol.temperature(reference=(sol.parameters["x_hi"], t_far))
     else:
-        temp = sol.temperature(reference=(0.0, 1.0 if t_heated is None else t_heated))
+        temp = sol.temperature(reference=(sol.parameters["x_lo"], 1.0 if t_heated is None else t_heated))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     lines = ["x,z,density_ratio,temperature,z_minus_one"]
@@ -101,12 +146,13 @@ def solve_main(args) -> int:
     return 0 if sol.success else 1
 
 
-def check_run_for_fit(path) -> None:
+def check_run_for_fit(path, trust_edited: bool = False) -> None:
     """Refuse (:class:`PathError`, one line naming the file) a run directory that ``granlmp
     fit`` cannot trust: not a directory, being written (a live run.lock), not complete
     (summary.json's status), its summary disagreeing with its scene (n_particles, seed) or
     its manifest (engine, scene hash), or a profiles.csv that is not numeric, lacks a
-    column the fit reads, or has not one row per bin of the scene."""
+    column the fit reads, or has not one row per bin of the scene; and, unless
+    ``trust_edited``, outputs that are not the ones its manifest lists (:func:`granlmp.runs.verify_run`)."""
     rd = RunDir(path)
     if not rd.path.is_dir():
         raise PathError(f"{rd.path}: {'not a directory' if rd.path.exists() else 'no such run directory'}")
@@ -143,6 +189,8 @@ def check_run_for_fit(path) -> None:
     x = columns["x"]
     if not (np.all(np.isfinite(x)) and np.all(np.diff(x) > 0)):
         raise PathError(f"{rd.profiles_file}: column x is not finite and increasing")
+    if not trust_edited:
+        verify_run(rd)
 
 
 def fit_main(args) -> int:
@@ -150,11 +198,16 @@ def fit_main(args) -> int:
 
     Keys: gamma, gamma_err, alpha, alpha_err (errors scaled by sqrt(max(1, chi2/dof))),
     gamma_err_unscaled, alpha_err_unscaled, chi2, dof, closure, eos, walls, and per
-    run the decay length that applies (xi for mean density_ratio >= 0.5, eta below).
+    run the decay length that applies (xi for mean density_ratio >= 0.5, eta below), and domain.
     """
-    check_output_path(getattr(args, "out", "fit.json"))
+    domain, contact = domain_of(args), contact_of(args)
+    out_path = Path(getattr(args, "out", "fit.json"))
+    check_output_path(out_path)
+    if RunDir(out_path.parent).manifest_file.exists():  # a run directory's files are the run's own
+        raise PathError(f"{out_path}: inside the run directory {out_path.parent}; write the fit elsewhere")
+    trust = bool(getattr(args, "trust_edited", False))
     for path in args.rundirs:
-        check_run_for_fit(path)
+        check_run_for_fit(path, trust_edited=trust)
     runs, per_run = [], []
     for path in args.rundirs:
         p = Path(path)
@@ -165,8 +218,9 @@ def fit_main(args) -> int:
         per_run.append(entry)
     closure = getattr(args, "closure", "paper")
     result = fits.fit_constants(runs, closure=closure, eos=getattr(args, "eos", "pressgen") or "pressgen",
-                                walls=getattr(args, "walls", "exclude"))
+                                walls=getattr(args, "walls", "exclude"), domain=domain, contact=contact)
     out = {"closure": closure, "eos": result.extra.get("eos"), "walls": getattr(args, "walls", "exclude"),
+           "domain": domain, "contact": contact if closure != "paper" else None,
            "chi2": result.chi2, "dof": result.dof, "runs": per_run}
     if closure == "paper":
         out.update(gamma=result.values["gamma"], gamma_err=result.errors["gamma"],
@@ -185,5 +239,6 @@ def fit_main(args) -> int:
         for key in ("decay_length_dense", "decay_length_dense_err", "decay_length_dilute", "decay_length_dilute_err"):
             if key in entry and len(per_run) == 1:
                 out[key] = entry[key]
+    out["runs_verified"] = not trust  # False: --trust-edited, the runs' outputs were not checked
     write_json(args.out, out)
     return 0

@@ -110,7 +110,8 @@ def paper_equation_prefactor(out: Path, fig2: list[str], bins: str) -> float:
         s = read_scene(out, key).system
         prof = read_profiles(out, key)
         edges = np.linspace(0.0, s.length, len(prof["x"]) + 1)
-        sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, GAMMA_PAPER, ALPHA_PAPER, grid=2)
+        sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, GAMMA_PAPER, ALPHA_PAPER, grid=2,
+                          domain="centres")
         nodes, weights = np.polynomial.legendre.leggauss(8)
         xs = 0.5 * (edges[1:, None] - edges[:-1, None]) * nodes[None, :] + 0.5 * (edges[1:, None] + edges[:-1, None])
         t = (sol.temperature(xs.ravel(), pressure=1.0).reshape(xs.shape) * weights).sum(axis=1) / 2.0
@@ -342,7 +343,8 @@ def fig2_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
             "layer, the crystal, the range of r), the far-wall condition (zero slope at x = L or a free "
             "minimum) and the box length (4 xi or 8 xi). The distance from the paper is in units of the "
             "total error (stat and syst in quadrature). "
-            f"The same headline fit applied to the paper's own eq. zgen (gamma = {GAMMA_PAPER:g}, alpha = "
+            f"The same headline fit applied to the paper's own eq. zgen (solved on the disk centres' domain "
+            f"[d/2, L - d/2], `--domain centres`; gamma = {GAMMA_PAPER:g}, alpha = "
             f"{ALPHA_PAPER:g}) in the same boxes and bins returns c = {zgen_c:.3f} (every bin: {zgen_all:.3f}), "
             f"not (gamma/2)^(1/2) = {math.sqrt(GAMMA_PAPER / 2):.3f}: in these boxes the fit measures the decay "
             "constant at the boxes' fluid densities, not the dense limit (see the decay-length study).", "")

@@ -55,7 +55,7 @@ def fig4_section(rep: ReproductionReport, out: Path, summaries):
         ok = fluid_mask(prof)
         fronts.append(freezing_front(prof))
         for name, g, a, style in params:
-            sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, g, a, grid=401)
+            sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, g, a, grid=401, domain="centres")
             if key == keys[0]:
                 axes[0].plot(sol.x, sol.density_ratio, style, label=f"eq. zgen, {name} γ={g:.2f}, α={a:.2f}")
                 axes[1].plot(sol.x, sol.temperature(pressure=pressure), style)

@@ -3,7 +3,8 @@ engine's density profiles: the paper's closure with the paper's and with the fit
 and the Enskog and Garzó-Dufty closures, which have no fitted constant (granlmp.analysis.theory.enskog,
 granlmp.analysis.theory.garzo_dufty).  Every closure is compared on the same runs, the same bins (the fluid bins of
 :func:`granlmp.workflows.report_base.fluid_mask`) and with the same chi2,
-sum ((rho_model - rho) / sigma_rho)^2 over bin averages.
+sum ((rho_model - rho) / sigma_rho)^2 over bin averages.  Every solve is on :data:`DOMAIN`, the disk
+centres' [d/2, L - d/2], the domain whose density the measured profiles bin.
 """
 
 from __future__ import annotations
@@ -36,6 +37,12 @@ JOINT_VARIANTS = {
     # Luding's EOS has no closed-form coefficients: a fit to one run takes minutes, to four ~half an hour
     "Luding's hard-disk EOS, the Fig. 4 run alone": ((FREEZING_DENSITY_RATIO, True, 0.0, "exclude"), "luding", "fig4"),
 }
+#: the solver's domain in this section (granlmp.analysis.theory.hydro.DOMAINS)
+DOMAIN = "centres"
+#: the sentence every part of the section that solves the density equation carries
+DOMAIN_SENTENCE = ("The density equation is solved on the disk centres' domain [d/2, L - d/2] (`--domain centres`: "
+                   "the N disks spread where centres can be, the density the measured profiles bin), not on the "
+                   "paper's [0, L] (`--domain box`).")
 #: density classes of the closures' chi2 (rho/rho_c)
 DENSITY_CLASSES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.65, FREEZING_DENSITY_RATIO)
 #: a closure "describes" a density class when its chi2 per bin there is below this
@@ -66,13 +73,14 @@ def _digests(out: Path, keys) -> list[str]:
 def joint_fit(out: Path, keys, bins, eos: str) -> dict:
     """(gamma, alpha) of eq. zgen + bcnorm fitted to the runs ``keys`` (cached: Luding's EOS takes minutes)."""
     def compute():
-        fit = fits.fit_constants(_fit_runs(out, keys, bins), eos=eos, walls=bins[3])
+        fit = fits.fit_constants(_fit_runs(out, keys, bins), eos=eos, walls=bins[3], domain=DOMAIN)
         cov = fit.covariance
         corr = float(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1])) if np.all(np.isfinite(cov)) else math.nan
         return {"gamma": fit.values["gamma"], "gamma_err": fit.errors["gamma"], "alpha": fit.values["alpha"],
                 "alpha_err": fit.errors["alpha"], "chi2": fit.chi2, "dof": fit.dof, "correlation": corr,
                 "runs": list(keys)}
-    return cached(out, "joint_fit", {"runs": _digests(out, keys), "bins": list(bins), "eos": eos}, compute)
+    return cached(out, "joint_fit", {"runs": _digests(out, keys), "bins": list(bins), "eos": eos,
+                                     "domain": DOMAIN}, compute)
 
 
 def joint_fit_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
@@ -87,7 +95,7 @@ def joint_fit_section(rep: ReproductionReport, out: Path, tasks, summaries) -> N
             "Krauth 2011) and nearer the heated wall than the freezing front (the first bin 3 d or more from "
             "the heated wall that reaches that density). Statistical errors from the Jacobian, scaled by "
             "sqrt(chi2/dof) when that exceeds 1; the systematic error is half the range of the extractions "
-            "below: the wall-bin treatment, the density cut, the equation of state, the runs.", "")
+            "below: the wall-bin treatment, the density cut, the equation of state, the runs. " + DOMAIN_SENTENCE, "")
     if not keys:
         rep.add("The mixed-density runs failed.", "")
         return
@@ -108,7 +116,7 @@ def joint_fit_section(rep: ReproductionReport, out: Path, tasks, summaries) -> N
         rows.append(f"| {label} | {f['gamma']:.3f} ± {f['gamma_err']:.3f} | {f['alpha']:.3f} ± {f['alpha_err']:.3f} | "
                     f"{f['correlation']:+.2f} | {f['chi2']:.0f} / {f['dof']} |")
     nominal = next(iter(JOINT_VARIANTS))
-    result = {"runs": keys, "variants": found}
+    result = {"runs": keys, "variants": found, "domain": DOMAIN}
     if nominal in found:
         g = systematics.extract({k: (v["gamma"], v["gamma_err"]) for k, v in found.items()}, nominal=nominal)
         a = systematics.extract({k: (v["alpha"], v["alpha_err"]) for k, v in found.items()}, nominal=nominal)
@@ -149,14 +157,15 @@ def model_density(out: Path, key: str, closure: str, gamma: float, alpha: float)
         edges = np.linspace(0.0, s.length, scene.measure.bins + 1)
         try:
             sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, gamma, alpha, closure=closure,
-                              contact="henderson", grid=2)
+                              contact="henderson", grid=2, domain=DOMAIN)
         except HydroError as err:
             return {"error": str(err).split(":", 1)[0]}
         return sol.bin_density_ratio(edges).tolist()
 
     # "format": 2 -- the result is a list or {"error": ...}; entries cached in an older form are solved again
     return cached(out, "model_density", {"run": scene_digest(scene), "closure": closure, "gamma": gamma,
-                                         "alpha": alpha, "contact": "henderson", "format": 2}, compute)
+                                         "alpha": alpha, "contact": "henderson", "format": 2, "domain": DOMAIN},
+                  compute)
 
 
 def _layer_shift(rep: ReproductionReport) -> str:
@@ -180,13 +189,13 @@ def closures_section(rep: ReproductionReport, out: Path, tasks, summaries) -> No
     rep.add("## Theory with no fitted constant against the exact engine", "",
             "The Enskog closure (Gass's elastic conductivity, the Maxwellian cooling rate) and the Garzó-Dufty "
             "closure (inelastic Enskog transport, first Sonine approximation, with the mu dn/dx heat flux) have "
-            "no constant fitted to these data; both with Henderson's contact value, the fluid's (the equation "
-            "of state section finds the measured Z within errors of Henderson's below area fraction 0.7). "
+            "no constant fitted to these data; both with Henderson's contact value, the fluid's (how it compares "
+            "with the engine's own Z: the equation of state section). "
             "Beside them the paper's closure with the paper's constants and with the joint fit's. Every "
             "closure is solved in each run's box (N, W, L, r; eq. bcnorm) and its bin averages compared with "
             "the measured rho/rho_c on the same bins: the fluid bins of the joint fit beyond the heated wall's "
             f"layer (x >= {HEATED_WALL_LAYER:g} d: no hydrodynamic closure has the wall's layering{_layer_shift(rep)}); "
-            "chi2 = sum of the squared pulls.", "")
+            "chi2 = sum of the squared pulls. " + DOMAIN_SENTENCE, "")
     pulls = {label: {g: [] for g in groups} for label in cases}
     dens = {g: [] for g in groups}
     failed = []
@@ -257,5 +266,5 @@ def closures_section(rep: ReproductionReport, out: Path, tasks, summaries) -> No
         rep.add("Left out of every closure's chi2, so that all are compared on the same bins: " + "; ".join(failed)
                 + ".", "")
     rep.results["closures"] = {"by_group": result, "by_density_class": by_class,
-                               "density_classes": list(DENSITY_CLASSES), "contact": "henderson",
+                               "density_classes": list(DENSITY_CLASSES), "contact": "henderson", "domain": DOMAIN,
                                "no_solution": failed}

@@ -306,7 +306,7 @@ def theory_curves(scene, pressure: float | None, gamma: float, alpha: float) -> 
     """The paper's density equation for this scene, and the temperature from the equation of
     state (eq. pressgen) at the measured far-wall pressure: {column: (x, y)}; None if unsolvable."""
     s = scene.system
-    sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, gamma, alpha, grid=401)
+    sol = hydro.solve(s.n_particles, s.width, s.length, s.restitution, gamma, alpha, grid=401, domain="centres")
     if not sol.success:
         return None
     curves = {"density_ratio": (sol.x, sol.density_ratio)}

@@ -140,7 +140,7 @@ class ValidationReport:
         lines += self._coverage() + self._balances() + self._one_state() + self._runs()
         if self.have_theory:
             lines += ["The solid line in the density panel is the paper's density equation (eq. zgen with "
-                      f"bcnorm) for this scene with the paper's gamma = {GAMMA_PAPER:g} and alpha = {ALPHA_PAPER:g}; "
+                      f"bcnorm) for this scene, on the disk centres' domain [d/2, L - d/2], with the paper's gamma = {GAMMA_PAPER:g} and alpha = {ALPHA_PAPER:g}; "
                       "in the temperature panel the equation of state (eq. pressgen) at the exact engine's "
                       "far-wall pressure.", ""]
         return "\n".join(lines)
