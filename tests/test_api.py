@@ -92,13 +92,37 @@ def test_a_refused_directory_raises_a_run_failure_and_keeps_the_other_files(tmp_
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
 
 
-def test_validate_returns_verdicts_and_the_exit_status_it_wrote(tmp_path):
-    """Two seeds of each engine on a short demo: the verdict table as a DataFrame equals
-    validate.json's, the status follows the verdicts, report() writes the markdown."""
-    found = granlmp.validate(granlmp.load_scene("demo", SHORT), seeds=2, out=tmp_path / "v", jobs=2)
+def _readme_python_example() -> str:
+    readme = (REPO / "README.md").read_text()
+    block = readme[readme.index("From Python"):]
+    return re.search(r"```python\n(.*?)```", block, re.S).group(1)
+
+
+@pytest.fixture(scope="module")
+def readme_example(tmp_path_factory):
+    """The README's Python example, run as written in a fresh directory (one process)."""
+    cwd = tmp_path_factory.mktemp("readme")
+    proc = subprocess.run([sys.executable, "-c", _readme_python_example()], cwd=cwd, capture_output=True,
+                          text=True, timeout=600, env=dict(os.environ, PYTHONPATH=""))
+    return cwd, proc
+
+
+def test_the_readme_python_example_runs_as_written(readme_example):
+    cwd, proc = readme_example
+    assert proc.returncode == 0, proc.stderr
+    assert granlmp.open_run(cwd / "runs" / "demo-ref").status == "complete"
+    assert (cwd / "runs" / "validate-api" / "report.md").is_file()
+
+
+def test_validate_returns_verdicts_and_the_exit_status_it_wrote(readme_example):
+    """Two seeds of each engine on a short demo (the README example's runs, reused): the verdict
+    table as a DataFrame equals validate.json's, the status follows the verdicts, report() writes
+    the markdown."""
+    out = readme_example[0] / "runs" / "validate-api"
+    found = granlmp.validate(granlmp.load_scene("demo", SHORT), seeds=2, out=out, jobs=2)
     table = found.verdicts
     assert list(table.columns) == ["quantity", "difference", "low", "high", "tolerance", "verdict"]
-    written = json.loads((tmp_path / "v" / "validate.json").read_text())
+    written = json.loads((out / "validate.json").read_text())
     assert found.exit_status == written["status"]
     by_quantity = {q["quantity"]: q for q in written["agreements"]}
     assert set(table["quantity"]) == set(by_quantity)
@@ -106,22 +130,9 @@ def test_validate_returns_verdicts_and_the_exit_status_it_wrote(tmp_path):
         assert row.difference == pytest.approx(by_quantity[row.quantity]["relative_difference"], rel=1e-12)
         assert row.low <= row.difference <= row.high
     expected = 1 if (table["verdict"] == "outside").any() else 4 if (table["verdict"] == "unresolved").any() else 0
-    assert found.exit_status == expected
-    report = found.report(tmp_path / "copy.md")
-    assert report.read_text() == (tmp_path / "v" / "report.md").read_text()
-
-
-def _readme_python_example() -> str:
-    readme = (REPO / "README.md").read_text()
-    block = readme[readme.index("From Python"):]
-    return re.search(r"```python\n(.*?)```", block, re.S).group(1)
-
-
-def test_the_readme_python_example_runs_as_written(tmp_path):
-    proc = subprocess.run([sys.executable, "-c", _readme_python_example()], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=600, env=dict(os.environ, PYTHONPATH=""))
-    assert proc.returncode == 0, proc.stderr
-    assert (tmp_path / "runs").is_dir()
+    assert found.exit_status == expected  # (no one-state test below 4 seeds: 2 seeds cannot give 5)
+    report = found.report(out.parent / "copy.md")
+    assert report.read_text() == (out / "report.md").read_text()
 
 
 def test_the_manifest_records_how_the_run_was_made(reference_run):

@@ -635,7 +635,9 @@ def test_full_disk_on_fit_output_leaves_no_temporary(complete_run, tmp_path, mon
         raise OSError(errno.ENOSPC, "No space left on device")
     monkeypatch.setattr(rundir.os, "fsync", full)
     target = tmp_path / "fit.json"
-    assert main(["fit", str(complete_run), "--out", str(target)]) == 3
+    # (--domain box: on the tiny 5-bin box the fit runs its constants to their bounds, 3 s on the
+    # box against 39 s on the centres' domain; what is tested here is the failed write)
+    assert main(["fit", str(complete_run), "--out", str(target), "--domain", "box"]) == 3
     line = one_line("\n".join(ln for ln in capsys.readouterr().err.splitlines() if "warning" not in ln))
     assert line == f"granlmp fit: error: {target}: No space left on device"
     assert sorted(p.name for p in tmp_path.iterdir()) == [], "a temporary or partial fit.json was left"
