@@ -247,7 +247,7 @@ class RunDir:
             raise RunDirRefused(f"{self.path}: holds files granlmp did not write ({shown}); choose another "
                                 "--out, or empty it yourself (--overwrite removes only granlmp's own files)")
         try:
-            manifest, held = self.read_manifest(), "run files without a manifest.json (a run of the Python API)"
+            manifest, held = self.read_manifest(), "run files without a manifest.json (an engine's run_scene called directly, not granlmp.run)"
         except PathError:
             manifest, held = None, "an unreadable manifest.json"
         digest = scene_digest(scene)
