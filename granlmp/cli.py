@@ -36,8 +36,7 @@ def cmd_run(args) -> int:
     if (args.engine or "reference") == "reference" and not args.resume and not args.quiet:
         from granlmp.workflows import runner  # a cold numba cache: the first run compiles the kernel
         if runner.kernel_cache_cold():
-            print(f"granlmp run: note: the exact engine's kernel is not in numba's cache: this run compiles it, "
-                  f"once per install (about {runner.KERNEL_COMPILE_S} s on a free core)", file=sys.stderr)
+            print(f"granlmp run: note: {runner.compile_note('this run')}", file=sys.stderr)
     result = runs.run(args.scene, engine=args.engine, out=args.out, overwrite=args.overwrite, resume=args.resume,
                       ranks=args.np or 1, launcher=args.launcher, quiet=args.quiet, overrides=overrides or None,
                       call=shlex.join(["granlmp", *sys.argv[1:]]) if sys.argv[1:2] == ["run"] else None,

@@ -30,8 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granlmp.errors import InputError, RunDirRefused, RunStopped  # noqa: F401 (re-exported)
-from granlmp import __version__
+from granlmp.errors import RunDirRefused
 from granlmp.checkpoint import scene_digest
 from granlmp.paths import (MAX_NESTING, _TEMPORARY, PathError, _atomic_write, check_output_path,  # noqa: F401
                            file_sha256, nesting_depth, read_regular_text, write_text)

@@ -309,7 +309,7 @@ def test_the_local_cluster_s_dashboard_answers(capsys):
     import urllib.request
 
 
-    with DaskExecutor.connect("dask", None, 1) as executor:
+    with DaskExecutor.connect("dask", None, 1):
         line = capsys.readouterr().err.strip()
         assert line.startswith("granlmp: the Dask dashboard of this sweep: http"), line
         port = urllib.parse.urlparse(line.rsplit(" ", 1)[1]).port

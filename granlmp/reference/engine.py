@@ -41,7 +41,7 @@ from granlmp.checkpoint import (CheckpointError, checkpoint_bound, read_checkpoi
                                 write_checkpoint)
 from granlmp.placement import initial_state
 from granlmp.reference.params import params_from_scene
-from granlmp.rundir import RunDir, RunStopped, TimeseriesWriter, check_output_path
+from granlmp.rundir import RunDir, TimeseriesWriter, check_output_path
 from granlmp.scene import Scene
 import reference_sim
 from reference_sim import core, sampling

@@ -153,8 +153,7 @@ def run_tasks(tasks: list[RunTask], jobs: int = 2, log=print, executor=None,
     executor.check_shared(Path(os.path.commonpath([t.out.resolve().parent for t in todo])), log)
     log(f"{len(summaries)} runs already complete, {len(todo)} to run, {executor.describe()}")
     if any(t.engine == "reference" for t in todo) and kernel_cache_cold():
-        log(f"the exact engine's kernel is not in numba's cache: its first run compiles it, once per install "
-            f"(about {KERNEL_COMPILE_S} s on a free core)")
+        log(compile_note("its first run"))
     walls = {t.engine: [] for t in todo}
     slots = _slots(executor)
     clock = _Queue(todo, slots)
@@ -263,6 +262,12 @@ def _slots(executor) -> int:
     if client is None:
         return 1
     return max(1, sum(w.get("nthreads", 0) for w in client.scheduler_info().get("workers", {}).values()))
+
+
+def compile_note(which: str) -> str:
+    """The line said before an exact run that will compile the kernel (``which``: the run meant)."""
+    return (f"the exact engine's kernel is not in numba's cache: {which} compiles it, once per install "
+            f"(about {KERNEL_COMPILE_S} s on a free core)")
 
 
 def kernel_cache_cold() -> bool:
