@@ -88,7 +88,8 @@ def cmd_validate(args) -> int:
     with _executor(args) as executor:
         found = validate(args.scene, tolerances=args.tolerance, seeds=args.seeds, seeds_reference=args.seeds_reference,
                          seeds_lammps=args.seeds_lammps, executor=executor, out=args.out, jobs=args.jobs,
-                         ranks=args.np, quiet=args.quiet, label=str(args.scene), trust_edited=args.trust_edited)
+                         ranks=args.np, quiet=args.quiet, label=str(args.scene), trust_edited=args.trust_edited,
+                         budget=args.budget)
     return found.exit_status
 
 
@@ -224,6 +225,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--tolerance", action="append", metavar="Q=TOL",
                    help="relative tolerances, e.g. pressure_far_wall=1%%,density_ratio=0.02 (repeatable; "
                         "over the scene's [validate] table and the defaults)")
+    p.add_argument("--budget", metavar="DURATION",
+                   help="wall time for all the runs (45s, 30m, 2h): seeds in looks, stopping once every quantity is "
+                        "resolved (intervals corrected for the repeated looks); --seeds are then the first look's "
+                        "(default 12 reference, 3 LAMMPS); a second call with the same --out goes on")
     p.add_argument("--jobs", type=_count, default=2, help="parallel runs (default 2)")
     p.add_argument("--np", type=_count, default=1, help="MPI ranks of each LAMMPS run")
     p.add_argument("--trust-edited", action="store_true",

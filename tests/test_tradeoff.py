@@ -5,6 +5,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,22 +14,7 @@ from granlmp.analysis.stats.ensemble import Ensemble, pareto_front, profile_erro
 from granlmp.scene import SceneError
 from granlmp.workflows.tradeoff_grid import parse_settings
 
-TINY = """name = "tiny_tradeoff"
-[system]
-n_particles = 40
-length = 10.0
-width = 6.0
-restitution = 0.9
-[run]
-seed = 3
-equilibration_time = 2.0
-sampling_time = 6.0
-sample_interval = 0.5
-blocks = 4
-[measure]
-bins = 4
-velocity_histograms = false
-"""
+TINY = (Path(__file__).parent / "scenes" / "tiny.toml").read_text()
 
 
 def test_profile_errors_noise_correction():

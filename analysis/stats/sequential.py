@@ -10,19 +10,25 @@ confidence 1 - (1 - 0.90)/max_looks, so under optional stopping a quantity whose
 on the tolerance is called ``within`` with probability at most 5%.  The Welch dof is bounded
 by the LAMMPS runs' n - 1 (Welch's conservative bound): with 3 runs, Welch-Satterthwaite grows
 with a small sample variance, and measured (tests/test_sequential.py) the false-within rate
-was then 4.1% of 1000 draws, with it 0.8% (tests/test_sequential.py).  Arrays and numbers only.
+was then 4.1% of 1000 draws, with it 0.8% (tests/test_sequential.py).  ``granlmp validate
+--budget`` uses the same correction on its fixed schedule of looks (:func:`schedule`,
+:func:`corrected_agreement`).  Arrays and numbers only.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from scipy import stats
 
-from granlmp.analysis.stats.agreement import CONFIDENCE, relative_difference, verdict
+from granlmp.errors import InputError
+from granlmp.analysis.stats.agreement import (CONFIDENCE, Agreement, _variances, effort_to_resolve,
+                                             relative_difference, verdict)
 
 ANSWERS = ("certified", "none", "unresolved")
 #: looks per candidate the error rate is spent over (and the most a candidate gets)
@@ -333,3 +339,57 @@ def drive(search: Search, run_round, budget_s: float | None = None, jobs: int = 
         if on_look:
             on_look(search)
     return {"decision": search.decision(jobs), "rounds": rounds, "spent_s": spent_s, "budget_stopped": stopped}
+
+
+# ----------------------------------------------------------------------------- validate's looks
+def schedule(first_a: int, first_b: int, max_looks: int = MAX_LOOKS, step_b: int = STEP_SEEDS) -> list[tuple[int, int]]:
+    """Runs of engines A (exact) and B (LAMMPS) at each look of ``granlmp validate --budget``:
+    look j at n_b = first_b + step_b j, and n_a in the first look's ratio, ceil(n_b first_a /
+    first_b) (the exact engine is cheap: it keeps its share).  Fixed in advance, so a call that
+    goes on from an earlier one looks again at the same points."""
+    if first_a < 2 or first_b < 2 or max_looks < 1:
+        raise ValueError("each engine needs 2 runs at the first look, and one look at least")
+    out = []
+    for j in range(max_looks):
+        n_b = first_b + step_b * j
+        out.append((math.ceil(n_b * first_a / first_b - 1e-9), n_b))
+    return out
+
+
+def corrected_agreement(ag: Agreement, max_looks: int = MAX_LOOKS, confidence: float = CONFIDENCE,
+                        sampling_time: float | None = None) -> Agreement:
+    """``ag`` (:mod:`granlmp.analysis.stats.agreement`) at one of ``max_looks`` looks: its
+    interval at :func:`look_confidence` on Welch's dof bounded by engine B's runs - 1 (as
+    :class:`Search` does), the verdict and the effort of an unresolved one redone from it."""
+    c = look_confidence(max_looks, confidence)
+    dof = min(ag.dof, ag.runs_b - 1.0) if math.isfinite(ag.dof) else ag.runs_b - 1.0
+    d, se = ag.relative_difference, ag.error
+    half = _t_isf((1 - c) / 2, dof) * se if math.isfinite(se) and dof > 0 else math.inf
+    lo, hi = d - half, d + half
+    v = verdict(lo, hi, ag.tolerance)
+    effort = None
+    if v == "unresolved":
+        a, b = (1.0, 1.0 + (ag.b - ag.a)) if ag.bins is not None else (ag.a, ag.b)  # a profile: as agreement.py
+        va, vb = _variances(a, ag.a_err, b, ag.b_err) if a else (math.nan, math.nan)
+        effort = effort_to_resolve(d, half, ag.tolerance, min(ag.runs_a, ag.runs_b), runs_a=ag.runs_a,
+                                   runs_b=ag.runs_b, var_a=va, var_b=vb,
+                                   sampling_time=sampling_time or (ag.effort.sampling_time if ag.effort else None))
+    return dataclasses.replace(ag, dof=dof, interval=(lo, hi), confidence=c, verdict=v, effort=effort)
+
+
+def all_resolved(results: list) -> bool:
+    """Every quantity within or outside, or with no D that more runs could give (not measured
+    in this scene's runs, NaN): validate's sequential stop."""
+    return all(r.verdict != "unresolved" or not math.isfinite(r.relative_difference) for r in results)
+
+
+_UNITS = {"s": 1.0, "m": 60.0, "min": 60.0, "h": 3600.0}
+
+
+def parse_duration(text, field: str = "--budget") -> float:
+    """A budget of wall time: ``"45s"``, ``"30m"``, ``"2h"`` (or a number of seconds) -> seconds, > 0;
+    else one line naming ``field`` (exit 2)."""
+    m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*(s|m|min|h)?\s*", str(text))
+    if not m or not float(m.group(1)) > 0:
+        raise InputError(f"{field}: {text!r} is not a duration; allowed a number > 0 with s, m or h, e.g. 30m")
+    return float(m.group(1)) * _UNITS[m.group(2) or "s"]

@@ -45,7 +45,7 @@ from granlmp.analysis.stats.ensemble import Ensemble, wall_time_for_error
 from granlmp.analysis.measure.bins import fully_reachable
 from granlmp.lammps import RunError, effective_restitution, time_step
 from granlmp.errors import RunStopped
-from granlmp.rundir import RunDir, write_json
+from granlmp.rundir import RunDir, write_json, write_text
 from granlmp.scene import Scene, SceneError, load_scene
 from granlmp.workflows.executors import in_fresh_process
 from granlmp.workflows.runner import RunTask, run_one, run_state, run_tasks
@@ -55,8 +55,9 @@ from granlmp.workflows.tradeoff_grid import (GRID_FULL, GRID_QUICK, LAMMPS_SEED_
                                              DEFAULT_SETTING, GRID_ANSWER, SHORT_SEEDS, Setting, Statistic,
                                              answer_tolerances, noise_scaling, parse_budget, parse_settings,
                                              relative_sd, short_scene)
-from granlmp.workflows.validate import run_values
-from granlmp.workflows.tradeoff_figure import Answer, grid_figure
+from granlmp.workflows.validate import FAST_ATOM_STEPS, LAMMPS_START_S, lammps_atom_steps, run_values
+from granlmp.workflows import tradeoff_checks
+from granlmp.workflows.tradeoff_figure import grid_figure
 from granlmp.workflows.tradeoff_report import Measurement, tables, write_csv
 
 #: the error columns of every row, per quantity
@@ -412,28 +413,20 @@ def tradeoff(args: TradeoffOptions, executor=None) -> int:
         elapsed=time.monotonic() - started, load=(load_start[0], load_end[0])))
     write_csv(out / "tradeoff.csv", rows)
     write_json(out / "tradeoff.json", result["json"])
-    (out / "tradeoff.md").write_text(result["md"])
+    write_text(out / "tradeoff.md", result["md"])
     grid_figure(out / "tradeoff.png", rows, noise_floor)
     log(f"wrote {out}/tradeoff.csv, tradeoff.md, tradeoff.png, tradeoff.json")
     return 0
-
-
 
 
 # ----------------------------------------------------------------------------- the answer
 #: reference seeds of the first batch (at least the LAMMPS seeds a candidate can get, so every
 #: LAMMPS run has its pair), the most, and the reference's error aimed at: this share of the tolerance
 REF_MAX, REF_SHARE = 64, 0.2
-#: LAMMPS speeds [atom-steps/s]: a guess before any run is measured, and an upper bound
-#: (benchmarks/results/lammps.md: at most 40 M) for the least one run can cost
-GUESS_ATOM_STEPS, FAST_ATOM_STEPS = 5e6, 1e8
-#: the least wall time of one LAMMPS run [s], its instance's start (measured 0.35 s at N = 40)
-LAMMPS_START_S = 0.2
-
-
-
-def _atom_steps(scene: Scene) -> float:
-    return scene.system.n_particles * (scene.run.equilibration_time + scene.run.sampling_time) / time_step(scene).dt
+#: LAMMPS speed [atom-steps/s], a guess before any run is measured (the least a run can cost:
+#: validate's LAMMPS_START_S and FAST_ATOM_STEPS)
+GUESS_ATOM_STEPS = 5e6
+_atom_steps = lammps_atom_steps
 
 
 def _seeded(scene: Scene, seed: int) -> Scene:
@@ -495,7 +488,9 @@ def answer(args: TradeoffOptions, executor=None) -> int:
         reused[0] += sum(run_state(t) == "complete" for t in tasks)
         return run_tasks(tasks, jobs=jobs, log=log, executor=executor, **kw)
 
-    sums = run(first + shorts)
+    otask = tradeoff_checks.order_task(scene, runs_dir)  # one run with frames: is the scene a crystal?
+    sums = run(first + shorts + [otask])
+    crystal = tradeoff_checks.measure_crystal(otask, sums)
     values = _run_values(first, sums)
     if len(values) < 3:
         raise RunStopped(f"only {len(values)} of {len(first)} reference runs completed; the seed scatter needs 3")
@@ -562,16 +557,25 @@ def answer(args: TradeoffOptions, executor=None) -> int:
                                  for c in sr.by_cost() if c.runs))
 
     result = sequential.drive(search, run_round, budget, jobs, spent_s=spent, predict=predict, on_look=on_look)
+    reval = None
+    if result["decision"].answer == "certified":  # fresh seeds before it is called within
+        key = result["decision"].chosen
+        reval = tradeoff_checks.revalidate(search, key, scenes[key], runs_dir, run,
+                                           lambda ts, ss: _run_values(ts, ss, stat),
+                                           budget - (time.monotonic() - started), jobs)
     wall = time.monotonic() - started
-    page = Answer(
+    page = tradeoff_checks.CheckedAnswer(
         scene=scene, search=search, decision=result["decision"], settings=settings, refused=refused,
         tolerances=tolerances, reference_runs=len(ref), short_runs=len(short_values), reference_cost=ref_cost,
         scaling=scaling,
         budget_s=budget, wall_s=wall, budget_stopped=result["budget_stopped"], jobs=jobs, reused=reused[0],
         default_cost=_default_cost(scene, search, steps, rate[0]), sampling_time=scene.run.sampling_time,
-        equilibration_time=scene.run.equilibration_time, command=_answer_command(args))
+        equilibration_time=scene.run.equilibration_time, command=_answer_command(args), crystal=crystal,
+        revalidation=reval)
     line = page.write(out)
     print(line)
+    if crystal.get("warning"):
+        print(crystal["warning"])
     log(f"wrote {out}/tradeoff.md, answer.json, tradeoff.png")
     return 0
 

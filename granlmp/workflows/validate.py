@@ -7,6 +7,12 @@ LAMMPS is from the exact engine: D = (LAMMPS - exact) / exact with its 90% inter
 seed scatter against a tolerance, ``within``, ``outside`` or ``unresolved``
 (:mod:`granlmp.analysis.stats.agreement`).  Writes ``report.md``, ``validate.json`` and figures.
 
+With ``budget`` (``--budget 30m``): the seeds come in looks on a fixed schedule
+(:func:`granlmp.analysis.stats.sequential.schedule`), each look's intervals corrected for the
+repeated looks as ``granlmp tradeoff`` does; it stops once every quantity is resolved, when the
+looks are spent or when the next look would overrun the budget (finished runs are kept, and a
+second call with the same OUT goes on from them).
+
 Exit status: 0 every quantity within its tolerance; 1 any outside; 4 none outside but some
 unresolved at this effort; 5 not one state (an engine's seeds hold an outlier, e.g. a seed that
 clustered; the report gives the verdicts with and without it); 2 bad input; 3 a run failed.
@@ -27,6 +33,7 @@ from granlmp.analysis.theory import hydro
 from granlmp.analysis.stats.agreement import (CONFIDENCE, Agreement, compare_profile_runs, compare_scalar_runs, error_coverage,
                                 exit_status, mean_and_error, resolution_sentence)
 from granlmp.analysis.stats.balance import energy_balance
+from granlmp.analysis.stats import sequential
 from granlmp.analysis.stats.outliers import one_state, seed_diagnostics
 from granlmp.analysis.stats.steady import timeseries_mean
 from granlmp.analysis.measure.bins import fully_reachable
@@ -34,10 +41,11 @@ from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
 from granlmp.analysis.plots import agreement_figure, profile_figure, save_figure
 from granlmp.analysis.measure.stress import momentum_balance
 from granlmp.errors import RunStopped
+from granlmp.lammps import RunError, time_step
 from granlmp.rundir import RunDir, write_json, write_text
 from granlmp.runs import verify_run
 from granlmp.scene import NEEDS_MEAN_FREE_PATH, VALIDATE_TOLERANCES, Scene, SceneError, check_tolerance, load_scene
-from granlmp.workflows.runner import RunTask, progress_log, run_tasks
+from granlmp.workflows.runner import RunTask, progress_log, run_state, run_tasks
 from granlmp.workflows.validate_report import (CLAIMED, DESCRIPTIONS, NOT_ONE_STATE, TILTS,  # noqa: F401 (re-exported)
                                               ValidationReport)
 
@@ -225,7 +233,7 @@ class Validation:
 
 def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_lammps=None, executor=None,
              out="runs/validate", jobs: int = 2, ranks: int = 1, quiet: bool = True, label: str | None = None,
-             trust_edited: bool = False) -> Validation:
+             trust_edited: bool = False, budget=None, max_looks: int | None = None) -> Validation:
     """The main job: ``scene`` on both engines, several seeds each, and the verdict per quantity.
 
     Parameters
@@ -245,6 +253,12 @@ def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_
         MPI ranks of each LAMMPS run.
     trust_edited : bool
         Use complete runs without checking their outputs against their manifests (the report says so).
+    budget : str or float, optional
+        Wall time for all the runs (``"45s"``, ``"30m"``, ``"2h"`` or seconds): the sequential
+        stopping of :func:`sequential_runs`; the seeds (default 12 exact, 3 LAMMPS) are then the
+        first look's.  None: the fixed seeds.
+    max_looks : int, optional
+        Looks of the sequential stopping (default :data:`granlmp.analysis.stats.sequential.MAX_LOOKS`).
     """
     if not isinstance(scene, Scene):
         label = label or str(scene)
@@ -256,13 +270,28 @@ def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_
         tolerances = [tolerances]
     tolerances, sources = parse_tolerances(scene, tolerances)
     n_ref, n_lmp = seed_counts(seeds, seeds_reference, seeds_lammps)
+    budget_s, seq = None, None
+    if budget is not None:
+        budget_s = check_budget(scene, budget)
+        if seeds is None and seeds_reference is None and seeds_lammps is None:
+            n_ref, n_lmp = SEQUENTIAL_FIRST
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log, answer = ((lambda *a: None),) * 2 if quiet else (progress_log, print)  # progress on stderr, the answer on stdout
     t0 = time.monotonic()
-    tasks = plan(scene, out, n_ref, n_lmp, ranks)
-    log(f"granlmp validate: scene {scene.name!r} ({label}): {n_ref} reference and {n_lmp} LAMMPS seeds")
-    summaries = run_tasks(tasks["lammps"] + tasks["reference"], jobs=jobs, log=log, executor=executor, progress=not quiet)
+    if budget_s is None:
+        tasks = plan(scene, out, n_ref, n_lmp, ranks)
+        log(f"granlmp validate: scene {scene.name!r} ({label}): {n_ref} reference and {n_lmp} LAMMPS seeds")
+        summaries = run_tasks(tasks["lammps"] + tasks["reference"], jobs=jobs, log=log, executor=executor,
+                              progress=not quiet)
+    else:
+        looks = int(max_looks or sequential.MAX_LOOKS)
+        log(f"granlmp validate: scene {scene.name!r} ({label}): seeds in up to {looks} looks from {n_ref} "
+            f"reference and {n_lmp} LAMMPS, within a budget of {budget_s:g} s")
+        tasks, summaries, seq = sequential_runs(scene, out, tolerances, (n_ref, n_lmp), looks, budget_s, t0,
+                                                jobs=jobs, ranks=ranks, executor=executor, log=log,
+                                                progress=not quiet)
+    compare = _comparer(seq, scene.run.sampling_time)
     failed = [t.key for ts in tasks.values() for t in ts if t.key not in summaries]
     done = {e: [t for t in tasks[e] if t.key in summaries] for e in ("reference", "lammps")}
     for t in (t for ts in done.values() for t in ts if not trust_edited):
@@ -272,14 +301,14 @@ def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_
     if any(len(ts) < 2 for ts in done.values()):
         raise RunStopped("fewer than 2 complete runs of an engine: no comparison")
     values = {e: [run_values(t.out) for t in ts] for e, ts in done.items()}
-    results = compare_runs(values["reference"], values["lammps"], tolerances, scene.run.sampling_time)
+    results = compare(values["reference"], values["lammps"], tolerances)
     diagnostics = {e: [seed_diagnostics(summaries[t.key]) for t in ts] for e, ts in done.items()}
     states = {e: one_state(d) for e, d in diagnostics.items()}
     outliers = {e: [diagnostics[e][i]["seed"] for i in st.outliers] for e, st in states.items()}
     kept = {e: [v for v, d in zip(vs, diagnostics[e]) if d["seed"] not in outliers[e]] for e, vs in values.items()}
     without = None
     if any(outliers.values()) and all(len(v) >= 2 for v in kept.values()):
-        without = compare_runs(kept["reference"], kept["lammps"], tolerances, scene.run.sampling_time)
+        without = compare(kept["reference"], kept["lammps"], tolerances)
     balances = {e: _balances(ts, summaries) for e, ts in done.items()}
     coverage = {e: {q: error_coverage([v.scalars[q] for v in vs], [v.claimed.get(q, math.nan) for v in vs])
                     for q in CLAIMED} for e, vs in values.items()}
@@ -292,7 +321,7 @@ def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_
     report = ValidationReport(scene, label, results, balances, coverage,
                               {e: [summaries[t.key] for t in ts] for e, ts in done.items()}, failed,
                               theory is not None, status, sources, diagnostics, states, without,
-                              verified=not trust_edited)
+                              verified=not trust_edited, sequential=seq)
     write_json(out / "validate.json", report.to_json() | {"wall_time_s": time.monotonic() - t0})
     write_text(out / "report.md", report.markdown())
     answer(report.verdict_table())
@@ -300,6 +329,108 @@ def validate(scene, *, tolerances=None, seeds=None, seeds_reference=None, seeds_
         answer(f"granlmp validate: not one state: {line}")
     answer(f"granlmp validate: {resolution_sentence(results)} (exit status {status}); report in {out / 'report.md'}")
     return Validation(results, status, out, failed, report, outliers, without)
+
+
+# ----------------------------------------------------------------------------- --budget
+#: the first look of the sequential stopping (reference, LAMMPS seeds): the fixed seeds' 4:1
+#: ratio at the tradeoff's first round of LAMMPS seeds
+SEQUENTIAL_FIRST = (sequential.FIRST_SEEDS * DEFAULT_SEEDS_REFERENCE // DEFAULT_SEEDS_LAMMPS, sequential.FIRST_SEEDS)
+
+
+#: the least wall time of one LAMMPS run [s] (its instance's start, measured 0.35 s at N = 40),
+#: and an upper bound of its speed [atom-steps/s] (benchmarks/results/lammps.md: at most 40 M)
+LAMMPS_START_S, FAST_ATOM_STEPS = 0.2, 1e8
+
+
+def lammps_atom_steps(scene: Scene) -> float:
+    """Atom-steps of one LAMMPS run of ``scene`` (equilibration and sampling at its time step)."""
+    return scene.system.n_particles * (scene.run.equilibration_time + scene.run.sampling_time) / time_step(scene).dt
+
+
+def check_budget(scene: Scene, budget) -> float:
+    """The budget [s] of ``--budget`` (a duration, :func:`granlmp.analysis.stats.sequential.parse_duration`),
+    at least the least one LAMMPS run of the scene can take (its start and its atom-steps at
+    :data:`FAST_ATOM_STEPS`; the exact engine's run is far cheaper)."""
+    budget_s = sequential.parse_duration(budget, "--budget")
+    try:
+        least = LAMMPS_START_S + lammps_atom_steps(scene) / FAST_ATOM_STEPS
+    except RunError:  # LAMMPS refuses the scene: its run says so
+        return budget_s
+    if budget_s < least:
+        raise SceneError("--budget", f"{budget_s:g} s is less than one run of each engine can take (a LAMMPS run of "
+                         f"this scene at least {least:.3g} s); allowed more")
+    return budget_s
+
+
+def _makespan(costs: list[float], jobs: int) -> float:
+    """Wall time [s] of runs of these costs on ``jobs`` slots, each to the first free slot in turn."""
+    slots = [0.0] * max(int(jobs), 1)
+    for c in costs:
+        slots[slots.index(min(slots))] += c
+    return max(slots)
+
+
+def sequential_runs(scene: Scene, out: Path, tolerances: dict, first: tuple[int, int], max_looks: int,
+                    budget_s: float, t0: float, *, jobs: int = 2, ranks: int = 1, executor=None, log=print,
+                    progress: bool = False) -> tuple[dict, dict, dict]:
+    """The runs of ``validate --budget``: one run of each engine (their cost), then the looks of
+    :func:`~granlmp.analysis.stats.sequential.schedule` from ``first``; at each, every quantity's
+    verdict at the looks' corrected confidence, stopping once all are resolved, when the looks
+    are spent, or when the next look's runs (at the measured cost per run) would overrun
+    ``budget_s`` after the time since ``t0``: then the runs of it that fit are made and kept
+    for a later call, and the verdicts are the last complete look's.  Returns the tasks of that
+    look by engine, the summaries by key and what the search did."""
+    points = sequential.schedule(first[0], first[1], max_looks)
+    summaries = run_tasks(_flat(plan(scene, out, 1, 1, ranks)), jobs=jobs, log=log, executor=executor)
+    looked, results, stop, made = None, None, "looks spent", 0
+    for j, (n_ref, n_lmp) in enumerate(points):
+        tasks = plan(scene, out, n_ref, n_lmp, ranks)
+        todo = [t for t in _flat(tasks) if t.key not in summaries and run_state(t) != "complete"]
+        cost = {e: float(np.median([s["wall_time_s"] for k, s in summaries.items() if k.startswith(e + "_")] or [0.0]))
+                for e in ("lammps", "reference")}
+        left = budget_s - (time.monotonic() - t0)
+        if _makespan([cost[t.engine] for t in todo], jobs) > left:
+            fit = [t for i, t in enumerate(todo) if _makespan([cost[u.engine] for u in todo[:i + 1]], jobs) <= left]
+            if fit:
+                summaries.update(run_tasks(fit, jobs=jobs, log=log, executor=executor))
+            stop = "budget"
+            break
+        summaries.update(run_tasks(_flat(tasks), jobs=jobs, log=log, executor=executor, progress=progress))
+        if any(t.key not in summaries for t in _flat(tasks)):
+            looked, made, stop = tasks, j + 1, "a run failed"
+            break
+        looked, made = tasks, j + 1
+        values = {e: [run_values(t.out) for t in ts] for e, ts in tasks.items()}
+        results = [sequential.corrected_agreement(a, max_looks, sampling_time=scene.run.sampling_time)
+                   for a in compare_runs(values["reference"], values["lammps"], tolerances)]
+        log(f"look {j + 1}: {n_ref} reference and {n_lmp} LAMMPS runs: {resolution_sentence(results)}")
+        if sequential.all_resolved(results):
+            stop = "resolved"
+            break
+    if looked is None:
+        n_ref, n_lmp = points[0]
+        raise RunStopped(f"--budget {budget_s:g} s was spent before the first look ({n_ref} reference and {n_lmp} "
+                         f"LAMMPS runs); the {len(summaries)} finished runs are kept in {out}: a second call with "
+                         "the same --out goes on from them")
+    info = {"budget_s": budget_s, "max_looks": max_looks, "looks": made, "stopped_by": stop,
+            "confidence_per_look": sequential.look_confidence(max_looks), "schedule": [list(p) for p in points],
+            "runs_compared": {e: len(ts) for e, ts in looked.items()},
+            "runs_kept_for_later": sorted(k for k in summaries if k not in {t.key for t in _flat(looked)})}
+    return looked, summaries, info
+
+
+def _flat(tasks: dict) -> list[RunTask]:
+    return tasks["lammps"] + tasks["reference"]
+
+
+def _comparer(seq: dict | None, sampling_time: float):
+    """compare_runs at validate's 90%, or at the sequential looks' corrected confidence."""
+    def compare(a, b, tolerances):
+        results = compare_runs(a, b, tolerances, sampling_time)
+        if seq is None:
+            return results
+        return [sequential.corrected_agreement(r, seq["max_looks"], sampling_time=sampling_time) for r in results]
+    return compare
 
 
 def theory_curves(scene, pressure: float | None, gamma: float, alpha: float) -> dict | None:

@@ -74,6 +74,8 @@ class ValidationReport:
     without: list | None = None
     #: the runs' outputs checked against their manifests' SHA-256 (False: ``--trust-edited``)
     verified: bool = True
+    #: ``--budget``: what the sequential stopping did (granlmp.workflows.validate.sequential_runs); None: fixed seeds
+    sequential: dict | None = None
 
     def to_json(self) -> dict:
         return {"scene": self.scene.name, "status": self.status, "verdicts": resolution_sentence(self.results),
@@ -85,7 +87,7 @@ class ValidationReport:
                 "one_state": {e: st.to_dict() | {"diagnostics": self.diagnostics[e]} for e, st in self.states.items()},
                 "outliers": self.outlier_sentences(),
                 "agreements_without_outliers": None if self.without is None else [r.to_dict() for r in self.without],
-                "summaries": self.summaries}
+                "summaries": self.summaries} | ({"sequential": self.sequential} if self.sequential else {})
 
     def outlier_sentences(self) -> list[str]:
         """One sentence per outlier seed: "exact seed 11 clustered (62% TC collisions, ...)"."""
@@ -95,7 +97,7 @@ class ValidationReport:
 
     def verdict_table(self, results: list | None = None) -> str:
         """The lead table: quantity, both engines' means, D with its interval, tolerance, verdict."""
-        lines = table_head("quantity", "exact engine", "LAMMPS", f"difference D ({100 * CONFIDENCE:.0f}% interval)",
+        lines = table_head("quantity", "exact engine", "LAMMPS", f"difference D ({self._confidence()} interval)",
                            "tolerance", "verdict")
         for r in self.results if results is None else results:
             lo, hi = r.interval
@@ -111,6 +113,30 @@ class ValidationReport:
                          f"±{100 * r.tolerance:g}% | {verdict} |")
         return "\n".join(lines)
 
+    def _level(self) -> float:
+        return self.sequential["confidence_per_look"] if self.sequential else CONFIDENCE
+
+    def _confidence(self) -> str:
+        return f"{100 * self._level():.4g}%"
+
+    def _sequential(self) -> list[str]:
+        """The sequential stopping's paragraph (``--budget``), every number from what it did."""
+        q = self.sequential
+        if not q:
+            return []
+        why = {"resolved": "every quantity was resolved (or has no D that more runs could give)", "looks spent": f"its {q['max_looks']} looks were spent",
+               "budget": "the next look would have overrun the budget",
+               "a run failed": "a run failed"}[q["stopped_by"]]
+        kept = (f" {len(q['runs_kept_for_later'])} more finished runs are kept for a later call with the same "
+                "--out, which goes on from them." if q["runs_kept_for_later"] else "")
+        return [f"Sequential stopping (`--budget {q['budget_s']:g}` s): seeds in looks of "
+                + ", ".join(f"{a}+{b}" for a, b in q["schedule"]) + " (exact + LAMMPS runs); each look's "
+                f"interval is at {self._confidence()}, the 90% spent over {q['max_looks']} looks (Bonferroni, "
+                "granlmp.analysis.stats.sequential, as `granlmp tradeoff`), on Welch's dof bounded by the LAMMPS "
+                f"runs - 1. It made {q['looks']} look{'s' if q['looks'] != 1 else ''} and stopped because {why}; the verdicts are those of "
+                f"look {q['looks']} ({q['runs_compared']['reference']} exact and {q['runs_compared']['lammps']} "
+                f"LAMMPS runs).{kept}", ""]
+
     def markdown(self) -> str:
         sc = self.scene
         n_ref, n_lmp = (len(self.summaries[e]) for e in ("reference", "lammps"))
@@ -124,10 +150,11 @@ class ValidationReport:
                  f"{sc.run.seed + max(n_ref, n_lmp) - 1}.", "",
                  f"**Verdict: {STATUS_WORDS[self.status]}**" + "".join(f"; {o}" for o in self.outlier_sentences())
                  + f" ({resolution_sentence(self.results)}; exit status {self.status}).", "",
+                 *self._sequential(),
                  "D = (LAMMPS - exact) / exact. Each engine's value is the mean over its runs, its error the scatter "
-                 f"between the runs (s / sqrt(n)); the {100 * CONFIDENCE:.0f}% interval of D uses Student's t with "
+                 f"between the runs (s / sqrt(n)); the {self._confidence()} interval of D uses Student's t with "
                  "Welch's degrees of freedom. *within*: the whole interval inside ± the tolerance (two one-sided "
-                 f"tests at {100 * (1 - CONFIDENCE) / 2:.0f}%); *outside*: the whole interval beyond it; *unresolved*: "
+                 f"tests at {100 * (1 - self._level()) / 2:.3g}%); *outside*: the whole interval beyond it; *unresolved*: "
                  "the interval straddles it, and the effort that would decide is given. A profile is compared by "
                  "the weighted mean over its bins formed in each run (bins of one run are correlated, so they "
                  "count once), so its engine columns hold that mean of q / (the exact engine's mean profile), 1 for "
