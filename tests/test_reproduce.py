@@ -29,13 +29,16 @@ def tiny_reproduction(tmp_path_factory):
 
 def test_plan_covers_every_figure(tmp_path):
     groups = {t.extra["group"] for t in plan(tmp_path, quick=False)}
-    assert groups == {"fig2", "fig3", "fig4", "mixed", "fig5to9", "eos", "decay"}
+    assert groups == {"fig2", "fig3", "fig4", "mixed", "fluid", "fig5to9", "eos", "decay"}
     full = plan(tmp_path, quick=False)
     assert sum(t.extra["group"] == "fig2" for t in full) >= 5
     assert sum(t.extra["group"] == "fig3" for t in full) >= 5
     eos = [t for t in full if t.extra["group"] == "eos"]
     assert {t.engine for t in eos} == {"reference", "lammps"} and len(eos) >= 10
     assert {t.engine for t in full if t.extra["group"] == "fig4"} == {"reference", "lammps"}
+    fluid = [t.scene.system for t in full if t.extra["group"] == "fluid"]
+    assert len(fluid) >= 3 and {s.restitution for s in fluid} >= {0.97, 0.99}
+    assert all(s.n_particles / (RHO_CLOSE * s.width * s.length) < 0.6 for s in fluid)  # mean density of a fluid box
     decay = [t for t in full if t.extra["group"] == "decay"]
     exact = [t for t in decay if t.engine == "reference"]
     # r = 0.99 and 0.995, boxes 4 xi and 8 xi, two seeds each, and one LAMMPS run

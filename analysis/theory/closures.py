@@ -11,6 +11,7 @@ import abc
 import math
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from granlmp.errors import InputError
 from granlmp.analysis.theory import eos as _eos
@@ -24,6 +25,12 @@ PAPER_EOS = (*_eos.EOS_BY_NAME, "measured")
 A_LGEN = 1.0 - math.sqrt(3.0 / 8.0)
 #: sqrt(32/3), from the mean free path in units of d.
 SQRT_32_3 = math.sqrt(32.0 / 3.0)
+
+
+#: the table of a tabulated closure: s = ln(z - 1) from ln(1e-8) to ln(1e6) in steps of 0.005 (the cubic
+#: spline's relative error ~ step^4/384 times the coefficients' fourth derivative: below 1e-9 where they
+#: are smooth, ~1e-6 beside a knot of the measured EOS's C1 spline, far below the table's errors)
+TABLE_S = (math.log(1e-8), math.log(1e6), 0.005)
 
 
 class HydroError(InputError):
@@ -80,7 +87,42 @@ class Closure(abc.ABC):
     def temperature_factor(self, eps):
         """f(z) in T = (P / rho_c) f(z), shape (K,)."""
 
+    #: evaluate R and h' from a table made once per closure object (a cubic spline in s = ln(z - 1) of
+    #: ln R and h', :data:`TABLE_S`) instead of at every step of the integration: for coefficients that
+    #: cost a spline evaluation each (the measured contact value or EOS: ~12 calls per right-hand side)
+    tabulated = False
+
     def log_coefficients(self, eps):
+        """(R, h') at eps = z - 1: from the table when :attr:`tabulated`, else :meth:`direct_log_coefficients`."""
+        if not self.tabulated:
+            return self.direct_log_coefficients(eps)
+        eps = np.asarray(eps, dtype=float)
+        table = self.__dict__.get("_log_table")
+        if table is None:
+            lo, hi, step = TABLE_S
+            grid = np.arange(max(lo, self.min_log_eps), hi + step, step)
+            rate, hprime = self.direct_log_coefficients(np.exp(grid))
+            spline = CubicSpline(grid, np.stack([np.log(rate), hprime], axis=-1))
+            table = self._log_table = (spline.x, spline.c, step)
+        x, c, step = table
+        if eps.size == 1:  # the integrator's one point a call: plain floats are ~10x cheaper than arrays
+            sv = math.log(float(eps.flat[0]))
+            if x[0] <= sv <= x[-1]:
+                i = min(int((sv - x[0]) / step), x.size - 2)
+                t = sv - x[i]
+                (a0, b0), (a1, b1), (a2, b2), (a3, b3) = c[:, i].tolist()
+                return (np.full(eps.shape, math.exp(((a0 * t + a1) * t + a2) * t + a3)),
+                        np.full(eps.shape, ((b0 * t + b1) * t + b2) * t + b3))
+        s = np.log(eps)
+        if not ((s >= x[0]) & (s <= x[-1])).all():
+            return self.direct_log_coefficients(eps)
+        # the spline's pieces evaluated by hand (Horner): CubicSpline.__call__ costs ~10x more a call
+        i = np.minimum(((s - x[0]) / step).astype(int), x.size - 2)
+        t = (s - x[i])[..., None]
+        v = ((c[0, i] * t + c[1, i]) * t + c[2, i]) * t + c[3, i]
+        return np.exp(v[..., 0]), v[..., 1]
+
+    def direct_log_coefficients(self, eps):
         eps = np.asarray(eps, dtype=float)
         a, b = self.flux_coefficients(eps)
         rate = b / (a * eps)
@@ -120,6 +162,7 @@ class PaperClosure(Closure):
             self.min_log_eps = -745.0
         # T -> 0 at close packing (Z diverges) for pressgen, tonks, luding: log variables
         self.log_variables = eos != "henderson"
+        self.tabulated = eos == "measured"
         self.rate = (32.0 / (3.0 * diameter ** 2)) * (1.0 - restitution ** 2) / gamma
         self.dissipative = restitution < 1.0
 

@@ -101,6 +101,7 @@ class EnskogClosure(Closure):
         # Luding's chi (and the measured one beyond its table, Luding's scaled) diverges at close
         # packing, so T -> 0 there: log variables
         self.log_variables = contact in ("luding", "measured")
+        self.tabulated = contact == "measured"  # the closures module's table: ~12 spline calls a step otherwise
 
     def _phi(self, eps):
         return _eos.AREA_FRACTION_CLOSE / (1.0 + eps)

@@ -44,6 +44,9 @@ STUDY_VARIANTS = {
     "r = 0.99 only": {"runs": "r0.990"},
     "r = 0.995 only": {"runs": "r0.995"},
 }
+#: the kinetic closures' contact value in the theory curves: the exact engine's measured one, as in the
+#: closures' side-by-side table (granlmp.workflows.paper_closures)
+CURVE_CONTACT = "measured"
 #: densities of the theory curves
 THEORY_DENSITIES = np.round(np.arange(0.30, 0.951, 0.025), 3)
 
@@ -118,7 +121,7 @@ def theory_curves(out: Path, restitutions, joint: dict | None, quick: bool = Fal
         cases.append(("enskog", f"Enskog, r = {r:g}", GAMMA_PAPER, ALPHA_PAPER, r))
         cases.append(("garzo-dufty", f"Garzó-Dufty, r = {r:g}", GAMMA_PAPER, ALPHA_PAPER, r))
     return {label: cached(out, "theory_c_loc", {"closure": closure, "r": r, "gamma": gamma, "alpha": alpha,
-                                                 "contact": "luding", "densities": THEORY_DENSITIES.tolist()},
+                                                 "contact": CURVE_CONTACT, "densities": THEORY_DENSITIES.tolist()},
                           lambda closure=closure, r=r, gamma=gamma, alpha=alpha: _curve(closure, r, gamma, alpha))
             for closure, label, gamma, alpha, r in cases}
 
@@ -126,17 +129,17 @@ def theory_curves(out: Path, restitutions, joint: dict | None, quick: bool = Fal
 def _curve(closure: str, r: float, gamma: float, alpha: float) -> dict:
     """theory_c_loc at :data:`THEORY_DENSITIES`, or at those inside the solved box's range."""
     try:
-        tc = local_decay.theory_c_loc(closure, r, THEORY_DENSITIES, gamma=gamma, alpha=alpha, contact="luding")
+        tc = local_decay.theory_c_loc(closure, r, THEORY_DENSITIES, gamma=gamma, alpha=alpha, contact=CURVE_CONTACT)
     except local_decay.DecayError:  # the solved box does not span every density asked for
         try:
-            tc = local_decay.theory_c_loc(closure, r, [0.6], gamma=gamma, alpha=alpha, contact="luding")
+            tc = local_decay.theory_c_loc(closure, r, [0.6], gamma=gamma, alpha=alpha, contact=CURVE_CONTACT)
         except local_decay.DecayError:  # a nearly uniform profile (constants far from any run's): no curve
             return {"density_ratio": [], "c_loc": []}
         rho = np.asarray(tc.solution.density_ratio)
         inside = THEORY_DENSITIES[(THEORY_DENSITIES > rho.min()) & (THEORY_DENSITIES < rho.max())]
         if not inside.size:
             return {"density_ratio": [], "c_loc": []}
-        tc = local_decay.theory_c_loc(closure, r, inside, gamma=gamma, alpha=alpha, contact="luding")
+        tc = local_decay.theory_c_loc(closure, r, inside, gamma=gamma, alpha=alpha, contact=CURVE_CONTACT)
     return {"density_ratio": np.asarray(tc.density_ratio).tolist(), "c_loc": np.asarray(tc.c_loc).tolist()}
 
 
@@ -172,7 +175,7 @@ def _figure(rep: ReproductionReport, local: dict, lammps: dict, table: local_dec
     rep.figure(fig, "decay_c_loc.png", "The local decay constant against the local density: every window of every "
                "run of the decay-length study (filled: seed 1 and LAMMPS, open: seed 2; circles 4 xi, squares 8 xi "
                "boxes), the exact engine's merged rows, and the closures' curves on a long solved box (kinetic "
-               "closures with Luding's contact value); grey: above the hard-disk freezing density")
+               "closures with the measured contact value); grey: above the hard-disk freezing density")
 
 
 def decay_study_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
@@ -210,7 +213,7 @@ def decay_study_section(rep: ReproductionReport, out: Path, tasks, summaries) ->
     restitutions = sorted({read_scene(out, k).system.restitution for k in exact})
     curves = theory_curves(out, restitutions, rep.results.get("joint_fit", {}).get("pressgen"), rep.quick)
     if rep.quick:
-        rep.add("(--quick: the kinetic closures' curves, solves with Luding's contact value, are left out.)", "")
+        rep.add("(--quick: the kinetic closures' curves, long solves with the measured contact value, are left out.)", "")
     _figure(rep, local, lammps, table, curves, crossing)
     rep.results["decay_study"] = {"runs": exact, "skipped": skipped}
     if table is None:
@@ -241,6 +244,7 @@ def decay_study_section(rep: ReproductionReport, out: Path, tasks, summaries) ->
                          for label, v in theory_at.items()},
               "lammps": {k: {"density_ratio": v.density_ratio.tolist(), "c_loc": v.c_loc.tolist(),
                              "c_loc_err": v.c_loc_err.tolist()} for k, v in lammps.items()}}
+    result["by_restitution"] = _by_restitution(rep, out, exact, local, curves, table, theory_at)
     if crossing is not None:
         result["density_at_paper_constant"] = {"value": crossing.value, "stat": crossing.stat,
                                                "syst": crossing.syst, "variants": crossing.variants,
@@ -254,3 +258,38 @@ def decay_study_section(rep: ReproductionReport, out: Path, tasks, summaries) ->
     else:
         rep.add(f"The merged table does not cross c_loc = {DENSE_PREFACTOR_PAPER:g}.", "")
     rep.results["decay_study"] = result
+
+
+def _by_restitution(rep: ReproductionReport, out: Path, exact: list[str], local: dict, curves: dict,
+                    table: local_decay.DensityTable, theory_at: dict) -> dict:
+    """c_loc merged per restitution (the merge's chi2 shown: c_loc is a function of density alone only if
+    the rows of each r agree), the crossing of 1.06 per r, and each closure's pulls on the merged rows."""
+    result, lines = {}, []
+    by_r: dict = {}
+    for k, res in local.items():
+        by_r.setdefault(read_scene(out, k).system.restitution, []).append(res)
+    for r, windows in sorted(by_r.items()):
+        t = local_decay.c_loc_against_density(windows, DENSITY_EDGES)
+        try:
+            at, at_err = _crossing(t)
+        except local_decay.DecayError:
+            at, at_err = float("nan"), float("nan")
+        result[f"{r:g}"] = {"density_ratio": t.density_ratio.tolist(), "c_loc": t.c_loc.tolist(),
+                            "c_loc_err_scaled": t.c_loc_err_scaled.tolist(), "chi2": t.chi2.tolist(),
+                            "dof": t.dof.tolist(), "crossing": at, "crossing_err": at_err}
+        cells = "; ".join(f"{rho:.3f}: {c:.3f} ± {e:.3f} (chi2/dof {x2:.1f}/{dof})" for rho, c, e, x2, dof in
+                          zip(t.density_ratio, t.c_loc, t.c_loc_err_scaled, t.chi2, t.dof))
+        lines.append(f"- r = {r:g}: " + cells + (f"; c_loc = {DENSE_PREFACTOR_PAPER:g} at rho/rho_c = {at:.3f} ± "
+                                                  f"{at_err:.3f}." if np.isfinite(at) else "; no crossing."))
+    rep.add("The same merge for each restitution alone (row: rho/rho_c: c_loc ± error, and the chi2/dof of its "
+            "windows):", "", *lines, "")
+    fluid = table.density_ratio < FREEZING_DENSITY_RATIO
+    for label, v in theory_at.items():
+        pull = (v - table.c_loc) / table.c_loc_err_scaled
+        ok = fluid & np.isfinite(pull)
+        if ok.any():
+            result.setdefault("pulls", {})[label] = pull.tolist()
+            rep.add(f"- {label}: (theory - measured)/error on the {int(ok.sum())} fluid rows: "
+                    + ", ".join(f"{p:+.1f}" for p in pull[ok]) + f" (largest |pull| {np.max(np.abs(pull[ok])):.1f}).")
+    rep.add("")
+    return result

@@ -23,7 +23,8 @@ from granlmp.workflows.markdown import or_not_tracked
 from granlmp.workflows.local_decay_study import decay_study_section
 from granlmp.workflows.paper_fig2_fig3 import fig2_section, fig3_section
 from granlmp.workflows.paper_figures import eos_section, far_section, fig4_section
-from granlmp.workflows.paper_theory import closures_section, joint_fit_section
+from granlmp.workflows.paper_closures import closures_section, wall_layer_section
+from granlmp.workflows.paper_theory import joint_fit_section
 from granlmp.workflows.report_base import ReproductionReport
 
 
@@ -230,13 +231,12 @@ def _difference_joint(res: dict) -> str | None:
 
 
 def _difference_closures(res: dict) -> str | None:
-    cl = res.get("closures", {}).get("by_group")
+    cl = res.get("closures", {}).get("all")
     if not cl:
         return None
-    parts = [f"{label.split(' (')[0] if 'no fitted' in label else label}: {v['all']['chi2']:.0f}"
-             for label, v in cl.items()]
-    bins = next(iter(cl.values()))["all"]["bins"]
-    return (f"- **Closures.** chi2 on the same {bins} fluid bins of the Fig. 2, Fig. 3, Fig. 4 and mixed runs: "
+    parts = [f"{label}: {v['chi2'] / max(v['bins'], 1):.2f}" for label, v in cl.items()]
+    bins = next(iter(cl.values()))["bins"]
+    return (f"- **Closures.** chi2 per bin on the same {bins} fluid bins (the side-by-side table): "
             + "; ".join(parts) + ".")
 
 
@@ -359,7 +359,8 @@ def _write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs
             "(see Runs). Which engine produced each curve is said in each figure and table; the "
             "LAMMPS settings are in the Runs table.", "")
     header_end = len(rep.lines)
-    for section in (fig2_section, fig3_section, joint_fit_section, decay_study_section, closures_section):
+    for section in (fig2_section, fig3_section, joint_fit_section, decay_study_section, closures_section,
+                    wall_layer_section):
         _guarded(rep, section, out, tasks, summaries)
     for section in (fig4_section, far_section):
         _guarded(rep, section, out, summaries)
@@ -371,5 +372,5 @@ def _write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs
             f"this invocation of the command took {command_wall_time / 60:.1f} min (finished runs are "
             "reused, so a resumed reproduction takes only what was left).", "",
             *_runs_table(tasks, summaries), "")
-    (out / "report.md").write_text("\n".join(rep.lines))
+    write_text(out / "report.md", "\n".join(rep.lines))
     write_json(out / "results.json", rep.results)

@@ -24,6 +24,12 @@ EOS_FULL = ("0.05", "0.10", "0.20", "0.30", "0.50", "0.70")
 EOS_QUICK = ("0.05", "0.20", "0.30", "0.50", "0.70")
 #: mixed-density runs of the joint (gamma, alpha) fit: fig4 at several r, and the demo
 MIXED_R = (0.98, 0.99, 0.995)
+#: moderately dense fluid boxes for the closures' chi2 (fluid throughout, rho/rho_c up to ~0.65): key,
+#: scene file, overrides
+FLUID_BOXES = (("fluid_moderate_r0.99", "tradeoff_moderate", {}),
+               ("fluid_dense_r0.99", "tradeoff_dense_fluid", {}),
+               ("fluid_dense_r0.97", "tradeoff_dense_fluid", {"system.restitution": 0.97,
+                                                              "name": "fluid_dense_r0.97"}))
 #: the decay-length study (scene files inputs/scenes/decay): restitutions, box lengths in units of
 #: xi_paper, the seeds (the scene's own and a second one), and the scene of the one LAMMPS run
 DECAY_R = ("0.990", "0.995")
@@ -66,6 +72,9 @@ def plan(out: Path, quick: bool) -> list[RunTask]:
                                                     "name": f"fig4_r{r}"})
         add(f"mixed_r{r}", SCENES_DIR / "fig4.toml", "reference", over, "mixed")
     add("mixed_demo", SCENES_DIR / "demo.toml", "reference", None, "mixed")
+    for key, name, over in FLUID_BOXES:
+        add(key, SCENES_DIR / f"{name}.toml", "reference", dict(over, **(_short(100.0, 400.0) if quick else {})),
+            "fluid")
     far = _short(4000.0, 8000.0) if quick else None
     add("fig5to9", SCENES_DIR / "fig5to9.toml", "reference", far, "fig5to9")
     add("fig5to9_maxwell", SCENES_DIR / "fig5to9_maxwell.toml", "reference", far, "fig5to9")

@@ -1,0 +1,300 @@
+"""The closures side by side against the exact engine's density profiles: the paper's closure (the
+paper's and the fitted constants), Enskog and Garzó-Dufty (no fitted constant), each on the disk
+centres' domain and on the paper's box, with Henderson's and with the measured contact value or EOS,
+and the project's prediction (``--closure predicted``) where the solver has it.  Every closure is
+compared on the same runs and bins (:func:`granlmp.workflows.report_base.fluid_mask` beyond the
+heated-wall layer) with chi2 = sum ((rho_model - rho) / sigma_rho)^2, split by group of runs, by
+restitution and by density class.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory.closures import HydroError
+from granlmp.analysis.theory.constants import ALPHA_PAPER, FREEZING_DENSITY_RATIO, GAMMA_PAPER
+from granlmp.analysis.theory.wall_layer import wall_layer
+from granlmp.rundir import RunDir, scene_digest
+from granlmp.workflows.report_base import HEATED_WALL_LAYER, ReproductionReport, cached, fluid_mask, read_profiles
+
+#: density classes of the closures' chi2 (rho/rho_c)
+DENSITY_CLASSES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.65, FREEZING_DENSITY_RATIO)
+#: a closure "describes" a set of bins when its chi2 per bin there is below this
+DESCRIBES_CHI2_PER_BIN = 2.0
+#: the issue's target for the prediction with no fitted constant: chi2 per bin on the fluid bins of each
+#: run at r >= PREDICTED_TARGET_R
+PREDICTED_TARGET = 1.5
+PREDICTED_TARGET_R = 0.97
+#: the groups of runs, in the order of the tables (the reproduction plan's groups)
+GROUPS = (("Fig. 4", "fig4"), ("mixed", "mixed"), ("fluid boxes", "fluid"), ("Fig. 2 sweep", "fig2"),
+          ("Fig. 3 sweep", "fig3"))
+
+
+def closure_cases(joint: dict | None, joint_box: dict | None = None) -> dict:
+    """label -> solver options (closure, gamma, alpha, eos, contact, domain): the side-by-side table's rows."""
+    def spec(closure, gamma=GAMMA_PAPER, alpha=ALPHA_PAPER, eos="pressgen", contact="henderson", domain="centres"):
+        return {"closure": closure, "gamma": gamma, "alpha": alpha, "eos": eos, "contact": contact, "domain": domain}
+
+    paper = f"γ = {GAMMA_PAPER:g}, α = {ALPHA_PAPER:g}"
+    cases = {f"paper closure, {paper} (paper), box": spec("paper", domain="box"),
+             f"paper closure, {paper} (paper), centres": spec("paper")}
+    if joint_box:
+        g, a = round(joint_box["gamma"], 4), round(joint_box["alpha"], 4)
+        cases[f"paper closure, γ = {g:.2f}, α = {a:.2f} (fitted on the box), box"] = spec("paper", g, a, domain="box")
+    if joint:
+        g, a = round(joint["gamma"], 4), round(joint["alpha"], 4)
+        cases[f"paper closure, γ = {g:.2f}, α = {a:.2f} (fitted), centres"] = spec("paper", g, a)
+    cases[f"paper closure, {paper} (paper), measured EOS, centres"] = spec("paper", eos="measured")
+    for name, closure in (("Enskog", "enskog"), ("Garzó-Dufty", "garzo-dufty")):
+        cases[f"{name}, Henderson's chi, box"] = spec(closure, domain="box")
+        cases[f"{name}, Henderson's chi, centres"] = spec(closure)
+        cases[f"{name}, measured chi, centres"] = spec(closure, contact="measured")
+    return cases
+
+
+def is_fitted(label: str) -> bool:
+    return "fitted" in label
+
+
+def solve_spec(system, spec: dict):
+    """The solution of the density equation in ``system``'s box (N, W, L, r) with the options ``spec``."""
+    return hydro.solve(system.n_particles, system.width, system.length, system.restitution, spec["gamma"],
+                       spec["alpha"], closure=spec["closure"], eos=spec["eos"], contact=spec["contact"], grid=2,
+                       domain=spec["domain"])
+
+
+def model_density(out: Path, key: str, spec: dict) -> list[float] | dict:
+    """Bin averages of rho/rho_c of the closure's solution in run ``key``'s box (cached), or
+    {"error": the solver's first clause} if no solution exists."""
+    scene = RunDir(out / "runs" / key).read_scene()
+    s = scene.system
+
+    def compute():
+        edges = np.linspace(0.0, s.length, scene.measure.bins + 1)
+        try:
+            sol = solve_spec(s, spec)
+        except HydroError as err:
+            return {"error": str(err).split(":", 1)[0]}
+        return sol.bin_density_ratio(edges).tolist()
+
+    # "format": 3 -- the options are the spec; entries cached in an older form are solved again
+    return cached(out, "model_density", {"run": scene_digest(scene), **spec, "format": 3}, compute)
+
+
+def _groups(tasks, summaries) -> dict:
+    return {label: [t.key for t in tasks if t.extra.get("group") == g and t.key in summaries
+                    and not (g == "fig4" and t.engine != "reference")]
+            for label, g in GROUPS}
+
+
+def _chi2_cell(p: np.ndarray) -> str:
+    p = p[np.isfinite(p)]
+    return f"{np.sum(p ** 2) / p.size:.2f} ({p.size})" if p.size else ""
+
+
+def closures_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
+    """chi2 of every closure on the same runs and bins: by group of runs, by r and by density class."""
+    groups = _groups(tasks, summaries)
+    joint = rep.results.get("joint_fit", {})
+    cases = closure_cases(joint.get("pressgen"), joint.get("box"))
+    rep.add("## The closures side by side", "",
+            "Every closure solved in each run's box (N, W, L, r; eq. bcnorm) and its bin averages compared with the "
+            "measured rho/rho_c on the same bins of the same runs: the fluid bins (below the freezing density, "
+            "nearer the heated wall than the freezing front, not within d/2 of a wall) beyond the heated wall's "
+            f"layer (x >= {HEATED_WALL_LAYER:g} d: no hydrodynamic closure has the wall's layering). chi2 = sum of "
+            "the squared pulls; each cell is chi2 per bin (bins in brackets). Closures: the paper's eq. zgen "
+            "(eq. pressgen) with the paper's constants and with the joint fit's, and with the engine's measured "
+            "equation of state; the Enskog closure (Gass's elastic conductivity, the Maxwellian cooling rate) and "
+            "the Garzó-Dufty closure (inelastic Enskog transport, first Sonine approximation, with the mu dn/dx "
+            "heat flux), which have no constant fitted to these data, with Henderson's contact value or the one "
+            "measured on the exact engine (the equation of state section). Domain: centres = the N disks spread "
+            "over the centres' [d/2, L - d/2], the density the profiles bin; box = the paper's [0, L].", "")
+    pulls = {label: [] for label in cases}
+    meta = []  # per run: (group, key, r, rho of the bins)
+    failed = []
+    for g, keys in groups.items():
+        for k in keys:
+            models = {label: model_density(out, k, spec) for label, spec in cases.items()}
+            missing = [label for label, m in models.items() if isinstance(m, dict)]
+            if missing:  # the same bins for every closure: a run some closure cannot solve is left out
+                failed.append(f"{k} ({'; '.join(missing)}: no solution, {models[missing[0]]['error']})")
+                continue
+            prof = read_profiles(out, k)
+            ok = fluid_mask(prof, layer=HEATED_WALL_LAYER) & (np.asarray(prof["density_ratio_err"]) > 0)
+            rho, err = np.asarray(prof["density_ratio"])[ok], np.asarray(prof["density_ratio_err"])[ok]
+            r = RunDir(out / "runs" / k).read_scene().system.restitution
+            meta.append((g, k, r, rho))
+            for label, model in models.items():
+                pulls[label].append((np.asarray(model, dtype=float)[ok] - rho) / err)
+    if not meta:
+        rep.add("No run could be compared (every closure must solve a run for it to count).", "")
+        return
+    labels = list(cases)
+    group_names = [g for g in groups if any(m[0] == g for m in meta)]
+    rs = sorted({m[2] for m in meta})
+    edges = np.array(DENSITY_CLASSES)
+
+    def select(label, pick):
+        parts = [p for p, m in zip(pulls[label], meta) if pick(m)]
+        return np.concatenate(parts) if parts else np.array([])
+
+    def chi2_per_bin(p):
+        p = p[np.isfinite(p)]
+        return float(np.sum(p ** 2) / p.size) if p.size else math.nan
+
+    result = {"cases": cases, "runs": [m[1] for m in meta], "no_solution": failed,
+              "by_group": {}, "by_restitution": {}, "by_density_class": {}, "all": {}}
+    head = ["closure", *[f"{g} ({sum(m[3].size for m in meta if m[0] == g)} bins)" for g in group_names], "all runs"]
+    rows = []
+    for label in labels:
+        cells = [_chi2_cell(select(label, lambda m, g=g: m[0] == g)) for g in group_names]
+        allp = select(label, lambda m: True)
+        result["by_group"][label] = {g: chi2_per_bin(select(label, lambda m, g=g: m[0] == g)) for g in group_names}
+        result["all"][label] = {"chi2": float(np.nansum(allp ** 2)), "bins": int(np.isfinite(allp).sum())}
+        rows.append(f"| {label} | " + " | ".join(cells) + f" | {_chi2_cell(allp)} |")
+    rep.add("chi2 per bin by group of runs:", "", "| " + " | ".join(head) + " |", "|" + " --- |" * len(head), *rows, "")
+    rhead = ["closure", *[f"r = {r:g} ({sum(m[3].size for m in meta if m[2] == r)})" for r in rs]]
+    rrows = []
+    for label in labels:
+        per = {f"{r:g}": chi2_per_bin(select(label, lambda m, r=r: m[2] == r)) for r in rs}
+        result["by_restitution"][label] = per
+        rrows.append(f"| {label} | " + " | ".join(_mark(v) for v in per.values()) + " |")
+    rep.add(f"chi2 per bin by restitution, all groups together (✗: {DESCRIBES_CHI2_PER_BIN:g} or more, the closure "
+            "does not describe those bins within their errors):", "", "| " + " | ".join(rhead) + " |",
+            "|" + " --- |" * len(rhead), *rrows, "")
+    all_rho = np.concatenate([m[3] for m in meta])
+    which = np.digitize(all_rho, edges) - 1
+    chead = ["closure", *[f"{edges[i]:.2f}-{edges[i + 1]:.2f} ({int(np.sum(which == i))})"
+                          for i in range(len(edges) - 1)]]
+    crows = []
+    for label in labels:
+        p = select(label, lambda m: True)
+        per = [chi2_per_bin(p[which == i]) for i in range(len(edges) - 1)]
+        result["by_density_class"][label] = per
+        crows.append(f"| {label} | " + " | ".join(_mark(v) for v in per) + " |")
+    rep.add("chi2 per bin by local density (rho/rho_c, bins in brackets), all runs together:", "",
+            "| " + " | ".join(chead) + " |", "|" + " --- |" * len(chead), *crows, "")
+    rep.add(*_conclusions(result, labels, edges), "")
+    if failed:
+        rep.add("Left out of every closure's chi2, so that all are compared on the same bins: " + "; ".join(failed)
+                + ".", "")
+    result["density_classes"] = list(DENSITY_CLASSES)
+    rep.results["closures"] = result
+
+
+def _mark(v: float) -> str:
+    return (f"{v:.2f}{'' if v < DESCRIBES_CHI2_PER_BIN else ' ✗'}") if np.isfinite(v) else ""
+
+
+def _conclusions(result: dict, labels, edges) -> list[str]:
+    """Sentences from the computed chi2: the best closure with no fitted constant, the domain's effect and
+    the measured contact value's, each as numbers."""
+    allc = result["all"]
+
+    def per_bin(label):
+        return allc[label]["chi2"] / max(allc[label]["bins"], 1)
+
+    free = [lb for lb in labels if not is_fitted(lb) and not lb.startswith("paper")]
+    best = min(free, key=per_bin)
+    fitted = [lb for lb in labels if is_fitted(lb)]
+    lines = [f"- The best closure with no fitted constant is **{best}**: chi2 per bin {per_bin(best):.2f} over "
+             f"{allc[best]['bins']} bins"
+             + (f", against {per_bin(fitted[-1]):.2f} for the paper's closure with its constants fitted to these "
+                f"runs ({fitted[-1]})" if fitted else "") + "."]
+    holds = [f"{edges[i]:.2f}-{edges[i + 1]:.2f}" for i, v in enumerate(result["by_density_class"][best])
+             if np.isfinite(v) and v < DESCRIBES_CHI2_PER_BIN]
+    lines.append(f"- It describes the profiles within their errors (chi2 per bin < {DESCRIBES_CHI2_PER_BIN:g}) at "
+                 f"{', '.join(holds) if holds else 'no density class'} rho/rho_c, and at restitution "
+                 + (", ".join(r for r, v in result["by_restitution"][best].items()
+                              if np.isfinite(v) and v < DESCRIBES_CHI2_PER_BIN) or "none") + ".")
+    for name in ("Enskog", "Garzó-Dufty"):
+        box, cen, meas = (f"{name}, Henderson's chi, box", f"{name}, Henderson's chi, centres",
+                          f"{name}, measured chi, centres")
+        if all(lb in allc for lb in (box, cen, meas)):
+            lines.append(f"- {name}: chi2 per bin {per_bin(box):.2f} on the box domain, {per_bin(cen):.2f} on the "
+                         f"centres' domain, {per_bin(meas):.2f} with the measured contact value (centres).")
+    return lines
+
+
+# ----------------------------------------------------------------------------- the heated wall's layer
+#: the closure whose temperature and pressure the wall-layer section predicts (no fitted constant)
+WALL_LAYER_SPEC = {"closure": "enskog", "gamma": GAMMA_PAPER, "alpha": ALPHA_PAPER, "eos": "pressgen",
+                   "contact": "measured", "domain": "centres"}
+#: the bins whose temperature it compares: the first fluid bins beyond the first (which lies inside the
+#: kinetic layer, a mean free path or less from the wall)
+WALL_LAYER_BINS = (1, 5)
+
+
+def wall_prediction(out: Path, key: str, spec: dict = WALL_LAYER_SPEC) -> dict:
+    """The far-wall pressure and T in bins :data:`WALL_LAYER_BINS` predicted by ``spec``'s solution with the
+    heated wall's kinetic layer (granlmp.analysis.theory.wall_layer, condition "maxwell") and without it
+    (T(x_lo) = 1), cached; {"error": ...} if the closure has no solution."""
+    scene = RunDir(out / "runs" / key).read_scene()
+    s = scene.system
+
+    def compute():
+        edges = np.linspace(0.0, s.length, scene.measure.bins + 1)
+        centres = 0.5 * (edges[1:] + edges[:-1])[slice(*WALL_LAYER_BINS)]
+        try:
+            sol = solve_spec(s, spec)
+        except HydroError as err:
+            return {"error": str(err).split(":", 1)[0]}
+        found = {}
+        for condition in ("maxwell", "none"):
+            layer = wall_layer(sol, 1.0, condition=condition)
+            found[condition] = {"pressure": layer.pressure, "temperature_gas": layer.temperature_gas,
+                                "temperature": sol.temperature(centres, pressure=layer.pressure).tolist()}
+        return found
+
+    return cached(out, "wall_prediction", {"run": scene_digest(scene), **spec, "bins": list(WALL_LAYER_BINS)},
+                  compute)
+
+
+def wall_layer_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
+    """The far-wall pressure and the first fluid bins' temperature, predicted with and without the heated
+    wall's kinetic layer, against the exact engine."""
+    keys = [k for _, ks in _groups(tasks, summaries).items() for k in ks
+            if not k.startswith("fig2")]  # Fig. 2's boxes freeze: their pressure is the crystal's
+    rep.add("## The heated wall's kinetic layer", "",
+            "The density profile does not depend on the pressure; the pressure, and with it the temperature scale, "
+            "is set at the heated wall. With T(x = d/2) = 1 the gas next to the wall is given the wall's "
+            "temperature; the exact engine's gas there is colder. The kinetic layer's condition "
+            "(granlmp.analysis.theory.wall_layer, \"maxwell\": the wall's exact momentum and energy balances with "
+            "the incoming disks' half-range Chapman-Enskog distribution, no fitted constant) gives the pressure "
+            f"instead. Closure: {WALL_LAYER_SPEC['closure']}, the {WALL_LAYER_SPEC['contact']} contact value, the "
+            f"centres' domain. Temperatures: bins {WALL_LAYER_BINS[0] + 1}-{WALL_LAYER_BINS[1]} from the heated "
+            "wall (the first lies inside the layer); deviations in % of the measured value.", "",
+            "| run | P far wall, measured | P with the layer (dev.) | P with T(d/2) = 1 (dev.) | T bins, measured | "
+            "T with the layer, largest dev. | T with T(d/2) = 1, largest dev. |", "| --- | --- | --- | --- | --- | --- | --- |")
+    result = {}
+    for k in keys:
+        pred = wall_prediction(out, k)
+        if "error" in pred:
+            rep.add(f"| {k} | no solution ({pred['error']}) | | | | | |")
+            continue
+        summ = summaries[k]
+        p, p_err = summ.get("pressure_far_wall"), summ.get("pressure_far_wall_err")
+        prof = read_profiles(out, k)
+        t = np.asarray(prof["temperature"], dtype=float)[slice(*WALL_LAYER_BINS)]
+        if p is None or not np.all(np.isfinite(t)):
+            continue
+        dev = {c: {"pressure": pred[c]["pressure"] / p - 1.0,
+                   "temperature": float(np.max(np.abs(np.asarray(pred[c]["temperature"]) / t - 1.0)))}
+               for c in ("maxwell", "none")}
+        result[k] = {"pressure": p, "pressure_err": p_err, "temperature": t.tolist(), "predicted": pred,
+                     "deviation": dev}
+        rep.add(f"| {k} | {p:.4g} ± {p_err:.2g} | {pred['maxwell']['pressure']:.4g} ({dev['maxwell']['pressure']:+.1%}) "
+                f"| {pred['none']['pressure']:.4g} ({dev['none']['pressure']:+.1%}) | "
+                + ", ".join(f"{v:.3f}" for v in t)
+                + f" | {dev['maxwell']['temperature']:.1%} | {dev['none']['temperature']:.1%} |")
+    rep.add("")
+    if result:
+        worst = {c: max(abs(v["deviation"][c]["pressure"]) for v in result.values()) for c in ("maxwell", "none")}
+        rep.add(f"Over these {len(result)} runs the far-wall pressure predicted with the kinetic layer is within "
+                f"{worst['maxwell']:.0%} of the measured, against {worst['none']:.0%} with the wall's temperature "
+                "given to the gas.", "")
+    rep.results["wall_layer"] = {"spec": WALL_LAYER_SPEC, "runs": result}
