@@ -3,7 +3,7 @@
 import copy
 import math
 
-from granlmp.workflows.paper_closures import DENSITY_CLASSES, _conclusions, closure_cases
+from granlmp.workflows.paper_closures import DENSITY_CLASSES, PREDICTED_LABEL, _conclusions, closure_cases
 
 
 def _result(chi2_enskog: float) -> dict:
@@ -18,7 +18,8 @@ def _result(chi2_enskog: float) -> dict:
 
 def test_every_side_by_side_row_is_there():
     labels = list(closure_cases({"gamma": 1.7, "alpha": 1.2}, {"gamma": 1.9, "alpha": 1.1}))
-    assert sum("box" in lb for lb in labels) == 4 and sum("measured" in lb for lb in labels) == 3
+    assert sum("box" in lb for lb in labels) == 4 and sum("measured" in lb for lb in labels) == 4
+    assert labels[-1] == PREDICTED_LABEL and closure_cases(None)[PREDICTED_LABEL]["phases"] == "coexistence"
     assert any("fitted on the box" in lb for lb in labels) and any("(fitted), centres" in lb for lb in labels)
 
 

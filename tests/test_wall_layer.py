@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import granlmp
+from granlmp import cli
 from granlmp.analysis.theory import hydro
 from granlmp.analysis.theory.wall_layer import (JUMP_COEFFICIENT, gradient_factor, mean_free_path,
                                                 wall_layer)
@@ -162,3 +163,21 @@ def test_half_range_moments_of_the_chapman_enskog_distribution():
     assert q == pytest.approx(2.0 * a, rel=1e-4)
     assert number == pytest.approx(1.0 / math.sqrt(2 * math.pi), rel=1e-4)
     assert energy == pytest.approx(1.5 / math.sqrt(2 * math.pi) - 0.5 * q, rel=1e-4)
+
+
+def test_solve_command_takes_the_wall_layer(tmp_path, capsys):
+    """`granlmp solve --wall-layer maxwell`: the written T at x_lo is the layer's gas temperature (< 1), the
+    density column is the one without the layer (P does not enter it); a bad condition is one line, exit 2."""
+    box = ["--n-particles", "110", "--width", "10", "--length", "20", "--restitution", "0.99", "--closure", "enskog"]
+    assert cli.main(["solve", *box, "--wall-layer", "maxwell", "--out", str(tmp_path / "a.csv")]) == 0
+    assert cli.main(["solve", *box, "--out", str(tmp_path / "b.csv")]) == 0
+    a = np.genfromtxt(tmp_path / "a.csv", delimiter=",", names=True)
+    b = np.genfromtxt(tmp_path / "b.csv", delimiter=",", names=True)
+    layer = wall_layer(hydro.solve(110, 10.0, 20.0, 0.99, closure="enskog"), 1.0)
+    assert a["temperature"][0] == pytest.approx(layer.temperature_gas, rel=1e-9) and layer.temperature_gas < 0.9
+    assert b["temperature"][0] == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_array_equal(a["density_ratio"], b["density_ratio"])
+    capsys.readouterr()
+    assert cli.main(["solve", *box, "--wall-layer", "hot", "--out", str(tmp_path / "c.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--wall-layer" in err[0] and not (tmp_path / "c.csv").exists()

@@ -105,16 +105,17 @@ class Closure(abc.ABC):
             spline = CubicSpline(grid, np.stack([np.log(rate), hprime], axis=-1))
             table = self._log_table = (spline.x, spline.c, step)
         x, c, step = table
-        if eps.size == 1:  # the integrator's one point a call: plain floats are ~10x cheaper than arrays
-            sv = math.log(float(eps.flat[0]))
+        if eps.size == 1 and float(eps.flat[0]) > 0.0:  # the integrator's one point a call: plain floats
+            sv = math.log(float(eps.flat[0]))                 # are ~10x cheaper than arrays
             if x[0] <= sv <= x[-1]:
                 i = min(int((sv - x[0]) / step), x.size - 2)
                 t = sv - x[i]
                 (a0, b0), (a1, b1), (a2, b2), (a3, b3) = c[:, i].tolist()
                 return (np.full(eps.shape, math.exp(((a0 * t + a1) * t + a2) * t + a3)),
                         np.full(eps.shape, ((b0 * t + b1) * t + b2) * t + b3))
-        s = np.log(eps)
-        if not ((s >= x[0]) & (s <= x[-1])).all():
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.log(eps)
+        if not ((s >= x[0]) & (s <= x[-1])).all():  # outside the table (z - 1 <= 0 included): as untabulated
             return self.direct_log_coefficients(eps)
         # the spline's pieces evaluated by hand (Horner): CubicSpline.__call__ costs ~10x more a call
         i = np.minimum(((s - x[0]) / step).astype(int), x.size - 2)

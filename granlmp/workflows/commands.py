@@ -6,6 +6,7 @@
 exit code.  Bad input raises :class:`granlmp.analysis.theory.closures.HydroError` (one line naming
 the parameter and its allowed range); the CLI prints it and exits 2.  ``--domain``
 (both commands): ``centres`` (default, N over [d/2, L - d/2]) or ``box`` (the paper's [0, L]).
+``granlmp solve --phases coexistence`` and ``--closure predicted``: the fluid + solid solve.
 """
 
 from __future__ import annotations
@@ -18,10 +19,11 @@ import numpy as np
 
 from granlmp.analysis.fitting import fits
 
-from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory import coexistence, hydro
 from granlmp.analysis.theory.closures import HydroError
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
 from granlmp.analysis.theory.enskog import CONTACT_VALUES
+from granlmp.analysis.theory.wall_layer import CONDITIONS as WALL_CONDITIONS, wall_layer
 from granlmp.checkpoint import scene_digest
 from granlmp.rundir import PathError, RunDir, check_output_path, write_json, write_text
 from granlmp.runs import verify_run
@@ -33,6 +35,8 @@ from granlmp.workflows.rundata import run_profile
 MAX_GRID = 10**6
 #: Columns of profiles.csv that ``granlmp fit`` reads.
 FIT_COLUMNS = ("x", "density_ratio", "density_ratio_err", "temperature", "temperature_err")
+#: ``granlmp solve --phases``: one fluid closure through the box, or fluid + solid with a freezing front
+PHASES = ("fluid", "coexistence")
 DOMAIN_HELP = ("where the N disks are spread: centres (default), [d/2, L - d/2], where disk centres live "
                "and which the measured density counts; box, the paper's [0, L]")
 
@@ -73,8 +77,13 @@ def add_solve_arguments(parser) -> None:
     parser.add_argument("--restitution", type=float, required=True, help="r in [0, 1]")
     parser.add_argument("--gamma", type=float, default=GAMMA_PAPER, help="the paper's gamma (2.26)")
     parser.add_argument("--alpha", type=float, default=ALPHA_PAPER, help="the paper's alpha (1.15)")
-    parser.add_argument("--closure", choices=hydro.CLOSURES, default="paper",
-                        help="paper: eq. zgen; enskog: Enskog kinetic theory (granlmp.analysis.theory.enskog)")
+    parser.add_argument("--closure", choices=(*hydro.CLOSURES, "predicted"), default="paper",
+                        help="paper: eq. zgen; enskog: Enskog kinetic theory (granlmp.analysis.theory.enskog); "
+                             "predicted: the best prediction with no fitted constant (Enskog, the measured contact "
+                             "value, --phases coexistence, --domain centres)")
+    parser.add_argument("--phases", default="fluid",
+                        help="fluid (default): one closure through the box; coexistence: the kinetic closure up to the "
+                             "freezing area fraction 0.700, a solid branch beyond (granlmp.analysis.theory.coexistence)")
     parser.add_argument("--eos", default="pressgen",
                         help="EOS of the paper closure: pressgen, tonks, henderson, luding, measured")
     add_contact_argument(parser)
@@ -88,6 +97,10 @@ def add_solve_arguments(parser) -> None:
     group.add_argument("--temperature-heated-wall", type=float, default=None,
                        help="T at the domain's heated end (x = d/2 or 0) for the temperature column "
                             "(default 1, the heated wall's temperature)")
+    group.add_argument("--wall-layer", default=None, metavar="CONDITION",
+                       help="the heated wall's kinetic layer sets P (granlmp.analysis.theory.wall_layer): "
+                            f"{', '.join(WALL_CONDITIONS)}; the gas at the wall colder than the wall at T = 1 "
+                            "(default: maxwell with --closure predicted, else none: T(x_lo) = 1)")
     parser.add_argument("--out", required=True, help="output CSV")
 
 
@@ -112,7 +125,8 @@ def solve_main(args) -> int:
     from --pressure, or fixed by --temperature-far-wall T(x_hi) or
     --temperature-heated-wall T(x_lo); default T(x_lo) = 1 (the heated wall's temperature;
     the measured one is lower, the paper's Sec. III).  x: lab positions on the domain,
-    [d/2, L - d/2] (centres) or [0, L] (box).
+    [d/2, L - d/2] (centres) or [0, L] (box).  ``--phases coexistence`` (or ``--closure predicted``):
+    :func:`granlmp.analysis.theory.coexistence.solve_coexistence`, the same columns (z jumps at the front).
     """
     domain, contact = domain_of(args), contact_of(args)
     check_output_path(args.out)
@@ -120,10 +134,30 @@ def solve_main(args) -> int:
     if not 2 <= grid <= MAX_GRID:
         raise HydroError(f"--grid: {grid} is out of range; allowed [2, {MAX_GRID}] (the points where the "
                          "solution is written; the solver chooses its own steps)")
-    sol = hydro.solve(args.n_particles, args.width, args.length, args.restitution,
-                      getattr(args, "gamma", GAMMA_PAPER), getattr(args, "alpha", ALPHA_PAPER),
-                      closure=getattr(args, "closure", "paper"), eos=getattr(args, "eos", "pressgen") or "pressgen",
-                      grid=grid, domain=domain, contact=contact)
+    closure, phases = getattr(args, "closure", "paper"), getattr(args, "phases", "fluid")
+    layer = getattr(args, "wall_layer", None) or ("maxwell" if closure == "predicted" else "none")
+    if layer not in WALL_CONDITIONS:
+        raise HydroError(f"--wall-layer: must be one of {', '.join(WALL_CONDITIONS)}, got {layer!r}")
+    if phases not in PHASES:
+        raise HydroError(f"--phases: must be one of {', '.join(PHASES)}, got {phases!r}")
+    if closure == "predicted":
+        for name, value, wanted in (("--contact", contact, ("henderson", "measured")), ("--domain", domain, ("centres",)),
+                                    ("--phases", phases, ("fluid", "coexistence"))):
+            if value not in wanted:
+                raise HydroError(f"{name}: --closure predicted fixes it (Enskog, measured contact value, coexistence, "
+                                 f"centres); got {value!r}")
+        closure, contact, phases = coexistence.PREDICTED["closure"], coexistence.PREDICTED["contact"], "coexistence"
+    if phases == "coexistence":
+        if closure not in coexistence.FLUID_CLOSURES:
+            raise HydroError(f"--closure: --phases coexistence takes one of {', '.join(coexistence.FLUID_CLOSURES)} "
+                             f"or predicted, got {closure!r}")
+        sol = coexistence.solve_coexistence(args.n_particles, args.width, args.length, args.restitution,
+                                            closure=closure, contact=contact, grid=grid, domain=domain)
+    else:
+        sol = hydro.solve(args.n_particles, args.width, args.length, args.restitution,
+                          getattr(args, "gamma", GAMMA_PAPER), getattr(args, "alpha", ALPHA_PAPER),
+                          closure=closure, eos=getattr(args, "eos", "pressgen") or "pressgen",
+                          grid=grid, domain=domain, contact=contact)
     pressure = getattr(args, "pressure", None)
     t_far = getattr(args, "temperature_far_wall", None)
     t_heated = getattr(args, "temperature_heated_wall", None)
@@ -131,6 +165,8 @@ def solve_main(args) -> int:
                         ("--temperature-heated-wall", t_heated)):
         if value is not None and not (math.isfinite(value) and value > 0):
             raise HydroError(f"{name}: must be a finite number > 0, got {value!r}")
+    if pressure is None and t_far is None and t_heated is None and layer != "none":
+        pressure = wall_layer(sol, 1.0, condition=layer).pressure
     if pressure is not None:
         temp = sol.temperature(pressure=pressure)
     elif t_far is not None:

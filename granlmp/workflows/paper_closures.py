@@ -10,16 +10,19 @@ restitution and by density class.
 from __future__ import annotations
 
 import math
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 
-from granlmp.analysis.theory import hydro
+from granlmp.analysis.theory import coexistence, hydro
 from granlmp.analysis.theory.closures import HydroError
 from granlmp.analysis.theory.constants import ALPHA_PAPER, FREEZING_DENSITY_RATIO, GAMMA_PAPER
 from granlmp.analysis.theory.wall_layer import wall_layer
 from granlmp.rundir import RunDir, scene_digest
-from granlmp.workflows.report_base import HEATED_WALL_LAYER, ReproductionReport, cached, fluid_mask, read_profiles
+from granlmp.workflows.report_base import (HEATED_WALL_LAYER, ReproductionReport, cached, fluid_mask, freezing_front,
+                                           is_cached, read_profiles)
 
 #: density classes of the closures' chi2 (rho/rho_c)
 DENSITY_CLASSES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.65, FREEZING_DENSITY_RATIO)
@@ -29,6 +32,17 @@ DESCRIBES_CHI2_PER_BIN = 2.0
 #: run at r >= PREDICTED_TARGET_R
 PREDICTED_TARGET = 1.5
 PREDICTED_TARGET_R = 0.97
+#: the project's prediction with no fitted constant (``granlmp solve --closure predicted``,
+#: granlmp.analysis.theory.coexistence.PREDICTED): Enskog, the measured contact value, fluid + solid
+PREDICTED_SPEC = {"closure": coexistence.PREDICTED["closure"], "gamma": GAMMA_PAPER, "alpha": ALPHA_PAPER,
+                  "eos": "pressgen", "contact": coexistence.PREDICTED["contact"],
+                  "domain": coexistence.PREDICTED["domain"], "phases": "coexistence"}
+PREDICTED_LABEL = "predicted: Enskog, measured chi, fluid + solid, centres"
+#: the closure whose temperature and pressure the wall-layer section predicts
+WALL_LAYER_SPEC = PREDICTED_SPEC
+#: the bins whose temperature it compares: the first fluid bins beyond the first (which lies inside the
+#: kinetic layer, a mean free path or less from the wall)
+WALL_LAYER_BINS = (1, 5)
 #: the groups of runs, in the order of the tables (the reproduction plan's groups)
 GROUPS = (("Fig. 4", "fig4"), ("mixed", "mixed"), ("fluid boxes", "fluid"), ("Fig. 2 sweep", "fig2"),
           ("Fig. 3 sweep", "fig3"))
@@ -53,6 +67,7 @@ def closure_cases(joint: dict | None, joint_box: dict | None = None) -> dict:
         cases[f"{name}, Henderson's chi, box"] = spec(closure, domain="box")
         cases[f"{name}, Henderson's chi, centres"] = spec(closure)
         cases[f"{name}, measured chi, centres"] = spec(closure, contact="measured")
+    cases[PREDICTED_LABEL] = PREDICTED_SPEC
     return cases
 
 
@@ -61,28 +76,79 @@ def is_fitted(label: str) -> bool:
 
 
 def solve_spec(system, spec: dict):
-    """The solution of the density equation in ``system``'s box (N, W, L, r) with the options ``spec``."""
+    """The solution of the density equation in ``system``'s box (N, W, L, r) with the options ``spec``:
+    one closure through the box, or (``spec["phases"] == "coexistence"``) fluid + solid with a front."""
+    if spec.get("phases") == "coexistence":
+        return coexistence.solve_coexistence(system.n_particles, system.width, system.length, system.restitution,
+                                             closure=spec["closure"], contact=spec["contact"], grid=2,
+                                             domain=spec["domain"])
     return hydro.solve(system.n_particles, system.width, system.length, system.restitution, spec["gamma"],
                        spec["alpha"], closure=spec["closure"], eos=spec["eos"], contact=spec["contact"], grid=2,
                        domain=spec["domain"])
 
 
-def model_density(out: Path, key: str, spec: dict) -> list[float] | dict:
-    """Bin averages of rho/rho_c of the closure's solution in run ``key``'s box (cached), or
-    {"error": the solver's first clause} if no solution exists."""
-    scene = RunDir(out / "runs" / key).read_scene()
+def compute_model(run_dir: str, spec: dict) -> dict:
+    """One solve of ``spec`` in the box of the run at ``run_dir``: its bin averages of rho/rho_c
+    ("density"), the freezing front (raw, and by the measured profiles' bin rule), and the far-wall
+    pressure and the temperature of bins :data:`WALL_LAYER_BINS` with the heated wall's kinetic layer
+    (granlmp.analysis.theory.wall_layer, "maxwell") and with T(x_lo) = 1; {"error": the solver's first
+    clause} if no solution exists.  A module-level function: the report runs it in worker processes."""
+    scene = RunDir(Path(run_dir)).read_scene()
     s = scene.system
-
-    def compute():
-        edges = np.linspace(0.0, s.length, scene.measure.bins + 1)
+    edges = np.linspace(0.0, s.length, scene.measure.bins + 1)
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    try:
+        sol = solve_spec(s, spec)
+    except HydroError as err:
+        return {"error": str(err).split(":", 1)[0]}
+    density = sol.bin_density_ratio(edges)
+    found = {"density": density.tolist(), "front": float(getattr(sol, "front", math.nan)),
+             "front_bins": freezing_front({"x": centres, "density_ratio": density})}
+    wall = {}
+    for condition in ("maxwell", "none"):
         try:
-            sol = solve_spec(s, spec)
+            layer = wall_layer(sol, 1.0, condition=condition)
         except HydroError as err:
-            return {"error": str(err).split(":", 1)[0]}
-        return sol.bin_density_ratio(edges).tolist()
+            wall[condition] = {"error": str(err)}
+            continue
+        wall[condition] = {"pressure": layer.pressure, "temperature_gas": layer.temperature_gas,
+                           "temperature": sol.temperature(centres[slice(*WALL_LAYER_BINS)],
+                                                          pressure=layer.pressure).tolist()}
+    found["wall"] = wall
+    return found
 
-    # "format": 3 -- the options are the spec; entries cached in an older form are solved again
-    return cached(out, "model_density", {"run": scene_digest(scene), **spec, "format": 3}, compute)
+
+def _cache_params(out: Path, key: str, spec: dict) -> dict:
+    # "format": 4 -- one solve gives the density, the front and the wall; older entries are solved again
+    return {"run": scene_digest(RunDir(out / "runs" / key).read_scene()), **spec, "format": 4,
+            "wall_bins": list(WALL_LAYER_BINS)}
+
+
+def model_result(out: Path, key: str, spec: dict) -> dict:
+    """:func:`compute_model` of run ``key`` (cached in the output directory)."""
+    res = cached(out, "model", _cache_params(out, key, spec), lambda: compute_model(str(out / "runs" / key), spec))
+    if "error" not in res:  # the cache's JSON keeps no inf or nan (null): no front is inf again
+        res = dict(res, front=math.nan if res["front"] is None else res["front"],
+                   front_bins=math.inf if res["front_bins"] is None else res["front_bins"])
+    return res
+
+
+def precompute_models(out: Path, pairs, jobs: int) -> None:
+    """Solve every (key, spec) of ``pairs`` not yet cached, ``jobs`` at a time in fresh worker processes
+    (the measured contact value's solves take up to a minute each), and cache them from this process."""
+    todo = [(k, spec) for k, spec in pairs if not is_cached(out, "model", _cache_params(out, k, spec))]
+    if not todo:
+        return
+    if jobs <= 1 or len(todo) == 1:
+        for k, spec in todo:
+            model_result(out, k, spec)
+        return
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(compute_model, str(out / "runs" / k), spec): (k, spec) for k, spec in todo}
+        for fut in as_completed(futures):
+            k, spec = futures[fut]
+            value = fut.result()
+            cached(out, "model", _cache_params(out, k, spec), lambda value=value: value)
 
 
 def _groups(tasks, summaries) -> dict:
@@ -113,12 +179,15 @@ def closures_section(rep: ReproductionReport, out: Path, tasks, summaries) -> No
             "heat flux), which have no constant fitted to these data, with Henderson's contact value or the one "
             "measured on the exact engine (the equation of state section). Domain: centres = the N disks spread "
             "over the centres' [d/2, L - d/2], the density the profiles bin; box = the paper's [0, L].", "")
+    precompute_models(out, [(k, spec) for keys in groups.values() for k in keys for spec in cases.values()],
+                      getattr(rep, "jobs", 1))
     pulls = {label: [] for label in cases}
     meta = []  # per run: (group, key, r, rho of the bins)
     failed = []
     for g, keys in groups.items():
         for k in keys:
-            models = {label: model_density(out, k, spec) for label, spec in cases.items()}
+            found = {label: model_result(out, k, spec) for label, spec in cases.items()}
+            models = {label: m.get("density", m) for label, m in found.items()}
             missing = [label for label, m in models.items() if isinstance(m, dict)]
             if missing:  # the same bins for every closure: a run some closure cannot solve is left out
                 failed.append(f"{k} ({'; '.join(missing)}: no solution, {models[missing[0]]['error']})")
@@ -183,7 +252,65 @@ def closures_section(rep: ReproductionReport, out: Path, tasks, summaries) -> No
         rep.add("Left out of every closure's chi2, so that all are compared on the same bins: " + "; ".join(failed)
                 + ".", "")
     result["density_classes"] = list(DENSITY_CLASSES)
+    result["predicted"] = _predicted_runs(rep, out, groups)
     rep.results["closures"] = result
+
+
+def _predicted_runs(rep: ReproductionReport, out: Path, groups: dict) -> dict:
+    """The prediction run by run (every run it solves, whether or not the other closures do): chi2 per fluid
+    bin against the target at r >= :data:`PREDICTED_TARGET_R`, and on the Fig. 2 boxes the freezing front."""
+    rows, fronts, result = [], [], {}
+    for g, keys in groups.items():
+        for k in keys:
+            res = model_result(out, k, PREDICTED_SPEC)
+            r = RunDir(out / "runs" / k).read_scene().system.restitution
+            if "error" in res:
+                rows.append(f"| {k} | {r:g} | no solution: {res['error']} | | |")
+                continue
+            prof = read_profiles(out, k)
+            ok = fluid_mask(prof, layer=HEATED_WALL_LAYER) & (np.asarray(prof["density_ratio_err"]) > 0)
+            pull = ((np.asarray(res["density"], dtype=float) - np.asarray(prof["density_ratio"])) /
+                    np.asarray(prof["density_ratio_err"]))[ok]
+            pull = pull[np.isfinite(pull)]
+            per = float(np.sum(pull ** 2) / pull.size) if pull.size else math.nan
+            target = r >= PREDICTED_TARGET_R
+            meets = bool(per <= PREDICTED_TARGET) if target and np.isfinite(per) else None
+            worst = int(np.argmax(np.abs(pull))) if pull.size else None
+            x_ok = np.asarray(prof["x"], dtype=float)[ok]
+            where = (f"largest pull {pull[worst]:+.1f} at x = {x_ok[worst]:.2f} d, rho/rho_c = "
+                     f"{np.asarray(prof['density_ratio'])[ok][worst]:.3f}") if worst is not None else ""
+            result[k] = {"group": g, "restitution": r, "chi2_per_bin": per, "bins": int(pull.size),
+                         "meets_target": meets, "front": res["front"], "front_bins": res["front_bins"]}
+            rows.append(f"| {k} | {r:g} | {per:.2f} ({pull.size}) | "
+                        + ("" if meets is None else ("✓" if meets else "✗")) + f" | {where} |")
+            if g == "Fig. 2 sweep":
+                measured = freezing_front(prof)
+                result[k]["front_measured"] = measured
+                fronts.append((k, r, measured, res["front"], res["front_bins"]))
+    rep.add(f"### The prediction run by run: {PREDICTED_LABEL}", "",
+            "`granlmp solve --closure predicted` (granlmp.analysis.theory.coexistence): Enskog's transport with the "
+            "contact value measured on the exact engine, a fluid branch up to the hard-disk freezing density and "
+            "a solid branch (the measured solid EOS, Enskog's transport extrapolated) beyond it at one pressure, on "
+            "the centres' domain; no constant fitted to any profile. Target: chi2 per fluid bin "
+            f"<= {PREDICTED_TARGET:g} at r >= {PREDICTED_TARGET_R:g} (✓/✗).", "",
+            "| run | r | chi2 per bin (bins) | target | where it is furthest off |", "| --- | --- | --- | --- | --- |",
+            *rows, "")
+    judged = [v for v in result.values() if v["meets_target"] is not None]
+    if judged:
+        rep.add(f"The target holds on {sum(v['meets_target'] for v in judged)} of the {len(judged)} runs at "
+                f"r >= {PREDICTED_TARGET_R:g}.", "")
+    if fronts:
+        rep.add("The freezing front on the Fig. 2 boxes: measured (the first 0.5 d bin 3 d or more from the heated "
+                "wall at rho/rho_c >= the freezing density), predicted by the same rule on the model's bin "
+                "averages, and the model's own front (where its fluid branch reaches the freezing density):", "",
+                "| run | r | measured [d] | predicted, bin rule [d] | predicted front [d] | predicted - measured [d] |",
+                "| --- | --- | --- | --- | --- | --- |",
+                *[f"| {k} | {r:g} | {m:.2f} | {b:.2f} | {f:.2f} | {b - m:+.2f} |" for k, r, m, f, b in fronts], "")
+        off = [abs(b - m) for _, _, m, _, b in fronts if np.isfinite(b) and np.isfinite(m)]
+        if off:
+            rep.add(f"The predicted front is within {max(off):.2f} d of the measured on every Fig. 2 box "
+                    f"(target 2 d: {'met' if max(off) <= 2.0 else 'not met'}).", "")
+    return result
 
 
 def _mark(v: float) -> str:
@@ -221,37 +348,6 @@ def _conclusions(result: dict, labels, edges) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- the heated wall's layer
-#: the closure whose temperature and pressure the wall-layer section predicts (no fitted constant)
-WALL_LAYER_SPEC = {"closure": "enskog", "gamma": GAMMA_PAPER, "alpha": ALPHA_PAPER, "eos": "pressgen",
-                   "contact": "measured", "domain": "centres"}
-#: the bins whose temperature it compares: the first fluid bins beyond the first (which lies inside the
-#: kinetic layer, a mean free path or less from the wall)
-WALL_LAYER_BINS = (1, 5)
-
-
-def wall_prediction(out: Path, key: str, spec: dict = WALL_LAYER_SPEC) -> dict:
-    """The far-wall pressure and T in bins :data:`WALL_LAYER_BINS` predicted by ``spec``'s solution with the
-    heated wall's kinetic layer (granlmp.analysis.theory.wall_layer, condition "maxwell") and without it
-    (T(x_lo) = 1), cached; {"error": ...} if the closure has no solution."""
-    scene = RunDir(out / "runs" / key).read_scene()
-    s = scene.system
-
-    def compute():
-        edges = np.linspace(0.0, s.length, scene.measure.bins + 1)
-        centres = 0.5 * (edges[1:] + edges[:-1])[slice(*WALL_LAYER_BINS)]
-        try:
-            sol = solve_spec(s, spec)
-        except HydroError as err:
-            return {"error": str(err).split(":", 1)[0]}
-        found = {}
-        for condition in ("maxwell", "none"):
-            layer = wall_layer(sol, 1.0, condition=condition)
-            found[condition] = {"pressure": layer.pressure, "temperature_gas": layer.temperature_gas,
-                                "temperature": sol.temperature(centres, pressure=layer.pressure).tolist()}
-        return found
-
-    return cached(out, "wall_prediction", {"run": scene_digest(scene), **spec, "bins": list(WALL_LAYER_BINS)},
-                  compute)
 
 
 def wall_layer_section(rep: ReproductionReport, out: Path, tasks, summaries) -> None:
@@ -272,9 +368,10 @@ def wall_layer_section(rep: ReproductionReport, out: Path, tasks, summaries) -> 
             "T with the layer, largest dev. | T with T(d/2) = 1, largest dev. |", "| --- | --- | --- | --- | --- | --- | --- |")
     result = {}
     for k in keys:
-        pred = wall_prediction(out, k)
-        if "error" in pred:
-            rep.add(f"| {k} | no solution ({pred['error']}) | | | | | |")
+        res = model_result(out, k, WALL_LAYER_SPEC)
+        pred = res.get("wall", {})
+        if "error" in res or any("error" in v for v in pred.values()):
+            rep.add(f"| {k} | no solution ({res.get('error') or pred}) | | | | | |")
             continue
         summ = summaries[k]
         p, p_err = summ.get("pressure_far_wall"), summ.get("pressure_far_wall_err")

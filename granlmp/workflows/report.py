@@ -350,6 +350,7 @@ def write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs:
 def _write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs: int,
                                command_wall_time: float) -> None:
     rep = ReproductionReport(out, quick=quick)
+    rep.jobs = jobs  # the theory's slow solves run this many at a time (granlmp.workflows.paper_closures)
     run_wall = sum(s.get("wall_time_s") or 0.0 for s in summaries.values())
     rep.add("# The paper reproduced: Grossman, Zhou & Ben-Naim, PRE 55, 4200 (1997)", "",
             f"Made by `granlmp reproduce --out {out}{' --quick' if quick else ''} --jobs {jobs}` on "

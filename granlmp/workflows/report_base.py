@@ -88,6 +88,12 @@ def fluid_mask(profile: dict, *, cut: float = FREEZING_DENSITY_RATIO, contiguous
     return ok
 
 
+def is_cached(out: Path, name: str, params: dict) -> bool:
+    """Whether :func:`cached` holds ``name`` with ``params``."""
+    path = out / "runs" / "theory_cache.json"
+    return path.exists() and (name + " " + json.dumps(params, sort_keys=True)) in json.loads(path.read_text())
+
+
 def cached(out: Path, name: str, params: dict, compute):
     """``compute()`` (a JSON-able result), stored in ``OUT/runs/theory_cache.json`` under
     ``name`` and ``params``: slow solves (Luding's contact value, the EOS fits) are done once
