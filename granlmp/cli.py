@@ -119,6 +119,8 @@ def cmd_tradeoff(args) -> int:
 def _count(text: str) -> int:
     """argparse type of --np, --jobs, --seeds: an integer >= 1."""
     try:
+        if "_" in text:  # int("1_0") is 10: an option's value is not Python source
+            raise ValueError(text)
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer; allowed >= 1") from None
@@ -284,6 +286,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("granlmp: interrupted", file=sys.stderr)
         return 130
+    except MemoryError:
+        print(f"granlmp {args.command}: error: not enough memory (MemoryError); raise the address-space limit "
+              "(ulimit -v) or use a smaller scene", file=sys.stderr)
+        return 3
     except GranlmpError as err:  # the class says the exit status and the word before the line
         where = "granlmp" if err.exit_status == 2 else f"granlmp {args.command}"
         print(f"{where}: {err.label}: {err}", file=sys.stderr)

@@ -62,6 +62,15 @@ def read_regular_text(path: str | Path, limit: int) -> str:
 _TEMPORARY = re.compile(r"\..+\.([0-9]+)\.tmp")
 
 
+def parse_float(text: str) -> float:
+    """``float(text)`` without the underscores Python accepts between digits (``float("1_0")`` is 10.0):
+    ValueError for them, as for any text that is not a number.  TOML's own ``1_0`` is TOML's grammar
+    (tomllib reads it, and a scene may use it); a CSV cell or an option's value is not TOML."""
+    if "_" in text:
+        raise ValueError(f"{text[:40]!r} is not a number (no underscores between digits)")
+    return float(text)
+
+
 def file_sha256(path) -> str:
     """SHA-256 (hex) of a file's bytes, read in chunks."""
     digest = hashlib.sha256()

@@ -10,7 +10,9 @@ directory as a :class:`Run`: its manifest, summary, scene and profiles as a Data
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import resource
 from fnmatch import fnmatch
 import shlex
 import shutil
@@ -23,7 +25,7 @@ from pathlib import Path
 
 from granlmp import __version__
 from granlmp.checkpoint import scene_digest
-from granlmp.errors import RunDirRefused
+from granlmp.errors import RunDirRefused, RunFailure
 from granlmp.provenance import provenance
 from granlmp.rundir import (HEARTBEAT_SECONDS, MANIFEST_NAME, OWN_FILES, STOP_WITH_PARENT, PathError,
                             RunDir, check_output_path, file_sha256, now_text, read_csv_columns, write_json)
@@ -211,7 +213,8 @@ def run(scene=None, *, engine: str | None = None, seed: int | None = None, out=N
             try:
                 summary = _run_engine(scene, engine, out, resume=resume, quiet=quiet, ranks=ranks, launcher=launcher)
             except BaseException as err:
-                if isinstance(err, OSError) and not err.filename:
+                memory = _memory_failure(err, out)
+                if isinstance(err, OSError) and not err.filename and err.errno is not None:
                     err.filename = str(out)  # a failed write names no file: name the run directory
                 rd.remove_temporaries()
                 if not resume and [e.name for e in rd.entries()] == [rd.manifest_file.name]:
@@ -219,6 +222,8 @@ def run(scene=None, *, engine: str | None = None, seed: int | None = None, out=N
                 elif rd.manifest_file.exists():
                     with contextlib.suppress(Exception):  # the list of what it wrote, for --overwrite
                         finish_manifest(rd, None, resumed=resume)
+                if memory is not None:
+                    raise memory from None
                 raise
             if figure:
                 write_run_figure(out)
@@ -276,6 +281,23 @@ def _check_ranks(engine: str, ranks: int, launcher) -> None:
     if ranks > 1 and engine != "lammps":
         raise SceneError("--np", f"{ranks} ranks: --np applies to --engine lammps only (the reference "
                          "engine is serial; run independent scenes in parallel instead)")
+
+
+def _memory_failure(err: BaseException, out: Path) -> RunFailure | None:
+    """The one line of a run that failed for want of memory, or None: a MemoryError, ENOMEM, or an
+    OSError of no system call (errno None: a library that could not be loaded, as llvmlite's under
+    ``ulimit -v``, whose text the command line once printed as "[Errno None] None")."""
+    if not (isinstance(err, MemoryError) or (isinstance(err, OSError) and err.errno in (None, errno.ENOMEM))):
+        return None
+    text = str(err.args[0] if isinstance(err, OSError) and err.errno is None and err.args else err).strip()
+    what = (text.splitlines() or [type(err).__name__])[0].split(". ")[0][:200]  # its first sentence
+    soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if soft != resource.RLIM_INFINITY:
+        return RunFailure(f"{out}: not enough memory under the address-space limit (ulimit -v) of "
+                          f"{bytes_text(soft)}: {what}; raise the limit")
+    if isinstance(err, OSError) and err.errno is None:
+        return RunFailure(f"{out}: {what}")
+    return RunFailure(f"{out}: not enough memory for this run ({what}); free memory or run a smaller scene")
 
 
 def _check_disk(scene: Scene, out: Path) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import resource
 import shlex
 import shutil
 import signal
@@ -36,7 +37,7 @@ from granlmp.lammps.lifeline import (LAUNCHER_ENV, declared_world, die_with_pare
 from granlmp.lammps.loader import LammpsUnavailable, finalize_mpi, load_lammps, mpi_world, mpiexec_path
 from granlmp.lammps.runstate import prepare_resume
 from granlmp.rundir import RunDir
-from granlmp.scene import Scene, SceneError
+from granlmp.scene import Scene, SceneError, bytes_text
 
 #: The module whose ``python -m`` runs one MPI rank (granlmp/lammps/__main__.py).
 WORKER_MODULE = "granlmp.lammps"
@@ -44,6 +45,12 @@ WORKER_MODULE = "granlmp.lammps"
 STARTED_MARK = "granlmp-worker: started"
 #: The prefix of a worker's line that blames the launcher (its MPI is not the one LAMMPS speaks).
 LAUNCHER_ERROR = "LauncherError: "
+#: The least file-size limit (ulimit -f) LAMMPS's MPI starts under [bytes]: UCX writes its shared-memory
+#: pools as files of 4.3 MB; under 2 MB MPI_Init aborted with a page of messages and hung, the lock left.
+MIN_FILE_SIZE = 8 << 20
+#: The least address-space limit (ulimit -v) LAMMPS and its MPI start under [bytes]: MPI_Init aborted
+#: (SIGABRT, the lock left) at 293 MiB; a 30-disk run completed at 391 MiB.
+MIN_ADDRESS_SPACE = 384 << 20
 #: What --launcher looks like, for the messages.
 LAUNCHER_EXAMPLE = "e.g. --launcher 'srun -n 64' or --launcher 'mpiexec -f hosts -n 8'"
 
@@ -103,6 +110,7 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
         lost atoms, a LAMMPS error, a time step too large for the stiffness, an
         overlap above 10% of d; the partial output is marked interrupted.
     """
+    check_limits(out_dir)
     if launcher is not None:
         prefix = parse_launcher(launcher)
         if n_procs > 1:
@@ -134,6 +142,19 @@ def run_scene(scene: Scene, out_dir, *, resume: bool = False, quiet: bool = Fals
             for name in written:
                 (out / name).unlink(missing_ok=True)
         raise
+
+
+def check_limits(out_dir) -> None:
+    """Refuse (RunError, one line) a file-size or address-space limit of this process (which the ranks
+    inherit) under which LAMMPS's MPI cannot start: there it aborts or hangs in MPI_Init, in C, where
+    no lock can be released and no message made one line."""
+    for limit, least, name, option in ((resource.RLIMIT_FSIZE, MIN_FILE_SIZE, "file-size", "ulimit -f"),
+                                       (resource.RLIMIT_AS, MIN_ADDRESS_SPACE, "address-space", "ulimit -v")):
+        soft = resource.getrlimit(limit)[0]
+        if soft != resource.RLIM_INFINITY and soft < least:
+            raise RunError(f"{out_dir}: the {name} limit ({option}) is {bytes_text(soft)}; LAMMPS's MPI does not "
+                           f"start under {bytes_text(least)}: allowed >= {bytes_text(least)} (raise it, or "
+                           "run --engine reference)")
 
 
 def _run_mpi(out: Path, resume: bool, quiet: bool, prefix: list[str]) -> dict:

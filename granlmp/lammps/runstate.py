@@ -12,6 +12,7 @@ one; :func:`prepare_resume` does both before the ranks start.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,7 @@ from granlmp.analysis.measure.state import StateError, read_fields, read_state
 from granlmp.checkpoint import CheckpointError, checkpoint_bound, read_checkpoint, scene_digest
 from granlmp.lammps.contact import RunError
 from granlmp.lammps.events import FlightTracker
-from granlmp.lammps.inputs import RESTART_NAME, TRAJECTORY_NAME
+from granlmp.lammps.inputs import OLD_TRAJECTORY_NAME, RESTART_NAME, TRAJECTORY_NAME
 from granlmp.rundir import RunDir
 from granlmp.scene import Scene
 
@@ -36,6 +37,23 @@ WINDOW_KEYS = ("collisions", "injected", "hits")
 #: The float fields of :class:`RunState`.
 _FLOATS = ("time", "ke0", "collisions", "injected", "hits", "max_overlap", "ke_window_start", "wall_time",
            "atom_steps", "loop_time")
+#: The floats that may be NaN: the collisions when they are not tracked, the window's start before it.
+_MAY_BE_NAN = ("collisions", "ke_window_start")
+#: The floats that are never negative (the energy injected may be: a wall that takes more than it gives).
+_NON_NEGATIVE = ("time", "ke0", "collisions", "hits", "max_overlap", "ke_window_start", "wall_time", "atom_steps",
+                 "loop_time")
+
+
+def _check_floats(values: dict, keys, where: str) -> None:
+    """Refuse (StateError, one line naming the key) a value that is infinite, NaN where the run never
+    keeps one, or negative where it cannot be: a forged checkpoint is data to check, not to trust."""
+    for key in keys:
+        value = float(values[key])
+        nan_ok = key in _MAY_BE_NAN
+        if math.isinf(value) or (math.isnan(value) and not nan_ok) or (key in _NON_NEGATIVE and value < 0):
+            allowed = ("finite" if not nan_ok else "finite or NaN (untracked)") + \
+                (" and >= 0" if key in _NON_NEGATIVE else "")
+            raise StateError(f"{where}: key {key!r} is {value!r}; allowed {allowed}")
 
 
 @dataclass
@@ -79,6 +97,8 @@ class RunState:
             **dict.fromkeys(_FLOATS, float), "atoms_lost": int, "trajectory_bytes": int, "window": dict,
             "sampler": dict, "flights": dict, "restart_sha256": str})
         read_fields(ck["window"], "checkpoint window", dict.fromkeys(WINDOW_KEYS, float))
+        _check_floats(ck, _FLOATS, "checkpoint state")
+        _check_floats(ck["window"], WINDOW_KEYS, "checkpoint state: window")
         interval, t = scene.run.sample_interval, float(ck["time"])
         k = round(t / interval)
         if not (0 < k <= round(scene.total_time / interval) and abs(k * interval - t) <= 1e-9 * max(1.0, t)):
@@ -150,7 +170,9 @@ def verified_restart(out: Path, sha256: str) -> Path:
 
 def prepare_resume(out: Path, scene: Scene) -> None:
     """Before the ranks start: check the checkpoint and the restart file, finish an interrupted
-    rename of the restart file, and cut the trajectory dump back to its length at the checkpoint.
+    rename of the restart file, move a run's dump of the older name (``lammps.lammpstrj``) to
+    :data:`TRAJECTORY_NAME`, which the resumed run appends to, and cut it back to its length at the
+    checkpoint.
 
     Raises
     ------
@@ -161,7 +183,9 @@ def prepare_resume(out: Path, scene: Scene) -> None:
     restart = verified_restart(out, sha256)
     if restart.name != RESTART_NAME:
         os.replace(restart, out / RESTART_NAME)
-    trajectory = out / TRAJECTORY_NAME
+    trajectory, old = out / TRAJECTORY_NAME, out / OLD_TRAJECTORY_NAME
+    if old.is_file() and not trajectory.exists():  # a run begun before the rename: one file, appended to
+        os.replace(old, trajectory)
     if trajectory.exists() and trajectory.stat().st_size > state.trajectory_bytes:
         with open(trajectory, "r+b") as fh:
             fh.truncate(state.trajectory_bytes)

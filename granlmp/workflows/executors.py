@@ -13,14 +13,17 @@ from __future__ import annotations
 import abc
 import argparse
 import contextlib
+import json
 import multiprocessing
 import os
 import re
+import resource
 import secrets
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from granlmp.paths import MAX_NESTING, nesting_depth, read_regular_text
 from granlmp.rundir import STOP_WITH_PARENT, RunDirRefused
 from granlmp.scene import SceneError
 
@@ -34,6 +37,13 @@ _ADDRESS = re.compile(r"^(tcp|tls)://([^\s:/\[\]]+|\[[0-9a-fA-F:]+\]):\d{1,5}$")
 #: How local worker processes start: a fresh interpreter (no state inherited from a parent
 #: that may hold threads or an initialised LLVM; each worker imports what its runs need once).
 START_METHOD = "spawn"
+#: The most processes ``--jobs`` starts per core of this machine (local workers, or a LocalCluster's).
+JOBS_PER_CORE = 4
+#: File descriptors of this process that one LocalCluster worker holds, at most (its nanny's
+#: pipes and sockets): ``--scheduler dask --jobs`` is also bounded by the open-file limit over this.
+FILES_PER_DASK_WORKER = 16
+#: The largest scheduler file read [bytes] (dask writes a few hundred).
+MAX_SCHEDULER_FILE_BYTES = 1 << 20
 
 
 class ClusterRefused(RunDirRefused):
@@ -81,7 +91,7 @@ class LocalExecutor(Executor):
     """
 
     def __init__(self, jobs: int = 2):
-        self.jobs = max(1, int(jobs))
+        self.jobs = check_jobs(jobs, "--scheduler local")
 
     def describe(self) -> str:
         return f"{self.jobs} at a time"
@@ -150,6 +160,13 @@ class DaskExecutor(Executor):
         """The executor of ``--scheduler dask|tcp://HOST:PORT`` or ``--scheduler-file PATH``;
         :class:`SceneError` (exit 2) when it cannot be had."""
         option, where = ("--scheduler", scheduler) if scheduler_file is None else ("--scheduler-file", scheduler_file)
+        if scheduler == "dask":
+            jobs = check_jobs(jobs, "--scheduler dask")
+        if scheduler_file is not None and not Path(scheduler_file).is_file():
+            raise SceneError(option, f"{where}: no such file (a scheduler file, as `dask scheduler "
+                             "--scheduler-file PATH` and dask-jobqueue write it)")
+        if scheduler_file is not None:
+            read_scheduler_file(scheduler_file)
         try:
             from distributed import Client, LocalCluster
         except ImportError:
@@ -160,9 +177,6 @@ class DaskExecutor(Executor):
             executor = cls(Client(cluster), cluster)
             print(executor.dashboard_line(), file=sys.stderr)
             return executor
-        if scheduler_file is not None and not Path(scheduler_file).is_file():
-            raise SceneError(option, f"{where}: no such file (a scheduler file, as `dask scheduler "
-                             "--scheduler-file PATH` and dask-jobqueue write it)")
         try:
             if scheduler_file is None:
                 return cls(Client(scheduler, timeout=CONNECT_TIMEOUT_S))
@@ -234,6 +248,52 @@ class DaskExecutor(Executor):
         if self.cluster is not None:
             with contextlib.suppress(Exception):
                 self.cluster.close()
+
+
+def jobs_bound(scheduler: str = "--scheduler local") -> tuple[int, str]:
+    """The most ``--jobs`` of ``scheduler`` on this machine, and the words of that bound."""
+    cores = os.cpu_count() or 1
+    bound, why = JOBS_PER_CORE * cores, f"{JOBS_PER_CORE} x the {cores} cores of this machine"
+    if scheduler == "--scheduler dask":
+        files = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+        if files != resource.RLIM_INFINITY and files // FILES_PER_DASK_WORKER < bound:
+            bound, why = max(1, files // FILES_PER_DASK_WORKER), (f"the open-file limit {files} over "
+                                                                 f"{FILES_PER_DASK_WORKER} per LocalCluster worker")
+    return bound, why
+
+
+def check_jobs(jobs, scheduler: str = "--scheduler local") -> int:
+    """``jobs`` when it is an integer in 1 .. :func:`jobs_bound`; else :class:`SceneError` (exit 2), one
+    line naming --jobs and the range (10,000 workers once opened 20,000 files and hung)."""
+    bound, why = jobs_bound(scheduler)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or not 1 <= jobs <= bound:
+        raise SceneError("--jobs", f"{jobs!r} is out of range for {scheduler}; allowed 1 .. {bound} ({why})")
+    return jobs
+
+
+def read_scheduler_file(path) -> str:
+    """The scheduler's address in a scheduler file (a JSON object with an "address" string, as
+    `dask scheduler --scheduler-file` writes it); :class:`SceneError` (exit 2) naming the file for
+    anything else: not a small regular text file, not JSON, nested too deep, not such an object."""
+    expected = ('expected a JSON object with an "address" string, as `dask scheduler --scheduler-file PATH` '
+                "writes it")
+    try:
+        text = read_regular_text(path, MAX_SCHEDULER_FILE_BYTES)
+    except OSError as err:
+        raise SceneError("--scheduler-file", f"{path}: {err.strerror or one_line(err)}") from None
+    except ValueError as err:
+        raise SceneError("--scheduler-file", f"{path}: {err}; {expected}") from None
+    if nesting_depth(text, "json") > MAX_NESTING:
+        raise SceneError("--scheduler-file", f"{path}: nested deeper than {MAX_NESTING}; {expected}")
+    try:
+        data = json.loads(text)
+    except ValueError as err:
+        raise SceneError("--scheduler-file", f"{path}: not JSON ({one_line(err)}); {expected}") from None
+    if not isinstance(data, dict) or not isinstance(data.get("address"), str) or not data["address"]:
+        kinds = {dict: "a JSON object without an address", list: "a JSON array (a list)", str: "a JSON string"}
+        what = kinds.get(type(data), "a JSON number or literal")
+        raise SceneError("--scheduler-file", f"{path}: {what}; {expected}")
+    return data["address"]
 
 
 def _has_bokeh() -> bool:

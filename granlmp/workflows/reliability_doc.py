@@ -2,7 +2,8 @@
 
 Usage::
 
-    GRANLMP_RELIABILITY_REPORT=/tmp/reliability.json python -m pytest tests/test_reliability.py
+    GRANLMP_RELIABILITY_REPORT=/tmp/reliability.json python -m pytest tests/test_reliability.py \
+        tests/test_reliability_limits.py
     python -m granlmp.workflows.reliability_doc /tmp/reliability.json > docs/reliability.md
 
 (``make reliability-doc`` does both.)  The JSON holds one record per case that ran: its
@@ -57,6 +58,14 @@ GROUPS = {
          "SHA-256 and refuses anything else; `granlmp.open_run(DIR, verify=True)` checks a complete run's "
          "files against the manifest; a signal is honoured within a second whatever the sample interval; "
          "JSON and TOML nest at most 64 deep."),
+    11: ("Limits: --jobs, scheduler files, fit inputs, numbers, resource limits, LAMMPS checkpoints",
+         "`--jobs` is at most 4 x the machine's cores (and, for `--scheduler dask`, the open-file limit over 16 "
+         "per worker); a scheduler file is a JSON object with an address; the profiles a fit reads are "
+         "refused outside what a run can hold (a bin's density at most all N disks in it) before any fit; a "
+         "number is never read with Python's underscores outside TOML; a run under an address-space or "
+         "file-size limit ends in one line and releases its lock; every float of a LAMMPS checkpoint is "
+         "checked, and its time series' rows up to the checkpoint must all be there, as for the exact "
+         "engine (tests/test_reliability_limits.py)."),
 }
 
 
@@ -68,8 +77,9 @@ def render(report: dict) -> str:
     lines = ["# Reliability: what was tried and what each attempt gets", "",
              "Generated from the test results by `python -m granlmp.workflows.reliability_doc RESULTS.json` "
              "(`GRANLMP_RELIABILITY_REPORT=RESULTS.json python -m pytest tests/test_reliability.py`, or "
-             "`make reliability-doc`); do not edit by hand. Every row is a case of `tests/test_reliability.py` "
-             "through the real command line: the exit status, and stderr, which is exactly one line and never "
+             "`make reliability-doc`); do not edit by hand. Every row is a case of `tests/test_reliability.py` (groups 1-10) or "
+             "`tests/test_reliability_limits.py` (group 11) through the real command line: the exit status, and "
+             "stderr, which is exactly one line and never "
              "a traceback (a row whose stderr is empty says what the test checks instead). Exit status: 0 "
              "success, 2 bad input (a scene key, an argument, a path), 3 a run that stopped, was refused or "
              "could not write, 130 interrupted. Limits that depend on the machine are those of the machine "

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from granlmp.paths import parse_float
 from granlmp.scene import Scene, SceneError, check_tolerance
 from granlmp.workflows.validate import PROFILES, TILTS, scene_tolerances
 
@@ -116,7 +117,7 @@ def parse_settings(text: str) -> list[Setting]:
     for item in text.split(","):
         parts = item.strip().split(":")
         try:
-            model, k, steps = parts[0], float(parts[1]), float(parts[2])
+            model, k, steps = parts[0], parse_float(parts[1]), parse_float(parts[2])
         except (IndexError, ValueError):
             raise SceneError("--settings", f"{item!r} is not model:stiffness:steps, e.g. hooke:1e5:15") from None
         if model not in ("hooke", "hertz") or len(parts) != 3:
