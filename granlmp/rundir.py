@@ -33,7 +33,7 @@ import numpy as np
 from granlmp.errors import RunDirRefused
 from granlmp.checkpoint import scene_digest
 from granlmp.paths import (MAX_NESTING, _TEMPORARY, PathError, _atomic_write, check_output_path,  # noqa: F401
-                           file_sha256, nesting_depth, read_regular_text, write_text)
+                           file_sha256, nesting_depth, parse_float, read_regular_text, write_text)
 from granlmp.scene import Scene, load_scene
 
 PROFILE_COLUMNS = ("x", "area_fraction", "density_ratio", "temperature", "temperature_x",
@@ -304,7 +304,9 @@ def read_csv_columns(path) -> dict[str, np.ndarray]:
     Raises :class:`PathError` (one line naming the file) for anything else: not a
     regular file, larger than :data:`MAX_CSV_BYTES`, empty, not text, a row with
     another number of cells than the header or a last line cut short (truncated), a
-    cell that is not a number.  A header alone gives empty columns.
+    cell that is not a number.  A header alone gives empty columns.  Kept over pandas.read_csv,
+    which gives the same numbers but pads a short row with NaN and renames a repeated column,
+    silently (tests/test_files_27.py).
     """
     path = Path(path)
     return _parse_csv(path, _read_text(path, MAX_CSV_BYTES))
@@ -327,7 +329,7 @@ def _parse_csv(path: Path, text: str) -> dict[str, np.ndarray]:
             raise PathError(f"{path}: line {i} has {len(row)} cells, the header {len(header)} (truncated?)")
         for j, cell in enumerate(row):
             try:
-                columns[j].append(float(cell) if cell != "" else math.nan)
+                columns[j].append(parse_float(cell) if cell != "" else math.nan)
             except ValueError:
                 raise PathError(f"{path}: line {i}, column {header[j]!r}: {cell[:40]!r} is not a number") from None
     return {name: np.array(col, dtype=float) for name, col in zip(header, columns)}
@@ -433,7 +435,9 @@ class RunLock:
     that often).  A lock whose process is gone (:func:`_stale_reason`) is taken over, and
     :attr:`note` says so; any other held lock raises :class:`RunDirRefused`.  Released
     (removed, if it is still this process's) on exit of the ``with`` block, whatever
-    ended it.
+    ended it.  Kept over filelock, whose lock names no holder and knows no heartbeat: this one
+    refuses naming the holder (pid, host, command) and tells a dead or another host's silent
+    holder from a live one (:func:`_stale_reason`).
     """
 
     def __init__(self, path, heartbeat: float | None = None):

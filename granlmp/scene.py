@@ -27,7 +27,7 @@ from typing import Any
 
 from granlmp.errors import InputError
 from granlmp.lattice import lattice_capacity
-from granlmp.paths import MAX_NESTING, nesting_depth, read_regular_text, scene_path
+from granlmp.paths import MAX_NESTING, nesting_depth, parse_float, read_regular_text, scene_path
 
 #: Close-packing density of disks of diameter 1, rho_c = 2 / (sqrt(3) d^2).
 RHO_CLOSE = 2.0 / math.sqrt(3.0)
@@ -468,7 +468,7 @@ def check_tolerance(scene: Scene, key: str, quantity: str, value) -> tuple[str, 
         raise SceneError(key, f"the scene does not measure {quantity} (measure.mean_free_path = false)")
     text = "" if isinstance(value, bool) else str(value).strip()
     try:
-        t = float(text[:-1]) / 100 if text.endswith("%") else float(text)
+        t = parse_float(text[:-1]) / 100 if text.endswith("%") else parse_float(text)
     except ValueError:
         t = math.nan
     if not 0 < t <= 1:  # NaN too
@@ -570,17 +570,12 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def dict_to_toml(data: dict) -> str:
-    """Minimal TOML writer for scene dictionaries (scalars, lists, one level of tables)."""
-    lines = []
-    for key, value in data.items():
-        if not isinstance(value, dict):
-            lines.append(f"{key} = {_toml_value(value)}")
+    """Minimal TOML writer for scene dictionaries (scalars, lists, one level of tables); kept over tomli-w,
+    which puts every array on several lines: every scene_digest would change (tests/test_files_27.py)."""
+    lines = [f"{key} = {_toml_value(value)}" for key, value in data.items() if not isinstance(value, dict)]
     for key, value in data.items():
         if isinstance(value, dict):
-            lines.append("")
-            lines.append(f"[{key}]")
-            for k, v in value.items():
-                lines.append(f"{k} = {_toml_value(v)}")
+            lines += ["", f"[{key}]"] + [f"{k} = {_toml_value(v)}" for k, v in value.items()]
     return "\n".join(lines) + "\n"
 
 

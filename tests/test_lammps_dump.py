@@ -78,7 +78,7 @@ def test_analyse_reproduces_engine_profiles(tmp_path):
                              "run": {"equilibration_time": 2.0, "sampling_time": 6.0, "blocks": 3},
                              "measure": {"bins": 6, "trajectory_interval": 1.0, "velocity_bins": 10}})
     run_scene(scene, tmp_path / "run", quiet=True)
-    dump = tmp_path / "run" / "lammps.lammpstrj"
+    dump = tmp_path / "run" / "trajectory.lammpstrj"
     frames = list(frames_from_lammps_dump(dump, 30.0, 15.0, time_step(scene).dt))
     assert len(frames) == 9 and frames[-1].time == 8.0
     assert np.all(frames[-1].positions[:, 0] >= 0.5 - 1e-5)
@@ -93,7 +93,7 @@ def test_analyse_reproduces_engine_profiles(tmp_path):
 @pytest.mark.parametrize("engine", ["reference", "lammps"])
 def test_either_engines_run_analysed_into_a_run_directory_fit_and_report_accept(runs, tmp_path, capsys, engine):
     """granlmp analyse RUNDIR on each engine's run (the exact engine's trajectory.lammpstrj, steps of
-    1e-3; LAMMPS's lammps.lammpstrj, steps of its dt): the engine's profiles to float32 precision,
+    1e-3; LAMMPS's, steps of its dt; both trajectory.lammpstrj): the engine's profiles to float32 precision,
     and a run directory that granlmp fit's checks and granlmp report take."""
     out = tmp_path / "analysed"
     code, err = analyse(capsys, runs / engine, "--out", out)
@@ -117,7 +117,7 @@ def test_radius_column_read_by_both_readers(runs, tmp_path):
     without it (an older run's) gives the same frames."""
     with_radius = runs / "reference" / "trajectory.lammpstrj"
     assert "ITEM: ATOMS id type x y z vx vy vz radius" in with_radius.read_text()
-    assert "ITEM: ATOMS id type x y z vx vy vz radius" in (runs / "lammps" / "lammps.lammpstrj").read_text()
+    assert "ITEM: ATOMS id type x y z vx vy vz radius" in (runs / "lammps" / "trajectory.lammpstrj").read_text()
     lines = []
     for line in with_radius.read_text().splitlines():
         if line.startswith("ITEM: ATOMS"):
@@ -140,7 +140,7 @@ def test_short_dump_accepted_with_a_warning(runs, tmp_path, capsys):
     """A dump that ends at t = 5 of the window 2-8 (the frames of t = 0..5): exit 0, one warning line
     that says what was covered, and the coverage in summary.json."""
     short = tmp_path / "short.lammpstrj"
-    short.write_text("".join(frames_of(runs / "lammps" / "lammps.lammpstrj")[:6]))
+    short.write_text("".join(frames_of(runs / "lammps" / "trajectory.lammpstrj")[:6]))
     code, err = analyse(capsys, short, "--scene", runs / "lammps" / "scene.toml", "--out", tmp_path / "out")
     assert code == 0, err
     assert err.count("\n") == 1 and "warning" in err
@@ -160,7 +160,7 @@ def test_cut_short_last_frame_is_left_out_with_a_warning(runs, tmp_path, capsys)
 def test_dump_of_missing_atoms_refused(runs, tmp_path, capsys):
     """A run that inserted 19 of 20 disks: refused before anything is written."""
     frames = []
-    for frame in frames_of(runs / "lammps" / "lammps.lammpstrj"):
+    for frame in frames_of(runs / "lammps" / "trajectory.lammpstrj"):
         lines = frame.splitlines()
         lines[3] = "19"
         frames.append("\n".join(lines[:-1]) + "\n")
@@ -225,7 +225,7 @@ def test_scene_edited_after_the_run_refused(runs, tmp_path, capsys):
 def test_dump_of_another_time_step_refused(runs, tmp_path, capsys):
     """A bare dump (no run records beside it) whose step spacing fits neither engine's dt for the scene."""
     dump = tmp_path / "other.lammpstrj"
-    dump.write_text((runs / "lammps" / "lammps.lammpstrj").read_text())
+    dump.write_text((runs / "lammps" / "trajectory.lammpstrj").read_text())
     scene = tmp_path / "scene.toml"
     scene.write_text(small_scene().with_overrides({"lammps.stiffness": 4e5}).to_toml())
     refused(capsys, "its steps fit neither engine's time step for this scene", dump, "--scene", scene,

@@ -27,7 +27,7 @@ from granlmp.scene import scene_from_dict
 #: summary.json keys that are wall-clock measurements, not results
 TIMING_KEYS = {"wall_time_s", "atom_steps_per_second"}
 #: the files a resumed run must write byte for byte as the uninterrupted one
-SAME_FILES = ("timeseries.csv", "profiles.csv", "velocity_hist.npz", "lammps.lammpstrj")
+SAME_FILES = ("timeseries.csv", "profiles.csv", "velocity_hist.npz", "trajectory.lammpstrj")
 
 
 def resume_scene(kind="thermal", total=24.0, mean_free_path=True):
@@ -114,7 +114,7 @@ def test_resume_is_bit_identical_to_the_uninterrupted_run(runs, tmp_path):
     """
     whole, part = runs
     out = _copy(part, tmp_path / "run")
-    frames_before = (out / "lammps.lammpstrj").read_bytes().count(b"ITEM: TIMESTEP")
+    frames_before = (out / "trajectory.lammpstrj").read_bytes().count(b"ITEM: TIMESTEP")
     assert frames_before >= 1
     summary = run_scene(None, out, resume=True, quiet=True)
     assert summary["status"] == "complete"
@@ -352,7 +352,7 @@ def test_any_output_path(tmp_path, n_procs):
     summary = run_scene(scene, out, quiet=True, n_procs=n_procs)
     assert summary["status"] == "complete" and summary["simulated_time"] == 8.0
     for name in ("summary.json", "profiles.csv", "timeseries.csv", "lammps.restart", "checkpoint.npz",
-                 "lammps.lammpstrj", "lammps.log", "initial.data"):
+                 "trajectory.lammpstrj", "lammps.log", "initial.data"):
         assert (out / name).is_file(), name
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a b"]
     assert [p.name for p in (tmp_path / "a b").iterdir()] == ["ü$(2*3)"]

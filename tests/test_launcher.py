@@ -25,7 +25,7 @@ from granlmp.scene import SceneError, scene_from_dict
 #: summary.json keys that are wall-clock measurements, not results
 TIMING_KEYS = {"wall_time_s", "atom_steps_per_second", "created"}
 #: the files that must be byte for byte the same under the two launchers
-SAME_FILES = ("timeseries.csv", "profiles.csv", "velocity_hist.npz", "lammps.lammpstrj")
+SAME_FILES = ("timeseries.csv", "profiles.csv", "velocity_hist.npz", "trajectory.lammpstrj")
 GRANLMP = [sys.executable, "-m", "granlmp.cli"]
 
 
@@ -84,7 +84,7 @@ def test_direct_lmp_run_analysed_equals_engine(two_runs, tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     assert (direct / "lammps.profile").exists()
     # the same physics: the bare run's trajectory is the engine's, byte for byte
-    assert (direct / "lammps.lammpstrj").read_bytes() == (base / "ext" / "lammps.lammpstrj").read_bytes()
+    assert (direct / "trajectory.lammpstrj").read_bytes() == (base / "ext" / "trajectory.lammpstrj").read_bytes()
     out = subprocess.run(GRANLMP + ["analyse", str(direct), "--out", str(tmp_path / "analysed")],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr

@@ -17,8 +17,8 @@ import numpy as np
 
 from granlmp.errors import InputError
 
-#: The trajectory file names of the two engines, the shared one first (granlmp.rundir's
-#: ``trajectory.lammpstrj``; the LAMMPS engine's ``lammps.lammpstrj`` of ``-var out lammps``)
+#: The trajectory file names: both engines' ``trajectory.lammpstrj`` first, then the LAMMPS
+#: engine's older ``lammps.lammpstrj`` (runs made before issue 27), which is still read
 TRAJECTORY_NAMES = ("trajectory.lammpstrj", "lammps.lammpstrj")
 #: Columns a dump needs for :func:`frames_from_lammps_dump` (``radius`` may follow, or any other)
 DUMP_COLUMNS = ("id", "type", "x", "y", "z", "vx", "vy", "vz")

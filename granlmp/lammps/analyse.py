@@ -125,9 +125,10 @@ def run_records(run_dir) -> dict[str, tuple[float, str]]:
         except (OSError, ValueError, UnicodeDecodeError):
             data = {}
         if isinstance(data, dict):
-            if isinstance(data.get("trajectory_time_unit"), (int, float)):
+            lammps = data.get("engine") == "lammps"  # whose trajectory_time_unit is its timestep, dt
+            if not lammps and isinstance(data.get("trajectory_time_unit"), (int, float)):
                 found.append(("reference", float(data["trajectory_time_unit"]), f"{summary}: trajectory_time_unit"))
-            if data.get("engine") == "lammps" and isinstance(data.get("timestep"), (int, float)):
+            if lammps and isinstance(data.get("timestep"), (int, float)):
                 found.append(("lammps", float(data["timestep"]), f"{summary}: timestep"))
     log = run_dir / LOG_NAME
     if log.is_file():

@@ -237,10 +237,17 @@ class _Run:
         if self.plugin and self.flights and self.resume:  # the flights under way, into fix flight/tally
             self.set_flight_starts(state.flights.starts())
         if self.rank == 0:
-            self.writer = TimeseriesWriter(self.rd.timeseries_file, resume_after=state.time if self.resume else None)
+            self.writer = TimeseriesWriter(self.rd.timeseries_file, resume_after=state.time if self.resume else None,
+                                           expected_times=self.written_times(state.time) if self.resume else None)
             if not self.resume:
                 self.writer.write(0.0, state.ke0 / self.n, state.ke0, 0 if self.flights else float("nan"), 0.0, 0.0)
         self.progress = _Progress(self.scene.total_time, self.quiet or self.rank != 0, state.time)
+
+    def written_times(self, t: float) -> list[float]:
+        """The times of the rows timeseries.csv holds once the run has reached ``t``: 0 and every
+        sample interval up to ``t`` (:meth:`run` writes k * sample_interval), checked on resume."""
+        interval = self.scene.run.sample_interval
+        return [k * interval for k in range(int(round(t / interval)) + 1)]
 
     # ----- main loop -------------------------------------------------------------
     def run(self) -> str:
@@ -424,6 +431,7 @@ class _Run:
             "wall_hits_sampled": int(round(w["hits"])), "energy_injected": w["injected"],
             "energy_dissipated": dissipated,
             "steps": int(round(state.time / ts.dt)), "timestep": ts.dt, "contact_time": ts.contact_time,
+            "trajectory_time_unit": ts.dt,  # a frame of trajectory.lammpstrj is at TIMESTEP * this, as the exact engine's
             "steps_per_sample": ts.steps_per_sample,
             "atom_steps_per_second": state.atom_steps / state.loop_time if state.loop_time > 0 else None,
             "max_overlap": state.max_overlap, "atoms_lost": state.atoms_lost,

@@ -25,8 +25,13 @@ LOG_NAME = "lammps.log"
 RESTART_NAME = "lammps.restart"
 DATA_NAME = "initial.data"
 PREFIX = "lammps"
-#: The trajectory dump of heated_box.in (``${out}.lammpstrj``) at ``-var out PREFIX``.
-TRAJECTORY_NAME = f"{PREFIX}.lammpstrj"
+#: The trajectory dump of heated_box.in (``-var traj``): the exact engine's name too, so that one
+#: name holds either engine's frames; its TIMESTEP times summary.json's ``trajectory_time_unit``
+#: (LAMMPS: its dt; the exact engine: 1e-3) is the time of a frame in both.
+TRAJECTORY_NAME = "trajectory.lammpstrj"
+#: The name the LAMMPS engine's dump had before (``${out}.lammpstrj``): read in older runs, and
+#: renamed to TRAJECTORY_NAME when such a run is resumed (:func:`granlmp.lammps.runstate.prepare_resume`).
+OLD_TRAJECTORY_NAME = f"{PREFIX}.lammpstrj"
 #: Target spacing of the collisional-stress samples, in contact times.
 STRESS_SAMPLE_CONTACTS = 6.0
 
@@ -62,7 +67,7 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
         "seed": str(engine_seed(scene)), "skin": repr(lc.skin), "start": start, "data": data,
         "restart_in": restart_in, "teq": repr(run.equilibration_time), "tsamp": repr(run.sampling_time),
         "tint": repr(run.sample_interval), "bins": str(scene.measure.bins), "events": str(events),
-        "dump_every": str(dump_every), "out": prefix, "drive": drive,
+        "dump_every": str(dump_every), "traj": TRAJECTORY_NAME, "out": prefix, "drive": drive,
         "flights": str(int(scene.measure.mean_free_path)),
         "severy": str(stress_every(ts, lc.steps_per_contact)), "resume": str(int(resume)), "walls": walls,
         "pxx": pxx,

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from granlmp.analysis.plots import save_figure, tradeoff_figure
+from granlmp.analysis.plots import save_figure, styled
 from granlmp.analysis.stats.ensemble import pareto_front
 from granlmp.rundir import write_json, write_text
-from granlmp.scene import Scene
-from granlmp.workflows.tradeoff_grid import DEFAULT_SETTING, QUANTITIES
+from granlmp.scene import VALIDATE_TOLERANCES, Scene
+from granlmp.workflows.tradeoff_grid import DEFAULT_SETTING, QUANTITIES, Setting
 from granlmp.workflows.validate import DESCRIPTIONS
 
 SHORT_NAMES = {"density_ratio": "density", "density_tilt": "density tilt", "pressure_far_wall": "far-wall pressure",
@@ -171,7 +171,7 @@ class Answer:
         lines += self._pairing_lines() + self._scaling_lines()
         lines += ["![Pareto](tradeoff.png)", "", "`tradeoff.png`: cost per run against |D| per quantity "
                   "(bars: the interval), the tolerance band shaded, the Pareto front dashed, the chosen "
-                  "setting starred.", ""] + self._table()
+                  "setting ringed; each candidate numbered, the legend giving its setting and cost.", ""] + self._table()
         return "\n".join(lines) + "\n"
 
     def _pairing_lines(self) -> list[str]:
@@ -229,70 +229,174 @@ class Answer:
         return self.line()
 
 
-def _abs_span(e) -> tuple[float, float, float]:
-    """|D| and the range of |D| over the interval."""
-    lo = 0.0 if e.low <= 0 <= e.high else min(abs(e.low), abs(e.high))
-    return abs(e.difference), lo, max(abs(e.low), abs(e.high))
+def _abs_span(low: float, mid: float, high: float) -> tuple[float, float, float]:
+    """|D| and the range of |D| over the interval [low, high] of D."""
+    lo = 0.0 if low <= 0 <= high else min(abs(low), abs(high))
+    return abs(mid), lo, max(abs(low), abs(high))
 
 
-def pareto_figure(a: Answer):
-    """One panel per quantity: cost per run against |D| [%] with the interval's range, the
-    tolerance band, the Pareto front of the candidates looked at, the chosen one starred;
-    one legend for all panels, beside them (no label on a point)."""
+@dataclass
+class Point:
+    """One setting on the figure: its legend text, cost per run [s] and, per quantity, |D| with
+    the range of |D| over its interval (:func:`_abs_span`)."""
+
+    label: str
+    cost: float
+    spans: dict  # quantity -> (|D|, low, high), fractions
+
+
+#: inches of one panel, and panels per row
+PANEL, COLUMNS = (5.0, 3.4), 2
+#: least distance [points] in x or in y between the centres of two numbers in a panel (their
+#: circles are about 9 points across)
+NUMBER_GAP = 10.5
+#: offsets [points] tried, in order, for a number that would overlap one already placed
+OFFSETS = [(0.0, 0.0)] + [(r * math.cos(a), r * math.sin(a)) for r in (10.0, 17.0, 24.0, 31.0)
+                          for a in np.radians([90, 0, 180, 270, 45, 135, 225, 315])]
+
+
+def _place_numbers(ax, points: list, q: str, first: int | None = None) -> list:
+    """Each point's number (its index + 1) at the point, or the nearest offset of :data:`OFFSETS`
+    that keeps it :data:`NUMBER_GAP` from the numbers placed before (point ``first``, the chosen
+    one, then in the order of ``points``), with a leader line to its
+    point when moved; returns the Annotations.  Call it once the figure is laid out (drawn)."""
+    to_pt = 72.0 / ax.figure.dpi
+    placed, texts = [], []
+    order = sorted(range(len(points)), key=lambda i: i != first)
+    for i in order:
+        p = points[i]
+        if q not in p.spans:
+            continue
+        x, y = ax.transData.transform((p.cost, 100 * p.spans[q][0])) * to_pt
+        off = next((o for o in OFFSETS if all(max(abs(x + o[0] - a), abs(y + o[1] - b)) >= NUMBER_GAP
+                                             for a, b in placed)), OFFSETS[-1])
+        placed.append((x + off[0], y + off[1]))
+        moved = off != (0.0, 0.0)
+        texts.append(ax.annotate(
+            str(i + 1), (p.cost, 100 * p.spans[q][0]), xytext=off, textcoords="offset points", ha="center",
+            va="center", fontsize=7, fontweight="bold", zorder=6,
+            bbox=dict(boxstyle="circle,pad=0.15", fc="white", ec="0.3", lw=0.5),
+            arrowprops=dict(arrowstyle="-", color="0.2", lw=0.7, shrinkA=0, shrinkB=2) if moved else None))
+    return texts
+
+
+@styled
+def panels_figure(points: list, tolerances: dict, chosen: int | None = None, chosen_words: str = "chosen",
+                  reference_cost: float | None = None, tolerance_words: str = "tolerance"):
+    """One panel per quantity, :data:`COLUMNS` to a row: cost per run against |D| [%] of each
+    point with the range of its interval as error bars, the tolerance band shaded, the Pareto
+    front (no cheaper setting has a smaller |D|) dashed and point ``chosen`` (an index of
+    ``points``) ringed.  The points carry numbers, placed apart (:func:`_place_numbers`), and a
+    legend table beside the panels gives each number's setting and cost; returns the Figure."""
     import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator, NullFormatter
-    qs = list(a.tolerances)
-    looked = [c for c in a.search.by_cost() if c.estimates]
-    fig, axes = plt.subplots(1, len(qs), figsize=(4.2 * len(qs) + 2.4, 3.8), squeeze=False)
-    colours = plt.get_cmap("tab20")(np.linspace(0, 1, max(len(looked), 1)))
-    chosen = a.decision.chosen if a.decision.answer == "certified" else None
-    for ax, q in zip(axes[0], qs):
-        ax.axhspan(0, 100 * a.tolerances[q], color="0.9", label="_tol")
-        ax.axhline(100 * a.tolerances[q], color="0.5", lw=0.8)
-        cost, mid = [], []
-        for c, col in zip(looked, colours):
-            e = c.estimates[q]
-            m, lo, hi = _abs_span(e)
-            hi = min(hi, 10 * max(a.tolerances[q], m))  # an unbounded interval is drawn to the panel's edge
-            ax.errorbar([c.cost], [100 * m], yerr=[[100 * (m - lo)], [100 * (hi - m)]], fmt="s" if c.name == chosen
-                        else "o", ms=11 if c.name == chosen else 6, color=col, capsize=3,
-                        label=a.settings[c.name].spec)
-            cost.append(c.cost)
-            mid.append(m)
-        if looked:
-            f = pareto_front(np.array(cost), np.array(mid))
-            ax.plot(np.array(cost)[f], 100 * np.array(mid)[f], "k--", lw=0.8)
-        if chosen is not None:
-            c = a.search.candidates[chosen]
-            ax.plot([c.cost], [100 * abs(c.estimates[q].difference)], "*", color="k", ms=14, zorder=5)
-        if cost and max(cost) > 3 * min(cost):
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    qs = list(tolerances)
+    cols = min(COLUMNS, len(qs))
+    rows = math.ceil(len(qs) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(PANEL[0] * cols + 2.6, PANEL[1] * rows), squeeze=False)
+    costs = [p.cost for p in points]
+    for ax in axes.flat[len(qs):]:
+        ax.set_visible(False)
+    for ax, q in zip(axes.flat, qs):
+        tol = 100 * tolerances[q]
+        ax.axhspan(0, tol, color="#009E73", alpha=0.12, lw=0)
+        ax.axhline(tol, color="#009E73", lw=0.9)
+        here = [(i, p) for i, p in enumerate(points) if q in p.spans]
+        top = 0.0
+        for i, p in here:
+            m, lo, hi = (100 * v for v in p.spans[q])
+            hi = min(hi, 10 * max(tol, m))  # an unbounded interval is drawn to the panel's edge
+            top = max(top, hi)
+            ax.errorbar([p.cost], [m], yerr=[[m - lo], [hi - m]], fmt="none", ecolor="0.35", elinewidth=1.0,
+                        capsize=3, zorder=3)
+            if i == chosen:
+                ax.plot([p.cost], [m], "o", ms=17, mfc="none", mec="#D55E00", mew=1.8, zorder=5)
+        if here:
+            c = np.array([p.cost for _, p in here])
+            d = np.array([p.spans[q][0] for _, p in here])
+            f = pareto_front(c, d)
+            ax.plot(c[f], 100 * d[f], ls="--", color="k", lw=0.9, zorder=2)
+        if reference_cost is not None and math.isfinite(reference_cost):
+            ax.axvline(reference_cost, color="0.5", ls=":", lw=1.0)
+        if costs and max(costs) > 3 * min(costs):
             ax.set_xscale("log")
+            ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
             ax.xaxis.set_minor_formatter(NullFormatter())
-        else:  # a narrow range: plain numbers, no offset, so that no tick labels overlap
-            ax.xaxis.set_major_locator(MaxNLocator(4))
+        else:
             ax.ticklabel_format(axis="x", style="plain", useOffset=False)
-        ax.margins(x=0.15)
+        ax.margins(x=0.12)
+        ax.set_ylim(0, 1.15 * max(top, 1.3 * tol))
         ax.set_xlabel("wall time per LAMMPS run [s]")
         ax.set_ylabel(f"|D| of {_name(q)} [%]")
-        ax.set_title(f"{_name(q)}: tolerance {_pct(a.tolerances[q], False)}")
-        ax.set_ylim(bottom=0)
-    if looked:
-        handles, labels = axes[0][0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="center right", fontsize=8, title="setting (star: chosen)")
-        fig.subplots_adjust(right=1 - 2.2 / fig.get_size_inches()[0], wspace=0.35, bottom=0.15)
+        ax.set_title(f"{_name(q)} ({tolerance_words} {tol:.3g}%)")
+    handles, labels = _legend_table(points, chosen, chosen_words, tolerance_words, reference_cost)
+    fig.legend(handles, labels, loc="outside right upper", title="setting, cost per run", alignment="left")
+    fig.draw_without_rendering()  # the layout, so that data -> points is the saved one
+    for ax, q in zip(axes.flat, qs):
+        _place_numbers(ax, points, q, chosen)
     return fig
 
 
-def grid_figure(path: Path, rows: list[dict], floor: dict) -> None:
-    """The fixed grid's tradeoff.png: each quantity's rel against wall time, one point per
-    completed LAMMPS run."""
-    runs = [r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"]
-    ref = [r for r in rows if r["key"] == "reference"]
-    fig = tradeoff_figure(
-        [r["wall_time_s"] for r in runs], {q: [r[f"{q}_rel"] for r in runs] for q in QUANTITIES},
-        [r["normal_model"] for r in runs],
-        [f"{r['stiffness']:.0e}/{r['steps_per_contact']:g}".replace("+0", "") for r in runs],
-        floors=floor, reference_wall_time=ref[0]["wall_time_s"] if ref else None,
-        markers={"hooke": "o", "hertz": "s"})
-    save_figure(fig, path)
+def _legend_table(points, chosen, chosen_words, tolerance_words, reference_cost):
+    """The handles and texts of the legend: each number's setting and cost, then the marks."""
+    from matplotlib.lines import Line2D
+    handles = [Line2D([], [], ls="none", marker=f"${i}$", ms=6 + 3 * len(str(i)), color="k")
+               for i in range(1, len(points) + 1)]
+    labels = [f"{p.label}, {p.cost:.3g} s" + (f" ({chosen_words})" if i == chosen else "")
+              for i, p in enumerate(points)]
+    handles += [Line2D([], [], color="#009E73", lw=6, alpha=0.3), Line2D([], [], color="k", ls="--", lw=0.9),
+                Line2D([], [], ls="none", marker="o", ms=10, mfc="none", mec="#D55E00", mew=1.8),
+                Line2D([], [], color="0.35", marker="|", ms=8, ls="none")]
+    labels += [f"within {tolerance_words}", "Pareto front", chosen_words, "interval of |D|"]
+    if reference_cost is not None and math.isfinite(reference_cost):
+        handles.append(Line2D([], [], color="0.5", ls=":"))
+        labels.append("exact engine's wall time")
+    return handles, labels
 
+
+def pareto_figure(a: Answer):
+    """The answer's figure (:func:`panels_figure`): every candidate looked at, cheapest first,
+    the tolerances of the search, the chosen setting ringed."""
+    looked = [c for c in a.search.by_cost() if c.estimates]
+    chosen = a.decision.chosen if a.decision.answer == "certified" else None
+    points = [Point(a.settings[c.name].spec, c.cost,
+                    {q: _abs_span(e.low, e.difference, e.high) for q, e in c.estimates.items()}) for c in looked]
+    index = next((i for i, c in enumerate(looked) if c.name == chosen), None)
+    return panels_figure(points, a.tolerances, index, "chosen")
+
+
+#: the fixed grid's band: validate's tolerance of each quantity's D (the density's D is its tilt)
+GRID_TOLERANCES = {q: VALIDATE_TOLERANCES["density_tilt" if q == "density_ratio" else q] for q in QUANTITIES}
+
+
+def grid_points(rows: list[dict]) -> tuple[list, int | None]:
+    """The completed LAMMPS rows of the fixed grid as :class:`Point` (cheapest first), and the
+    index of the default setting among them (None when it was not run)."""
+    runs = sorted((r for r in rows if r["engine"] == "lammps" and r["status"] == "complete"),
+                  key=lambda r: r["wall_time_s"])
+    points = []
+    for r in runs:
+        spans = {q: _abs_span(r[f"{q}_D_lo"], r[f"{q}_D"], r[f"{q}_D_hi"]) for q in QUANTITIES
+                 if all(math.isfinite(r[f"{q}_{m}"]) for m in ("D", "D_lo", "D_hi"))}
+        points.append(Point(Setting.of_row(r).spec, r["wall_time_s"], spans))
+    default = next((i for i, r in enumerate(runs) if Setting.of_row(r) == DEFAULT_SETTING), None)
+    return points, default
+
+
+def grid_pareto(rows: list[dict]):
+    """The fixed grid's figure (:func:`panels_figure`): |D| of each quantity against wall time,
+    one point per completed LAMMPS setting, validate's tolerances as the band, the default
+    setting ringed and the exact engine's wall time dotted; returns the Figure."""
+    points, default = grid_points(rows)
+    ref = [r for r in rows if r["key"] == "reference"]
+    return panels_figure(points, GRID_TOLERANCES, default, "the default",
+                         reference_cost=ref[0]["wall_time_s"] if ref else None,
+                         tolerance_words="validate's tolerance")
+
+
+def grid_figure(path: Path, rows: list[dict], floor: dict | None = None) -> None:
+    """:func:`grid_pareto` written to ``path``.  ``floor`` is accepted for the callers' sake and
+    not drawn (a mean |relative difference|, not a D)."""
+    save_figure(grid_pareto(rows), path)

@@ -161,8 +161,9 @@ def _grid_section(m: Measurement, runs: list[dict]) -> list[str]:
              *table_head("setting", "status", "wall [s]", "Matom-steps/s", "dt", "max overlap [d]", "(e_eff-r)/(1-r)",
                          *(f"{NAMES[q]} rel / sys / max abs z" for q in QUANTITIES))]
     lines += [_grid_row(r) for r in m.rows if r["engine"] == "lammps"]
-    lines += ["", "`tradeoff.png`: rel against wall time, the Pareto front marked. Points at or below the "
-              "noise floor are ranked by noise, so the front there is not a ranking of the settings.", ""]
+    lines += ["", "`tradeoff.png`: |D| of each quantity against wall time per LAMMPS run (bars: its 90% interval), "
+              "validate's tolerance shaded, the Pareto front dashed, the default setting ringed, the exact engine's "
+              "wall time dotted; each setting numbered, the legend giving its setting and cost.", ""]
     return lines
 
 
