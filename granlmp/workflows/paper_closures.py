@@ -269,16 +269,17 @@ def _predicted_runs(rep: ReproductionReport, out: Path, groups: dict) -> dict:
                 continue
             prof = read_profiles(out, k)
             ok = fluid_mask(prof, layer=HEATED_WALL_LAYER) & (np.asarray(prof["density_ratio_err"]) > 0)
-            pull = ((np.asarray(res["density"], dtype=float) - np.asarray(prof["density_ratio"])) /
-                    np.asarray(prof["density_ratio_err"]))[ok]
+            rho, err = np.asarray(prof["density_ratio"])[ok], np.asarray(prof["density_ratio_err"])[ok]
+            pull = (np.asarray(res["density"], dtype=float)[ok] - rho) / err
             pull = pull[np.isfinite(pull)]
-            per = float(np.sum(pull ** 2) / pull.size) if pull.size else math.nan
-            target = r >= PREDICTED_TARGET_R
-            meets = bool(per <= PREDICTED_TARGET) if target and np.isfinite(per) else None
-            worst = int(np.argmax(np.abs(pull))) if pull.size else None
-            x_ok = np.asarray(prof["x"], dtype=float)[ok]
-            where = (f"largest pull {pull[worst]:+.1f} at x = {x_ok[worst]:.2f} d, rho/rho_c = "
-                     f"{np.asarray(prof['density_ratio'])[ok][worst]:.3f}") if worst is not None else ""
+            if not pull.size:
+                rows.append(f"| {k} | {r:g} | no fluid bin beyond the heated wall's layer | | |")
+                continue
+            per = float(np.sum(pull ** 2) / pull.size)
+            meets = bool(per <= PREDICTED_TARGET) if r >= PREDICTED_TARGET_R else None
+            worst = int(np.argmax(np.abs(pull)))
+            where = (f"largest pull {pull[worst]:+.1f} at x = {np.asarray(prof['x'], dtype=float)[ok][worst]:.2f} d, "
+                     f"rho/rho_c = {rho[worst]:.3f}")
             result[k] = {"group": g, "restitution": r, "chi2_per_bin": per, "bins": int(pull.size),
                          "meets_target": meets, "front": res["front"], "front_bins": res["front_bins"]}
             rows.append(f"| {k} | {r:g} | {per:.2f} ({pull.size}) | "
