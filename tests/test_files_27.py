@@ -8,7 +8,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
 from granlmp.analysis.stats.sequential import Candidate, Estimate
 from granlmp.workflows import tradeoff_figure as tf
@@ -117,18 +116,21 @@ def test_grid_figure_marks_the_default_and_keeps_labels_apart(tmp_path):
 FLOAT32_PSI6 = 2e-5
 
 
-def _psi6_today(pos, cutoff):
-    """The hand-written psi_6 that freud replaced (analysis/measure/order.py before issue 27): the
-    mean of exp(6 i theta) over the bonds shorter than ``cutoff`` (cKDTree), 0 without a neighbour."""
-    pairs = cKDTree(pos).query_pairs(cutoff, output_type="ndarray")
-    total, count = np.zeros(len(pos), dtype=complex), np.zeros(len(pos))
-    i, j = pairs[:, 0], pairs[:, 1]
-    d = pos[j] - pos[i]
-    bond = np.exp(6j * np.arctan2(d[:, 1], d[:, 0]))
-    for k in (i, j):
-        np.add.at(total, k, bond)
-        np.add.at(count, k, 1.0)
-    return np.where(count > 0, total / np.maximum(count, 1.0), 0.0)
+def _psi6_freud(pos, cutoff):
+    """freud's psi_6 (freud.order.Hexatic, k = 6, unweighted, in an open box around the disks; freud's NaN
+    for a disk with no neighbour as 0), the field's standard, against which ours is checked."""
+    import freud
+
+    low, high = pos.min(axis=0), pos.max(axis=0)
+    span = high - low + 4 * cutoff  # no bond reaches across: the box is open
+    box = freud.box.Box(span[0], span[1], is2D=True)
+    box.periodic = False
+    points = np.zeros((len(pos), 3), dtype=np.float32)
+    points[:, :2] = pos - 0.5 * (low + high)
+    hexatic = freud.order.Hexatic(k=6)
+    hexatic.compute((box, points), neighbors={"r_max": float(cutoff), "exclude_ii": True})
+    psi = np.asarray(hexatic.particle_order, dtype=complex)
+    return np.where(np.isfinite(psi), psi, 0.0)
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +157,7 @@ def recorded_frames(exact_run):
 
 
 def test_freud_psi6_matches_todays_on_recorded_frames(recorded_frames):
-    """local_psi6 (freud.order.Hexatic, k = 6, open box) equals the hand-written float64 sum on every
+    """local_psi6 (our float64 sum) equals freud.order.Hexatic (k = 6, open box) on every
     disk of each of the 6 recorded frames to FLOAT32_PSI6, at the default cutoff and at 1.2 d, and so
     does the profile built on it; the frames are not trivial (the fluid's mean |psi_6| is 0.5-0.7,
     below the start lattice's 1)."""
@@ -165,25 +167,25 @@ def test_freud_psi6_matches_todays_on_recorded_frames(recorded_frames):
     worst = 0.0
     for cutoff in (PSI6_CUTOFF, 1.2):
         for pos in recorded_frames:
-            ours, today = local_psi6(pos, cutoff), _psi6_today(pos, cutoff)
+            ours, today = local_psi6(pos, cutoff), _psi6_freud(pos, cutoff)
             assert ours.shape == (120,) and ours.dtype == complex
             worst = max(worst, float(np.max(np.abs(ours - today))))
     assert worst < FLOAT32_PSI6, f"largest |difference| {worst:.2e}"
-    fluid = [float(np.mean(np.abs(_psi6_today(p, PSI6_CUTOFF)))) for p in recorded_frames[1:]]
+    fluid = [float(np.mean(np.abs(_psi6_freud(p, PSI6_CUTOFF)))) for p in recorded_frames[1:]]
     assert all(0.4 < m < 0.8 for m in fluid), fluid
     prof = psi6_profile(recorded_frames, np.linspace(0, 16, 5))
-    loc = [np.bincount(np.digitize(p[:, 0], np.linspace(0, 16, 5)) - 1, np.abs(_psi6_today(p, PSI6_CUTOFF)),
+    loc = [np.bincount(np.digitize(p[:, 0], np.linspace(0, 16, 5)) - 1, np.abs(_psi6_freud(p, PSI6_CUTOFF)),
                        minlength=4) / np.bincount(np.digitize(p[:, 0], np.linspace(0, 16, 5)) - 1, minlength=4)
            for p in recorded_frames]
     np.testing.assert_allclose(prof.local, np.mean(loc, axis=0), atol=FLOAT32_PSI6)
 
 
 def test_freud_psi6_lone_disk_is_zero():
-    """A disk without a neighbour has psi_6 = 0 (freud's NaN is not passed on), as before."""
+    """A disk without a neighbour has psi_6 = 0 in ours, as freud's NaN taken as 0."""
     from granlmp.analysis.measure.order import local_psi6
 
     pos = np.array([[0.0, 0.0], [1.0, 0.0], [30.0, 30.0]])
-    np.testing.assert_allclose(local_psi6(pos), _psi6_today(pos, 1.4), atol=FLOAT32_PSI6)
+    np.testing.assert_allclose(local_psi6(pos), _psi6_freud(pos, 1.4), atol=FLOAT32_PSI6)
     assert local_psi6(pos)[2] == 0
 
 

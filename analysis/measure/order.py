@@ -1,8 +1,7 @@
 """Bond-orientational order of the disks: is a dense region a fluid or a crystal?
 
-The local hexatic order |psi_6(j)| over neighbours closer than ``cutoff`` (1.4 d; computed by
-freud, the field's standard), and a slab's coherent order |<psi_6>_slab|, which tells one crystal
-from locally ordered fluid.  Definition
+The local hexatic order |psi_6(j)| over neighbours closer than ``cutoff`` (1.4 d), and a slab's
+coherent order |<psi_6>_slab|, which tells one crystal from locally ordered fluid.  Definition
 and the choice of cutoff: docs/reference_engine.md ("Bond-orientational order psi_6").
 """
 
@@ -13,6 +12,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 #: neighbours closer than this [d] enter psi_6 (docs/reference_engine.md, "Bond-orientational order psi_6")
 PSI6_CUTOFF = 1.4
@@ -21,34 +21,32 @@ PSI6_CUTOFF = 1.4
 def local_psi6(positions, cutoff: float = PSI6_CUTOFF) -> np.ndarray:
     """psi_6(j) of every disk, complex, shape (N,); 0 for a disk with no neighbour.
 
-    freud's ``freud.order.Hexatic`` (k = 6, unweighted: the mean of exp(6 i theta) over the bonds
-    shorter than ``cutoff``) in an open box around the disks.  freud works in float32: psi_6 to
-    about 1e-6 of a float64 sum (tests/test_files_27.py measures it on recorded frames).
+    Our own float64 sum over cKDTree's pairs rather than freud's ``freud.order.Hexatic``, the field's
+    standard: they agree to 2.1e-6 on recorded frames (freud is float32; tests/test_files_27.py checks
+    it), but freud's import costs 1-3 s and its bindings print hundreds of lines of leak warnings at exit.
 
     Parameters
     ----------
     positions : array (N, 2) [length]
     cutoff : float [length]
     """
-    import freud  # here, not at the top: its import loads matplotlib.pyplot (1-3 s), paid only for psi_6
-
     pos = np.asarray(positions, dtype=float)
     if pos.ndim != 2 or pos.shape[1] != 2:
         raise ValueError(f"positions: must have shape (N, 2), got {pos.shape}")
     if not cutoff > 0:
         raise ValueError(f"cutoff: must be > 0, got {cutoff!r}")
-    if len(pos) == 0:
-        return np.zeros(0, dtype=complex)
-    low, high = pos.min(axis=0), pos.max(axis=0)
-    span = high - low + 4 * cutoff  # no bond reaches across: the box is open
-    box = freud.box.Box(span[0], span[1], is2D=True)
-    box.periodic = False
-    points = np.zeros((len(pos), 3), dtype=np.float32)
-    points[:, :2] = pos - 0.5 * (low + high)
-    hexatic = freud.order.Hexatic(k=6)
-    hexatic.compute((box, points), neighbors={"r_max": float(cutoff), "exclude_ii": True})
-    psi = np.asarray(hexatic.particle_order, dtype=complex)
-    return np.where(np.isfinite(psi), psi, 0.0)  # freud's NaN: no neighbour
+    pairs = cKDTree(pos).query_pairs(cutoff, output_type="ndarray")
+    total = np.zeros(len(pos), dtype=complex)
+    count = np.zeros(len(pos))
+    if len(pairs):
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = pos[j] - pos[i]
+        bond = np.exp(6j * np.arctan2(d[:, 1], d[:, 0]))  # the bond j -> i has the same 6-fold phase
+        np.add.at(total, i, bond)
+        np.add.at(total, j, bond)
+        np.add.at(count, i, 1.0)
+        np.add.at(count, j, 1.0)
+    return np.where(count > 0, total / np.maximum(count, 1.0), 0.0)
 
 
 @dataclass
