@@ -35,7 +35,7 @@ reproduce: install
 # docs/reliability.md: the reliability matrix, regenerated from tests/test_reliability.py
 reliability-doc: install
 	mkdir -p runs
-	GRANLMP_RELIABILITY_REPORT=runs/reliability.json $(BIN)/python -m pytest -q tests/test_reliability.py tests/test_reliability_limits.py
+	GRANLMP_RELIABILITY_REPORT=runs/reliability.json $(BIN)/python -m pytest -q --runslow tests/test_reliability.py tests/test_reliability_limits.py
 	$(BIN)/python -m granlmp.workflows.reliability_doc runs/reliability.json > docs/reliability.md
 
 clean:

@@ -278,6 +278,7 @@ def test_a_lock_of_another_host_is_live_while_its_heartbeat_is(tiny_file, tmp_pa
         assert RunDir(out).summary_status() == "complete" and not lock.exists()
 
 
+@pytest.mark.slow  # about 20 s on 2 cores (it waits for the lock's heartbeat); the default run's budget is 10 min
 def test_a_run_refreshes_its_lock_while_the_engine_runs(tiny_file, tmp_path):
     """``granlmp run`` states its heartbeat in the lock and refreshes the lock's mtime that often,
     while the engine's kernel runs."""

@@ -392,6 +392,7 @@ def _first_cell(text: str, value: str) -> str:
     return "".join(lines)
 
 
+@pytest.mark.slow  # about 30 s on 2 cores; the default run's budget is 10 min (Ctrl-C then resume stays in it)
 def test_a_sigkill_after_one_block_loses_at_most_that_block(tmp_path):
     """A checkpoint is written by work done as well as by time (granlmp.reference.engine:
     CHECKPOINT_MIN_SECONDS, one block of the sampling window): a ``granlmp run`` killed with
