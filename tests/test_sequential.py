@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from granlmp.analysis.stats.sequential import (MAX_LOOKS, PAIRING_GAIN, Search, drive, estimate, look_confidence,
+from granlmp.analysis.stats.sequential import (COST_RESOLUTION, MAX_LOOKS, PAIRING_GAIN, Search, drive, estimate, look_confidence,
                                                pairing_gain)
 
 K_REF = 40
@@ -92,6 +92,17 @@ def test_unresolved_when_a_cheaper_candidate_exhausts_its_looks():
         assert d.answer == "unresolved" and d.open == ["edge", "good"]
     else:
         assert d.answer == "certified"
+
+
+def test_a_cost_within_the_resolution_is_no_cheaper():
+    """The same undecided cheaper candidate as above, but 1% cheaper instead of 2x: costs that close are
+    one cost (COST_RESOLUTION), so the within one is certified at once; at 2x cheaper it still waits."""
+    rng = np.random.default_rng(14)
+    s, run = search_of(rng, {"edge": 0.02, "good": 0.0}, {"edge": 1.98, "good": 2.0},
+                       sigma_l={"edge": 0.03, "good": 0.002}, max_looks=3)
+    d = drive(s, run)["decision"]
+    assert s.candidates["good"].status == "within" and 1.98 > 2.0 * (1 - COST_RESOLUTION)
+    assert d.answer == "certified" and d.chosen == "good"
 
 
 def test_false_within_rate_under_optional_stopping():

@@ -39,6 +39,11 @@ FIRST_SEEDS, STEP_SEEDS = 3, 2
 WIDTH = 2
 #: pairing is used where the paired standard error is below this fraction of the unpaired one
 PAIRING_GAIN = 0.8
+#: a candidate is cheaper than another only when its cost per run is lower by more than this share:
+#: a run's wall time scatters by a few % between runs on one machine, so a 0.2% difference (the demo's
+#: hertz 1e5 and hooke 1e4 at 5 steps per contact) is no difference, and waiting on the marginally
+#: cheaper one would leave the answer unresolved for nothing
+COST_RESOLUTION = 0.05
 #: pairs (over all candidates) before pairing is decided
 PAIRING_PAIRS = 6
 
@@ -259,9 +264,10 @@ class Search:
         return next((c for c in self.by_cost() if c.status == "within"), None)
 
     def _cheaper(self) -> list[Candidate]:
-        """The candidates cheaper than the cheapest within (all, when none is)."""
+        """The candidates cheaper than the cheapest within by more than :data:`COST_RESOLUTION` of its
+        cost (all, when none is within)."""
         w = self.best_within()
-        return [c for c in self.by_cost() if w is None or c.cost < w.cost]
+        return [c for c in self.by_cost() if w is None or c.cost < w.cost * (1.0 - COST_RESOLUTION)]
 
     def next_round(self) -> list[tuple[str, int]]:
         """(candidate, new seeds) of the next round: the ``width`` cheapest open candidates

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import sys
@@ -18,6 +19,7 @@ from pathlib import Path
 
 from granlmp.analysis.stats.agreement import verdict
 from granlmp.analysis.stats.ensemble import runs_for_error
+from granlmp.rundir import write_text
 from granlmp.scene import Scene
 from granlmp.workflows.markdown import fmt_cell, fmt_pct, table_head
 from granlmp.workflows.tradeoff_grid import (DEFAULT_SETTING, LAMMPS_SEED_OFFSET, NAMES, ONE_NUMBER,
@@ -575,19 +577,21 @@ if __name__ == "__main__":
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
-    """tradeoff.csv: one line per row, every column any row has (empty where NaN)."""
+    """tradeoff.csv: one line per row, every column any row has (empty where NaN); written whole, then
+    renamed into place (granlmp.rundir.write_text)."""
     keys = list(rows[0])
     for r in rows[1:]:
         keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(keys)
-        for r in rows:
-            cells = []
-            for k in keys:
-                v = r.get(k, "")
-                if isinstance(v, float):
-                    cells.append(repr(v) if math.isfinite(v) else "")
-                else:
-                    cells.append(str(v))
-            w.writerow(cells)
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(keys)
+    for r in rows:
+        cells = []
+        for k in keys:
+            v = r.get(k, "")
+            if isinstance(v, float):
+                cells.append(repr(v) if math.isfinite(v) else "")
+            else:
+                cells.append(str(v))
+        w.writerow(cells)
+    write_text(path, buf.getvalue())
