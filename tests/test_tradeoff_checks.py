@@ -10,8 +10,8 @@ import pytest
 
 from granlmp.analysis.measure.order import local_psi6
 from granlmp.analysis.stats.sequential import Search, drive
-from granlmp.workflows.tradeoff_checks import (CRYSTAL_PSI6, CheckedAnswer, crystal_verdict, fresh_seeds,
-                                               not_run, revalidation)
+from granlmp.workflows.tradeoff_checks import (CRYSTAL_PSI6, REVALIDATION_LOOKS, CheckedAnswer, crystal_verdict,
+                                               fresh_seeds, not_run, revalidate, revalidation)
 from granlmp.workflows.tradeoff_grid import Setting
 
 X = np.arange(8) + 0.5
@@ -133,3 +133,37 @@ def test_the_order_run_of_a_real_tiny_scene(make_scene, tmp_path):
     c = measure_crystal(task, run_tasks([task], jobs=1, log=lambda *a: None))
     assert c["measured"] and c["frames"] >= 10 and c["bins"] == 2
     assert not c["crystal"] and c["max_local_psi6"] < CRYSTAL_PSI6 and c["warning"] is None
+
+
+def test_an_unresolved_revalidation_looks_again_on_as_many_fresh_seeds(make_scene, tmp_path):
+    """Fresh runs scattered +-3% (tolerance 3%) leave the first look unresolved; a second batch of as many
+    fresh seeds, all at the reference, resolves it within: two looks, each at the corrected confidence.
+    With room in the budget for one batch only it stops unresolved and says so."""
+    search, decision, settings, _ = _search(0.0)
+    n = len(search.candidates[decision.chosen].runs)
+    batches = []
+
+    def run(tasks):
+        batches.append([t.scene.run.seed for t in tasks])
+        return {}
+
+    def values_of(tasks, _summaries):
+        out = {}
+        for k, t in enumerate(tasks):
+            s = t.scene.run.seed
+            first = len(batches) == 1
+            out[s] = {"density_ratio": (1.0 + (0.03 if k % 2 else -0.03)) if first else 1.0}
+        return out
+
+    scene = make_scene(run__seed=3)
+    r = revalidate(search, decision.chosen, scene, tmp_path, run, values_of, left_s=1e9, jobs=2)
+    assert r["looks"] == 2 and r["agree"] and r["runs"] == 2 * n and len(batches) == 2
+    assert batches[0] == fresh_seeds(3, n) and batches[1] == fresh_seeds(3, 2 * n)[n:]
+    assert r["confidence"] == pytest.approx(1 - 0.10 / REVALIDATION_LOOKS)
+    batches.clear()
+    cost = search.candidates[decision.chosen].cost
+    short = revalidate(search, decision.chosen, scene, tmp_path, run, values_of, left_s=math.ceil(n / 2) * cost,
+                       jobs=2)
+    assert short["looks"] == 1 and not short["agree"] and "look 2" in short["stopped"] and len(batches) == 1
+    page = _page(make_scene, search, decision, settings, short)
+    assert page.to_json()["answer"] == "unresolved" and "still unresolved" in page.markdown()

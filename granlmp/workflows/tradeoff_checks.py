@@ -9,6 +9,7 @@ re-validation agrees.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,9 @@ ORDER_FRAMES = 20
 #: fresh seeds of a re-validation: run.seed + this + j, never a seed of the search (run.seed + j,
 #: j below sequential's FIRST_SEEDS + STEP_SEEDS * MAX_LOOKS and tradeoff's REF_MAX)
 REVALIDATION_SEED_OFFSET = 5000
+#: looks of a re-validation at most: the first on as many fresh seeds as the search used, each further one
+#: (while a quantity is unresolved and the budget has room) on as many again
+REVALIDATION_LOOKS = 3
 
 
 # ----------------------------------------------------------------------------- crystal
@@ -181,11 +185,17 @@ class CheckedAnswer(Answer):
         spec = self.settings[r["setting"]].spec
         if not r["run"]:
             return [f"Re-validation of {spec}: not run ({r['why']}; it needs about {r['seconds_needed']:.0f} s).", ""]
+        outside = any(v["fresh"]["verdict"] == "outside" for v in r["quantities"].values())
+        looks = (f"{r['looks']} look(s) of at most {r['max_looks']}, each at {100 * r['confidence']:.4g}%"
+                 if "looks" in r else f"one planned look at {100 * r['confidence']:.4g}%")
+        verdict = ("it agrees (within on every quantity)." if r["agree"] else
+                   "it disagrees (outside): not certified." if outside else
+                   f"a quantity is still unresolved{' (' + r['stopped'] + ')' if r.get('stopped') else ''}: "
+                   "not certified.")
         lines = [f"## Re-validation of {spec}", "",
                  f"{r['runs']} fresh LAMMPS seeds ({r['seeds'][0]} .. {r['seeds'][-1]}, none used by the search) "
-                 f"against the same reference runs, one planned look at {100 * r['confidence']:.4g}%, beside the "
-                 f"search's last look at {100 * r['search_confidence']:.4g}%: "
-                 + ("it agrees (within on every quantity)." if r["agree"] else "it disagrees: not certified."), "",
+                 f"against the same reference runs, {looks}, beside the search's last look at "
+                 f"{100 * r['search_confidence']:.4g}%: " + verdict, "",
                  "| quantity | search: D (interval), runs | fresh seeds: D (interval), runs | fresh verdict |",
                  "| --- | --- | --- | --- |"]
         for q, v in r["quantities"].items():
@@ -197,14 +207,31 @@ class CheckedAnswer(Answer):
 
 
 def revalidate(search, key: str, scene: Scene, runs_dir, run, values_of, left_s: float, jobs: int) -> dict:
-    """Re-run certified candidate ``key`` (``scene``: its scene) on as many fresh seeds as the
-    search gave it, if their predicted wall time fits in ``left_s`` [s]; ``run(tasks)`` makes
-    them (summaries by key), ``values_of(tasks, summaries)`` gives {seed: {quantity: value}}."""
+    """Re-run certified candidate ``key`` (``scene``: its scene) on as many fresh seeds as the search gave
+    it, and, while a quantity is unresolved on them (neither within nor outside) and the budget has room,
+    on as many again, up to :data:`REVALIDATION_LOOKS` looks, each at the Bonferroni-corrected confidence
+    over those looks (the search's rule, so stopping at the first resolved look keeps the error rate).
+    A batch runs only if its predicted wall time fits in what is left of ``left_s`` [s]; ``run(tasks)``
+    makes them (summaries by key), ``values_of(tasks, summaries)`` gives {seed: {quantity: value}}."""
     c = search.candidates[key]
-    tasks = [RunTask(f"{key}_fresh{s}", scene if s == scene.run.seed else
-                     scene.with_overrides({"run.seed": s}, source="tradeoff"), "lammps", runs_dir / f"{key}_fresh{s}")
-             for s in fresh_seeds(scene.run.seed, len(c.runs))]
-    need = math.ceil(len(tasks) / max(jobs, 1)) * c.cost
-    if need > left_s:
-        return not_run(key, f"the budget has {max(left_s, 0):.0f} s left", need)
-    return revalidation(search, key, values_of(tasks, run(tasks)))
+    per_look = len(c.runs)
+    confidence = sequential.look_confidence(REVALIDATION_LOOKS, CONFIDENCE)
+    fresh: dict = {}
+    result = None
+    for look in range(REVALIDATION_LOOKS):
+        seeds = fresh_seeds(scene.run.seed, per_look * (look + 1))[per_look * look:]
+        tasks = [RunTask(f"{key}_fresh{s}", scene.with_overrides({"run.seed": s}, source="tradeoff"), "lammps",
+                         runs_dir / f"{key}_fresh{s}") for s in seeds]
+        need = math.ceil(len(tasks) / max(jobs, 1)) * c.cost
+        if need > left_s:
+            if result is None:
+                return not_run(key, f"the budget has {max(left_s, 0):.0f} s left", need)
+            result["stopped"] = f"the budget had {max(left_s, 0):.0f} s left for look {look + 1} ({need:.0f} s)"
+            break
+        started = time.monotonic()
+        fresh.update(values_of(tasks, run(tasks)))
+        left_s -= time.monotonic() - started
+        result = dict(revalidation(search, key, fresh, confidence), looks=look + 1, max_looks=REVALIDATION_LOOKS)
+        if result["agree"] or any(v["fresh"]["verdict"] == "outside" for v in result["quantities"].values()):
+            break
+    return result
