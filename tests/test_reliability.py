@@ -55,20 +55,8 @@ TIMEOUT_S = 180
 #: Address-space cap of a subprocess that must refuse before allocating [bytes]: a
 #: regression fails with a MemoryError instead of taking the machine's memory.
 CAPPED_MEMORY = 3 << 30
-TINY = """name = "tiny"
-[system]
-n_particles = 30
-length = 10.0
-width = 10.0
-restitution = 0.9
-[run]
-equilibration_time = 5.0
-sampling_time = 20.0
-sample_interval = 0.5
-blocks = 4
-[measure]
-bins = 5
-"""
+#: the scene text of the tiny runs (its TOML keys are replaced in place by some tests)
+TINY = (Path(__file__).parent / "scenes" / "reliability_tiny.toml").read_text()
 
 _RECORDS: list[dict] = []
 

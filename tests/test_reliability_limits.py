@@ -27,20 +27,8 @@ from granlmp.rundir import RunDir
 
 TIMEOUT_S = 120
 GROUP = 11
-TINY = """name = "tiny"
-[system]
-n_particles = 30
-length = 10.0
-width = 10.0
-restitution = 0.9
-[run]
-equilibration_time = 5.0
-sampling_time = 20.0
-sample_interval = 0.5
-blocks = 4
-[measure]
-bins = 5
-"""
+#: the scene text of the tiny runs (its TOML keys are replaced in place by some tests)
+TINY = (Path(__file__).parent / "scenes" / "reliability_tiny.toml").read_text()
 _RECORDS: list[dict] = []
 
 
@@ -305,7 +293,6 @@ LAMMPS_LIMITS = {  # case: (limits, what the one line names)
 def test_lammps_under_a_resource_limit_is_one_line_and_releases_its_lock(case, tiny, tmp_path):
     """LAMMPS's MPI once aborted in MPI_Init under these limits (a page of UCX messages, then a hang or
     SIGABRT, run.lock left): now refused before LAMMPS is loaded, one line, exit 3, nothing left."""
-    pytest.importorskip("lammps")
     limits, needle = LAMMPS_LIMITS[case]
     out = tmp_path / "run"
     proc = cli("run", tiny, "--engine", "lammps", "--out", out, "--quiet", timeout=60, **limits)
@@ -319,7 +306,6 @@ def test_lammps_under_a_resource_limit_is_one_line_and_releases_its_lock(case, t
 @pytest.fixture(scope="module")
 def lammps_interrupted(tmp_path_factory) -> Path:
     """A LAMMPS run of the tiny scene (sampling 200) stopped through OUT/.stop after 40 rows."""
-    pytest.importorskip("lammps")
     root = tmp_path_factory.mktemp("lammps")
     scene = root / "long.toml"
     scene.write_text(TINY.replace("sampling_time = 20.0", "sampling_time = 200.0"))
