@@ -207,7 +207,7 @@ def test_toml_writer_against_tomli_w_on_the_bundled_scenes():
     granlmp.scene keeps its writer; this fails when tomli-w's text comes to match."""
     import tomllib
 
-    tomli_w = pytest.importorskip("tomli_w")
+    import tomli_w  # the test extra installs it (pyproject.toml)
     from granlmp.scene import dict_to_toml
 
     scenes = _bundled_scenes()
@@ -232,7 +232,7 @@ def test_run_lock_does_more_than_filelock(tmp_path):
     import subprocess
     import sys
 
-    filelock = pytest.importorskip("filelock")
+    import filelock  # the test extra installs it (pyproject.toml)
     from granlmp.errors import RunDirRefused
     from granlmp.rundir import RunLock
 
