@@ -11,6 +11,7 @@ import pytest
 from scipy import stats
 
 from granlmp import cli
+from granlmp.workflows import validate as validate_mod
 from granlmp.analysis.stats import sequential
 from granlmp.analysis.stats.agreement import compare_profile_runs, compare_scalar_runs
 
@@ -65,7 +66,7 @@ def test_schedule_and_the_corrected_interval():
 
 
 def _validate(args, monkeypatch, max_looks):
-    monkeypatch.setattr(sequential, "MAX_LOOKS", max_looks)  # read at the call: the looks' schedule and confidence
+    monkeypatch.setattr(validate_mod, "MAX_LOOKS", max_looks)  # read at the call: the looks' schedule and confidence
     return cli.main(["validate"] + args + ["--quiet"])
 
 
@@ -85,10 +86,11 @@ def test_budget_spent_part_way_then_resumed_then_stopped_by_the_verdicts(tmp_pat
     1. a budget of 0.5 s is spent by the first run of each engine: both kept, one line, exit 3;
     2. the same --out with 10 min goes on from them (not run again); at validate's default
        tolerances the tiny scene stays unresolved, so it adds seeds until both looks (2 + 2,
-       then 4 + 4 runs) are spent: exit 4 or 1, the intervals at 1 - 10%/2 = 95%;
+       then 4 + 4 runs) are spent: exit 4 or 1, the second look's intervals at 1 - 10%/3 = 96.67%
+       (two thirds of the 10% spent at the first look, at 93.33%);
     3. the same runs against tolerances of 100% (a scene [validate] table, no part of a run)
-       with 3 looks: every quantity is resolved by the second look, so it stops there and adds
-       no seed for the third (6 + 6) although the budget and the looks allow it.
+       with 4 looks: every quantity is resolved before the last look, so it stops there and adds
+       no seed of the next look although the budget and the looks allow it.
     """
     scene, out = _scene(tmp_path), tmp_path / "out"
     seeds = ["--seeds-reference", "2", "--seeds-lammps", "2", "--out", str(out)]
@@ -109,17 +111,23 @@ def test_budget_spent_part_way_then_resumed_then_stopped_by_the_verdicts(tmp_pat
     assert seq["runs_compared"] == {"reference": 4, "lammps": 4}
     assert any(a["verdict"] == "unresolved" and _measured(a) for a in found["agreements"])
     assert status in (1, 4)
-    assert all(a["confidence"] == pytest.approx(0.95) for a in found["agreements"])
+    assert seq["confidences"] == pytest.approx([1 - 0.2 / 3, 1 - 0.1 / 3])
+    assert all(a["confidence"] == pytest.approx(1 - 0.1 / 3) for a in found["agreements"])
     report = (out / "report.md").read_text()
-    assert "(95% interval)" in report and "stopped because its 2 looks were spent" in report
+    assert "(96.67% interval)" in report and "stopped because its 2 looks were spent" in report
+    assert "66.7% of it at the first look (its interval at 93.33%)" in report
     stamps = {p.name: (p / "summary.json").stat().st_mtime_ns for p in out.glob("*_seed*")}
 
     loose = _scene(tmp_path, TINY + LOOSE, "loose.toml")
-    status = _validate([loose, "--budget", "10m"] + seeds, monkeypatch, 3)
+    status = _validate([loose, "--budget", "10m"] + seeds, monkeypatch, 4)
     found = json.loads((out / "validate.json").read_text())
     seq = found["sequential"]
-    assert seq["stopped_by"] == "resolved" and seq["looks"] <= 2, seq
-    assert {p.name: (p / "summary.json").stat().st_mtime_ns for p in out.glob("*_seed*")} == stamps  # no new seed
+    assert seq["stopped_by"] == "resolved" and seq["looks"] < 4, seq
+    made = seq["schedule"][seq["looks"] - 1]
+    assert seq["runs_compared"] == {"reference": made[0], "lammps": made[1]}
+    now = {p.name: (p / "summary.json").stat().st_mtime_ns for p in out.glob("*_seed*")}
+    assert {k: v for k, v in now.items() if k in stamps} == stamps  # the earlier runs reused
+    assert len(now) == max(made[0], 4) + max(made[1], 4)  # no seed of the next look
     measured = [a for a in found["agreements"] if _measured(a)]
     assert measured and all(a["verdict"] == "within" for a in measured)
     assert status == (0 if len(measured) == len(found["agreements"]) else 4)  # the unmeasured: unresolved
@@ -127,26 +135,50 @@ def test_budget_spent_part_way_then_resumed_then_stopped_by_the_verdicts(tmp_pat
 
 
 def test_false_within_rate_of_the_looks_under_optional_stopping():
-    """validate's looks (schedule 12 + 3, 20 + 5, ... 68 + 17) on a synthetic quantity whose true D
+    """validate's looks (its schedule from the fixed design's 16 + 4: 16 + 4, 24 + 6, 32 + 8,
+    40 + 10, two thirds of the error rate at the first look) on a synthetic quantity whose true D
     sits on its 2% tolerance, 2% noise a run on both engines, stopping at the first resolved
     verdict: over 400 seeded draws the corrected rule calls it within less than 5% of the time
-    (its rate plus twice its binomial error); at the uncorrected 90% (200 draws) it exceeds 5% by
-    twice its error.  Measured at 600 draws each (seed 77): 1.0% corrected, 16.5% uncorrected."""
+    (its rate plus twice its binomial error); at the uncorrected 90% (400 draws) it exceeds 5% by
+    twice its error.  Measured at 2000 draws each (seed 77): 0.75% corrected, 10.3% uncorrected."""
     rng = np.random.default_rng(77)
-    points = sequential.schedule(12, 3)
+    points = sequential.schedule(*validate_mod.SEQUENTIAL_FIRST, validate_mod.MAX_LOOKS)
+    levels = sequential.look_confidences(validate_mod.MAX_LOOKS, first_share=validate_mod.FIRST_SHARE)
+    assert points[0] == (16, 4) and levels[0] == pytest.approx(1 - 0.2 / 3)
+    assert sum(1 - c for c in levels) == pytest.approx(0.1)  # the union bound's total: 10% two-sided
     rates = {}
-    for corrected, draws in ((True, 400), (False, 200)):
+    for corrected, draws in ((True, 400), (False, 400)):
         hits = 0
         for _ in range(draws):
             a = 1 + 0.02 * rng.normal(size=points[-1][0])
             b = 1.02 * (1 + 0.02 * rng.normal(size=points[-1][1]))
-            for n_a, n_b in points:
+            for (n_a, n_b), level in zip(points, levels):
                 ag = compare_scalar_runs("q", a[:n_a], b[:n_b], 0.02)
-                ag = sequential.corrected_agreement(ag) if corrected else ag
+                ag = sequential.corrected_agreement(ag, len(points), level=level) if corrected else ag
                 if ag.verdict != "unresolved":
                     hits += ag.verdict == "within"
                     break
         rates[corrected] = hits / draws
     p = rates[True]
     assert p + 2 * math.sqrt(max(p * (1 - p), 1 / 400) / 400) < 0.05, rates
-    assert rates[False] > 0.05 + 2 * math.sqrt(0.05 * 0.95 / 200), rates
+    assert rates[False] > 0.05 + 2 * math.sqrt(0.05 * 0.95 / 400), rates
+
+
+def test_the_demo_resolves_at_the_first_look():
+    """FIRST_SHARE's reason, on the committed demo (docs/demo/validate.json, 16 + 4 runs at the
+    fixed 90%): every one of its quantities is within at the first look's corrected level (dof
+    bounded by 3), and at an equal split over the looks (97.5%) some would not be."""
+    found = json.loads((Path(__file__).parents[1] / "docs" / "demo" / "validate.json").read_text())
+    first = sequential.look_confidences(validate_mod.MAX_LOOKS, first_share=validate_mod.FIRST_SHARE)[0]
+
+    def verdicts(level):
+        out = []
+        for a in found["agreements"]:
+            assert a["runs_a"] == 16 and a["runs_b"] == 4
+            dof = min(a["dof"], a["runs_b"] - 1)
+            half = stats.t.isf((1 - level) / 2, dof) * a["error"]
+            out.append(abs(a["relative_difference"]) + half < a["tolerance"])
+        return out
+
+    assert len(found["agreements"]) == 14 and all(verdicts(first))
+    assert not all(verdicts(sequential.look_confidence(validate_mod.MAX_LOOKS)))

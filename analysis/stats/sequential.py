@@ -12,7 +12,7 @@ by the LAMMPS runs' n - 1 (Welch's conservative bound): with 3 runs, Welch-Satte
 with a small sample variance, and measured (tests/test_sequential.py) the false-within rate
 was then 4.1% of 1000 draws, with it 0.8% (tests/test_sequential.py).  ``granlmp validate
 --budget`` uses the same correction on its fixed schedule of looks (:func:`schedule`,
-:func:`corrected_agreement`).  Arrays and numbers only.
+:func:`corrected_agreement`), with the error rate spent unequally (:func:`look_confidences`).  Arrays and numbers only.
 """
 
 from __future__ import annotations
@@ -51,6 +51,21 @@ PAIRING_PAIRS = 6
 def look_confidence(max_looks: int = MAX_LOOKS, confidence: float = CONFIDENCE) -> float:
     """Two-sided confidence of each look's interval: 1 - (1 - confidence) / max_looks."""
     return 1.0 - (1.0 - confidence) / max(int(max_looks), 1)
+
+
+def look_confidences(max_looks: int = MAX_LOOKS, confidence: float = CONFIDENCE,
+                     first_share: float | None = None) -> list[float]:
+    """Each look's two-sided confidence when the error rate 1 - ``confidence`` is spent unequally:
+    ``first_share`` of it at the first look, the rest equally over the others (None: all looks
+    equal, :func:`look_confidence`).  Any split is valid under optional stopping: the union bound
+    (Bonferroni) needs only that the looks' rates sum to the total."""
+    n = max(int(max_looks), 1)
+    if first_share is None or n == 1:
+        return [look_confidence(n, confidence)] * n
+    if not 0.0 < first_share < 1.0:
+        raise ValueError(f"first_share must be in (0, 1), got {first_share!r}")
+    alpha = 1.0 - confidence
+    return [1.0 - alpha * first_share] + [1.0 - alpha * (1.0 - first_share) / (n - 1)] * (n - 1)
 
 
 @dataclass
@@ -363,11 +378,12 @@ def schedule(first_a: int, first_b: int, max_looks: int = MAX_LOOKS, step_b: int
 
 
 def corrected_agreement(ag: Agreement, max_looks: int = MAX_LOOKS, confidence: float = CONFIDENCE,
-                        sampling_time: float | None = None) -> Agreement:
+                        sampling_time: float | None = None, level: float | None = None) -> Agreement:
     """``ag`` (:mod:`granlmp.analysis.stats.agreement`) at one of ``max_looks`` looks: its
-    interval at :func:`look_confidence` on Welch's dof bounded by engine B's runs - 1 (as
-    :class:`Search` does), the verdict and the effort of an unresolved one redone from it."""
-    c = look_confidence(max_looks, confidence)
+    interval at :func:`look_confidence` (or at ``level``, one of :func:`look_confidences`) on
+    Welch's dof bounded by engine B's runs - 1 (as :class:`Search` does), the verdict and the
+    effort of an unresolved one redone from it."""
+    c = look_confidence(max_looks, confidence) if level is None else float(level)
     dof = min(ag.dof, ag.runs_b - 1.0) if math.isfinite(ag.dof) else ag.runs_b - 1.0
     d, se = ag.relative_difference, ag.error
     half = _t_isf((1 - c) / 2, dof) * se if math.isfinite(se) and dof > 0 else math.inf

@@ -119,6 +119,14 @@ class ValidationReport:
     def _confidence(self) -> str:
         return f"{100 * self._level():.4g}%"
 
+    def _spending(self) -> str:
+        """How the looks' confidences were set: equal, or the first look's share and the others'."""
+        levels = self.sequential.get("confidences") or [self.sequential["confidence_per_look"]]
+        if len(set(levels)) == 1:
+            return f", each look's interval at {100 * levels[0]:.4g}%"
+        return (f", {100 * self.sequential['first_share']:.3g}% of it at the first look (its interval at "
+                f"{100 * levels[0]:.4g}%) and the rest equally over the others (at {100 * levels[1]:.4g}%)")
+
     def _sequential(self) -> list[str]:
         """The sequential stopping's paragraph (``--budget``), every number from what it did."""
         q = self.sequential
@@ -130,10 +138,10 @@ class ValidationReport:
         kept = (f" {len(q['runs_kept_for_later'])} more finished runs are kept for a later call with the same "
                 "--out, which goes on from them." if q["runs_kept_for_later"] else "")
         return [f"Sequential stopping (`--budget {q['budget_s']:g}` s): seeds in looks of "
-                + ", ".join(f"{a}+{b}" for a, b in q["schedule"]) + " (exact + LAMMPS runs); each look's "
-                f"interval is at {self._confidence()}, the 90% spent over {q['max_looks']} looks (Bonferroni, "
-                "granlmp.analysis.stats.sequential, as `granlmp tradeoff`), on Welch's dof bounded by the LAMMPS "
-                f"runs - 1. It made {q['looks']} look{'s' if q['looks'] != 1 else ''} and stopped because {why}; the verdicts are those of "
+                + ", ".join(f"{a}+{b}" for a, b in q["schedule"]) + " (exact + LAMMPS runs); the 10% error "
+                f"rate of the 90% intervals is spent over the {q['max_looks']} looks (Bonferroni, "
+                "granlmp.analysis.stats.sequential, as `granlmp tradeoff`)" + self._spending() + ", on Welch's dof "
+                f"bounded by the LAMMPS runs - 1. It made {q['looks']} look{'s' if q['looks'] != 1 else ''} and stopped because {why}; the verdicts are those of "
                 f"look {q['looks']} ({q['runs_compared']['reference']} exact and {q['runs_compared']['lammps']} "
                 f"LAMMPS runs).{kept}", ""]
 
