@@ -227,7 +227,7 @@ def _memory(base, results, lo, hi, exact, lmp, rss_sample_s) -> str:
         + f": the peak less what the disks add is {fixed_e / MIB:.0f} MiB of {exact[lo]['peak_rss_bytes'] / MIB:.0f} "
         f"MiB for the exact engine, {fixed_l / MIB:.0f} MiB of {lmp[(lo, 1)]['peak_rss_bytes'] / MIB:.0f} MiB for one "
         "LAMMPS process. What one more disk costs is the growth between sizes: "
-        f"{per_disk(marginal['reference'])} on the exact engine (its disks, cells, event tree and the sampler's arrays) "
+        f"{per_disk(marginal['reference'])} on the exact engine (the engine's arrays, Simulation.state_bytes(), and what the placement and the sampler keep beside them) "
         f"and {per_disk(marginal['lammps_2_ranks'])} on LAMMPS on 2 ranks ({per_disk(m_l1)} on 1), part of which "
         "follows the box's area rather than N (LAMMPS bins its whole box for the neighbour lists, bins "
         f"{bin_width:.2g} d wide, half of d plus the skin of {skin:g} d: about {sci(bins, 2)} bins at {count(hi)} in "
@@ -333,7 +333,7 @@ def _cluster(results, sizes, exact, lmp, speed, serial, ext, slower, lammps) -> 
         f"workers. At N = {count(hi)} one run of the paper's measurement takes {hours} of one core and "
         f"{e_hi['peak_rss_bytes'] / GIB:.2g} GiB, so a node of {NODE_CORES} cores and {NODE_BYTES / GIB:.0f} GiB runs "
         f"{seeds} seeds of it at once ({limit}), and the error of the ensemble mean falls as 1/sqrt(M c). Because one "
-        f"disk's state is about {per_disk(marginal)}, even N = {count(n10)} ({mem10 / GIB:.2g} GiB: the peak at "
+        f"more disk adds about {per_disk(marginal)} to the run's peak, even N = {count(n10)} ({mem10 / GIB:.2g} GiB: the peak at "
         f"{count(hi)} and {per_disk(marginal)} per added disk) {fits}; its run takes {n10 // hi} times as many "
         "collisions, at a cost per collision that "
         + ("keeps growing with the memory read." if d["growth_exact_per_collision_cpu"] > 1 else
