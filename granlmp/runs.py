@@ -263,6 +263,9 @@ def _target(scene, engine, seed, out, resume, ranks, launcher, overwrite, overri
         scene = scene.with_overrides({"run.seed": seed})
     engine = engine or "reference"
     _check_ranks(engine, ranks, launcher)
+    if engine == "lammps":  # what heated_box.in does not model, refused before a file is written
+        from granlmp.lammps.inputs import check_supported
+        check_supported(scene)
     out = Path(out) if out is not None else default_run_dir(scene, engine)
     if out.exists() and not out.is_dir():
         raise PathError(f"{out}: exists and is not a directory; --out names a run directory")

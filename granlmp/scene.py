@@ -58,20 +58,16 @@ BYTES_PER_DISK, BYTES_PER_AREA, BYTES_PER_ROW = 4096, 80, 1024
 BYTES_PER_BIN_BLOCK, BYTES_PER_BIN, BYTES_PER_HISTOGRAM_BIN = 512, 4096, 32
 
 HEATED_WALL_KINDS = ("thermal", "specular", "maxwell")
+FAR_WALL_KINDS = ("elastic", "thermal")
 NORMAL_MODELS = ("hooke", "hertz")
 PLACEMENTS = ("auto", "random", "lattice")
 
 
 class SceneError(InputError):
-    """A scene that cannot be run, with the file, the key and the allowed range.
-
-    ``str(err)`` is the one line the command line prints.
-    """
+    """A scene that cannot be run, with the file, the key and the allowed range; ``str(err)`` is the one line the CLI prints."""
 
     def __init__(self, key: str, message: str, source: str | None = None):
-        self.key = key
-        self.message = message
-        self.source = source
+        self.key, self.message, self.source = key, message, source
         super().__init__(self._line())
 
     def _line(self) -> str:
@@ -122,6 +118,15 @@ class HeatedWallConfig:
     temperature: float = _spec(1.0, lo=0.0, lo_open=True, doc="T_w [energy]")
     accommodation: float = _spec(0.5, lo=0.0, hi=1.0, lo_open=True,
                                  doc="maxwell only: probability of thermal re-emission")
+
+
+@dataclass(frozen=True)
+class FarWallConfig:
+    """The wall at x = L: ``elastic`` (specular, the paper's box) or ``thermal`` (re-emission towards -x by the
+    heated wall's law at ``temperature``: Fourier's law; the exact engine only).  Omitted from to_dict when default."""
+
+    kind: str = _spec("elastic", choices=FAR_WALL_KINDS, doc="the wall at x = L")
+    temperature: float = _spec(1.0, lo=0.0, lo_open=True, doc="thermal only: its temperature [energy]")
 
 
 @dataclass(frozen=True)
@@ -178,12 +183,14 @@ class LammpsConfig:
 _TABLES = {
     "system": SystemConfig,
     "heated_wall": HeatedWallConfig,
+    "far_wall": FarWallConfig,
     "run": RunConfig,
     "measure": MeasureConfig,
     "reference": ReferenceConfig,
     "lammps": LammpsConfig,
 }
 _TOP_KEYS = ("name", "description")
+_OMITTED_WHEN_DEFAULT = ("far_wall",)  # tables added after scenes were hashed: left out of to_dict when default
 #: What ``granlmp validate`` compares, each with its default relative tolerance (docs/validation.md).
 VALIDATE_TOLERANCES = {"density_ratio": 0.01, "density_tilt": 0.03, "temperature": 0.05, "temperature_plus": 0.05,
                        "temperature_minus": 0.05, "mean_free_path": 0.03, "pressure_xx": 0.05, "pressure_far_wall": 0.05,
@@ -200,6 +207,7 @@ class Scene:
     system: SystemConfig
     description: str = ""
     heated_wall: HeatedWallConfig = field(default_factory=HeatedWallConfig)
+    far_wall: FarWallConfig = field(default_factory=FarWallConfig)
     run: RunConfig = field(default_factory=RunConfig)
     measure: MeasureConfig = field(default_factory=MeasureConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
@@ -248,10 +256,12 @@ class Scene:
         return self.run.equilibration_time + self.run.sampling_time
 
     def to_dict(self) -> dict:
-        """Every key, every default filled in."""
+        """Every key, every default filled in; [far_wall] only when not the default (older scenes' digests kept)."""
         out: dict[str, Any] = {"name": self.name, "description": self.description}
         for table in _TABLES:
             sub = getattr(self, table)
+            if table in _OMITTED_WHEN_DEFAULT and sub == _TABLES[table]():
+                continue
             out[table] = {f.name: (list(v) if isinstance(v := getattr(sub, f.name), tuple) else v)
                           for f in fields(sub)}
         return out | ({"validate": dict(self.validate)} if self.validate else {})
@@ -402,9 +412,8 @@ def _check_memory(scene: Scene) -> None:
     """Refuse, before anything is allocated, a scene whose run would take more than
     :data:`MEMORY_SHARE` of :func:`machine_memory`, naming the key that takes the most and
     its limit with the rest of the scene as it is (alone, when the rest exceeds it by itself)."""
-    memory = machine_memory()
+    memory, plan = machine_memory(), memory_plan(scene)
     budget = MEMORY_SHARE * memory
-    plan = memory_plan(scene)
     need = {key: units * per for key, (units, per, _) in plan.items()}
     total = sum(need.values())
     if total > budget:
@@ -560,8 +569,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     """``key=value`` from ``--set``; the value is read as a TOML value (a bare word as a string)."""
     if "=" not in text:
         raise SceneError(text, "expected key=value, e.g. system.restitution=0.95", "--set")
-    key, raw = text.split("=", 1)
-    key, raw = key.strip(), raw.strip()
+    key, raw = (part.strip() for part in text.split("=", 1))
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
@@ -582,12 +590,8 @@ def dict_to_toml(data: dict) -> str:
 def _toml_value(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
+    if isinstance(value, (int, float)):  # an int as str(), a float as repr() (inf as TOML's inf)
+        return ("inf" if value > 0 else "-inf") if isinstance(value, float) and math.isinf(value) else repr(value)
     if isinstance(value, str):  # a TOML basic string: any Unicode as itself, controls and DEL escaped
         return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, (list, tuple)):

@@ -48,17 +48,22 @@ jit = numba.njit(cache=True, _nrt=False)
 
 # ----- indices into the parameter and counter arrays -------------------------
 # float parameters ``prm``
+# (P_TFAR: the far wall's temperature when it is thermal, else 0)
 P_LENGTH, P_WIDTH, P_CELL_X, P_CELL_Y, P_RESTITUTION, P_TC, P_TOL, P_TWALL, \
-    P_ACCOMMODATION, P_FLIGHTS_FROM, P_WD_WINDOW, P_STRESS_BIN = range(12)
-N_PRM = 12
+    P_ACCOMMODATION, P_FLIGHTS_FROM, P_WD_WINDOW, P_STRESS_BIN, P_TFAR = range(13)
+N_PRM = 13
 # int parameters ``iprm``
-I_N, I_TREE, I_NX, I_NY, I_WALL_KIND, I_FLIGHTS, I_WD_EVENTS, I_DEBUG = range(8)
-N_IPRM = 8
+I_N, I_TREE, I_NX, I_NY, I_WALL_KIND, I_FLIGHTS, I_WD_EVENTS, I_DEBUG, I_FAR_KIND = range(9)
+N_IPRM = 9
 # float accumulators ``acc`` (cumulative since t = 0)
-# (the _MID momenta count only hits on the middle half of a wall, away from the corners)
+# (the _MID momenta count only hits on the middle half of a wall, away from the corners;
+# A_FAR_EXCHANGED: the energy the far wall gave the disks, 0 unless it is thermal)
 A_INJECTED, A_DISSIPATED, A_MOM_FAR, A_MOM_SIDE, A_MOM_HEATED, A_MAX_OVERLAP, A_WD_T0, \
-    A_TIME, A_MOM_FAR_MID, A_MOM_SIDE_MID = range(10)
-N_ACC = 10
+    A_TIME, A_MOM_FAR_MID, A_MOM_SIDE_MID, A_FAR_EXCHANGED = range(11)
+N_ACC = 11
+#: the sizes of prm, iprm and acc before the far wall's slots (snapshots of SNAPSHOT_VERSION 2
+#: made before them restore with those slots at their elastic values: 0)
+N_PRM_V2, N_IPRM_V2, N_ACC_V2 = 12, 8, 10
 # int counters ``cnt`` (cumulative since t = 0)
 C_EVENTS, C_COLLISIONS, C_TC, C_HEATED_HITS, C_FAR_HITS, C_SIDE_HITS, C_FLIGHTS, C_RNG, \
     C_WD_STREAK, C_STALE, C_CROSSINGS = range(11)
@@ -66,6 +71,8 @@ N_CNT = 11
 
 # heated-wall kinds, in the order of reference_sim.params.HEATED_WALL_KINDS (the scene's, checked by a test)
 WALL_THERMAL, WALL_SPECULAR, WALL_MAXWELL = 0, 1, 2
+# far-wall kinds, in the order of reference_sim.params.FAR_WALL_KINDS
+FAR_ELASTIC, FAR_THERMAL = 0, 1
 # wall partners in the collision slot: partner = -1 - wall
 WALL_HEATED, WALL_FAR, WALL_BOTTOM, WALL_TOP = 0, 1, 2, 3
 NO_PARTNER = -10
@@ -306,7 +313,8 @@ def add_stress(xa, xb, transfer, stress, bin_width):
 
 @jit
 def emit_thermal(i, vx, vy, urand, cnt, temperature):
-    """Re-emit disk i from the heated wall: P(v_x) = (v_x/T_w) exp(-v_x^2/2T_w), v_y ~ N(0, T_w)."""
+    """Re-emit disk i from a thermal wall towards +x (the far wall then negates v_x):
+    P(v_x) = (v_x/T_w) exp(-v_x^2/2T_w), v_y ~ N(0, T_w)."""
     k = cnt[C_RNG]
     # uniforms lie in (0, 1], so the logarithms are finite
     vx[i] = math.sqrt(-2.0 * temperature * math.log(urand[k]))
@@ -487,10 +495,21 @@ def advance(rx, ry, vx, vy, tloc, count, last_coll, coll_t, partner, pcount, cro
                 cnt[C_HEATED_HITS] += 1
             elif wall == WALL_FAR:
                 rx[i] = prm[P_LENGTH] - 0.5
-                acc[A_MOM_FAR] += 2.0 * abs(vx[i])
-                if abs(ry[i] - 0.5 * prm[P_WIDTH]) < 0.25 * prm[P_WIDTH]:
-                    acc[A_MOM_FAR_MID] += 2.0 * abs(vx[i])
-                vx[i] = -vx[i]
+                if iprm[I_FAR_KIND] == FAR_THERMAL:
+                    # the heated wall's law mirrored: re-emitted towards -x at the far wall's temperature
+                    e_before = 0.5 * (vx[i] * vx[i] + vy[i] * vy[i])
+                    v_in = vx[i]
+                    emit_thermal(i, vx, vy, urand, cnt, prm[P_TFAR])
+                    vx[i] = -vx[i]
+                    acc[A_MOM_FAR] += v_in - vx[i]
+                    if abs(ry[i] - 0.5 * prm[P_WIDTH]) < 0.25 * prm[P_WIDTH]:
+                        acc[A_MOM_FAR_MID] += v_in - vx[i]
+                    acc[A_FAR_EXCHANGED] += 0.5 * (vx[i] * vx[i] + vy[i] * vy[i]) - e_before
+                else:
+                    acc[A_MOM_FAR] += 2.0 * abs(vx[i])
+                    if abs(ry[i] - 0.5 * prm[P_WIDTH]) < 0.25 * prm[P_WIDTH]:
+                        acc[A_MOM_FAR_MID] += 2.0 * abs(vx[i])
+                    vx[i] = -vx[i]
                 cnt[C_FAR_HITS] += 1
             else:
                 ry[i] = 0.5 if wall == WALL_BOTTOM else prm[P_WIDTH] - 0.5

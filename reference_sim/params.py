@@ -20,6 +20,9 @@ from reference_sim import core
 HEATED_WALL_KINDS = ("thermal", "specular", "maxwell")
 assert (HEATED_WALL_KINDS.index("thermal"), HEATED_WALL_KINDS.index("specular"),
         HEATED_WALL_KINDS.index("maxwell")) == (core.WALL_THERMAL, core.WALL_SPECULAR, core.WALL_MAXWELL)
+#: far-wall kinds (x = length), by the kernels' index (core.FAR_ELASTIC, FAR_THERMAL)
+FAR_WALL_KINDS = ("elastic", "thermal")
+assert (FAR_WALL_KINDS.index("elastic"), FAR_WALL_KINDS.index("thermal")) == (core.FAR_ELASTIC, core.FAR_THERMAL)
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,11 @@ class EngineParams:
         The engine's random stream (wall re-emission), at its start.  Each
         :class:`Simulation` made from these parameters draws from its own copy, so one
         ``EngineParams`` makes the same run every time.  Not compared, not shown.
+    far_wall_kind : str
+        One of :data:`FAR_WALL_KINDS`: ``elastic`` (specular, the default) or ``thermal``
+        (re-emission towards -x by the heated wall's law at ``far_wall_temperature``).
+    far_wall_temperature : float
+        [energy], > 0; read only by a thermal far wall.
     """
 
     n_particles: int
@@ -74,15 +82,26 @@ class EngineParams:
     flights: bool
     flights_from: float
     rng: np.random.Generator | None = field(default=None, compare=False, repr=False)
+    far_wall_kind: str = "elastic"
+    far_wall_temperature: float = 1.0
 
     def __post_init__(self):
         if self.wall_kind not in HEATED_WALL_KINDS:
             raise ValueError(f"wall_kind must be one of {HEATED_WALL_KINDS}, got {self.wall_kind!r}")
+        if self.far_wall_kind not in FAR_WALL_KINDS:
+            raise ValueError(f"far_wall_kind must be one of {FAR_WALL_KINDS}, got {self.far_wall_kind!r}")
+        if not self.far_wall_temperature > 0:
+            raise ValueError(f"far_wall_temperature must be > 0, got {self.far_wall_temperature!r}")
 
     @property
     def wall_kind_index(self) -> int:
         """The kernels' code of the heated wall's kind (core.WALL_THERMAL, ...)."""
         return HEATED_WALL_KINDS.index(self.wall_kind)
+
+    @property
+    def far_wall_kind_index(self) -> int:
+        """The kernels' code of the far wall's kind (core.FAR_ELASTIC, FAR_THERMAL)."""
+        return FAR_WALL_KINDS.index(self.far_wall_kind)
 
     def new_rng(self) -> np.random.Generator:
         """A copy of :attr:`rng` at its start (ValueError if there is none)."""

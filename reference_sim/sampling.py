@@ -35,6 +35,10 @@ from reference_sim import core
 from reference_sim.core import jit
 from reference_sim.snapshot import SnapshotError, read_state, state_array
 
+#: numba caches run_stops with core.advance compiled into it, keyed on a hash of this file alone: a change
+#: of core's kernels must change this line too, or cached loops keep the old kernel (measured: the far wall)
+KERNEL_REVISION = "far wall 2026-12"
+
 # ----- indices ----------------------------------------------------------------------------
 # float parameters ``sp``
 S_LENGTH, S_WIDTH, S_BIN_SCALE, S_T0, S_BLOCK_TIME, S_MARGIN, S_HALF_SLAB = range(7)

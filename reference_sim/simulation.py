@@ -307,6 +307,7 @@ class Simulation:
                 "momentum_heated_wall": float(a[core.A_MOM_HEATED]),
                 "momentum_far_wall_mid": float(a[core.A_MOM_FAR_MID]),
                 "momentum_side_walls_mid": float(a[core.A_MOM_SIDE_MID]),
+                "energy_far_wall": float(a[core.A_FAR_EXCHANGED]),
                 "max_overlap": float(a[core.A_MAX_OVERLAP])}
 
     # ----- checkpoint ---------------------------------------------------------
@@ -354,6 +355,7 @@ class Simulation:
         arrays = snap["arrays"]
         if list(arrays) != list(_SNAPSHOT_ORDER):
             raise SnapshotError(f"{kind} state: key 'arrays' must hold {list(_SNAPSHOT_ORDER)}")
+        arrays = _with_far_wall_slots(arrays)
         # the kernels index by these sizes without bounds checks: each is the run's
         nx, ny = self.grid
         m = int(iprm[core.I_TREE])
@@ -377,6 +379,19 @@ class Simulation:
         return self
 
 
+def _with_far_wall_slots(arrays: dict) -> dict:
+    """A snapshot's arrays with the far wall's slots (P_TFAR, I_FAR_KIND, A_FAR_EXCHANGED) at their
+    elastic values (0) when it was made before they existed (prm, iprm and acc all of the older
+    sizes); any other size is left to the size checks."""
+    old = {"prm": core.N_PRM_V2, "iprm": core.N_IPRM_V2, "acc": core.N_ACC_V2}
+    if all(np.ndim(arrays[k]) == 1 and len(arrays[k]) == n for k, n in old.items()):
+        arrays = dict(arrays)
+        for k, n in (("prm", core.N_PRM), ("iprm", core.N_IPRM), ("acc", core.N_ACC)):
+            a = np.asarray(arrays[k])
+            arrays[k] = np.concatenate([a, np.zeros(n - len(a), dtype=a.dtype)])
+    return arrays
+
+
 def _parameters(params: EngineParams, debug_overlaps: bool):
     """The cells and the kernels' parameters of ``params``: (grid (nx, ny), cell widths, prm, iprm)."""
     s, n = params, params.n_particles
@@ -395,18 +410,22 @@ def _parameters(params: EngineParams, debug_overlaps: bool):
     prm[core.P_FLIGHTS_FROM] = s.flights_from
     prm[core.P_WD_WINDOW] = s.watchdog_window
     prm[core.P_STRESS_BIN] = s.length / s.bins
+    thermal_far = s.far_wall_kind_index == core.FAR_THERMAL
+    prm[core.P_TFAR] = s.far_wall_temperature if thermal_far else 0.0
     iprm = np.zeros(core.N_IPRM, dtype=np.int64)
     iprm[core.I_N], iprm[core.I_TREE], iprm[core.I_NX], iprm[core.I_NY] = n, m, nx, ny
     iprm[core.I_WALL_KIND] = s.wall_kind_index
     iprm[core.I_FLIGHTS] = int(s.flights)
     iprm[core.I_WD_EVENTS] = s.watchdog_events
     iprm[core.I_DEBUG] = int(debug_overlaps)
+    iprm[core.I_FAR_KIND] = s.far_wall_kind_index
     return (nx, ny), (cell_x, cell_y), prm, iprm
 
 
 _PRM_NAMES = ("length", "width", "cell_x", "cell_y", "restitution", "tc", "approach_tolerance",
-              "wall_temperature", "accommodation", "flights_from", "watchdog_window", "stress_bin")
-_IPRM_NAMES = ("n", "tree", "nx", "ny", "wall_kind", "flights", "watchdog_events", "debug")
+              "wall_temperature", "accommodation", "flights_from", "watchdog_window", "stress_bin",
+              "far_wall_temperature")
+_IPRM_NAMES = ("n", "tree", "nx", "ny", "wall_kind", "flights", "watchdog_events", "debug", "far_wall_kind")
 
 
 def _same_parameters(kind: str, prm, want_prm, iprm, want_iprm) -> None:

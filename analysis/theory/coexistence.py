@@ -221,9 +221,11 @@ def coexistence_point(fluid: Closure, solid: Closure, phi_fluid: float = FREEZIN
 
 
 def make_branches(restitution: float, closure: str = "enskog", contact: str = "henderson",
-                  solid: str = "measured", diameter: float = 1.0, tabulate: bool | None = None):
-    """(fluid, solid) closures; the measured contact value is tabulated (:class:`TabulatedClosure`)
-    unless ``tabulate=False``."""
+                  solid: str = "measured", diameter: float = 1.0, tabulate: bool | None = None,
+                  conductivity: str = "enskog"):
+    """(fluid, solid) closures; the measured contact value (or conductivity) is tabulated
+    (:class:`TabulatedClosure`) unless ``tabulate=False``.  ``conductivity`` is the fluid's: the solid
+    keeps Enskog's (no conductivity is measured in a crystal)."""
     if closure not in FLUID_CLOSURES:
         raise HydroError(f"closure: the coexistence solve takes a kinetic fluid closure, one of "
                          f"{', '.join(FLUID_CLOSURES)}; got {closure!r}")
@@ -231,13 +233,14 @@ def make_branches(restitution: float, closure: str = "enskog", contact: str = "h
         raise HydroError(f"contact: must be one of {', '.join(CONTACT_VALUES)}, got {contact!r}")
     if solid not in SOLID_BRANCHES:
         raise HydroError(f"solid: must be one of {', '.join(SOLID_BRANCHES)}, got {solid!r}")
-    fluid = hydro.make_closure(closure, float(restitution), 1.0, 1.0, float(diameter), "pressgen", contact)
+    fluid = hydro.make_closure(closure, float(restitution), 1.0, 1.0, float(diameter), "pressgen", contact,
+                               conductivity)
     eps_f = float(_eps_of_phi(FREEZING_AREA_FRACTION))
     if tabulate is None:
         tabulate = True
     table = eos_measured.read_table()
     breaks = np.log(AREA_FRACTION_CLOSE / table.area_fraction[table.area_fraction > eos_measured.JOIN_HENDERSON] - 1.0)
-    if tabulate and contact == "measured":
+    if tabulate and "measured" in (contact, conductivity):
         fluid = TabulatedClosure(fluid, math.log(eps_f) - 0.01, math.log(1e4), breaks=breaks)
     if solid == "fluid":
         return fluid, fluid
@@ -341,7 +344,7 @@ def _shoot_coexistence(fluid, solid, span, eps_far, eps_solid, eps_fluid, rtol, 
 def solve_coexistence(n_particles: float, width: float, length: float, restitution: float, *,
                       closure: str = "enskog", contact: str = "henderson", solid: str = "measured",
                       diameter: float = 1.0, grid: int = 201, domain: str = "centres", rtol: float | None = None,
-                      tabulate: bool | None = None) -> CoexistenceSolution:
+                      tabulate: bool | None = None, conductivity: str = "enskog") -> CoexistenceSolution:
     """Solve (A z')' = B with a fluid branch (phi <= FREEZING_AREA_FRACTION) and a solid branch.
 
     Pressure uniform; T (so beta P) and the heat flux A z' continuous at the front; the density jumps
@@ -354,7 +357,7 @@ def solve_coexistence(n_particles: float, width: float, length: float, restituti
     """
     t0 = time.perf_counter()
     x_lo, x_hi = hydro._check_inputs(n_particles, width, length, restitution, 1.0, 1.0, diameter, grid, domain)
-    fl, so = make_branches(restitution, closure, contact, solid, diameter, tabulate)
+    fl, so = make_branches(restitution, closure, contact, solid, diameter, tabulate, conductivity)
     eps_f, eps_s, f_coex = coexistence_point(fl, so)
     rho_c = close_packing_density(diameter)
     span = x_hi - x_lo
@@ -363,10 +366,12 @@ def solve_coexistence(n_particles: float, width: float, length: float, restituti
     extra = dict(phi_fluid=float(_phi_of_eps(eps_f)), phi_solid=float(_phi_of_eps(eps_s)),
                  beta_p_coexistence=rho_c / f_coex)
     params_extra = dict(solid=solid, phases_model="coexistence", **extra)
+    if conductivity != "enskog":
+        params_extra["conductivity"] = conductivity
 
     def fluid_only(message):
         sol = hydro.solve(n_particles, width, length, restitution, diameter=diameter, closure=closure,
-                          contact=contact, grid=grid, domain=domain)
+                          contact=contact, grid=grid, domain=domain, conductivity=conductivity)
         out = CoexistenceSolution(**{k: getattr(sol, k) for k in hydro.HydroSolution.__dataclass_fields__},
                                   phases="fluid", **extra)
         out.parameters = {**out.parameters, **params_extra}
@@ -527,12 +532,12 @@ def _first_integral_branches(fl, so, span, eps_far, eps_s, eps_f, points):
 def solve_coexistence_quadrature(n_particles: float, width: float, length: float, restitution: float, *,
                                  closure: str = "enskog", contact: str = "henderson", solid: str = "measured",
                                  diameter: float = 1.0, domain: str = "centres", points: int = 4001,
-                                 tabulate: bool | None = None) -> CoexistenceQuadrature:
+                                 tabulate: bool | None = None, conductivity: str = "enskog") -> CoexistenceQuadrature:
     """An independent solution of the coexistence problem by quadrature of the first integral (no ODE
     solver): q^2/2 = int A B dz on each branch, q = A z' continuous at the jump, x(z) = int A/q dz, z_L by
     brentq on the normalisation.  For boxes with a front (tests); the main method is :func:`solve_coexistence`."""
     x_lo, x_hi = hydro._check_inputs(n_particles, width, length, restitution, 1.0, 1.0, diameter, 2, domain)
-    fl, so = make_branches(restitution, closure, contact, solid, diameter, tabulate)
+    fl, so = make_branches(restitution, closure, contact, solid, diameter, tabulate, conductivity)
     eps_f, eps_s, _ = coexistence_point(fl, so)
     span, rho_c = x_hi - x_lo, close_packing_density(diameter)
 

@@ -2,8 +2,9 @@
 
 Pressure with the collisional transfer factor, Gass's elastic conductivity and the Maxwellian
 cooling rate, with Henderson's (default), Luding's or the exact engine's measured contact value
-(:mod:`granlmp.analysis.theory.eos_measured`), put in the form (A z')' = B
-that :mod:`granlmp.analysis.theory.hydro` solves.  Equations, sources and approximations:
+(:mod:`granlmp.analysis.theory.eos_measured`), and Enskog's or the exact engine's measured conductivity
+(``conductivity="measured"``: :mod:`granlmp.analysis.theory.transport_measured`), put in the form
+(A z')' = B that :mod:`granlmp.analysis.theory.hydro` solves.  Equations, sources and approximations:
 docs/hydro.md ("The Enskog closure").
 """
 
@@ -14,11 +15,15 @@ import math
 import numpy as np
 
 from granlmp.analysis.theory import eos as _eos
-from granlmp.analysis.theory import eos_measured
+from granlmp.analysis.theory import eos_measured, transport_measured
 from granlmp.analysis.theory.closures import Closure, HydroError, derivative_step
 from granlmp.analysis.theory.constants import close_packing_density
 
 CONTACT_VALUES = ("henderson", "luding", "measured")
+#: ``measured``: kappa / kappa_0 of the exact engine's Fourier-law table (no constant fitted to a profile);
+#: outside the table the ratio to Enskog's is held at the nearest end's: below it (towards the dilute limit)
+#: and above it up to the freezing area fraction (0.70; the table ends a little below), not beyond
+CONDUCTIVITIES = ("enskog", "measured")
 
 
 def contact_value(area_fraction, contact: str = "henderson"):
@@ -46,11 +51,28 @@ def _contact_value_of_z(eps, contact):
     raise HydroError(f"contact: must be one of {list(CONTACT_VALUES)}, got {contact!r}")
 
 
-def conductivity_factor(area_fraction, contact: str = "henderson"):
-    """kappa / kappa_0 = 1/chi + 3 phi + (9/4 + 4/pi) phi^2 chi (Enskog, hard disks)."""
+def conductivity_factor(area_fraction, contact: str = "henderson", conductivity: str = "enskog"):
+    """kappa / kappa_0 = 1/chi + 3 phi + (9/4 + 4/pi) phi^2 chi (Enskog, hard disks), or the measured one."""
     phi = np.asarray(area_fraction, dtype=float)
+    if conductivity == "measured":
+        return measured_conductivity_factor(phi)
+    if conductivity != "enskog":
+        raise HydroError(f"conductivity: must be one of {list(CONDUCTIVITIES)}, got {conductivity!r}")
     chi = contact_value(phi, contact)
     return 1.0 / chi + 3.0 * phi + (9.0 / 4.0 + 4.0 / math.pi) * phi ** 2 * chi
+
+
+def measured_conductivity_factor(area_fraction):
+    """The exact engine's kappa / kappa_0: Enskog's (measured chi) times the table's ratio to it
+    (:func:`transport_measured.ratio_to_enskog`), the ratio held at the nearest end's outside the table:
+    below it towards the dilute limit, above it (to 0.70, where the coexistence solve's fluid branch
+    ends, and through a crystal when one closure is run through the box) an extrapolation, not a
+    measurement.  HydroError for a non-finite area fraction."""
+    phi = np.asarray(area_fraction, dtype=float)
+    if not np.all(np.isfinite(phi)):
+        raise HydroError("conductivity = measured: the area fraction must be finite")
+    lo, hi = transport_measured.range_of_table()
+    return transport_measured.ratio_to_enskog(np.clip(phi, lo, hi)) * conductivity_factor(phi, contact="measured")
 
 
 def dilute_conductivity(temperature, diameter: float = 1.0):
@@ -59,10 +81,11 @@ def dilute_conductivity(temperature, diameter: float = 1.0):
 
 
 def thermal_conductivity(number_density, temperature, restitution: float = 1.0, diameter: float = 1.0,
-                         contact: str = "henderson"):
-    """Enskog kappa(n, T) [1/time] of hard disks (docs/hydro.md, "The Enskog closure"); r enters at O(1 - r) only."""
+                         contact: str = "henderson", conductivity: str = "enskog"):
+    """Enskog kappa(n, T) [1/time] of hard disks (docs/hydro.md, "The Enskog closure"); r enters at O(1 - r) only.
+    ``conductivity="measured"``: the exact engine's factor instead of Enskog's."""
     phi = math.pi * np.asarray(number_density, dtype=float) * diameter ** 2 / 4.0
-    return dilute_conductivity(temperature, diameter) * conductivity_factor(phi, contact)
+    return dilute_conductivity(temperature, diameter) * conductivity_factor(phi, contact, conductivity)
 
 
 def cooling_rate(number_density, temperature, restitution: float, diameter: float = 1.0,
@@ -88,20 +111,25 @@ class EnskogClosure(Closure):
     restitution : float
     diameter : float
     contact : one of :data:`CONTACT_VALUES`
+    conductivity : one of :data:`CONDUCTIVITIES` (default Enskog's)
     """
 
     name = "enskog"
 
-    def __init__(self, restitution: float, diameter: float = 1.0, contact: str = "henderson"):
+    def __init__(self, restitution: float, diameter: float = 1.0, contact: str = "henderson",
+                 conductivity: str = "enskog"):
         if contact not in CONTACT_VALUES:
             raise HydroError(f"contact: must be one of {list(CONTACT_VALUES)}, got {contact!r}")
+        if conductivity not in CONDUCTIVITIES:
+            raise HydroError(f"conductivity: must be one of {list(CONDUCTIVITIES)}, got {conductivity!r}")
         self.restitution, self.diameter, self.contact = restitution, diameter, contact
+        self.conductivity = conductivity
         self.rho_c = close_packing_density(diameter)
         self.dissipative = restitution < 1.0
         # Luding's chi (and the measured one beyond its table, Luding's scaled) diverges at close
         # packing, so T -> 0 there: log variables
         self.log_variables = contact in ("luding", "measured")
-        self.tabulated = contact == "measured"  # the closures module's table: ~12 spline calls a step otherwise
+        self.tabulated = "measured" in (contact, conductivity)  # the closures module's table: ~12 spline calls a step otherwise
 
     def _phi(self, eps):
         return _eos.AREA_FRACTION_CLOSE / (1.0 + eps)
@@ -121,7 +149,10 @@ class EnskogClosure(Closure):
         h = derivative_step(eps, self.log_variables)
         f_prime = (self._f(eps - 2 * h) - 8 * self._f(eps - h) + 8 * self._f(eps + h) - self._f(eps + 2 * h)) / (12 * h)
         chi = _contact_value_of_z(eps, self.contact)
-        kfac = 1.0 / chi + 3.0 * phi + (9.0 / 4.0 + 4.0 / math.pi) * phi ** 2 * chi
+        if self.conductivity == "measured":
+            kfac = measured_conductivity_factor(phi)
+        else:
+            kfac = 1.0 / chi + 3.0 * phi + (9.0 / 4.0 + 4.0 / math.pi) * phi ** 2 * chi
         big_a = kfac * np.sqrt(f) * f_prime
         big_b = (0.5 * math.pi * (1.0 - self.restitution ** 2) * chi
                  * self.diameter ** 2 * self.rho_c ** 2 / z ** 2 * f ** 1.5)

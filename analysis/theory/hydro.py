@@ -126,14 +126,18 @@ def dilute_profile(x, length: float, decay_length: float, z_far_wall: float):
 
 
 def make_closure(closure: str, restitution: float, gamma: float, alpha: float, diameter: float = 1.0,
-                 eos: str = "pressgen", contact: str = "henderson") -> Closure:
-    """The closure object for ``solve`` (one of :data:`CLOSURES`)."""
+                 eos: str = "pressgen", contact: str = "henderson", conductivity: str = "enskog") -> Closure:
+    """The closure object for ``solve`` (one of :data:`CLOSURES`); ``conductivity`` "measured" (the exact
+    engine's Fourier-law table, granlmp.analysis.theory.transport_measured) is Enskog's closure's only."""
+    if conductivity != "enskog" and closure != "enskog":
+        raise HydroError(f"conductivity: {conductivity!r} is taken by closure enskog only; closure {closure!r} "
+                         "has its own (allowed: enskog)")
     if closure == "paper":
         if eos not in PAPER_EOS:
             raise HydroError(f"eos: must be one of {sorted(PAPER_EOS)}, got {eos!r}")
         return PaperClosure(restitution, gamma, alpha, diameter, eos)
     if closure == "enskog":
-        return EnskogClosure(restitution, diameter=diameter, contact=contact)
+        return EnskogClosure(restitution, diameter=diameter, contact=contact, conductivity=conductivity)
     if closure == "garzo-dufty":
         return GarzoDuftyClosure(restitution, diameter=diameter, contact=contact)
     raise HydroError(f"closure: must be one of {list(CLOSURES)}, got {closure!r}")
@@ -341,7 +345,7 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
           gamma: float = GAMMA_PAPER, alpha: float = ALPHA_PAPER, *, diameter: float = 1.0,
           closure: str = "paper", eos: str = "pressgen", contact: str = "henderson",
           grid: int = 201, s_guess: float | None = None, rtol: float | None = None,
-          domain: str = "centres") -> HydroSolution:
+          domain: str = "centres", conductivity: str = "enskog") -> HydroSolution:
     """Solve eq. zgen with dz/dx = 0 at x = x_hi and W int_{x_lo}^{x_hi} rho_c/z dx = N (eq. bcnorm).
 
     [x_lo, x_hi] is ``domain``'s: [d/2, L - d/2] ("centres", default: the density of disk centres,
@@ -359,6 +363,8 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
         "garzo-dufty" (:mod:`granlmp.analysis.theory.garzo_dufty`)
     eos : name in ``granlmp.analysis.theory.eos.EOS_BY_NAME`` for the paper closure (default eq. pressgen)
     contact : pair correlation at contact for the kinetic closures ("henderson", "luding" or "measured")
+    conductivity : "enskog" (default) or "measured" (the exact engine's Fourier-law conductivity,
+        :mod:`granlmp.analysis.theory.transport_measured`; Enskog's closure only)
     grid : int, points of the returned grid on [x_lo, x_hi]
     s_guess : float, optional, a guess of ln(z(L) - 1) (speeds up fits)
     rtol : float, optional, relative tolerance of the integration; default 1e-11 for eq. zgen
@@ -384,15 +390,17 @@ def solve(n_particles: float, width: float, length: float, restitution: float,
     x_lo, x_hi = _check_inputs(n_particles, width, length, restitution, gamma, alpha, diameter, grid, domain)
     span = x_hi - x_lo
     rho_c = close_packing_density(diameter)
-    cl = make_closure(closure, float(restitution), float(gamma), float(alpha), float(diameter), eos, contact)
+    cl = make_closure(closure, float(restitution), float(gamma), float(alpha), float(diameter), eos, contact,
+                      conductivity)
     if rtol is None:
         rtol = 1e-11 if (closure == "paper" and eos == "pressgen") else 1e-9
-        if "measured" in ((eos,) if closure == "paper" else (contact,)):
+        if "measured" in ((eos,) if closure == "paper" else (contact, conductivity)):
             rtol = 1e-10  # the measured EOS is a C1 spline: its second derivative jumps at the knots
     params = dict(n_particles=float(n_particles), width=float(width), length=float(length),
                   restitution=float(restitution), gamma=float(gamma), alpha=float(alpha),
                   diameter=float(diameter), closure=closure, eos=eos if closure == "paper" else None,
                   contact=contact if closure != "paper" else None, rho_close=rho_c, domain=domain,
+                  conductivity=conductivity if closure == "enskog" else None,
                   x_lo=float(x_lo), x_hi=float(x_hi))
     x = np.linspace(x_lo, x_hi, grid)
     capacity = rho_c * width * span

@@ -16,6 +16,7 @@ import shlex
 from pathlib import Path
 
 from granlmp.lammps.contact import CONTACT_SPEED, TimeStep, time_step
+from granlmp.errors import InputError
 from granlmp.paths import LAMMPS_INPUTS
 from granlmp.placement import STREAM_ENGINE, initial_state, rng_streams
 from granlmp.scene import Scene
@@ -34,6 +35,13 @@ TRAJECTORY_NAME = "trajectory.lammpstrj"
 OLD_TRAJECTORY_NAME = f"{PREFIX}.lammpstrj"
 #: Target spacing of the collisional-stress samples, in contact times.
 STRESS_SAMPLE_CONTACTS = 6.0
+
+
+def check_supported(scene: Scene) -> None:
+    """Refuse (InputError, one line) what heated_box.in does not model: a thermal far wall."""
+    if scene.far_wall.kind != "elastic":
+        raise InputError(f"far_wall.kind = {scene.far_wall.kind}: the LAMMPS engine supports only the elastic "
+                         "far wall; use engine reference")
 
 
 def engine_seed(scene: Scene) -> int:
@@ -57,6 +65,7 @@ def input_variables(scene: Scene, prefix: str, *, start: str = "data", data: str
     ``pxx``: the collisional P_xx(x) by ``cartesian`` (compute stress/cartesian) or
     ``plugin`` (compute stress/xline of the same plugin: the same values, cheaper).
     """
+    check_supported(scene)
     ts = time_step(scene)
     s, hw, run, lc = scene.system, scene.heated_wall, scene.run, scene.lammps
     return {
@@ -102,6 +111,7 @@ def command_line(variables: dict[str, str]) -> list[str]:
 
 def write_data_file(path, scene: Scene) -> None:
     """The shared initial state (placement.initial_state) as a LAMMPS data file (atom_style sphere)."""
+    check_supported(scene)
     pos, vel = initial_state(scene)
     s = scene.system
     # a fixed first line: the scene's name is free text (a newline in it would end the header line)

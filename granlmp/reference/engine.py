@@ -214,6 +214,8 @@ class _Run:
             self.sim = Simulation.restore(params_from_scene(self.scene), ck["simulation"])
             self.sampler = SceneSampler.from_state(ck["sampler"])
             if ck["window_start"] is not None:
+                # a checkpoint made before the far wall's tally: its far wall was elastic (exchanged 0)
+                ck["window_start"].setdefault("energy_far_wall", 0.0)
                 read_fields(ck["window_start"], "checkpoint window_start",
                             dict.fromkeys([*self.sim.counters(), "time"], (int, float)))
         except (CheckpointError, StateError, SnapshotError) as err:
@@ -398,6 +400,8 @@ class _Run:
             "wall_hits_sampled": window("heated_wall_hits"),
             "energy_injected": window("energy_injected"),
             "energy_dissipated": window("energy_dissipated"),
+            # the energy the far wall gave the disks in the window (< 0: it took heat); 0 unless thermal
+            "energy_far_wall": window("energy_far_wall"),
             "pressure_far_wall": pressures["pressure_far_wall"],
             "pressure_side_walls": pressures["pressure_side_walls"],
             "pressure_heated_wall": p_heated,
@@ -430,6 +434,7 @@ class _Run:
             "side_wall_hits_sampled": window("side_wall_hits"),
             "energy_injected_total": c["energy_injected"],
             "energy_dissipated_total": c["energy_dissipated"],
+            "energy_far_wall_total": c["energy_far_wall"],
             "kinetic_energy": sim.kinetic_energy(),
             "cells": list(sim.grid),
             "compiled": JIT_ENABLED,

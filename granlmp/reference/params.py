@@ -13,7 +13,7 @@ from reference_sim.params import EngineParams
 
 
 def params_from_scene(scene: Scene) -> EngineParams:
-    """The engine's parameters of ``scene``: the system, the heated wall, the ``[reference]``
+    """The engine's parameters of ``scene``: the system, the heated and far walls, the ``[reference]``
     knobs, the profile bins and blocks, the flights (recorded from the start of the
     sampling window when ``measure.mean_free_path``) and the seed's engine stream."""
     s, wall, ref = scene.system, scene.heated_wall, scene.reference
@@ -22,4 +22,5 @@ def params_from_scene(scene: Scene) -> EngineParams:
         wall_kind=wall.kind, wall_temperature=wall.temperature, accommodation=wall.accommodation,
         tc=ref.tc, watchdog_window=ref.watchdog_window, watchdog_events=ref.watchdog_events,
         bins=scene.measure.bins, blocks=scene.run.blocks, flights=bool(scene.measure.mean_free_path),
-        flights_from=scene.run.equilibration_time, rng=rng_streams(scene.run.seed)[STREAM_ENGINE])
+        flights_from=scene.run.equilibration_time, rng=rng_streams(scene.run.seed)[STREAM_ENGINE],
+        far_wall_kind=scene.far_wall.kind, far_wall_temperature=scene.far_wall.temperature)

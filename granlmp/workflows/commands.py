@@ -22,7 +22,7 @@ from granlmp.analysis.fitting import fits
 from granlmp.analysis.theory import coexistence, hydro
 from granlmp.analysis.theory.closures import HydroError
 from granlmp.analysis.theory.constants import ALPHA_PAPER, GAMMA_PAPER
-from granlmp.analysis.theory.enskog import CONTACT_VALUES
+from granlmp.analysis.theory.enskog import CONDUCTIVITIES, CONTACT_VALUES
 from granlmp.analysis.theory.wall_layer import CONDITIONS as WALL_CONDITIONS, wall_layer
 from granlmp.checkpoint import scene_digest
 from granlmp.rundir import PathError, RunDir, check_output_path, write_json, write_text
@@ -87,6 +87,10 @@ def add_solve_arguments(parser) -> None:
     parser.add_argument("--eos", default="pressgen",
                         help="EOS of the paper closure: pressgen, tonks, henderson, luding, measured")
     add_contact_argument(parser)
+    parser.add_argument("--conductivity", default=None,
+                        help="Enskog closure's conductivity: enskog (default) or measured (the exact engine's "
+                             "Fourier-law table, granlmp.analysis.theory.transport_measured; the default with "
+                             "--closure predicted is the prediction's)")
     parser.add_argument("--grid", type=int, default=201,
                         help=f"points on the domain, [d/2, L - d/2] or [0, L] (2 to {MAX_GRID})")
     add_domain_argument(parser)
@@ -135,6 +139,9 @@ def solve_main(args) -> int:
         raise HydroError(f"--grid: {grid} is out of range; allowed [2, {MAX_GRID}] (the points where the "
                          "solution is written; the solver chooses its own steps)")
     closure, phases = getattr(args, "closure", "paper"), getattr(args, "phases", "fluid")
+    conductivity = getattr(args, "conductivity", None)
+    if conductivity is not None and conductivity not in CONDUCTIVITIES:
+        raise HydroError(f"--conductivity: must be one of {', '.join(CONDUCTIVITIES)}, got {conductivity!r}")
     layer = getattr(args, "wall_layer", None) or ("maxwell" if closure == "predicted" else "none")
     if layer not in WALL_CONDITIONS:
         raise HydroError(f"--wall-layer: must be one of {', '.join(WALL_CONDITIONS)}, got {layer!r}")
@@ -147,17 +154,23 @@ def solve_main(args) -> int:
                 raise HydroError(f"{name}: --closure predicted fixes it (Enskog, measured contact value, coexistence, "
                                  f"centres); got {value!r}")
         closure, contact, phases = coexistence.PREDICTED["closure"], coexistence.PREDICTED["contact"], "coexistence"
+        fixed = coexistence.PREDICTED.get("conductivity", "enskog")
+        if conductivity not in (None, fixed):
+            raise HydroError(f"--conductivity: --closure predicted fixes it ({fixed}); got {conductivity!r}")
+        conductivity = fixed
+    conductivity = conductivity or "enskog"
     if phases == "coexistence":
         if closure not in coexistence.FLUID_CLOSURES:
             raise HydroError(f"--closure: --phases coexistence takes one of {', '.join(coexistence.FLUID_CLOSURES)} "
                              f"or predicted, got {closure!r}")
         sol = coexistence.solve_coexistence(args.n_particles, args.width, args.length, args.restitution,
-                                            closure=closure, contact=contact, grid=grid, domain=domain)
+                                            closure=closure, contact=contact, grid=grid, domain=domain,
+                                            conductivity=conductivity)
     else:
         sol = hydro.solve(args.n_particles, args.width, args.length, args.restitution,
                           getattr(args, "gamma", GAMMA_PAPER), getattr(args, "alpha", ALPHA_PAPER),
                           closure=closure, eos=getattr(args, "eos", "pressgen") or "pressgen",
-                          grid=grid, domain=domain, contact=contact)
+                          grid=grid, domain=domain, contact=contact, conductivity=conductivity)
     pressure = getattr(args, "pressure", None)
     t_far = getattr(args, "temperature_far_wall", None)
     t_heated = getattr(args, "temperature_heated_wall", None)
