@@ -18,7 +18,8 @@ def _result(chi2_enskog: float) -> dict:
 
 def test_every_side_by_side_row_is_there():
     labels = list(closure_cases({"gamma": 1.7, "alpha": 1.2}, {"gamma": 1.9, "alpha": 1.1}))
-    assert sum("box" in lb for lb in labels) == 4 and sum("measured" in lb for lb in labels) == 4
+    assert sum("box" in lb for lb in labels) == 4 and sum("measured chi" in lb for lb in labels) == 5
+    assert sum("measured conductivity" in lb for lb in labels) == 2
     assert labels[-1] == PREDICTED_LABEL and closure_cases(None)[PREDICTED_LABEL]["phases"] == "coexistence"
     assert any("fitted on the box" in lb for lb in labels) and any("(fitted), centres" in lb for lb in labels)
 
@@ -37,3 +38,6 @@ def test_a_measured_number_changes_its_sentence():
     assert "at no density class rho/rho_c, and at restitution none." in text2
     assert "with the measured contact value (centres)" in text2 and "1.50" in text2
     assert math.isclose(res2["all"]["Enskog, measured chi, centres"]["chi2"] / 100, 1.5)
+    # the measured conductivity's sentence: Enskog's 1.50 -> the measured conductivity's (400 / 100 bins)
+    assert ("in place of Enskog's: chi2 per bin 1.50 -> 4.00 (Enskog, measured chi, centres)" in text2
+            and "1.20 -> 4.00" in text)

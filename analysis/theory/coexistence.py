@@ -30,7 +30,7 @@ FLUID_CLOSURES = ("enskog", "garzo-dufty")
 #: closure continued: no jump; the invariant of tests/test_coexistence.py)
 SOLID_BRANCHES = ("measured", "fluid")
 #: the project's best no-fitted-constant prediction (``granlmp solve --closure predicted``)
-PREDICTED = dict(closure="enskog", contact="measured", solid="measured", domain="centres")
+PREDICTED = dict(closure="enskog", contact="measured", solid="measured", domain="centres", conductivity="measured")
 #: success of the coexistence solve: |normalisation error| below this.  Not hydro's 1e-9: the measured solid's
 #: pressure is nearly flat at 0.70-0.74, so z(x) there is steep and the shot's mass carries ~1e-8 of
 #: integration noise (rtol 1e-10), which the root find on z(L) cannot go below

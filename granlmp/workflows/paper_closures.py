@@ -34,10 +34,25 @@ PREDICTED_TARGET = 1.5
 PREDICTED_TARGET_R = 0.97
 #: the project's prediction with no fitted constant (``granlmp solve --closure predicted``,
 #: granlmp.analysis.theory.coexistence.PREDICTED): Enskog, the measured contact value, fluid + solid
-PREDICTED_SPEC = {"closure": coexistence.PREDICTED["closure"], "gamma": GAMMA_PAPER, "alpha": ALPHA_PAPER,
-                  "eos": "pressgen", "contact": coexistence.PREDICTED["contact"],
-                  "domain": coexistence.PREDICTED["domain"], "phases": "coexistence"}
-PREDICTED_LABEL = "predicted: Enskog, measured chi, fluid + solid, centres"
+def _coexistence_spec(conductivity: str) -> dict:
+    spec = {"closure": coexistence.PREDICTED["closure"], "gamma": GAMMA_PAPER, "alpha": ALPHA_PAPER,
+            "eos": "pressgen", "contact": coexistence.PREDICTED["contact"],
+            "domain": coexistence.PREDICTED["domain"], "phases": "coexistence"}
+    return spec | ({"conductivity": conductivity} if conductivity != "enskog" else {})
+
+
+def _coexistence_label(conductivity: str, predicted: bool) -> str:
+    k = "measured conductivity" if conductivity == "measured" else "Enskog's conductivity"
+    return f"{'predicted: ' if predicted else ''}Enskog, measured chi, {k}, fluid + solid, centres"
+
+
+PREDICTED_CONDUCTIVITY = coexistence.PREDICTED.get("conductivity", "enskog")
+PREDICTED_SPEC = _coexistence_spec(PREDICTED_CONDUCTIVITY)
+PREDICTED_LABEL = _coexistence_label(PREDICTED_CONDUCTIVITY, True)
+#: the prediction with the other conductivity (Enskog's or the measured), beside it in the table
+ALTERNATIVE_CONDUCTIVITY = "enskog" if PREDICTED_CONDUCTIVITY == "measured" else "measured"
+ALTERNATIVE_SPEC = _coexistence_spec(ALTERNATIVE_CONDUCTIVITY)
+ALTERNATIVE_LABEL = _coexistence_label(ALTERNATIVE_CONDUCTIVITY, False)
 #: the closure whose temperature and pressure the wall-layer section predicts
 WALL_LAYER_SPEC = PREDICTED_SPEC
 #: the bins whose temperature it compares: the first fluid bins beyond the first (which lies inside the
@@ -50,8 +65,10 @@ GROUPS = (("Fig. 4", "fig4"), ("mixed", "mixed"), ("fluid boxes", "fluid"), ("Fi
 
 def closure_cases(joint: dict | None, joint_box: dict | None = None) -> dict:
     """label -> solver options (closure, gamma, alpha, eos, contact, domain): the side-by-side table's rows."""
-    def spec(closure, gamma=GAMMA_PAPER, alpha=ALPHA_PAPER, eos="pressgen", contact="henderson", domain="centres"):
-        return {"closure": closure, "gamma": gamma, "alpha": alpha, "eos": eos, "contact": contact, "domain": domain}
+    def spec(closure, gamma=GAMMA_PAPER, alpha=ALPHA_PAPER, eos="pressgen", contact="henderson", domain="centres",
+             conductivity="enskog"):
+        out = {"closure": closure, "gamma": gamma, "alpha": alpha, "eos": eos, "contact": contact, "domain": domain}
+        return out | ({"conductivity": conductivity} if conductivity != "enskog" else {})  # old cache keys kept
 
     paper = f"γ = {GAMMA_PAPER:g}, α = {ALPHA_PAPER:g}"
     cases = {f"paper closure, {paper} (paper), box": spec("paper", domain="box"),
@@ -67,6 +84,9 @@ def closure_cases(joint: dict | None, joint_box: dict | None = None) -> dict:
         cases[f"{name}, Henderson's chi, box"] = spec(closure, domain="box")
         cases[f"{name}, Henderson's chi, centres"] = spec(closure)
         cases[f"{name}, measured chi, centres"] = spec(closure, contact="measured")
+    cases["Enskog, measured chi, measured conductivity, centres"] = spec("enskog", contact="measured",
+                                                                        conductivity="measured")
+    cases[ALTERNATIVE_LABEL] = ALTERNATIVE_SPEC
     cases[PREDICTED_LABEL] = PREDICTED_SPEC
     return cases
 
@@ -78,13 +98,14 @@ def is_fitted(label: str) -> bool:
 def solve_spec(system, spec: dict):
     """The solution of the density equation in ``system``'s box (N, W, L, r) with the options ``spec``:
     one closure through the box, or (``spec["phases"] == "coexistence"``) fluid + solid with a front."""
+    conductivity = spec.get("conductivity", "enskog")
     if spec.get("phases") == "coexistence":
         return coexistence.solve_coexistence(system.n_particles, system.width, system.length, system.restitution,
                                              closure=spec["closure"], contact=spec["contact"], grid=2,
-                                             domain=spec["domain"])
+                                             domain=spec["domain"], conductivity=conductivity)
     return hydro.solve(system.n_particles, system.width, system.length, system.restitution, spec["gamma"],
                        spec["alpha"], closure=spec["closure"], eos=spec["eos"], contact=spec["contact"], grid=2,
-                       domain=spec["domain"])
+                       domain=spec["domain"], conductivity=conductivity)
 
 
 def compute_model(run_dir: str, spec: dict) -> dict:
@@ -177,7 +198,9 @@ def closures_section(rep: ReproductionReport, out: Path, tasks, summaries) -> No
             "equation of state; the Enskog closure (Gass's elastic conductivity, the Maxwellian cooling rate) and "
             "the Garzó-Dufty closure (inelastic Enskog transport, first Sonine approximation, with the mu dn/dx "
             "heat flux), which have no constant fitted to these data, with Henderson's contact value or the one "
-            "measured on the exact engine (the equation of state section). Domain: centres = the N disks spread "
+            "measured on the exact engine (the equation of state section), and Enskog's with the thermal conductivity "
+            "measured on the exact engine by Fourier's law in separate runs (docs/hydro.md, \"Transport measured on "
+            "the exact engine\"). Domain: centres = the N disks spread "
             "over the centres' [d/2, L - d/2], the density the profiles bin; box = the paper's [0, L].", "")
     precompute_models(out, [(k, spec) for keys in groups.values() for k in keys for spec in cases.values()],
                       getattr(rep, "jobs", 1))
@@ -290,7 +313,9 @@ def _predicted_runs(rep: ReproductionReport, out: Path, groups: dict) -> dict:
                 fronts.append((k, r, measured, res["front"], res["front_bins"]))
     rep.add(f"### The prediction run by run: {PREDICTED_LABEL}", "",
             "`granlmp solve --closure predicted` (granlmp.analysis.theory.coexistence): Enskog's transport with the "
-            "contact value measured on the exact engine, a fluid branch up to the hard-disk freezing density and "
+            "contact value measured on the exact engine"
+            + (" and the conductivity measured on it by Fourier's law" if PREDICTED_CONDUCTIVITY == "measured" else "")
+            + ", a fluid branch up to the hard-disk freezing density and "
             "a solid branch (the measured solid EOS, Enskog's transport extrapolated) beyond it at one pressure, on "
             "the centres' domain; no constant fitted to any profile. Target: chi2 per fluid bin "
             f"<= {PREDICTED_TARGET:g} at r >= {PREDICTED_TARGET_R:g} (✓/✗).", "",
@@ -345,6 +370,14 @@ def _conclusions(result: dict, labels, edges) -> list[str]:
         if all(lb in allc for lb in (box, cen, meas)):
             lines.append(f"- {name}: chi2 per bin {per_bin(box):.2f} on the box domain, {per_bin(cen):.2f} on the "
                          f"centres' domain, {per_bin(meas):.2f} with the measured contact value (centres).")
+    pairs = (("Enskog, measured chi, centres", "Enskog, measured chi, measured conductivity, centres"),
+             (_coexistence_label("enskog", PREDICTED_CONDUCTIVITY == "enskog"),
+              _coexistence_label("measured", PREDICTED_CONDUCTIVITY == "measured")))
+    for plain, kappa in pairs:
+        if plain in allc and kappa in allc:
+            lines.append(f"- The conductivity measured by Fourier's law on the exact engine (separate runs, "
+                         f"analysis/theory/data/conductivity_measured.csv) in place of Enskog's: chi2 per bin "
+                         f"{per_bin(plain):.2f} -> {per_bin(kappa):.2f} ({plain.removeprefix('predicted: ')}).")
     return lines
 
 

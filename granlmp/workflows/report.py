@@ -24,6 +24,7 @@ from granlmp.workflows.local_decay_study import decay_study_section
 from granlmp.workflows.paper_fig2_fig3 import fig2_section, fig3_section
 from granlmp.workflows.paper_figures import eos_section, far_section, fig4_section
 from granlmp.workflows.paper_closures import closures_section, wall_layer_section
+from granlmp.workflows.paper_inputs import inputs_section
 from granlmp.workflows.paper_theory import joint_fit_section
 from granlmp.workflows.report_base import ReproductionReport
 
@@ -361,7 +362,7 @@ def _write_reproduction_report(out: Path, tasks, summaries, *, quick: bool, jobs
             "LAMMPS settings are in the Runs table.", "")
     header_end = len(rep.lines)
     for section in (fig2_section, fig3_section, joint_fit_section, decay_study_section, closures_section,
-                    wall_layer_section):
+                    inputs_section, wall_layer_section):
         _guarded(rep, section, out, tasks, summaries)
     for section in (fig4_section, far_section):
         _guarded(rep, section, out, summaries)
