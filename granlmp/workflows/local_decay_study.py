@@ -23,6 +23,7 @@ from granlmp.analysis.measure.bins import fully_reachable
 from granlmp.analysis.stats import systematics
 from granlmp.analysis.theory.constants import (ALPHA_PAPER, DENSE_PREFACTOR_PAPER, FREEZING_DENSITY_RATIO,
                                 GAMMA_PAPER)
+from granlmp.workflows.paper_closures import measured_inputs
 from granlmp.workflows.report_base import (HEATED_WALL_LAYER, ReproductionReport, cached, read_profiles, read_scene,
                                            xi_paper)
 
@@ -120,8 +121,10 @@ def theory_curves(out: Path, restitutions, joint: dict | None, quick: bool = Fal
         r = min(restitutions)
         cases.append(("enskog", f"Enskog, r = {r:g}", GAMMA_PAPER, ALPHA_PAPER, r))
         cases.append(("garzo-dufty", f"Garzó-Dufty, r = {r:g}", GAMMA_PAPER, ALPHA_PAPER, r))
+    tables = measured_inputs({"contact": CURVE_CONTACT})  # a remade EOS table solves the curves again
     return {label: cached(out, "theory_c_loc", {"closure": closure, "r": r, "gamma": gamma, "alpha": alpha,
-                                                 "contact": CURVE_CONTACT, "densities": THEORY_DENSITIES.tolist()},
+                                                 "contact": CURVE_CONTACT, "densities": THEORY_DENSITIES.tolist()}
+                          | ({"tables": tables} if tables and closure != "paper" else {}),
                           lambda closure=closure, r=r, gamma=gamma, alpha=alpha: _curve(closure, r, gamma, alpha))
             for closure, label, gamma, alpha, r in cases}
 

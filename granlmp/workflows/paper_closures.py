@@ -9,14 +9,16 @@ restitution and by density class.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-from granlmp.analysis.theory import coexistence, hydro
+from granlmp.analysis.theory import coexistence, eos_measured, hydro, transport_measured
 from granlmp.analysis.theory.closures import HydroError
 from granlmp.analysis.theory.constants import ALPHA_PAPER, FREEZING_DENSITY_RATIO, GAMMA_PAPER
 from granlmp.analysis.theory.wall_layer import wall_layer
@@ -139,10 +141,27 @@ def compute_model(run_dir: str, spec: dict) -> dict:
     return found
 
 
+@lru_cache(maxsize=None)
+def _table_digest(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def measured_inputs(spec: dict) -> dict:
+    """The SHA-256 (16 hex digits) of each measured table a solve of ``spec`` reads: a cached solve is
+    redone when a table is remade.  The solid branch of a coexistence solve reads the EOS table too."""
+    found = {}
+    if "measured" in (spec.get("contact"), spec.get("eos")) or spec.get("phases") == "coexistence":
+        found["eos_measured"] = _table_digest(str(eos_measured.TABLE))
+    if spec.get("conductivity") == "measured":
+        found["conductivity_measured"] = _table_digest(str(transport_measured.TABLE))
+    return found
+
+
 def _cache_params(out: Path, key: str, spec: dict) -> dict:
     # "format": 4 -- one solve gives the density, the front and the wall; older entries are solved again
+    tables = measured_inputs(spec)
     return {"run": scene_digest(RunDir(out / "runs" / key).read_scene()), **spec, "format": 4,
-            "wall_bins": list(WALL_LAYER_BINS)}
+            "wall_bins": list(WALL_LAYER_BINS)} | ({"tables": tables} if tables else {})
 
 
 def model_result(out: Path, key: str, spec: dict) -> dict:
