@@ -190,11 +190,12 @@ def test_plain_lmp_loads_the_plugin(tmp_path, mean_free_path):
 SUM_RTOL = 1e-12
 
 
-def flight_sums(scene, lmp_dir, walls: str, steps: int):
+def flight_sums(scene, lmp_dir, walls: str, steps: int, shell=None, newton_on=False):
     """One LAMMPS instance from the scene's start, one continuous run of ``steps`` steps.
 
     ``walls = "plugin"``: fix flight/tally's vector (collisions, sums (3, bins)); ``walls = "dump"``:
-    the same from the two event dumps through FlightTracker.
+    the same from the two event dumps through FlightTracker.  ``shell``: fix flight/tally's shell
+    keyword (the fix re-defined in place); ``newton_on``: newton pair on (heated_box.in sets off).
     """
     lammps = load_lammps()
     library = wall_tally_library(lammps_version())
@@ -207,6 +208,10 @@ def flight_sums(scene, lmp_dir, walls: str, steps: int):
     try:
         register(lmp, library)
         lmp.file(str(INPUT_FILE))
+        if newton_on:
+            lmp.command("newton on off")  # pair on, bond as before
+        if shell is not None:
+            lmp.command(f"fix ftally all flight/tally wtally0 {bins} {scene.system.length!r} shell {shell!r}")
         lmp.command("${heat_fix}")
         lmp.command("${event_forces}")
         lmp.command(f"run {steps} post no")
@@ -283,3 +288,28 @@ def test_engine_flights_with_the_plugin_equal_the_fallback(tmp_path, monkeypatch
     np.testing.assert_array_equal(ba[:, 0], bb[:, 0])
     np.testing.assert_allclose(ba[:, 1], bb[:, 1], rtol=SUM_RTOL)
     assert ba[:, 0].min() > 0
+
+
+def test_flight_tally_candidate_pairs_change_no_event(tmp_path):
+    """fix flight/tally tests distances over candidate pairs only (the list's pairs within
+    r_i + r_j + shell, chosen anew after a neighbor build or once a disk has moved 0.45 shell)
+    and, between choices, visits only the disks whose count changed or that a wall kept.  The
+    same run with the default shell (a third of the skin), shell 0 (chosen at every step: the
+    whole list's contacts, every disk visited: the algorithm without candidates) and shell 1
+    (beyond the skin of 0.3: every pair of the list) gives bit-identical tallies (the same
+    events, summed in the same order).  With newton on (counts taken anew and every disk
+    visited at every step) the tallies equal the event dumps' (compute contact/atom) on the
+    same trajectory: counts exactly, sums to SUM_RTOL."""
+    scene = wall_scene(mean_free_path=True)
+    steps = 6 * time_step(scene).steps_per_sample
+    c_ref, s_ref = flight_sums(scene, tmp_path / "default", "plugin", steps)
+    assert c_ref > 200 and s_ref[0].sum() > c_ref
+    for shell in (0.0, 1.0):
+        c, sums = flight_sums(scene, tmp_path / f"shell{shell:g}", "plugin", steps, shell=shell)
+        assert c == c_ref, shell
+        np.testing.assert_array_equal(sums, s_ref, err_msg=f"shell {shell}")
+    c_on, s_on = flight_sums(scene, tmp_path / "newton_plugin", "plugin", steps, newton_on=True)
+    c_dump, s_dump = flight_sums(scene, tmp_path / "newton_dump", "dump", steps, newton_on=True)
+    assert c_on == c_dump > 200
+    np.testing.assert_array_equal(s_on[0], s_dump[0])
+    np.testing.assert_allclose(s_on[1:], s_dump[1:], rtol=SUM_RTOL)

@@ -273,7 +273,7 @@ Fix *wall_tally_creator(LAMMPS *lmp, int narg, char **arg)
 
 /* fix flight/tally -- the disks' free flights, tallied inside LAMMPS (no event dump).
 
-     fix ID group flight/tally ID_BEFORE BINS LENGTH
+     fix ID group flight/tally ID_BEFORE BINS LENGTH [shell S]
 
    A flight of a disk runs from one event to its next, an event being a contact onset or
    a wall reflection (the paper's definition: a flight ends at any collision, with a disk
@@ -295,7 +295,21 @@ Fix *wall_tally_creator(LAMMPS *lmp, int narg, char **arg)
    The contact counts come from a perpetual half neighbor list of the pair style's kind (a
    copy of its list): with newton off a pair with a ghost is on both ranks and each rank
    counts its own disk (as compute contact/atom does), with newton on the ghosts' counts
-   are sent back (reverse communication).  The count of the previous step, the start
+   are sent back (reverse communication).  Cost: the distance test runs over candidate
+   pairs only, the pairs of the list within r_i + r_j + shell (a third of the neighbor
+   skin) when the candidates were chosen; they are chosen anew (from the whole list) after
+   every neighbor build, at the set-up of a run, and as soon as any local or ghost disk is
+   more than 0.45 shell from where it was then (checked every step), so that no other pair
+   can be within r_i + r_j: the counts, hence the events, are exactly those of the whole
+   list.  With newton off, between two neighbor builds, only the disks of a pair whose
+   contact began or ended (or, at a new choice, that were or are in contact) and those the
+   walls kept can have an event, and only they are visited, in increasing index (the sums
+   keep their order); otherwise every disk is.  shell S sets the shell (>= 0; default a
+   third of the skin, as cheap as 0.05 and 0.2 at the input's skin of 0.3, measured);
+   shell 0 chooses at every step (the whole list's contacts, every disk visited).  The
+   radii must not change during a run.  pair granular keeps no contact history for the
+   project's models (hooke or hertz, tangential linear_nohistory), so there are no touch
+   flags to read instead.  The count of the previous step, the start
    (x, y) of the current flight and whether it has started, and the step's wall-hit flag
    are per-atom arrays that migrate with the disks (exchange, sorting).  At the set-up of
    every run the counts are taken anew (the dump's first snapshot of a run stores them).
@@ -313,12 +327,17 @@ class FixFlightTally : public Fix {
  public:
   FixFlightTally(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
   {
-    if (narg != 6) error->all(FLERR, "Illegal fix flight/tally command: flight/tally ID_BEFORE BINS LENGTH");
+    if (narg != 6 && !(narg == 8 && std::strcmp(arg[6], "shell") == 0))
+      error->all(FLERR, "Illegal fix flight/tally command: flight/tally ID_BEFORE BINS LENGTH [shell S]");
     walls_id = arg[3];
     nbins = utils::inumeric(FLERR, arg[4], false, lmp);
     length = utils::numeric(FLERR, arg[5], false, lmp);
     if (nbins < 1) error->all(FLERR, "fix flight/tally: BINS must be >= 1");
     if (!(length > 0.0)) error->all(FLERR, "fix flight/tally: LENGTH must be > 0");
+    if (narg == 8) {
+      shell_arg = utils::numeric(FLERR, arg[7], false, lmp);
+      if (!(shell_arg >= 0.0)) error->all(FLERR, "fix flight/tally: shell S must be >= 0");
+    }
     if (!atom->radius_flag) error->all(FLERR, "fix flight/tally requires atom attribute radius");
     scale = nbins / length;
     vector_flag = 1;
@@ -369,6 +388,8 @@ class FixFlightTally : public Fix {
 
   void setup(int) override
   {
+    chosen_at = -1;    // a run's set-up may move or re-order the disks without a neighbor build
+    shell = shell_arg >= 0.0 ? shell_arg : neighbor->skin * SHELL_FRACTION;
     count_contacts();
     for (int i = 0; i < atom->nlocal; ++i) {
       prev[i] = count[i];
@@ -392,28 +413,24 @@ class FixFlightTally : public Fix {
 
   void end_of_step() override
   {
-    count_contacts();
-    double **x = atom->x;
-    const int *mask = atom->mask;
-    for (int i = 0; i < atom->nlocal; ++i) {
-      if (!(mask[i] & groupbit)) continue;
-      const bool onset = count[i] > prev[i];
-      prev[i] = count[i];
-      if (onset) sums[0] += 0.5;
-      if (onset || hit[i] != 0.0) {
-        if (start[i][2] != 0.0) {
-          const double len = std::hypot(x[i][0] - start[i][0], x[i][1] - start[i][1]);
-          int b = (int) std::floor(start[i][0] * scale);
-          b = b < 0 ? 0 : (b >= nbins ? nbins - 1 : b);
-          sums[1 + 3 * b] += 1.0;
-          sums[2 + 3 * b] += len;
-          sums[3 + 3 * b] += len * len;
+    if (count_contacts()) {
+      for (int i = 0; i < atom->nlocal; ++i) visit(i);
+    } else {
+      // the disks whose count changed and those the walls kept (both ascending), merged; no
+      // other disk can have an event (its count is that of the previous step, no wall hit)
+      const std::vector<int> &kept = partner->kept();
+      const int nc = (int) changed.size(), nk = (int) kept.size();
+      int a = 0, b = 0;
+      while (a < nc || b < nk) {
+        int i;
+        if (b == nk || (a < nc && changed[a] < kept[b]))
+          i = changed[a++];
+        else {
+          i = kept[b++];
+          if (a < nc && changed[a] == i) ++a;
         }
-        start[i][0] = x[i][0];
-        start[i][1] = x[i][1];
-        start[i][2] = 1.0;
+        visit(i);
       }
-      hit[i] = 0.0;
     }
     reduced = false;    // on every rank at every step: the reduction is collective
   }
@@ -482,7 +499,8 @@ class FixFlightTally : public Fix {
 
   double memory_usage() override
   {
-    return 5.0 * sizeof(double) * atom->nmax + sizeof(double) * count.capacity();
+    return 5.0 * sizeof(double) * atom->nmax + sizeof(double) * (count.capacity() + xchosen.capacity()) +
+           sizeof(Pair) * pairs.capacity() + sizeof(int) * changed.capacity() + touch.capacity();
   }
 
  private:
@@ -496,41 +514,176 @@ class FixFlightTally : public Fix {
   double *prev = nullptr;      // per atom: contact count at the previous step
   double *hit = nullptr;       // per atom: 1 if a wall kicked it in this step
   std::vector<double> count;   // contact count of every local and ghost atom, this step
+  // candidate pairs: (i, j) of the list within r_i + r_j + shell when chosen, every atom's
+  // x, y, z then, and when (the neighbor build it followed)
+  static constexpr double SHELL_FRACTION = 1.0 / 3.0;    // shell = SHELL_FRACTION skin
+  static constexpr double SHELL_TRIGGER = 0.45;          // choose anew past SHELL_TRIGGER shell
+  double shell = 0.1;
+  double shell_arg = -1.0;    // the shell keyword's S; < 0: SHELL_FRACTION skin
+  struct Pair {
+    int i, j;
+    double radsq;    // (r_i + r_j)^2
+  };
+  std::vector<Pair> pairs;
+  std::vector<int> changed;
+  std::vector<char> touch;    // per candidate pair: in contact at the last count
+  std::vector<double> xchosen;
+  bigint chosen_at = -1;
+  int chosen_nlocal = -1, chosen_nall = -1;
   std::vector<double> sums, sums_all;
   bool reduced = false;
 
-  // compute contact/atom's count: neighbors within r_i + r_j (<=), tallied for both disks.
-  // With newton off only the local disks' counts are kept (a pair with a ghost is also on
-  // the ghost's own rank, which counts it there); with newton on the ghosts' are sent back.
-  void count_contacts()
+  // the event test of local disk i at the end of the step: an onset or a wall hit ends its
+  // flight and starts the next
+  void visit(int i)
   {
-    const int nlocal = atom->nlocal, newton = force->newton_pair;
-    const int nkept = newton ? nlocal + atom->nghost : nlocal;
-    count.assign(nkept, 0.0);
+    if (!(atom->mask[i] & groupbit)) return;
+    double **x = atom->x;
+    const bool onset = count[i] > prev[i];
+    prev[i] = count[i];
+    if (onset) sums[0] += 0.5;
+    if (onset || hit[i] != 0.0) {
+      if (start[i][2] != 0.0) {
+        const double len = std::hypot(x[i][0] - start[i][0], x[i][1] - start[i][1]);
+        int b = (int) std::floor(start[i][0] * scale);
+        b = b < 0 ? 0 : (b >= nbins ? nbins - 1 : b);
+        sums[1 + 3 * b] += 1.0;
+        sums[2 + 3 * b] += len;
+        sums[3 + 3 * b] += len * len;
+      }
+      start[i][0] = x[i][0];
+      start[i][1] = x[i][1];
+      start[i][2] = 1.0;
+    }
+    hit[i] = 0.0;
+  }
+
+  // whether the candidates must be chosen anew: 0 no; 1 a disk (local or ghost) is more
+  // than SHELL_TRIGGER shell from where it was then (the same atoms, the same indices); 2 a
+  // neighbor build, other atom counts or a new run (the indices may have changed)
+  int stale_candidates(int nlocal, int nall)
+  {
+    if (chosen_at < 0 || neighbor->lastcall != chosen_at || nlocal != chosen_nlocal || nall != chosen_nall)
+      return 2;
+    if (nall == 0) return 0;
+    const double *xc = atom->x[0];    // LAMMPS allocates x as one block, 3 doubles per atom
+    const double *x0 = xchosen.data();
+    const double trigger = SHELL_TRIGGER * shell, trigger_sq = trigger * trigger;
+    constexpr int CHUNK = 3 * 256;    // a branch-free maximum over a chunk, then one test
+    for (int k0 = 0; k0 < 3 * nall; k0 += CHUNK) {
+      const int k1 = std::min(3 * nall, k0 + CHUNK);
+      double worst = 0.0;
+      for (int k = k0; k < k1; k += 3) {
+        const double dx = xc[k] - x0[k], dy = xc[k + 1] - x0[k + 1], dz = xc[k + 2] - x0[k + 2];
+        const double d = dx * dx + dy * dy + dz * dz;
+        worst = d > worst ? d : worst;
+      }
+      if (worst > trigger_sq) return 1;
+    }
+    return 0;
+  }
+
+  // the candidate pairs (i, j) of the list within r_i + r_j + shell and every atom's position now
+  void choose_candidates(int nall)
+  {
     double **x = atom->x;
     const double *radius = atom->radius;
-    const int *mask = atom->mask;
-    const bool everyone = group->bitmask[0] == groupbit;    // group all: no mask to test
+    pairs.clear();
     for (int ii = 0; ii < list->inum; ++ii) {
       const int i = list->ilist[ii];
-      const bool in_i = everyone || (mask[i] & groupbit);
-      const double xi = x[i][0], yi = x[i][1], zi = x[i][2], ri = radius[i];
+      const double xi = x[i][0], yi = x[i][1], zi = x[i][2], ri = radius[i] + shell;
       const int *jlist = list->firstneigh[i];
       const int jnum = list->numneigh[i];
-      double ci = 0.0;
       for (int jj = 0; jj < jnum; ++jj) {
         const int j = jlist[jj] & NEIGHMASK;
         const double dx = xi - x[j][0], dy = yi - x[j][1], dz = zi - x[j][2];
-        const double rsq = dx * dx + dy * dy + dz * dz;
-        const double radsum = ri + radius[j];
-        if (rsq <= radsum * radsum) {
-          if (in_i) ci += 1.0;    // as compute contact/atom (its group2 all): each disk of the group
-          if (j < nkept && (everyone || (mask[j] & groupbit))) count[j] += 1.0;
+        const double reach = ri + radius[j];
+        if (dx * dx + dy * dy + dz * dz <= reach * reach) {
+          const double radsum = radius[i] + radius[j];
+          pairs.push_back({i, j, radsum * radsum});
         }
       }
-      count[i] += ci;
+    }
+    touch.assign(pairs.size(), 0);
+    if (nall > 0)
+      xchosen.assign(x[0], x[0] + 3 * (size_t) nall);
+    else
+      xchosen.clear();
+    chosen_at = neighbor->lastcall;
+    chosen_nlocal = atom->nlocal;
+    chosen_nall = nall;
+  }
+
+  // compute contact/atom's count: neighbors within r_i + r_j (<=), tallied for both disks
+  // (over the candidate pairs: no other pair can be in contact).  With newton off only the
+  // local disks' counts are kept (a pair with a ghost is also on the ghost's own rank, which
+  // counts it there), and between two neighbor builds they are updated (changed: the disks
+  // concerned, ascending): by the pairs whose contact began or ended, or, when the
+  // candidates are chosen anew, counted again for the disks in contact before or now.  With
+  // newton on they are counted anew and the ghosts' are sent back.  Returns true when every
+  // disk is to be visited (after a neighbor build or a new run: the indices may have
+  // changed; newton on).
+  bool count_contacts()
+  {
+    const int nlocal = atom->nlocal, nall = nlocal + atom->nghost, newton = force->newton_pair;
+    const int nkept = newton ? nall : nlocal;
+    const int *mask = atom->mask;
+    const bool everyone = group->bitmask[0] == groupbit;    // group all: no mask to test
+    const int why = stale_candidates(nlocal, nall);
+    const bool all = why == 2 || newton, fresh = why != 0 || newton;
+    changed.clear();
+    if (why == 1 && !newton) {
+      // the same disks: those in contact at the last count start again from 0
+      for (int k = 0; k < (int) pairs.size(); ++k) {
+        if (!touch[k]) continue;
+        const int i = pairs[k].i, j = pairs[k].j;
+        if (everyone || (mask[i] & groupbit)) {
+          count[i] = 0.0;
+          changed.push_back(i);
+        }
+        if (j < nkept && (everyone || (mask[j] & groupbit))) {
+          count[j] = 0.0;
+          changed.push_back(j);
+        }
+      }
+    }
+    if (why) choose_candidates(nall);
+    if (all) count.assign(nkept, 0.0);
+    const double *x = nall > 0 ? atom->x[0] : nullptr;    // one block, 3 doubles per atom
+    const int np = (int) pairs.size();
+    for (int k = 0; k < np; ++k) {
+      const int i = pairs[k].i, j = pairs[k].j;
+      const double *xi = x + 3 * i, *xj = x + 3 * j;
+      const double dx = xi[0] - xj[0], dy = xi[1] - xj[1], dz = xi[2] - xj[2];
+      const char in = dx * dx + dy * dy + dz * dz <= pairs[k].radsq;
+      if (fresh) {
+        touch[k] = in;
+        if (!in) continue;
+        if (everyone || (mask[i] & groupbit)) {    // as compute contact/atom (its group2 all)
+          count[i] += 1.0;
+          if (!all) changed.push_back(i);
+        }
+        if (j < nkept && (everyone || (mask[j] & groupbit))) {
+          count[j] += 1.0;
+          if (!all) changed.push_back(j);
+        }
+      } else if (in != touch[k]) {
+        touch[k] = in;
+        const double step = in ? 1.0 : -1.0;
+        if (everyone || (mask[i] & groupbit)) {
+          count[i] += step;
+          changed.push_back(i);
+        }
+        if (j < nkept && (everyone || (mask[j] & groupbit))) {
+          count[j] += step;
+          changed.push_back(j);
+        }
+      }
     }
     if (newton) comm->reverse_comm(this);
+    std::sort(changed.begin(), changed.end());
+    changed.erase(std::unique(changed.begin(), changed.end()), changed.end());
+    return all;
   }
 };
 
