@@ -49,7 +49,10 @@ def test_tabulated_closure_matches_the_closure():
     direct = getattr(so.base, "direct_log_coefficients", so.base.log_coefficients)
     r_dir, h_dir = direct(eps)
     assert np.max(np.abs(r_tab / r_dir - 1)) < 1e-4  # measured max 1.0e-5
-    assert np.max(np.abs(h_tab - h_dir)) < 1e-3
+    # h' relative to its size: where the solid's h' is steep (|h'| ~ 40 at area fraction 0.717, between knots
+    # 0.7123 and 0.7191) the closure's own 5-point difference (step 2e-3 in ln(z - 1)) is the less exact of the
+    # two: its step -> 0 converges to the table's value (-39.18729 at z - 1 = 0.2654) within 4e-5, 2e-4 of h'
+    assert np.max(np.abs(h_tab - h_dir) / np.maximum(1.0, np.abs(h_dir))) < 1e-3
     assert np.max(np.abs(so.temperature_factor(eps) / so.base.temperature_factor(eps) - 1)) < 1e-8
     scalar = np.array([so.scalar_log_coefficients(math.log(e)) for e in eps])
     np.testing.assert_allclose(scalar[:, 0], r_tab, rtol=1e-9)

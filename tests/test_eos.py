@@ -3,9 +3,11 @@
 External references: exact B3/B2^2 = 4/3 - sqrt(3)/pi (Tonks 1936), B4/B2^3 = 0.5322318
 (Kratky, J. Stat. Phys. 15, 399 (1976)); the hexatic-fluid coexistence pressure of hard
 disks beta P sigma^2 = 9.185 (Bernard & Krauth, Phys. Rev. Lett. 107, 155704 (2011));
-the paper's statement that Tonks' formula and eq. pressgen differ by < 1.3%.
+the paper's statement that Tonks' formula and eq. pressgen differ by < 1.3%; Liu's fluid EOS fitted to
+the hard-disk MD pressures (arXiv:2010.10624 (2020)) for the measured table at 0.54-0.67.
 """
 
+import csv
 import math
 
 import numpy as np
@@ -123,7 +125,7 @@ def test_clisby_mccoy_series_is_henderson_at_low_density():
 def test_measured_eos_within_half_a_percent_of_clisby_mccoy_at_phi_0_3():
     """The check of the measurement itself: the exact engine's Z at area fraction ~0.30 (N = 1000, 4000
     time units) against Clisby & McCoy's virial series at the measured bulk area fraction: within 0.5%,
-    and within 3 of its errors (the error, Z's and the area fraction's, resolves 0.5%)."""
+    and within 3 of its errors (the error, Z's and the area fraction's of the 8 d bulk, is under 0.35%)."""
     _, t = _table()
     k = int(np.argmin(np.abs(t.area_fraction - 0.30)))
     phi, phi_err = t.area_fraction[k], t.area_fraction_err[k]
@@ -131,7 +133,7 @@ def test_measured_eos_within_half_a_percent_of_clisby_mccoy_at_phi_0_3():
     series = clisby_mccoy_compressibility(phi)
     slope = (clisby_mccoy_compressibility(phi + 1e-4) - clisby_mccoy_compressibility(phi - 1e-4)) / 2e-4
     err = math.hypot(t.compressibility_err[k], slope * phi_err)
-    assert err / series < 0.0025
+    assert err / series < 0.0035
     assert abs(t.compressibility[k] / series - 1) < 0.005
     assert abs(t.compressibility[k] - series) < 3 * err
 
@@ -178,9 +180,9 @@ def test_measured_contact_value_interpolates_the_table():
     top = t.area_fraction[-1]
     assert eos_measured.contact_value(top + 1e-9) == pytest.approx(t.contact_value[-1], rel=1e-6)
     chi, err = eos_measured.contact_value(t.area_fraction, with_error=True)
-    # chi's error from beta P's: Z's error alone (the table's adds the area fraction's, ~1% of it)
+    # chi's error from beta P's: Z's error alone (the table's adds the area fraction's, up to 4% of it)
     np.testing.assert_allclose(err[above], t.compressibility_err[above] / (2 * t.area_fraction[above]), rtol=1e-12)
-    np.testing.assert_allclose(err[above], t.contact_value_err[above], rtol=0.02)
+    np.testing.assert_allclose(err[above], t.contact_value_err[above], rtol=0.05)
     np.testing.assert_allclose(eos_measured.compressibility(t.area_fraction[above]), t.compressibility[above],
                                rtol=1e-12)
 
@@ -207,3 +209,103 @@ def test_paper_closure_with_the_measured_eos():
     assert c.success and abs(c.normalisation_error) < 1e-9 and c.max_residual < 1e-4
     assert c.density_ratio.max() * eos.AREA_FRACTION_CLOSE > 0.44
     np.testing.assert_allclose(c.density_ratio, d.density_ratio, rtol=0.02)
+
+
+#: Liu's fluid EOS (H. Liu, arXiv:2010.10624 (2020), eq. 1), fitted to the molecular dynamics pressures of
+#: hard disks (Kolafa & Rottner, Mol. Phys. 104, 3435 (2006); Engel et al., PRE 87, 042134 (2013)) to the
+#: fluid's end; within 0.1-0.3% of them, so a tolerance of 0.3% of chi is added to the table's error
+LIU_ACCURACY = 0.003
+
+
+def liu_compressibility(phi):
+    return (1.0 + phi ** 2 / 8.0 + phi ** 3 / 18.0 - 4.0 * phi ** 4 / 21.0) / (1.0 - phi) ** 2
+
+
+def test_measured_table_against_published_md_in_the_dense_fluid():
+    """Issue 22: at area fraction 0.54-0.67 (the stable fluid) the table's chi within 3 of its errors (with
+    Liu's 0.3%) of Liu's MD-fitted EOS.  The table's old 3 d bulk (its density 0.5% low, the walls' depleted
+    band counted as bulk) put chi 2.6% high at 0.593: 5 of those errors."""
+    _, t = _table()
+    dense = (t.area_fraction > 0.54) & (t.area_fraction < 0.67)
+    assert dense.sum() >= 4
+    phi = t.area_fraction[dense]
+    chi_liu = (liu_compressibility(phi) - 1.0) / (2.0 * phi)
+    err = np.hypot(t.contact_value_err[dense], LIU_ACCURACY * chi_liu)
+    assert np.all(np.abs(t.contact_value[dense] - chi_liu) < 3.0 * err), (t.contact_value[dense] / chi_liu - 1)
+    # the cause, as the table records it: in the fluid the 3 d bulk is less dense than the 8 d one
+    from granlmp.workflows.eos_table import BULK_MARGIN
+
+    rows = list(csv.DictReader(line for line in _table_lines() if not line.startswith("#")))
+    fluid = [r for r in rows if 0.54 < float(r["area_fraction"]) < 0.67]
+    assert len(fluid) == dense.sum() and all(float(r["bulk_margin"]) == BULK_MARGIN for r in fluid)
+    shift = np.array([float(r["margin3_area_fraction"]) / float(r["area_fraction"]) - 1 for r in fluid])
+    assert np.all(shift < 0) and shift.min() < -0.004
+
+
+def _table_lines():
+    from granlmp.analysis.theory import eos_measured
+
+    return eos_measured.TABLE.read_text().splitlines()
+
+
+def _bulk_chi_run(side: float, seed: int, margin: float, t_eq: float, t_sample: float, dt: float = 0.5):
+    """One elastic equilibrium box (N = 1000, thermal wall at T = 1): the bulk's (centres >= ``margin`` from
+    every wall at each interval's start) area fraction, collision-rate chi (collisions per disk per unit
+    time = 2 n chi sqrt(pi T), exact in equilibrium) and wall chi ((P_mid / (n T) - 1) / (2 phi), P_mid the
+    far wall's middle half), each with its error from 10 blocks of the intervals."""
+    from granlmp.placement import initial_state
+    from granlmp.reference import engine as reference_engine
+    from granlmp.reference import params_from_scene
+    from granlmp.scene import scene_from_dict
+
+    scene = scene_from_dict({
+        "name": "eos_check", "system": {"n_particles": 1000, "length": side, "width": side, "restitution": 1.0},
+        "run": {"seed": seed, "equilibration_time": 0.0, "sampling_time": 2.0, "sample_interval": 1.0, "blocks": 2},
+        "measure": {"mean_free_path": False, "velocity_histograms": False, "bins": 4}})
+    sim = reference_engine.Simulation(params_from_scene(scene), *initial_state(scene))
+    a = sim.kernel_arrays()
+    assert sim.advance(t_eq, 10 ** 12) == reference_engine.core.DONE
+    rows = []
+    for k in range(int(round(t_sample / dt))):
+        t0 = t_eq + k * dt
+        vx, vy = np.asarray(a["vx"]), np.asarray(a["vy"])
+        x = np.asarray(a["rx"]) + vx * (t0 - np.asarray(a["tloc"]))
+        y = np.asarray(a["ry"]) + vy * (t0 - np.asarray(a["tloc"]))
+        inside = (x >= margin) & (x <= side - margin) & (y >= margin) & (y <= side - margin)
+        count0, mom0 = np.array(a["count"]), sim.counters()["momentum_far_wall_mid"]
+        assert sim.advance(t0 + dt, 10 ** 12) == reference_engine.core.DONE
+        hits = (np.array(a["count"]) - count0)[inside].sum()
+        rows.append((inside.sum(), (vx[inside] ** 2 + vy[inside] ** 2).sum(), hits,
+                     sim.counters()["momentum_far_wall_mid"] - mom0))
+    rows = np.array(rows, dtype=float)
+    area = (side - 2 * margin) ** 2
+
+    def estimates(r):
+        n = r[:, 0].sum() / (len(r) * area)
+        temp = 0.5 * r[:, 1].sum() / r[:, 0].sum()
+        phi = math.pi * n / 4.0
+        chi_rate = r[:, 2].sum() / r[:, 0].sum() / dt / (2.0 * n * math.sqrt(math.pi * temp))
+        z = r[:, 3].sum() / (0.5 * side * dt * len(r)) / (n * temp)
+        return phi, chi_rate, (z - 1.0) / (2.0 * phi)
+
+    blocks = np.array([estimates(b) for b in np.array_split(rows, 10)])
+    return np.array(estimates(rows)), blocks.std(axis=0, ddof=1) / math.sqrt(10)
+
+
+def test_measured_table_is_the_bulk_collision_rate_chi_at_0_6():
+    """Issue 22, on the engine (~5 s): in the table's own box at area fraction ~0.60 (N = 1000, a seed that
+    is not the table's), the bulk's collision-rate chi (the same g(sigma+) as the virial's) and the far wall's
+    chi agree with each other, and with the table's chi at the bulk's area fraction, within 3 of their
+    combined errors, with the bulk of granlmp.workflows.eos_table (centres >= BULK_MARGIN from every wall).
+    The old 3 d bulk's table was 2.4% above the collision-rate chi (the cooling table's N = 8000 boxes)."""
+    from granlmp.analysis.theory import eos_measured
+    from granlmp.scene import load_scene
+    from granlmp.workflows.eos_table import BULK_MARGIN, SCENES
+
+    side = load_scene(SCENES / "phi0.600.toml").system.length
+    (phi, chi_rate, chi_wall), (phi_err, rate_err, wall_err) = _bulk_chi_run(side, 9104, BULK_MARGIN, 100.0, 400.0)
+    assert abs(phi - 0.596) < 0.005 and rate_err / chi_rate < 0.005
+    table, table_err = (float(v) for v in eos_measured.contact_value(phi, with_error=True))
+    slope = float(eos_measured.contact_value(phi + 1e-4) - eos_measured.contact_value(phi - 1e-4)) / 2e-4
+    assert abs(chi_wall - chi_rate) < 3.0 * math.hypot(wall_err, rate_err)
+    assert abs(chi_rate - table) < 3.0 * math.hypot(rate_err, table_err, slope * phi_err), (chi_rate, table)

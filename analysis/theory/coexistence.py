@@ -37,6 +37,8 @@ PREDICTED = dict(closure="enskog", contact="measured", solid="measured", domain=
 NORMALISATION_TOLERANCE = 1e-7
 #: lowest z - 1 of the far wall tried by the root find
 MIN_EPS = 1e-8
+#: equal pieces of each side of a bin (split at the front) in :meth:`CoexistenceSolution.bin_density_ratio`
+BIN_PIECES = 5
 
 
 class TabulatedClosure(Closure):
@@ -161,16 +163,26 @@ class CoexistenceSolution(hydro.HydroSolution):
     phases: str = "fluid"
     wall_time_s: float = field(default=math.nan, repr=False)
 
+    def _pieces(self, lo, hi):
+        """int_lo^hi rho/rho_c dx per interval, as BIN_PIECES equal pieces each with hydro's Gauss rule: the
+        solid's z'' jumps at the measured EOS's knots, and one 12-point rule over a 0.5 d bin of it errs by
+        ~6e-7 in N (the pieces: ~2e-8)."""
+        m = BIN_PIECES
+        frac = np.linspace(0.0, 1.0, m + 1)
+        sub = lo[:, None] + (hi - lo)[:, None] * frac[None, :]
+        pairs = np.stack([sub[:, :-1], sub[:, 1:]], axis=-1).reshape(-1, 2)
+        vals = super().bin_density_ratio(pairs.ravel(), "bin")[::2] * (pairs[:, 1] - pairs[:, 0])
+        return vals.reshape(-1, m).sum(axis=1)
+
     def bin_density_ratio(self, edges, per: str = "bin"):
         """As :meth:`hydro.HydroSolution.bin_density_ratio`, with each bin split at the front (the
-        density jumps there; a Gauss rule over the step would not be exact)."""
+        density jumps there; a Gauss rule over the step would not be exact) and into pieces."""
         if not math.isfinite(self.front):
             return super().bin_density_ratio(edges, per)
         edges = np.asarray(edges, dtype=float)
         lo, hi = edges[:-1], edges[1:]
         cut = np.clip(self.front, lo, hi)
-        left = super().bin_density_ratio(np.stack([lo, cut], axis=1).ravel(), "bin")[::2] * (cut - lo)
-        right = super().bin_density_ratio(np.stack([cut, hi], axis=1).ravel(), "bin")[::2] * (hi - cut)
+        left, right = self._pieces(lo, cut), self._pieces(cut, hi)
         with np.errstate(invalid="ignore", divide="ignore"):
             left, right = np.nan_to_num(left), np.nan_to_num(right)
         total = (left + right) / (hi - lo)

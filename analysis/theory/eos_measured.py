@@ -1,9 +1,10 @@
 """The exact engine's measured equation of state (data/eos_measured.csv) as a contact value and a Z.
 
 The table (made by :mod:`granlmp.workflows.eos_table`, never fitted to a profile) gives chi(phi) with
-errors at N = 1000.  :func:`contact_value` interpolates its pressure beta P(phi) (monotone cubic, C1, joined
-to Henderson's, measured within errors there, at 0.40) and takes chi from the virial theorem; above the
-table's last point it follows Luding's chi scaled to meet the last point.  docs/hydro.md ("The measured EOS").
+errors at N = 1000, in the bulk 8 d from every wall.  :func:`contact_value` interpolates its pressure
+beta P(phi) (monotone cubic, C1, joined to Henderson's, measured within errors there, at 0.40) and takes
+chi from the virial theorem; above the table's last point it follows Luding's chi scaled to meet the last
+point.  docs/hydro.md ("The measured EOS").
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from granlmp.errors import InputError
 TABLE = Path(__file__).resolve().parent / "data" / "eos_measured.csv"
 COLUMNS = ("area_fraction", "area_fraction_err", "compressibility", "compressibility_err", "contact_value",
            "contact_value_err", "converged", "n_particles", "length", "width", "equilibration_time",
-           "sampling_time", "seed", "scene", "cpu_time_s")
+           "sampling_time", "seed", "scene", "cpu_time_s", "bulk_margin", "margin3_area_fraction", "margin_factor",
+           "margin_factor_err", "frames")
 #: below this area fraction the interpolant is Henderson's chi (the ratio to it is held at 1 there)
 JOIN_HENDERSON = 0.40
 
