@@ -346,3 +346,15 @@ def test_an_interrupted_thermal_far_wall_run_resumes_to_the_same_result(tmp_path
         assert resumed[key] == whole[key], key
     a, b = RunDir(tmp_path / "whole").read_profiles(), RunDir(tmp_path / "cut").read_profiles()
     assert np.array_equal(a["temperature"], b["temperature"])
+
+
+def test_the_tables_enskog_factor_is_todays():
+    """The conductivity table's ratio to Enskog is against Enskog's factor with the measured contact value
+    of the EOS table shipped beside it: a remade EOS table needs the conductivity table collected again
+    (``python -m granlmp.workflows.conductivity_table --out runs/conductivity --collect``), else the
+    closure's measured conductivity (ratio x today's Enskog factor) is not the measured one."""
+    t = transport_measured.read_table()
+    today = enskog.conductivity_factor(t.area_fraction, contact="measured")
+    assert np.allclose(t.enskog_factor, today, rtol=1e-9), np.max(np.abs(t.enskog_factor / today - 1))
+    inside = enskog.measured_conductivity_factor(t.area_fraction)
+    assert np.allclose(inside, t.conductivity_factor, rtol=1e-9)  # the closure's kappa is the measured kappa
