@@ -202,3 +202,15 @@ def test_the_campaigns_low_density_point_matches_the_closed_form():
     for q, phi in (("bulk_chi", row["area_fraction"]), ("chi_dissipation", 0.05), ("chi_haff_fit", 0.05)):
         expected = eos.henderson_contact_value(phi) * ct.a2_factor(R)
         assert row[q] == pytest.approx(expected, abs=3.0 * row[q + "_err"]), (q, row[q], row[q + "_err"])
+
+
+def test_the_tables_theory_columns_are_todays():
+    """The table's Enskog columns (and the ratio to the measured one) are those of the EOS table shipped
+    beside it: computed when the table is written, not stored in the point files, so a remade EOS table
+    needs only ``python -m granlmp.workflows.cooling_table --out DIR`` (no new runs)."""
+    from granlmp.analysis.theory import eos_measured
+
+    t = cooling_measured.read_table()
+    today = eos_measured.contact_value(t.area_fraction) * t.a2_factor
+    assert np.allclose(t.enskog_measured, today, rtol=1e-9)
+    assert np.allclose(t.ratio_measured, t.effective_chi / today, rtol=1e-9)

@@ -259,11 +259,7 @@ def measure_point(area_fraction: float, settings: dict = SETTINGS) -> dict:
         [r["bulk_chi"] / (r["elastic_collision_factor"] * a2_factor(s["restitution"])) for r in runs])
     phi_b = row.pop("bulk_area_fraction")
     row["area_fraction"], row["area_fraction_err"] = phi_b, row.pop("bulk_area_fraction_err")
-    factor = a2_factor(s["restitution"])
-    row.update(enskog_measured=float(eos_measured.contact_value(phi_b)) * factor,
-               enskog_henderson=float(enskog.contact_value(phi_b, "henderson")) * factor,
-               enskog_luding=float(enskog.contact_value(phi_b, "luding")) * factor, a2_factor=factor,
-               restitution=s["restitution"], n_particles=s["n_particles"], side=side, margin=s["margin"],
+    row.update(restitution=s["restitution"], n_particles=s["n_particles"], side=side, margin=s["margin"],
                seeds=s["seeds"], cpu_time_s=sum(r["cpu_time_s"] for r in runs),
                tc_collisions=sum(r["tc_collisions"] for r in runs),
                log_temperature_drop=float(np.mean([r["log_temperature_drop"] for r in runs])))
@@ -271,8 +267,14 @@ def measure_point(area_fraction: float, settings: dict = SETTINGS) -> dict:
 
 
 def choose_estimator(row: dict) -> None:
-    """The row's effective chi: the bulk's (the walls' layers left out), and its ratio to Enskog (the
+    """The row's effective chi: the bulk's (the walls' layers left out), and the theory's columns: Enskog's
+    chi x a2 with the measured (the shipped EOS table's, at the time the table is written: a point file
+    holds only measurements), Henderson's and Luding's contact values, and the ratio to the first (the
     error with the measured EOS's interpolated error in quadrature; none below 0.40, Henderson's there)."""
+    phi, factor = row["area_fraction"], a2_factor(row["restitution"])
+    row.update(enskog_measured=float(eos_measured.contact_value(phi)) * factor,
+               enskog_henderson=float(enskog.contact_value(phi, "henderson")) * factor,
+               enskog_luding=float(enskog.contact_value(phi, "luding")) * factor, a2_factor=factor)
     row["effective_chi"], row["effective_chi_err"] = row["bulk_chi"], row["bulk_chi_err"]
     chi, chi_err = (float(v) for v in eos_measured.contact_value(row["area_fraction"], with_error=True))
     row["ratio_measured"] = ratio = row["effective_chi"] / row["enskog_measured"]
