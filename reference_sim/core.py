@@ -18,6 +18,8 @@ Algorithm (see docs/reference_engine.md)
   partner's collision counter at prediction time and is discarded lazily
   when it reaches the top with a stale counter.  After a crossing only the
   newly adjacent strip of three cells is searched.
+* Storage order: disks are re-sorted now and then along the Z-order curve of their
+  cells (``Simulation.resort``; the kernels see only indices, so the trajectory is the same).
 * Event queue: a complete binary tournament tree over the disks, keyed by
   ``min(collision time, crossing time)``, each node holding its winner and the
   winner's key; O(log N) per update.
@@ -548,5 +550,18 @@ def initialise(rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t, cr
     for i in range(n):
         predict(i, t, rx, ry, vx, vy, tloc, count, coll_t, partner, pcount, cross_t, cross_dir,
                 cx, cy, head, nxt, prm, iprm)
+        key[m + i] = min(coll_t[i], cross_t[i])
+    tree_build(tree, key, n, m)
+
+
+@jit
+def rebuild_order(cx, cy, head, nxt, prv, key, tree, coll_t, cross_t, n, m, ny):
+    """Cell lists and tournament tree rebuilt after the disks were permuted (Simulation.resort):
+    each cell's list in index order, each leaf keyed by its disk's pending events."""
+    for c in range(len(head)):
+        head[c] = -1
+    for i in range(n - 1, -1, -1):
+        cell_insert(i, cx[i] * ny + cy[i], head, nxt, prv)
+    for i in range(n):
         key[m + i] = min(coll_t[i], cross_t[i])
     tree_build(tree, key, n, m)

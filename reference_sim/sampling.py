@@ -37,7 +37,7 @@ from reference_sim.snapshot import SnapshotError, read_state, state_array
 
 #: numba caches run_stops with core.advance compiled into it, keyed on a hash of this file alone: a change
 #: of core's kernels must change this line too, or cached loops keep the old kernel (measured: the far wall)
-KERNEL_REVISION = "far wall 2026-12"
+KERNEL_REVISION = "z-order re-sort 2026-12"
 
 # ----- indices ----------------------------------------------------------------------------
 # float parameters ``sp``
@@ -194,7 +194,9 @@ def stop_actions(flags, t, vx, vy, rx, ry, tloc, stress, acc, cnt, sp, si, inv, 
     if flags & 1:
         sx = 0.0
         sy = 0.0
-        for k in range(si[J_N]):
+        n = si[J_N]
+        for j in range(n):
+            k = inv[n + j]  # the simulation's sum_order
             sx += vx[k] * vx[k]
             sy += vy[k] * vy[k]
         ke = 0.5 * (sx + sy)
@@ -316,7 +318,7 @@ class StopLoop:
         nb = self.blocks
         self.arrays = {
             "times": np.asarray(times, dtype=float), "flags": np.asarray(flags, dtype=np.int64), "sp": sp, "si": si,
-            "inv": np.argsort(sim.order).astype(np.int64),
+            "inv": sim.row_orders,  # the simulation's inverse_order and sum_order, kept current as it re-sorts
             "centres": np.zeros(max(slabs, 1)) if hist is None else hist.centres.astype(float),
             "v_edges": np.zeros(2) if hist is None else hist.v_edges.astype(float),
             "s_prof": np.zeros((10, bins)), "s_hist": np.zeros((2, max(slabs, 1), nvb + 2)),

@@ -108,6 +108,29 @@ def cell_grid(extent: float, width: float = 1.0) -> tuple[int, float]:
     return n, extent / n
 
 
+#: From RESORT_MIN_N disks on, the stored disks are re-sorted along the Z-order curve of their
+#: cells every RESORT_PER_DISK collisions per disk, so that neighbours stay near in memory as the
+#: gas mixes.  Measured (elastic gas, area fraction 0.3, interleaved rounds, collisions per CPU s):
+#: at N = 1e5, 1.16x the starting order left to decay (median of 5 rounds, each 1.05-1.24x); at
+#: N = 1e3 and 1e4, 0.96x and 1.02x, within the machine's noise, hence the threshold.
+RESORT_PER_DISK = 3.0
+RESORT_MIN_N = 20_000
+#: the per-disk arrays a re-sort permutes (partner's values are disk indices, remapped too)
+_PER_DISK = ("rx", "ry", "vx", "vy", "tloc", "count", "last_coll", "coll_t", "partner", "pcount",
+             "cross_t", "cross_dir", "cx", "cy", "fl_t0", "fl_x0", "fl_y0")
+
+
+def morton_code(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+    """Z-order (Morton) code of cell coordinates 0 <= g < 2^31: their bits interleaved, as uint64."""
+    def spread(v):
+        v = np.asarray(v).astype(np.uint64)
+        for shift, mask in ((16, 0x0000FFFF0000FFFF), (8, 0x00FF00FF00FF00FF), (4, 0x0F0F0F0F0F0F0F0F),
+                            (2, 0x3333333333333333), (1, 0x5555555555555555)):
+            v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+        return v
+    return spread(gx) | (spread(gy) << np.uint64(1))
+
+
 class Simulation:
     """Disks, cells, event queue and counters of one run.
 
@@ -170,6 +193,7 @@ class Simulation:
         st.update(acc=acc, cnt=np.zeros(core.N_CNT, dtype=np.int64), prm=prm, iprm=iprm)
         self._state = self._containers(_one_block(st))
         core.initialise(*[self._state[k] for k in _INIT_ORDER], float(time))
+        self._order_setup()
 
     # ----- containers ---------------------------------------------------------
     @staticmethod
@@ -187,10 +211,56 @@ class Simulation:
         """k uniforms in (0, 1] from the engine's stream."""
         return 1.0 - self.rng.random(k)
 
+    # ----- storage order --------------------------------------------------------
+    def _order_setup(self) -> None:
+        """The storage rows in two orders and the re-sort schedule.
+
+        ``row_orders`` (2N): ``inverse_order`` (its first half: the storage row of each disk of the
+        initial state) and ``sum_order`` (its second half: the rows in the order sums over the disks
+        add them; the storage order of a run that never re-sorts, so its sums are as before, the
+        initial state's order in one that does, so its sums do not depend on when it re-sorted).
+        """
+        n = self.n
+        self.resort_period = int(RESORT_PER_DISK * n) if n >= RESORT_MIN_N else 0
+        self.row_orders = np.empty(2 * n, dtype=np.int64)
+        self.inverse_order, self.sum_order = self.row_orders[:n], self.row_orders[n:]
+        self.inverse_order[self.order] = np.arange(n)
+        self.sum_order[:] = self.inverse_order if self.resort_period else np.arange(n)
+        self._sorted_at = int(self._state["cnt"][core.C_COLLISIONS])
+
+    def _resort_if_due(self) -> None:
+        if self.resort_period and int(self._state["cnt"][core.C_COLLISIONS]) - self._sorted_at >= self.resort_period:
+            self.resort()
+
+    def resort(self, perm: np.ndarray | None = None) -> np.ndarray:
+        """Store the disks in the Z-order of their cells (or in ``perm``: new row k holds old row
+        perm[k]); return the permutation.  Only storage changes: every pending event, clock and
+        counter moves with its disk, partners are renumbered, the cell lists and the tree are
+        rebuilt, and ``order``/``inverse_order`` follow, so the trajectory is the same."""
+        st, n = self._state, self.n
+        if perm is None:
+            perm = np.argsort(morton_code(np.asarray(st["cx"]), np.asarray(st["cy"])), kind="stable")
+        perm = np.asarray(perm, dtype=np.int64)
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        for k in _PER_DISK:
+            moved = np.asarray(st[k])[perm]
+            if k == "partner":
+                moved = np.where(moved >= 0, inv[np.maximum(moved, 0)], moved)
+            st[k][:] = moved if JIT_ENABLED else moved.tolist()
+        core.rebuild_order(st["cx"], st["cy"], st["head"], st["nxt"], st["prv"], st["key"], st["tree"],
+                           st["coll_t"], st["cross_t"], n, int(st["iprm"][core.I_TREE]), self.grid[1])
+        self.order = self.order[perm]
+        self.inverse_order[self.order] = np.arange(n)
+        self.sum_order[:] = self.inverse_order if self.resort_period else inv[self.sum_order]
+        self._sorted_at = int(st["cnt"][core.C_COLLISIONS])
+        return perm
+
     # ----- kernel -------------------------------------------------------------
     def advance(self, t_stop: float, max_events: int) -> int:
         """Run the kernel for at most ``max_events`` events, however many refills of the random numbers
         that takes; return DONE, MAX_EVENTS, WATCHDOG or FLUSH_FLIGHTS."""
+        self._resort_if_due()
         st = self._state
         limit = int(st["cnt"][core.C_EVENTS]) + int(max_events)
         while True:
@@ -205,6 +275,7 @@ class Simulation:
         """``kernel(*arrays, *extra)``: a compiled function of the kernel's arrays (in the order of
         :func:`reference_sim.core.advance`) and more; refill randoms itself while it returns
         NEED_RANDOM, and return its code."""
+        self._resort_if_due()
         st = self._state
         args = [st[k] for k in _KERNEL_ORDER]
         while True:
@@ -290,8 +361,8 @@ class Simulation:
         return grow, fixed
 
     def kinetic_energy(self) -> float:
-        """sum v^2 / 2 [energy]."""
-        vx, vy = self._array("vx"), self._array("vy")
+        """sum v^2 / 2 [energy], the disks added in ``sum_order``."""
+        vx, vy = self._array("vx")[self.sum_order], self._array("vy")[self.sum_order]
         return 0.5 * float(np.dot(vx, vx) + np.dot(vy, vy))
 
     def counters(self) -> dict:
@@ -376,6 +447,7 @@ class Simulation:
         st["key"][m:m + n] = np.minimum(st["coll_t"], st["cross_t"])
         core.tree_build(st["tree"], st["key"], n, m)
         self._state = self._containers(_one_block(st))
+        self._order_setup()
         return self
 
 
