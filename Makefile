@@ -1,5 +1,6 @@
 # Two commands do all the set-up on a fresh machine with Python 3.11 and pip:
-#   make demo   creates .venv if missing, installs granlmp, runs `granlmp validate`
+#   make demo   creates .venv if missing, installs granlmp (and builds the exact engine's compiled
+#               kernels and the LAMMPS plugin by a short run of each), runs `granlmp validate`
 #   make test   creates .venv if missing, installs granlmp with its test extra, runs the tests
 PYTHON ?= python3
 VENV ?= .venv
@@ -11,6 +12,11 @@ $(BIN)/.granlmp-installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[test]"
+	# build what the first runs would: the exact engine's compiled kernels (numba's cache) and the LAMMPS
+	# plugin (~/.cache/granlmp/plugins), by one short run of the demo scene on each engine
+	for engine in reference lammps; do $(BIN)/granlmp run inputs/scenes/demo.toml --engine $$engine \
+	  --set run.equilibration_time=1 --set run.sampling_time=10 --out $(VENV)/granlmp-warmup/$$engine \
+	  --overwrite --quiet --no-figure || exit 1; done
 	touch $@
 
 install: $(BIN)/.granlmp-installed
