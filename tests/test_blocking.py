@@ -48,6 +48,7 @@ def test_levels_and_sums_match_a_direct_blocking():
     assert len(b.levels) <= math.log2(1000) + 1  # memory: log2 of the samples
 
 
+@pytest.mark.slow  # a long physics check (the default run stays under 10 minutes)
 @pytest.mark.parametrize("phi", [0.9, 0.99])
 def test_correlated_series_error_matches_the_exact_one(phi):
     # measured over 40 seeds: ratio 1.00 (spread 0.11) at phi = 0.9, 1.01 (0.22) at 0.99;

@@ -170,6 +170,7 @@ def test_lammps_free_cooling_matches_the_exact_engine(tmp_path):
         assert eng[:, 1].mean() == pytest.approx(0.993, abs=0.03)
 
 
+@pytest.mark.slow  # a long physics check (the default run stays under 10 minutes)
 def test_cooling_state_fourth_cumulant_changes_sign_at_r_one_over_sqrt2():
     # The velocity distribution of the homogeneous cooling state is not Maxwellian: its
     # fourth cumulant a2 = <v^4> / (2 <v^2>^2) - 1 (d = 2) is negative for r > 1/sqrt(2) and

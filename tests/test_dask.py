@@ -100,7 +100,8 @@ def test_a_cluster_runs_what_the_local_runner_runs(tmp_path):
 
 
 # ----------------------------------------------------------------------------- a worker dies
-@pytest.mark.parametrize("allowed_failures", [3, 0], ids=["dask-retries-the-task", "the-rerun-resumes-it"])
+@pytest.mark.parametrize("allowed_failures", [3, pytest.param(0, marks=pytest.mark.slow)],
+                         ids=["dask-retries-the-task", "the-rerun-resumes-it"])  # the second: --runslow (9 s)
 def test_a_worker_killed_mid_run_loses_no_run_and_runs_none_twice(uninterrupted_long, tmp_path, allowed_failures):
     """SIGKILL the worker of the long run mid-run (the run is a call in the worker: it dies
     with it, its lock left to go stale) and the run is resumed from its checkpoint: by Dask's

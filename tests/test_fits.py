@@ -103,6 +103,7 @@ def _synthetic_runs(gamma, alpha, seed=1):
     return runs
 
 
+@pytest.mark.slow  # a long physics check (the default run stays under 10 minutes)
 def test_joint_fit_recovers_constants():
     """Profiles made by the solver at (2.5, 1.3) with 1% noise: fit within 3 sigma, chi2/dof ~ 1."""
     runs = _synthetic_runs(2.5, 1.3)
@@ -219,6 +220,7 @@ def test_dense_decay_length_with_a_free_minimum():
         fits.fit_dense_decay_length(prof, 40.0, form="tanh")
 
 
+@pytest.mark.slow  # a long physics check (the default run stays under 10 minutes)
 def test_constant_free_closures_give_chi2_only():
     """Garzo-Dufty, like Enskog, has no constant to fit: fit_constants returns the chi2 of the closure as it
     is, per run and in total, and the same chi2 whatever the starting constants."""

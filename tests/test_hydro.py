@@ -244,6 +244,7 @@ def test_other_eos_close_to_pressgen():
     np.testing.assert_allclose(b.density_ratio, a.density_ratio, rtol=0.05)
 
 
+@pytest.mark.slow  # a long physics check (the default run stays under 10 minutes)
 def test_luding_eos_profile():
     """The accurate global EOS (Luding 2001) in the paper's closure: a finite, normalised profile
     within 10% of eq. pressgen's at mean density 0.72 rho_c (the EOSs differ by up to ~15% in Z near phi ~ 0.7)."""

@@ -192,6 +192,7 @@ def test_solution_satisfies_the_dimensional_energy_balance():
     np.testing.assert_allclose(lhs[inner], rhs[inner], rtol=2e-5)
 
 
+@pytest.mark.slow  # a long physics check (the default run stays under 10 minutes)
 @pytest.mark.parametrize("restitution", (0.9, 0.99))
 def test_solves_across_densities(restitution):
     length = float(round(4 * 1.06 / math.sqrt(1 - restitution ** 2)))  # the Fig. 2 boxes, 4 xi_paper
