@@ -11,8 +11,10 @@ docs/hydro.md ("The Enskog closure").
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
 from granlmp.analysis.theory import eos as _eos
 from granlmp.analysis.theory import eos_measured, transport_measured
@@ -62,17 +64,28 @@ def conductivity_factor(area_fraction, contact: str = "henderson", conductivity:
     return 1.0 / chi + 3.0 * phi + (9.0 / 4.0 + 4.0 / math.pi) * phi ** 2 * chi
 
 
+@lru_cache(maxsize=None)
+def _measured_ratio():
+    """(PCHIP in phi of the measured kappa / kappa_0 over Enskog's with today's measured contact value, the
+    table's lowest and highest phi): the ratio is formed here from the measured factors, so a remade EOS
+    table cannot leave it against another contact value."""
+    t = transport_measured.read_table()
+    phi = t.area_fraction
+    return PchipInterpolator(phi, t.conductivity_factor / conductivity_factor(phi, contact="measured")), \
+        float(phi[0]), float(phi[-1])
+
+
 def measured_conductivity_factor(area_fraction):
-    """The exact engine's kappa / kappa_0: Enskog's (measured chi) times the table's ratio to it
-    (:func:`transport_measured.ratio_to_enskog`), the ratio held at the nearest end's outside the table:
+    """The exact engine's kappa / kappa_0: Enskog's (measured chi) times the measured ratio to it (a
+    monotone cubic through the table's points), the ratio held at the nearest end's outside the table:
     below it towards the dilute limit, above it (to 0.70, where the coexistence solve's fluid branch
     ends, and through a crystal when one closure is run through the box) an extrapolation, not a
     measurement.  HydroError for a non-finite area fraction."""
     phi = np.asarray(area_fraction, dtype=float)
     if not np.all(np.isfinite(phi)):
         raise HydroError("conductivity = measured: the area fraction must be finite")
-    lo, hi = transport_measured.range_of_table()
-    return transport_measured.ratio_to_enskog(np.clip(phi, lo, hi)) * conductivity_factor(phi, contact="measured")
+    ratio, lo, hi = _measured_ratio()
+    return ratio(np.clip(phi, lo, hi)) * conductivity_factor(phi, contact="measured")
 
 
 def dilute_conductivity(temperature, diameter: float = 1.0):
