@@ -170,3 +170,63 @@ def test_unresolved_names_the_frontier_and_the_candidates_waiting():
     assert d.answer == "unresolved" and d.open == ["a", "b"] and d.waiting == ["c", "d"]
     assert set(d.more_runs) == {"a", "b"}
     assert s.seconds_to_decide(d) == pytest.approx(d.more_runs["a"] * 1.0 + d.more_runs["b"] * 2.0)
+
+
+# ----------------------------------------------------------------------------- run length against seeds
+def test_looks_to_resolve_is_the_first_look_whose_half_width_clears_the_tolerance():
+    """Against the t quantile written out: the schedule 3, 5, 7, ... and half = t sqrt(sd^2/n + se_ref^2)."""
+    from scipy import stats
+    from granlmp.analysis.stats.sequential import looks_to_resolve
+    conf = look_confidence(MAX_LOOKS)
+    sd, se_ref, tol = 0.02, 0.002, 0.02
+    n = looks_to_resolve(sd, se_ref, tol, conf)
+    half = lambda m: stats.t.isf((1 - conf) / 2, m - 1) * math.sqrt(sd ** 2 / m + se_ref ** 2)
+    assert n is not None and (n - 3) % 2 == 0
+    assert half(n) < tol and (n == 3 or half(n - 2) >= tol)
+    assert looks_to_resolve(sd, tol, tol, conf) is None  # the reference alone is as wide as the tolerance
+
+
+def test_run_length_frozen_noise_or_no_fixed_cost_keeps_seeds():
+    """Frozen noise (beta 0): a longer run costs more and resolves nothing sooner.  Pure 1/sqrt(T)
+    with no cost per run but the sampling: F runs of 1 and one of F give the same error for the same
+    seconds, and the seeds' dof make the t quantile smaller, so seeds win, until the schedule's most
+    runs (17) cannot resolve it: then longer runs reach what seeds cannot."""
+    from granlmp.analysis.stats.sequential import choose_run_length
+    conf = look_confidence(MAX_LOOKS)
+    frozen = {"q": {"sd": 0.03, "se_ref": 0.001, "beta": 0.0, "tolerance": 0.02}}
+    assert choose_run_length(frozen, lambda f: 1.0 + f, conf)["factor"] == 1
+    free = {"q": {"sd": 0.02, "se_ref": 0.001, "beta": 0.5, "tolerance": 0.02}}
+    rl = choose_run_length(free, lambda f: float(f), conf)
+    assert rl["factor"] == 1
+    assert rl["factors"][1]["seconds"] < rl["factors"][2]["seconds"] < rl["factors"][4]["seconds"]
+    beyond = {"q": dict(free["q"], sd=0.03)}
+    rl = choose_run_length(beyond, lambda f: float(f), conf)
+    assert rl["factors"][1]["runs"] is None and rl["factor"] == 2
+
+
+def test_run_length_longer_where_equilibration_dominates():
+    """1/sqrt(T) noise and a run that is mostly equilibration (cost 10 + F): longer runs are cheaper,
+    and the seconds are the runs times the cost per run."""
+    from granlmp.analysis.stats.sequential import choose_run_length, looks_to_resolve
+    conf = look_confidence(MAX_LOOKS)
+    q = {"sd": 0.04, "se_ref": 0.001, "beta": 0.5, "tolerance": 0.02}
+    rl = choose_run_length({"q": q}, lambda f: 10.0 + f, conf)
+    assert rl["factor"] == 4
+    for f, row in rl["factors"].items():
+        n = looks_to_resolve(q["sd"] * f ** -0.5, q["se_ref"], q["tolerance"], conf)
+        assert row["runs"] == n and (n is None or row["seconds"] == pytest.approx(n * (10.0 + f)))
+    assert rl["factors"][4]["seconds"] < rl["factors"][1]["seconds"]
+
+
+def test_run_length_takes_the_quantity_hardest_to_resolve_and_falls_back_to_seeds():
+    """Each factor needs the most runs any quantity needs; where no factor resolves within the
+    schedule the choice is seeds (factor 1)."""
+    from granlmp.analysis.stats.sequential import choose_run_length, looks_to_resolve
+    conf = look_confidence(MAX_LOOKS)
+    easy = {"sd": 0.005, "se_ref": 0.001, "beta": 0.5, "tolerance": 0.02}
+    hard = {"sd": 0.02, "se_ref": 0.001, "beta": 0.5, "tolerance": 0.02}
+    rl = choose_run_length({"a": easy, "b": hard}, lambda f: 10.0 + f, conf)
+    assert rl["factors"][1]["runs"] == looks_to_resolve(0.02, 0.001, 0.02, conf) > looks_to_resolve(0.005, 0.001, 0.02, conf)
+    never = {"sd": 0.5, "se_ref": 0.001, "beta": 0.5, "tolerance": 0.02}
+    rl = choose_run_length({"a": easy, "b": never}, lambda f: 10.0 + f, conf)
+    assert rl["factor"] == 1 and all(v["runs"] is None and math.isinf(v["seconds"]) for v in rl["factors"].values())

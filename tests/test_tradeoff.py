@@ -225,6 +225,13 @@ def test_answer_tiny_scene_budget_then_resumed(tmp_path, capsys, monkeypatch):
     assert pair["paired_over_unpaired_error"] > 0
     assert pair["used"] == (pair["paired_over_unpaired_error"] < sequential.PAIRING_GAIN)
     assert (out / "tradeoff.png").stat().st_size > 0
+    # the run length, chosen from the reference runs before any LAMMPS run, and the LAMMPS runs made at it
+    rl = second["run_length"]
+    assert rl["factor"] in sequential.RUN_LENGTHS and set(rl["expected"]) == {f"{f:g}" for f in sequential.RUN_LENGTHS}
+    import tomllib
+    made = {tomllib.loads(p.read_text())["run"]["sampling_time"] for p in (out / "runs").glob("lammps_*_seed*/scene.toml")}
+    assert made == {rl["factor"] * 6.0} and rl["lammps_sampling_time"] == pytest.approx(rl["factor"] * 6.0)
+    assert rl["factor"] == 1 or all("_x" in p.name for p in (out / "runs").glob("lammps_*_seed*"))
 
     lammps_summary = next((out / "runs").glob("lammps_*_seed3/summary.json"))
     stamp = lammps_summary.stat().st_mtime_ns

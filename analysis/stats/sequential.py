@@ -362,6 +362,46 @@ def drive(search: Search, run_round, budget_s: float | None = None, jobs: int = 
     return {"decision": search.decision(jobs), "rounds": rounds, "spent_s": spent_s, "budget_stopped": stopped}
 
 
+# ----------------------------------------------------------------------------- run length or seeds
+#: sampling-time factors the search may give every LAMMPS run of a scene (1: the scene's own)
+RUN_LENGTHS = (1, 2, 4)
+
+
+def looks_to_resolve(sd: float, se_ref: float, tolerance: float, confidence: float, *, first: int = FIRST_SEEDS,
+                     step: int = STEP_SEEDS, max_looks: int = MAX_LOOKS) -> int | None:
+    """LAMMPS runs after which a candidate that agrees exactly (D = 0) is called within on one
+    quantity: the first look of the schedule (n = first, first + step, ...) whose half-width
+    t(confidence, n - 1) sqrt(sd^2 / n + se_ref^2) is below ``tolerance`` (sd: one run's relative
+    error, se_ref: the reference mean's); None when no look of ``max_looks`` is."""
+    for k in range(max_looks):
+        n = first + step * k
+        if _t_isf((1 - confidence) / 2, n - 1.0) * math.sqrt(sd * sd / n + se_ref * se_ref) < tolerance:
+            return n
+    return None
+
+
+def choose_run_length(quantities: dict, cost_of, confidence: float, factors=RUN_LENGTHS, **schedule) -> dict:
+    """The sampling-time factor F of every LAMMPS run: the one of least expected wall time until an
+    exactly agreeing candidate is within on every quantity (:func:`looks_to_resolve`).
+
+    ``quantities``: q -> {"sd": one run's relative error at F = 1, "se_ref": the reference mean's,
+    "beta": the exponent of error ~ T^-beta taken (a measured one less its error, in [0, 0.5]: a
+    noisy exponent buys no longer runs), "tolerance"}; ``cost_of(F)``: seconds per run.  A run F
+    times longer has error sd F^-beta at the cost of one equilibration, but gives the t quantile
+    fewer dof per second: the choice weighs both.  Where no factor resolves within the schedule,
+    F = 1 (seeds: the effort that also averages frozen noise).  Returns the factor and, per
+    factor, the runs and seconds expected."""
+    rows = {}
+    for f in factors:
+        runs = [looks_to_resolve(v["sd"] * f ** -v["beta"], v["se_ref"], v["tolerance"], confidence, **schedule)
+                for v in quantities.values()]
+        n = None if any(r is None for r in runs) else max(runs, default=schedule.get("first", FIRST_SEEDS))
+        rows[f] = {"runs": n, "cost_per_run_s": float(cost_of(f)),
+                   "seconds": n * float(cost_of(f)) if n is not None else math.inf}
+    best = min(factors, key=lambda f: (rows[f]["seconds"], f))
+    return {"factor": best if math.isfinite(rows[best]["seconds"]) else 1, "factors": rows}
+
+
 # ----------------------------------------------------------------------------- validate's looks
 def schedule(first_a: int, first_b: int, max_looks: int = MAX_LOOKS, step_b: int = STEP_SEEDS) -> list[tuple[int, int]]:
     """Runs of engines A (exact) and B (LAMMPS) at each look of ``granlmp validate --budget``:

@@ -58,6 +58,7 @@ class Answer:
     equilibration_time: float
     command: str
     short_runs: int = 0  # reference runs at a quarter of the sampling time
+    run_length: dict | None = None  # sequential.choose_run_length's choice: every LAMMPS run's sampling-time factor
     reused: int = 0  # runs complete before this call
 
     # ------------------------------------------------------------------ the line
@@ -142,7 +143,7 @@ class Answer:
             "pairing": {q: {"used": bool(self.search.pairing.get(q, False)),
                             "paired_over_unpaired_error": self.search.pairing_measured.get(q)}
                         for q in self.tolerances},
-            "noise_scaling": self.scaling,
+            "noise_scaling": self.scaling, "run_length": self._run_length_json(),
             "more_runs_to_decide": {self.settings[k].spec: v for k, v in d.more_runs.items()},
             "seconds_to_decide": self._seconds_to_decide(),
             "candidates": {self.settings[k].spec: {
@@ -193,16 +194,42 @@ class Answer:
             head = (f"- noise against sampling time, {_name(q)}: error ~ T^-{s['beta']:.2f} +- {s['error']:.2f} "
                     f"({s['seeds'][0]} reference seeds at T = {t_s:g}, {s['seeds'][1]} at a quarter of it)")
             if s["kind"] == "frozen":
-                out.append(head + ": frozen noise, longer runs do not reduce it; only new seeds do, and this "
-                           "search adds seeds (a crystalline or glassy scene freezes its seed differences)")
+                out.append(head + ": frozen noise, longer runs do not reduce it; only new seeds do (a "
+                           "crystalline or glassy scene freezes its seed differences)")
             elif s["kind"] == "1/sqrt(T)":
                 gain = 1 - ((t_eq + 4 * t_s) / (4 * t_s)) / ((t_eq + t_s) / t_s)
-                out.append(head + f": falls as 1/sqrt(T); runs 4x longer would cost {100 * gain:.0f}% less than "
-                           "new seeds for the same error (equilibration paid once); this search adds seeds, "
-                           "whose scatter is its error")
+                out.append(head + f": falls as 1/sqrt(T); at equal error, runs 4x longer cost {100 * gain:.0f}% less "
+                           "than new seeds (equilibration paid once), before the t quantile's fewer dof")
             else:
-                out.append(head + ": between frozen and 1/sqrt(T); new seeds are the safe effort, and this search adds seeds")
-        return out + ([""] if out else [])
+                out.append(head + ": between frozen and 1/sqrt(T)")
+        return out + ([""] if out else []) + self._run_length_lines()
+
+    def _run_length_json(self) -> dict | None:
+        rl = self.run_length
+        if rl is None:
+            return None
+        return {"factor": rl["factor"], "lammps_sampling_time": rl["factor"] * self.sampling_time,
+                "expected": {f"{f:g}": {"runs": v["runs"], "cost_per_run_s": v["cost_per_run_s"],
+                                        "seconds": v["seconds"] if math.isfinite(v["seconds"]) else None}
+                             for f, v in rl["factors"].items()}}
+
+    def _run_length_lines(self) -> list[str]:
+        rl = self.run_length
+        if rl is None:
+            return []
+        f, t_s = rl["factor"], self.sampling_time
+        parts = [(f"{g:g}x: {v['runs']} runs of {v['cost_per_run_s']:.3g} s, {_minutes(v['seconds'])}"
+                  if v["runs"] is not None else f"{g:g}x: no look of the schedule resolves it")
+                 for g, v in rl["factors"].items()]
+        reached = any(v["runs"] is not None for v in rl["factors"].values())
+        why = ("the least expected wall time" if reached else
+               "no run length resolves it within the schedule of looks, so seeds, which also average frozen noise")
+        what = (f"every LAMMPS run samples {f * t_s:g}, {f:g}x the scene's {t_s:g}" if f != 1
+                else f"every LAMMPS run samples the scene's {t_s:g}, and the search adds seeds")
+        return [f"Run length against seeds (granlmp.analysis.stats.sequential.choose_run_length): {what}: {why}. "
+                "Expected effort until an exactly agreeing setting is within on every quantity, from the reference "
+                "seeds' scatter, each exponent less its error, the schedule of looks and each look's t quantile: "
+                + "; ".join(parts) + ".", ""]
 
     def _table(self) -> list[str]:
         qs = list(self.tolerances)

@@ -213,14 +213,32 @@ SHORT_SEEDS, SHORT_FACTOR = 8, 0.25
 SQRT_T_BETA, FROZEN_BETA = 0.35, 0.15
 
 
-def short_scene(scene: Scene) -> Scene | None:
-    """The scene at SHORT_FACTOR of its sampling time (None where that is not a valid scene)."""
-    t = scene.run.sampling_time * SHORT_FACTOR
+def short_scene(scene: Scene, factor: float = SHORT_FACTOR) -> Scene | None:
+    """The scene at ``factor`` of its sampling time, the same equilibration (None where that is
+    not a valid scene); the scene itself at factor 1."""
+    if factor == 1:
+        return scene
+    t = scene.run.sampling_time * factor
     blocks = max(2, min(scene.run.blocks, int(t / scene.run.sample_interval) // 2))
     try:
         return scene.with_overrides({"run.sampling_time": t, "run.blocks": blocks}, source="tradeoff")
     except SceneError:
         return None
+
+
+def run_length_inputs(ref: dict, scaling: dict, tolerances: dict) -> dict:
+    """Per quantity, what :func:`granlmp.analysis.stats.sequential.choose_run_length` weighs, from the
+    reference seeds {seed: {quantity: value}} (their scatter stands in for one LAMMPS run's) and
+    :func:`noise_scaling` (its exponent less its error, in [0, 0.5]; 0 where not measured)."""
+    out = {}
+    for q, tol in tolerances.items():
+        sd = relative_sd(ref, q)
+        if not math.isfinite(sd):
+            continue
+        s = scaling.get(q)
+        beta = min(max(s["beta"] - s["error"], 0.0), 0.5) if s else 0.0
+        out[q] = {"sd": sd, "se_ref": sd / math.sqrt(len(ref)), "beta": beta, "tolerance": tol}
+    return out
 
 
 def noise_scaling(full: dict, short: dict, factor: float = SHORT_FACTOR) -> dict:
