@@ -249,7 +249,10 @@ def test_readme_leads_with_the_answers(tmp_path):
     d = tmp_path / "demo"
     d.mkdir()
     line = "unresolved within the budget: about 40 min more would decide between A and B; 3 LAMMPS runs"
-    (d / "answer.json").write_text(json.dumps({"line": line, "command": "granlmp tradeoff demo.toml"}))
+    rl = {"factor": 1, "lammps_sampling_time": 1500.0,
+          "expected": {"1": {"seconds": 129.8}, "2": {"seconds": 209.4}, "4": {"seconds": None}}}
+    (d / "answer.json").write_text(json.dumps({"line": line, "command": "granlmp tradeoff demo.toml", "run_length": rl}))
     text = readme([str(d)])
     assert f"- [demo](demo/tradeoff.md): {line} (`granlmp tradeoff demo.toml`)" in text
+    assert "sampled 1500 (1x the scene's)" in text and "1x 2.2 min; 2x 3.5 min; 4x not within the looks" in text
     assert text.index("The answer") < text.index("| scene |")

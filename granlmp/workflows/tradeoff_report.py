@@ -376,12 +376,17 @@ def _answers(dirs: list[str]) -> list[str]:
     for d in dirs:
         js = json.loads((Path(d) / "answer.json").read_text())
         lines.append(f"- [{Path(d).name}]({Path(d).name}/tradeoff.md): {js['line']} (`{js['command']}`)")
+        if rl := js.get("run_length"):
+            exp = "; ".join(f"{f}x {v['seconds'] / 60:.2g} min" if v["seconds"] is not None else f"{f}x not within the looks"
+                            for f, v in rl["expected"].items())
+            lines.append(f"  - run length: every LAMMPS run sampled {rl['lammps_sampling_time']:g} ({rl['factor']:g}x the scene's), "
+                         f"chosen before any LAMMPS run by the expected wall time to resolve an exactly agreeing setting: {exp}")
     return lines + ["", "## The fixed grid", ""]
 
 
-_ONE_PERCENT_NOTE = ("1% density: the number of independent runs like the measured one whose mean has a 1% error "
-                     "bar, ceil((error bar / 1%)^2), times the wall time of one run (each tradeoff.md also gives "
-                     "the 1/sqrt(T) extrapolation of one longer run).")
+_ONE_PERCENT_NOTE = ("1% density: the number of independent runs like the measured one whose mean has a 1% error bar, "
+                     "ceil((error bar / 1%)^2), times the wall time of one run (each tradeoff.md also gives the "
+                     "1/sqrt(T) extrapolation of one longer run).")
 
 
 def _readme_head(dirs: list[str]) -> list[str]:
@@ -586,12 +591,6 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(keys)
     for r in rows:
-        cells = []
-        for k in keys:
-            v = r.get(k, "")
-            if isinstance(v, float):
-                cells.append(repr(v) if math.isfinite(v) else "")
-            else:
-                cells.append(str(v))
-        w.writerow(cells)
+        w.writerow([(repr(v) if math.isfinite(v) else "") if isinstance(v, float) else str(v)
+                    for v in (r.get(k, "") for k in keys)])
     write_text(path, buf.getvalue())
