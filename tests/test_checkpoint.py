@@ -84,13 +84,15 @@ def test_another_engine_version_or_scene_is_refused(tmp_path, kwargs, message):
 
 
 def test_every_flipped_bit_is_refused_or_harmless_and_every_truncation_refused(tmp_path):
-    # one bit flipped at every byte of the file: the file is refused with one line naming it,
-    # or (a flip in zip metadata that no reader uses) it reads back the very same state
+    # one bit flipped at every third byte of the file (3 is prime to 8, so the flipped bit's position
+    # runs through all eight; every byte in the default run took 12 s): the file is refused with one
+    # line naming it, or (a flip in zip metadata that no reader uses) it reads back the very same state
     path = tmp_path / "checkpoint.npz"
     _write(path)
     good = path.read_bytes()
     refused = harmless = 0
-    for k in range(len(good)):
+    flipped = range(0, len(good), 3)
+    for k in flipped:
         data = bytearray(good)
         data[k] ^= 1 << (k % 8)
         path.write_bytes(bytes(data))
@@ -104,7 +106,7 @@ def test_every_flipped_bit_is_refused_or_harmless_and_every_truncation_refused(t
             harmless += 1
     # measured: 80 % refused; the others are zip metadata that no reader uses (times, versions
     # needed, sizes repeated in the zip64 extra fields of the local headers)
-    assert refused > 0.75 * len(good) and harmless > 0
+    assert refused > 0.75 * len(flipped) and harmless > 0
     # a flip inside the payload (the tree, an array's bytes) is always refused
     for needle in (b'"big":', _state()["matrix"].tobytes()[8:16]):
         k = good.index(needle) + 3
