@@ -135,8 +135,10 @@ def answer(args, executor=None) -> int:
 
     # run length or seeds, from the reference's scatter and its fall with sampling time; then LAMMPS in rounds
     cheap = min(scenes, key=steps.get)
+    lengths = [f for f in sequential.RUN_LENGTHS  # the factors whose longer scene is valid for every setting
+               if all(short_scene(sc, f) is not None for sc in scenes.values())]
     runlen = sequential.choose_run_length(run_length_inputs(ref, scaling, tolerances), lambda f: LAMMPS_START_S + _atom_steps(
-        short_scene(scenes[cheap], f)) / GUESS_ATOM_STEPS, sequential.look_confidence(max_looks), max_looks=max_looks)
+        short_scene(scenes[cheap], f)) / GUESS_ATOM_STEPS, sequential.look_confidence(max_looks), lengths, max_looks=max_looks)
     factor, tag = runlen["factor"], "" if runlen["factor"] == 1 else f"_x{runlen['factor']:g}"
     scenes = {k: short_scene(sc, factor) for k, sc in scenes.items()}
     steps = {k: _atom_steps(sc) for k, sc in scenes.items()}
