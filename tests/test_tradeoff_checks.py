@@ -167,3 +167,24 @@ def test_an_unresolved_revalidation_looks_again_on_as_many_fresh_seeds(make_scen
     assert short["looks"] == 1 and not short["agree"] and "look 2" in short["stopped"] and len(batches) == 1
     page = _page(make_scene, search, decision, settings, short)
     assert page.to_json()["answer"] == "unresolved" and "still unresolved" in page.markdown()
+
+
+def test_the_run_length_choice_is_stated_from_its_numbers(make_scene):
+    """tradeoff.md's run-length sentence and answer.json's run_length carry the choice's own numbers:
+    changing a number changes the sentence."""
+    import dataclasses
+    search, decision, settings, _ = _search(0.0)
+    rl = {"factor": 2, "factors": {1: {"runs": None, "cost_per_run_s": 3.0, "seconds": math.inf},
+                                   2: {"runs": 11, "cost_per_run_s": 5.0, "seconds": 55.0},
+                                   4: {"runs": 9, "cost_per_run_s": 9.0, "seconds": 81.0}}}
+    page = dataclasses.replace(_page(make_scene, search, decision, settings, None), run_length=rl)
+    md = page.markdown()
+    assert "every LAMMPS run samples 20, 2x the scene's 10: the least expected wall time" in md
+    assert "1x: no look of the schedule resolves it; 2x: 11 runs of 5 s, 55 s; 4x: 9 runs of 9 s, 81 s" in md
+    js = page.to_json()["run_length"]
+    assert js == {"factor": 2, "lammps_sampling_time": 20.0,
+                  "expected": {"1": {"runs": None, "cost_per_run_s": 3.0, "seconds": None},
+                               "2": {"runs": 11, "cost_per_run_s": 5.0, "seconds": 55.0},
+                               "4": {"runs": 9, "cost_per_run_s": 9.0, "seconds": 81.0}}}
+    rl["factors"][2]["runs"] = 13
+    assert "2x: 13 runs of 5 s" in page.markdown()
