@@ -249,7 +249,7 @@ def test_loader_rejects_a_bad_value_naming_its_row_and_column(tmp_path, column, 
     rows[1][column] = value
     path = tmp_path / "bad.csv"
     _write_table(path, rows)
-    with pytest.raises(transport_measured.TableError, match=f"row 3, column {column}:"):
+    with pytest.raises(transport_measured.TableError, match=f"line 4, column {column}:"):
         transport_measured.read_table(path)
 
 
@@ -351,10 +351,76 @@ def test_an_interrupted_thermal_far_wall_run_resumes_to_the_same_result(tmp_path
 def test_the_tables_enskog_factor_is_todays():
     """The conductivity table's ratio to Enskog is against Enskog's factor with the measured contact value
     of the EOS table shipped beside it: a remade EOS table needs the conductivity table collected again
-    (``python -m granlmp.workflows.conductivity_table --out runs/conductivity --collect``), else the
+    (``python -m granlmp.workflows.conductivity_table --out DIR --seeds 4 --trajectory-interval 10 --collect``), else the
     closure's measured conductivity (ratio x today's Enskog factor) is not the measured one."""
     t = transport_measured.read_table()
     today = enskog.conductivity_factor(t.area_fraction, contact="measured")
     assert np.allclose(t.enskog_factor, today, rtol=1e-9), np.max(np.abs(t.enskog_factor / today - 1))
     inside = enskog.measured_conductivity_factor(t.area_fraction)
     assert np.allclose(inside, t.conductivity_factor, rtol=1e-9)  # the closure's kappa is the measured kappa
+
+
+# ----- c of the 8 d bulk, from trajectory frames ---------------------------------------------------
+@pytest.fixture(scope="module")
+def frame_runs(tmp_path_factory):
+    """Two seeds of the campaign's phi0.60 scene, shortened (30 + 100 time units, about 2 s each), with a
+    trajectory frame at every sample: the campaign's ``--trajectory-interval`` path."""
+    out = tmp_path_factory.mktemp("frames")
+    todo = conductivity_table.tasks(out, ["phi0.60"], seeds=2, trajectory_interval=2.0)
+    for t in todo:
+        run_scene(t.scene.with_overrides({"run.equilibration_time": 30.0, "run.sampling_time": 100.0}), t.out, quiet=True)
+    return out, todo
+
+
+def test_the_frames_c_is_the_summarys_at_3d_and_measure_takes_the_8d_one(frame_runs):
+    """Cross-check of the two estimators: c from the frames at the summary's 3 d margin and x range is
+    side_wall_ratio's (the summary's bulk density over the profile's), within 3 of the frames' block error
+    (measured: 0.06 errors apart); with frames, measure() takes c of the 8 d bulk, and the central area
+    fraction and the factor scale with c (q per unit width and phi are both times c)."""
+    out, todo = frame_runs
+    t = todo[0]
+    rd = RunDir(t.out)
+    scene, summary, prof, ts = rd.read_scene(), rd.read_summary(), rd.read_profiles(), rd.read_timeseries()
+    length, margin = scene.system.length, summary["bulk_margin"]
+    c3 = conductivity_table.side_wall_ratio(summary, prof, scene)
+    f3 = conductivity_table.frames_side_wall_ratio(t.out, scene, summary, (margin, length - margin), margin=margin)
+    assert f3["frames"] >= 50 and f3["x_range"] == (margin, length - margin)
+    assert abs(f3["ratio"] - c3) < 3 * f3["ratio_err"], (f3, c3)
+    f8 = conductivity_table.frames_side_wall_ratio(t.out, scene, summary, conductivity_table.central_range(prof, scene))
+    assert f8["x_range"][0] >= conductivity_table.BULK_MARGIN and f8["x_range"][1] <= length - conductivity_table.BULK_MARGIN
+    task = dataclasses.replace(t, scene=scene)
+    m = conductivity_table.measure(task, summary, prof, ts)
+    assert m["bulk_margin"] == conductivity_table.BULK_MARGIN and m["side_wall_ratio"] == f8["ratio"]
+    no_frames = conductivity_table.measure(dataclasses.replace(task, out=None), summary, prof, ts)
+    assert no_frames["bulk_margin"] == margin and no_frames["side_wall_ratio"] == c3
+    k = f8["ratio"] / c3
+    assert m["area_fraction"] == pytest.approx(no_frames["area_fraction"] * k, rel=1e-12)
+    assert m["factor"] == pytest.approx(no_frames["factor"] * k, rel=1e-12)
+
+
+def test_the_header_states_what_the_8d_bulk_changed_per_point(frame_runs):
+    """correction_note: the same runs' row with the summary's 3 d c against the row with the frames' 8 d c,
+    c's ratio, phi and the factor before and after, the factor's shift in units of its error (computed)."""
+    out, todo = frame_runs
+    got = []
+    for t in todo:
+        rd = RunDir(t.out)
+        task = dataclasses.replace(t, scene=rd.read_scene())
+        args = (rd.read_summary(), rd.read_profiles(), rd.read_timeseries())
+        got.append((conductivity_table.measure(task, *args), conductivity_table.measure(task, *args, frames=False)))
+    after = conductivity_table.combine([a for a, _ in got], todo[0].scene)
+    before = conductivity_table.combine([b for _, b in got], todo[0].scene)
+    assert after["bulk_margin"] == conductivity_table.BULK_MARGIN and before["bulk_margin"] == 3.0
+    (line,) = conductivity_table.correction_note([before], [after, dict(after, scene="elsewhere.toml")])
+    k = after["side_wall_ratio"] / before["side_wall_ratio"]
+    shift = (after["conductivity_factor"] / before["conductivity_factor"] - 1) / (
+        after["conductivity_factor_err"] / after["conductivity_factor"])
+    for text in (f"phi {before['area_fraction']:.4f} -> {after['area_fraction']:.4f}", f"(c {k - 1:+.2%})",
+                 f"{before['conductivity_factor']:.4f} -> {after['conductivity_factor']:.4f} ({shift:+.2f} of its error)"):
+        assert text in line, (text, line)
+    # each run's factor, its error and its area fraction scale with its own c (q per unit width); the gradient not
+    for a, b in got:
+        kk = a["side_wall_ratio"] / b["side_wall_ratio"]
+        for key in ("factor", "factor_err", "area_fraction"):
+            assert a[key] == pytest.approx(b[key] * kk, rel=1e-12), key
+        assert a["gradient"] == b["gradient"]

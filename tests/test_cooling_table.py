@@ -152,7 +152,7 @@ def test_the_table_round_trips_and_interpolates_with_its_error(tmp_path):
     (lambda lines: lines[:4] + [lines[4].replace("0.2,", "0.1,", 1)] + lines[5:], "area_fraction: 0.1 appears twice"),
     (lambda lines: lines[:4] + [lines[4].replace("0.2,", "0.95,", 1)] + lines[5:], "area_fraction: 0.95; allowed"),
     (lambda lines: lines[:4] + [",".join(lines[4].split(",")[:-2] + ["1", "1.2"])] + lines[5:],
-     "seeds row 2: 1.0; allowed an integer >= 2"),
+     "line 5, column seeds: 1.0; allowed an integer >= 2"),
     (lambda lines: lines[:4] + [lines[4].replace("0.2,", "x,", 1)] + lines[5:], "not a number"),
     (lambda lines: lines[:4] + [lines[4] + ",1.0"] + lines[5:], "cells; allowed"),
     (lambda lines: lines[:4], "1 rows; allowed >= 2"),

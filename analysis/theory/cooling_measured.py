@@ -16,6 +16,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from granlmp.analysis.theory import eos as _eos
+from granlmp.analysis.theory import measured_table
 from granlmp.errors import InputError
 
 TABLE = Path(__file__).resolve().parent / "data" / "cooling_measured.csv"
@@ -49,63 +50,33 @@ class MeasuredCooling:
             raise AttributeError(name) from None
 
 
-def _bad(path, message):
-    return InputError(f"{path}: {message}")
+#: columns whose values are > 0 (beyond the errors); the others (flow_share, estimator_difference) only finite
+POSITIVE = ("effective_chi", "chi_dissipation", "chi_haff_fit", "collision_factor", "loss_factor",
+            "bulk_collision_factor", "peculiar_loss_factor", "elastic_collision_factor", "ratio_elastic",
+            "enskog_measured", "enskog_henderson", "enskog_luding", "ratio_measured", "a2_factor", "side", "margin",
+            "nominal_area_fraction")
 
 
-def _check(path, cols: dict) -> None:
-    """Every value of the table in its range (one-line InputError naming the column and the row)."""
-    for name, values in cols.items():
-        for k, v in enumerate(float(x) for x in values):
-            if not math.isfinite(v):
-                raise _bad(path, f"{name} row {k + 1}: {v!r} is not a finite number")
-            if name in ERRORS and v <= 0.0:
-                raise _bad(path, f"{name} row {k + 1}: {v!r}; allowed > 0")
-            if name in COUNTS and (v != int(v) or v < (2 if name.startswith("seeds") else 1)):
-                least = 2 if name.startswith("seeds") else 1
-                raise _bad(path, f"{name} row {k + 1}: {v!r}; allowed an integer >= {least}")
-    for name, lo, hi in (("area_fraction", 0.0, CLOSE_PACKING), ("restitution", 0.0, 1.0)):
-        bad = [v for v in cols[name] if not lo < v < hi]
-        if bad:
-            raise _bad(path, f"{name}: {float(bad[0])!r}; allowed ({lo}, {hi:.4f})")
-    for name in ("effective_chi", "chi_dissipation", "chi_haff_fit", "collision_factor", "loss_factor",
-                 "bulk_collision_factor", "peculiar_loss_factor", "elastic_collision_factor", "ratio_elastic", "enskog_measured", "enskog_henderson", "enskog_luding", "ratio_measured",
-                 "a2_factor", "side", "margin", "nominal_area_fraction"):
-        if (cols[name] <= 0.0).any():
-            raise _bad(path, f"{name}: {float(cols[name][cols[name] <= 0.0][0])!r}; allowed > 0")
-    phi = np.sort(cols["area_fraction"])
-    if (np.diff(phi) <= 0.0).any():
-        raise _bad(path, f"area_fraction: {float(phi[1:][np.diff(phi) <= 0.0][0])!r} appears twice")
+def _column(name: str) -> measured_table.Column:
+    if name == "area_fraction":
+        return measured_table.Column(name, 0.0, CLOSE_PACKING, low_open=True, high_open=True)
+    if name == "restitution":
+        return measured_table.Column(name, 0.0, 1.0, low_open=True, high_open=True)
+    if name in COUNTS:
+        return measured_table.Column(name, 2 if name == "seeds" else 1, integer=True)
+    return measured_table.positive(name) if name in ERRORS or name in POSITIVE else measured_table.Column(name)
+
+
+#: every column, with its allowed values
+CHECKED = tuple(_column(c) for c in COLUMNS)
 
 
 def read_table(path=TABLE) -> MeasuredCooling:
     """The measured table at ``path``, every value checked (InputError, one line naming the file and the
     column, if missing or malformed)."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no measured cooling table; make it with python -m granlmp.workflows.cooling_table")
-    lines = path.read_text().splitlines()
-    provenance = tuple(line[2:] for line in lines if line.startswith("#"))
-    body = [line for line in lines if line.strip() and not line.startswith("#")]
-    head = body[0].split(",") if body else []
-    if tuple(head) != COLUMNS:
-        raise _bad(path, f"not a measured cooling table (columns {', '.join(COLUMNS)})")
-    if len(body) < 3:
-        raise _bad(path, f"{len(body) - 1} rows; allowed >= 2 (an interpolation needs two points)")
-    rows = []
-    for k, line in enumerate(body[1:]):
-        cells = line.split(",")
-        if len(cells) != len(COLUMNS):
-            raise _bad(path, f"row {k + 1}: {len(cells)} cells; allowed {len(COLUMNS)}")
-        try:
-            rows.append([float(c) for c in cells])
-        except ValueError:
-            raise _bad(path, f"row {k + 1}: a cell is not a number: {line[:80]!r}") from None
-    data = np.array(rows)
-    data = data[np.argsort(data[:, 0])]
-    cols = {name: data[:, j] for j, name in enumerate(COLUMNS)}
-    _check(path, cols)
-    return MeasuredCooling(cols, provenance)
+    t = measured_table.read(path, CHECKED, "measured cooling", "python -m granlmp.workflows.cooling_table",
+                            exact_header=COLUMNS)
+    return MeasuredCooling(t.columns, t.provenance)
 
 
 _CACHE: dict = {}

@@ -17,13 +17,18 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
 from granlmp.analysis.theory import eos as _eos
-from granlmp.errors import InputError
+from granlmp.analysis.theory import measured_table
 
 TABLE = Path(__file__).resolve().parent / "data" / "eos_measured.csv"
 COLUMNS = ("area_fraction", "area_fraction_err", "compressibility", "compressibility_err", "contact_value",
            "contact_value_err", "converged", "n_particles", "length", "width", "equilibration_time",
            "sampling_time", "seed", "scene", "cpu_time_s", "bulk_margin", "margin3_area_fraction", "margin_factor",
            "margin_factor_err", "frames")
+#: the columns read, each with its allowed values (Z > 1 and chi > 0: hard disks' virial theorem)
+CHECKED = (measured_table.Column("area_fraction", 0.0, _eos.AREA_FRACTION_CLOSE, low_open=True, high_open=True),
+           measured_table.positive("area_fraction_err"), measured_table.Column("compressibility", 1.0, low_open=True),
+           measured_table.positive("compressibility_err"), measured_table.positive("contact_value"),
+           measured_table.positive("contact_value_err"), measured_table.Column("converged", 0, 1, integer=True))
 #: below this area fraction the interpolant is Henderson's chi (the ratio to it is held at 1 there)
 JOIN_HENDERSON = 0.40
 
@@ -43,19 +48,10 @@ class MeasuredEOS:
 
 
 def read_table(path=TABLE) -> MeasuredEOS:
-    """The measured table at ``path`` (InputError, one line naming the file, if missing or malformed)."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: no measured equation of state; make it with python -m granlmp.workflows.eos_table")
-    lines = path.read_text().splitlines()
-    provenance = tuple(line[2:] for line in lines if line.startswith("#"))
-    body = [line for line in lines if line and not line.startswith("#")]
-    head = body[0].split(",") if body else []
-    if head[:7] != list(COLUMNS[:7]) or len(body) < 2:
-        raise InputError(f"{path}: not a measured EOS table (columns {', '.join(COLUMNS[:7])})")
-    cols = {name: np.array([float(line.split(",")[k]) for line in body[1:]]) for k, name in enumerate(head[:7])}
-    order = np.argsort(cols["area_fraction"])
-    return MeasuredEOS(*(cols[c][order] for c in COLUMNS[:7]), provenance)
+    """The measured table at ``path``, every value read checked (InputError, one line naming the file and
+    the column, if missing or malformed)."""
+    t = measured_table.read(path, CHECKED, "measured equation of state", "python -m granlmp.workflows.eos_table")
+    return MeasuredEOS(*(t.columns[c] for c in COLUMNS[:7]), t.provenance)
 
 
 _CACHE: dict = {}

@@ -9,13 +9,13 @@ interpolates it smoothly in phi (monotone cubic), or its ratio to a reference fa
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
 
+from granlmp.analysis.theory import measured_table
 from granlmp.errors import InputError
 
 TABLE = Path(__file__).resolve().parent / "data" / "conductivity_measured.csv"
@@ -23,11 +23,14 @@ COLUMNS = ("area_fraction", "area_fraction_err", "conductivity_factor", "conduct
            "temperature", "temperature_err", "enskog_factor", "factor_block_err", "factor_seed_err", "seed_chi2",
            "heat_flux", "heat_flux_err", "heat_flux_hot", "heat_flux_far", "gradient", "gradient_err",
            "central_from", "central_to", "n_seeds", "n_particles", "length", "width", "far_wall_temperature",
-           "equilibration_time", "sampling_time", "seeds", "scene", "cpu_time_s")
+           "equilibration_time", "sampling_time", "seeds", "scene", "cpu_time_s", "side_wall_ratio", "bulk_margin")
 #: the columns read and checked: (name, lowest, highest) allowed
 CHECKED = (("area_fraction", 0.0, 0.75), ("area_fraction_err", 0.0, 0.05), ("conductivity_factor", 0.5, 100.0),
            ("conductivity_factor_err", 0.0, 50.0), ("temperature", 0.0, 2.0), ("temperature_err", 0.0, 1.0),
            ("enskog_factor", 0.5, 100.0))
+#: the same as :class:`measured_table.Column`: errors > 0 but the area fraction's (>= 0)
+_COLUMNS = tuple(measured_table.Column(c, lo, hi, low_open=c.endswith("_err") and c != "area_fraction_err")
+                 for c, lo, hi in CHECKED)
 
 
 class TableError(InputError):
@@ -50,35 +53,9 @@ class MeasuredConductivity:
 
 def read_table(path=TABLE) -> MeasuredConductivity:
     """The measured table at ``path``, every checked value finite and in range (TableError otherwise)."""
-    path = Path(path)
-    if not path.exists():
-        raise TableError(f"{path}: no measured conductivity; make it with python -m granlmp.workflows.conductivity_table")
-    lines = path.read_text().splitlines()
-    provenance = tuple(line[2:] for line in lines if line.startswith("#"))
-    body = [line for line in lines if line.strip() and not line.startswith("#")]
-    head = body[0].split(",") if body else []
-    names = [c for c, _, _ in CHECKED]
-    if any(c not in head for c in names) or len(body) < 3:
-        raise TableError(f"{path}: not a measured conductivity table of >= 2 rows (columns {', '.join(names)})")
-    cols = {}
-    for name, lo, hi in CHECKED:
-        k = head.index(name)
-        values = []
-        for n, line in enumerate(body[1:], start=2):
-            cells = line.split(",")
-            try:
-                v = float(cells[k])
-            except (IndexError, ValueError):
-                raise TableError(f"{path}: row {n}, column {name}: not a number") from None
-            if not (math.isfinite(v) and lo <= v <= hi) or (name.endswith("_err") and v <= 0 and name != "area_fraction_err"):
-                raise TableError(f"{path}: row {n}, column {name}: {v!r} is out of range; allowed [{lo}, {hi}]"
-                                 + (", > 0" if name.endswith("_err") and name != "area_fraction_err" else ""))
-            values.append(v)
-        cols[name] = np.array(values)
-    order = np.argsort(cols["area_fraction"])
-    if np.any(np.diff(cols["area_fraction"][order]) <= 0):
-        raise TableError(f"{path}: column area_fraction: two rows at the same area fraction")
-    return MeasuredConductivity(*(cols[c][order] for c in names), provenance)
+    t = measured_table.read(path, _COLUMNS, "measured conductivity",
+                            "python -m granlmp.workflows.conductivity_table", error=TableError)
+    return MeasuredConductivity(*(t.columns[c] for c, _, _ in CHECKED), t.provenance)
 
 
 _CACHE: dict = {}

@@ -3,7 +3,8 @@
 Runs the scenes of inputs/scenes/conductivity (a box between the heated wall at T = 1 and a thermal far
 wall, each scene with ``--seeds`` seeds) through :func:`granlmp.workflows.runner.run_tasks`, and writes
 analysis/theory/data/conductivity_measured.csv, read by :mod:`granlmp.analysis.theory.transport_measured`.
-``python -m granlmp.workflows.conductivity_table --out runs/conductivity [--jobs 1] [--only phi0.05]``.
+With ``--trajectory-interval`` the runs write frames and the bulk is eos_table's 8 d one.  ``python -m
+granlmp.workflows.conductivity_table --out runs/conductivity --seeds 4 --trajectory-interval 10 [--jobs 1] [--only phi0.05]``.
 """
 
 from __future__ import annotations
@@ -16,12 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from granlmp.analysis.measure.bins import fully_reachable
+from granlmp.analysis.measure.frames import frames_from_lammps_dump
 from granlmp.analysis.stats.balance import energy_balance
 from granlmp.analysis.theory import enskog, transport_measured
+from granlmp.errors import InputError
 from granlmp.paths import SCENES_DIR
 from granlmp.rundir import RunDir, write_text
 from granlmp.scene import load_scene
-from granlmp.workflows.eos_table import commit
+from granlmp.workflows.eos_table import BULK_MARGIN, commit
 from granlmp.workflows.runner import RunTask, run_state, run_tasks
 
 SCENES = SCENES_DIR / "conductivity"
@@ -29,6 +32,8 @@ SCENES = SCENES_DIR / "conductivity"
 SEED_STEP = 1000
 #: the central bins: at least this fraction of L and KNUDSEN_PATHS measured mean free paths from each wall
 CENTRAL_FRACTION, KNUDSEN_PATHS = 0.25, 5.0
+#: blocks of the trajectory frames for the error of the frames' side-wall ratio
+FRAME_BLOCKS = 10
 
 
 def scene_files(only=None) -> list[Path]:
@@ -41,14 +46,16 @@ def scene_files(only=None) -> list[Path]:
     return [files[k] for k in sorted(files) if not only or k in only]
 
 
-def tasks(out: Path, only=None, seeds: int = 2) -> list[RunTask]:
-    """One run per scene and seed, into out/<scene>_s<seed>."""
+def tasks(out: Path, only=None, seeds: int = 2, trajectory_interval: float = 0.0) -> list[RunTask]:
+    """One run per scene and seed, into out/<scene>_s<seed>; with ``trajectory_interval`` > 0 [time] the
+    runs write trajectory frames that far apart (then c is the 8 d bulk's: :func:`frames_side_wall_ratio`)."""
     todo = []
     for p in scene_files(only):
         base = load_scene(p)
         for k in range(seeds):
             seed = base.run.seed + SEED_STEP * k
-            todo.append(RunTask(f"{p.stem}_s{seed}", base.with_overrides({"run.seed": seed}), "reference",
+            over = {"run.seed": seed} | ({"measure.trajectory_interval": trajectory_interval} if trajectory_interval else {})
+            todo.append(RunTask(f"{p.stem}_s{seed}", base.with_overrides(over), "reference",
                                 out / f"{p.stem}_s{seed}", extra={"scene": p.name, "point": p.stem}))
     return todo
 
@@ -92,14 +99,57 @@ def side_wall_ratio(summary: dict, profile: dict, scene) -> float:
     return summary["bulk_density"] / full
 
 
-def measure(task: RunTask, summary: dict, profile: dict, timeseries: dict) -> dict:
+def central_range(profile: dict, scene) -> tuple[float, float]:
+    """(from, to) [length] of the central bins' x range (:func:`central_bins`)."""
+    x = np.asarray(profile["x"], float)[central_bins(profile, scene.system.length)]
+    half = 0.5 * scene.system.length / scene.measure.bins
+    return float(x[0] - half), float(x[-1] + half)
+
+
+def frames_side_wall_ratio(run_dir, scene, summary: dict, x_range, margin: float = BULK_MARGIN) -> dict:
+    """c from the run's trajectory frames of the sampling window: the density of centres at least
+    ``margin`` from every wall (eos_table's bulk, which leaves out the walls' depleted band 3-7 d out) over
+    the full-width density (per unit of W), both in the x range ``x_range`` cut to ``margin`` from the
+    thermal walls, in the same frames; the error from :data:`FRAME_BLOCKS` blocks of frames.  Also the same
+    ratio at the summary's ``bulk_margin`` (3 d), to compare with :func:`side_wall_ratio`."""
+    s = scene.system
+    path = RunDir(run_dir).trajectory_file
+    m3 = float(summary["bulk_margin"])
+    lo, hi = max(x_range[0], margin), min(x_range[1], s.length - margin)
+    rows = []
+    for f in frames_from_lammps_dump(path, s.length, s.width, float(summary["trajectory_time_unit"])):
+        if f.time >= scene.run.equilibration_time - 1e-9:
+            x, y = f.positions[:, 0], f.positions[:, 1]
+            slab = (x >= lo) & (x <= hi)
+            rows.append((np.sum(slab & (y >= margin) & (y <= s.width - margin)), np.sum(slab),
+                         np.sum(slab & (y >= m3) & (y <= s.width - m3))))
+    rows = np.array(rows, float)
+    if len(rows) < 2 * FRAME_BLOCKS:
+        raise InputError(f"{path}: {len(rows)} frames in the sampling window; allowed >= {2 * FRAME_BLOCKS} "
+                         "(measure.trajectory_interval)")
+
+    def ratios(r):
+        full = r[:, 1].sum() / s.width
+        return r[:, 0].sum() / (s.width - 2 * margin) / full, r[:, 2].sum() / (s.width - 2 * m3) / full
+
+    value = np.array(ratios(rows))
+    err = np.array([ratios(b) for b in np.array_split(rows, FRAME_BLOCKS)]).std(axis=0, ddof=1) / math.sqrt(FRAME_BLOCKS)
+    return {"ratio": float(value[0]), "ratio_err": float(err[0]), "ratio_summary_margin": float(value[1]),
+            "ratio_summary_margin_err": float(err[1]), "frames": len(rows), "x_range": (lo, hi)}
+
+
+def measure(task: RunTask, summary: dict, profile: dict, timeseries: dict, frames: bool = True) -> dict:
     """One run's heat flux (both walls), gradient, central area fraction and temperature, kappa / kappa_0.
 
-    The flux per unit width and the area fraction are the bulk's: the profile's area fraction times
-    :func:`side_wall_ratio` c, the walls' energy per unit time over the width W / c that holds the disks
-    at the bulk's density."""
+    The flux per unit width and the area fraction are the bulk's: the profile's area fraction times c,
+    the walls' energy per unit time over the width W / c that holds the disks at the bulk's density; c is
+    :func:`frames_side_wall_ratio` (8 d bulk) when the run wrote trajectory frames (and ``frames``), else
+    :func:`side_wall_ratio` (the summary's 3 d bulk)."""
     s = task.scene
-    c = side_wall_ratio(summary, profile, s)
+    c3 = side_wall_ratio(summary, profile, s)
+    c, margin = c3, float(summary["bulk_margin"])
+    if frames and task.out is not None and RunDir(task.out).trajectory_file.is_file():
+        c, margin = frames_side_wall_ratio(task.out, s, summary, central_range(profile, s))["ratio"], BULK_MARGIN
     length, width = s.system.length, s.system.width / c
     teq, tsamp = s.run.equilibration_time, summary["sampling_time"]
     balance = energy_balance(timeseries, teq, s.run.blocks)
@@ -124,7 +174,7 @@ def measure(task: RunTask, summary: dict, profile: dict, timeseries: dict) -> di
             "central_from": float(x[0] - 0.5 * length / s.measure.bins),
             "central_to": float(x[-1] + 0.5 * length / s.measure.bins),
             "cpu_time_s": float(summary.get("cpu_time_s", math.nan)), "length_over_mfp": length / longest_path(profile),
-            "side_wall_ratio": c}
+            "side_wall_ratio": c, "side_wall_ratio_3d": c3, "bulk_margin": margin}
 
 
 def combine(runs: list[dict], scene) -> dict:
@@ -161,7 +211,8 @@ def combine(runs: list[dict], scene) -> dict:
             "far_wall_temperature": scene.far_wall.temperature, "equilibration_time": scene.run.equilibration_time,
             "sampling_time": scene.run.sampling_time, "seeds": "+".join(str(r["seed"]) for r in runs),
             "scene": f"inputs/scenes/conductivity/{runs[0]['scene']}", "cpu_time_s": float(np.sum([r["cpu_time_s"] for r in runs])),
-            "length_over_mfp": min(r["length_over_mfp"] for r in runs), "side_wall_ratio": avg("side_wall_ratio")}
+            "length_over_mfp": min(r["length_over_mfp"] for r in runs), "side_wall_ratio": avg("side_wall_ratio"),
+            "bulk_margin": runs[0]["bulk_margin"] if len({r["bulk_margin"] for r in runs}) == 1 else math.nan}
 
 
 def write_table(rows: list[dict], path: Path, provenance: str) -> None:
@@ -190,6 +241,17 @@ def side_wall_note(rows: list[dict]) -> str:
             f"(phi = {hi['area_fraction']:.3f}); W / (W - d) = {hi['width'] / (hi['width'] - 1):.4f}.")
 
 
+def margin_words(rows: list[dict]) -> str:
+    """Which bulk gave c, read off the rows."""
+    if not rows:
+        return "no rows"
+    margins = sorted({r["bulk_margin"] for r in rows})
+    if margins == [BULK_MARGIN]:
+        return f"{BULK_MARGIN:g} d from every wall, from the trajectory frames"
+    return " or ".join(f"{m:g} d" for m in margins) + " from every wall" + (
+        ", the summary's" if BULK_MARGIN not in margins else "; 8 d: from the trajectory frames")
+
+
 def balance_note(rows: list[dict]) -> str:
     """The two walls' fluxes against each other, the block error against the seed scatter (computed)."""
     worst = max(rows, key=lambda r: abs(r["heat_flux_hot"] - r["heat_flux_far"]) / r["heat_flux_err"])
@@ -200,6 +262,23 @@ def balance_note(rows: list[dict]) -> str:
             f"range {min(ratios):.2f}-{max(ratios):.2f} over {len(ratios)} points")
 
 
+def correction_note(before: list[dict], after: list[dict]) -> list[str]:
+    """The table's rows (c of the 8 d bulk) against the same runs' rows with the summary's 3 d c, per
+    point: c's ratio, the area fraction, conductivity_factor and its ratio to Enskog's factor before and
+    after, the shifts in units of the factor's relative error (computed lines)."""
+    old = {r["scene"]: r for r in before}
+    lines = []
+    for r in sorted((r for r in after if r["scene"] in old), key=lambda r: r["area_fraction"]):
+        o = old[r["scene"]]
+        rel = r["conductivity_factor_err"] / r["conductivity_factor"]
+        ratio_o, ratio_n = (x["conductivity_factor"] / x["enskog_factor"] for x in (o, r))
+        lines.append(f"phi {o['area_fraction']:.4f} -> {r['area_fraction']:.4f} (c {r['side_wall_ratio'] / o['side_wall_ratio'] - 1:+.2%}): "
+                     f"conductivity_factor {o['conductivity_factor']:.4f} -> {r['conductivity_factor']:.4f} "
+                     f"({(r['conductivity_factor'] / o['conductivity_factor'] - 1) / rel:+.2f} of its error), ratio to "
+                     f"Enskog {ratio_o:.4f} -> {ratio_n:.4f} ({(ratio_n / ratio_o - 1) / rel:+.2f});")
+    return lines
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m granlmp.workflows.conductivity_table", description=__doc__)
     parser.add_argument("--out", default="runs/conductivity", help="directory of the runs (complete runs are reused)")
@@ -208,11 +287,14 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=2, help="seeds per point (>= 2)")
     parser.add_argument("--table", default=str(transport_measured.TABLE), help="where to write the table")
     parser.add_argument("--collect", action="store_true", help="run nothing: the table of the complete runs")
+    parser.add_argument("--trajectory-interval", type=float, default=0.0,
+                        help="write trajectory frames this far apart [time]: c of the 8 d bulk (default 0: none)")
     args = parser.parse_args(argv)
-    if args.seeds < 2 or args.jobs < 1:
-        parser.error(f"--seeds {args.seeds} / --jobs {args.jobs}: allowed --seeds >= 2, --jobs >= 1")
+    if args.seeds < 2 or args.jobs < 1 or not (args.trajectory_interval == 0 or args.trajectory_interval >= 1):
+        parser.error(f"--seeds {args.seeds} / --jobs {args.jobs} / --trajectory-interval {args.trajectory_interval:g}: "
+                     "allowed --seeds >= 2, --jobs >= 1, --trajectory-interval 0 or >= 1")
     only = [s for s in args.only.split(",") if s] or None
-    todo = tasks(Path(args.out), only, args.seeds)
+    todo = tasks(Path(args.out), only, args.seeds, args.trajectory_interval)
     failures: dict = {}
     if args.collect:
         summaries = {t.key: RunDir(t.out).read_summary() for t in todo if run_state(t) == "complete"}
@@ -225,13 +307,17 @@ def main(argv=None) -> int:
             runs.setdefault(t.extra["point"], []).append(
                 (t, measure(t, summaries[t.key], rd.read_profiles(), rd.read_timeseries())))
     rows = [combine([m for _, m in got], got[0][0].scene) for got in runs.values() if len(got) >= 2]
+    # the same runs with the summary's 3 d c, to state what the frames' 8 d c changed
+    rows_3d = [combine([measure(t, summaries[t.key], RunDir(t.out).read_profiles(), RunDir(t.out).read_timeseries(),
+                                frames=False) for t, _ in got], got[0][0].scene)
+               for got in runs.values() if len(got) >= 2 and any(m["bulk_margin"] == BULK_MARGIN for _, m in got)]
     missing = sorted({t.extra["point"] for t in todo} - {r["scene"].rsplit("/", 1)[1][:-5] for r in rows})
     provenance = "\n".join([
         "The exact engine's (reference_sim) thermal conductivity of elastic hard disks by Fourier's law: a box",
         "between the heated wall (T = 1, x = 0) and a thermal far wall (T = far_wall_temperature, x = L), specular",
         "side walls.  q = energy through the walls per unit time per unit width (mean of both walls' tallies)",
         "and the area fraction are the bulk's: the width is W / c and the profile's area fraction is times c, c the",
-        "bulk density (3 d from every wall) over the full-width density of the same x range, measured per run;",
+        f"bulk density ({margin_words(rows)}) over the full-width density of the same x range, measured per run;",
         "dT/dx a weighted line over the central bins",
         f"(central_from-central_to: >= {CENTRAL_FRACTION:g} L and >= {KNUDSEN_PATHS:g} measured mean free paths from",
         "each wall, away from the Knudsen layers); kappa = -q/(dT/dx);",
@@ -241,8 +327,11 @@ def main(argv=None) -> int:
         "tails, Alder & Wainwright 1970; Ernst, Hauge & van Leeuwen 1970): these hold for boxes of this size.",
         (size_note(rows) + "; " + side_wall_note(rows)) if rows else "no rows",
         balance_note(rows) + "." if rows else "no rows",
+        *(([f"c of the {BULK_MARGIN:g} d bulk against the summary's 3 d bulk (which holds the side walls' depleted band",
+            f"3-7 d out), the same runs, per point: 3 d -> {BULK_MARGIN:g} d:"] + correction_note(rows_3d, rows)) if rows_3d else []),
         f"made by: python -m granlmp.workflows.conductivity_table --out {args.out} --seeds {args.seeds}"
-        + (f" --only {args.only}" if only else ""),
+        + (f" --only {args.only}" if only else "") + (" --collect" if args.collect else "")
+        + (f" --trajectory-interval {args.trajectory_interval:g}" if args.trajectory_interval else ""),
         f"commit: {commit()}",
         f"points not in this table (not run or failed): {', '.join(missing) if missing else 'none'}"])
     write_table(rows, Path(args.table), provenance)
