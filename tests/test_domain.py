@@ -38,16 +38,23 @@ BOX_BEFORE = {
 #: the joint fit before domains existed on the synthetic runs of :func:`_box_runs`: gamma, alpha, chi2,
 #: and the Enskog closure's chi2 on the same runs
 FIT_BEFORE = (2.503588874285315, 1.2984345611179435, 53.04275065470947, 11569.477216132036)
+#: the recorded floats are met to this, not to the last bit: numpy picks its SIMD exp, log and power by
+#: the CPU (AVX-512 or AVX2 loops, which differ in the last ulp), and the Enskog and Garzo-Dufty
+#: closures call them; on an AMD EPYC with AVX-512 the values above came out 5e-12 to 2e-11 apart
+#: (the paper closure's to the bit).  A domain shift moves them by 1e-3 or more (the centres' test below).
+REPEAT_RTOL = 1e-10
 
 
 @pytest.mark.parametrize("case", list(BOX_BEFORE))
 def test_box_domain_reproduces_the_solver_before_domains(case):
-    """domain="box" is the old solver: the same floats to the last bit (the same arithmetic, x_lo = 0)."""
+    """domain="box" is the old solver: the same arithmetic (x_lo = 0), so the same floats to REPEAT_RTOL."""
     closure, n, w, length, r = case
     sol = hydro.solve(n, w, length, r, closure=closure, grid=2, domain="box")
     z_far, z_heated, bins = BOX_BEFORE[case]
-    assert sol.z_far_wall == z_far and sol.z_heated_wall == z_heated
-    assert sol.bin_density_ratio(np.linspace(0, length, 31))[[0, 1, 15, 29]].tolist() == bins
+    assert sol.z_far_wall == pytest.approx(z_far, rel=REPEAT_RTOL, abs=0)
+    assert sol.z_heated_wall == pytest.approx(z_heated, rel=REPEAT_RTOL, abs=0)
+    got = sol.bin_density_ratio(np.linspace(0, length, 31))[[0, 1, 15, 29]]
+    np.testing.assert_allclose(got, bins, rtol=REPEAT_RTOL, atol=0)
     assert sol.parameters["domain"] == "box" and (sol.x[0], sol.x[-1]) == (0.0, length)
 
 
@@ -65,12 +72,12 @@ def _box_runs():
 
 
 def test_box_domain_reproduces_the_enskog_chi2_before_domains():
-    """fit_constants(closure="enskog", domain="box") gives the old chi2 on the same data (1e-12); the
+    """fit_constants(closure="enskog", domain="box") gives the old chi2 on the same data (REPEAT_RTOL); the
     centres' domain is another model of the same data."""
     runs = _box_runs()
     enskog = FIT_BEFORE[3]
     found = fits.fit_constants(runs, closure="enskog", domain="box")
-    assert found.chi2 == pytest.approx(enskog, rel=1e-12) and found.extra["domain"] == "box"
+    assert found.chi2 == pytest.approx(enskog, rel=REPEAT_RTOL) and found.extra["domain"] == "box"
     assert fits.fit_constants(runs, closure="enskog").chi2 != pytest.approx(enskog, rel=1e-3)
 
 
