@@ -186,7 +186,6 @@ def _tradeoff_cli(args: list[str]) -> int:
                                     budget=opt["--budget"], settings=opt["--settings"], quiet=False))
 
 
-@pytest.mark.slow
 def test_answer_tiny_scene_budget_then_resumed(tmp_path, capsys, monkeypatch):
     """A real tiny scene: a budget spent by the reference runs (unresolved, no LAMMPS run),
     then the same OUT with a budget that lets the rule run out its looks (the reference runs
