@@ -21,9 +21,12 @@ def fig2_box(r):
 
 
 @pytest.fixture(autouse=True)
-def _quiet():
+def _no_numpy_warnings():
+    """No RuntimeWarning escapes a solve: the integrator's rejected trial steps overflow in the closures
+    (hydro.QUIET_TRIAL_STEPS) and a bin wholly on one side of the front has 0 / 0 pieces; before they
+    were silenced where they arise, `granlmp solve --closure predicted` printed 2-20 of them a solve."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # trial steps of the integrator outside the table
+        warnings.simplefilter("error", RuntimeWarning)
         yield
 
 
@@ -99,7 +102,7 @@ def fig2_r09():
     (shooting at rtol 1e-8 to keep the default tests short)."""
     n, w, length, r = fig2_box("0.900")
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("error", RuntimeWarning)  # as _no_numpy_warnings
         sol = co.solve_coexistence(n, w, length, r, closure="enskog", contact="henderson", rtol=1e-8)
         quad = co.solve_coexistence_quadrature(n, w, length, r, closure="enskog", contact="henderson")
     return (n, w, length, r), sol, quad

@@ -182,9 +182,8 @@ class CoexistenceSolution(hydro.HydroSolution):
         edges = np.asarray(edges, dtype=float)
         lo, hi = edges[:-1], edges[1:]
         cut = np.clip(self.front, lo, hi)
-        left, right = self._pieces(lo, cut), self._pieces(cut, hi)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            left, right = np.nan_to_num(left), np.nan_to_num(right)
+        with np.errstate(invalid="ignore", divide="ignore"):  # a bin wholly on one side: 0 / 0 pieces, zero
+            left, right = np.nan_to_num(self._pieces(lo, cut)), np.nan_to_num(self._pieces(cut, hi))
         total = (left + right) / (hi - lo)
         if per == "bin":
             return total
@@ -320,7 +319,9 @@ def _integrate(cl, start, span_from, state, mass, rtol, dense, target=None):
                 return y[0] - stop
             reach.terminal = True
             events = reach
-        res = solve_ivp(rhs, (t0, 0.0), y0, method="DOP853", rtol=rtol, atol=atol, dense_output=dense, events=events)
+        with np.errstate(**hydro.QUIET_TRIAL_STEPS):
+            res = solve_ivp(rhs, (t0, 0.0), y0, method="DOP853", rtol=rtol, atol=atol, dense_output=dense,
+                            events=events)
         nfev += res.nfev
         pieces.append(res)
         if not res.success or res.status != 1 or stop == level:

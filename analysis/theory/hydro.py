@@ -272,6 +272,14 @@ def _check_inputs(n_particles, width, length, restitution, gamma, alpha, diamete
     return x_lo, x_hi
 
 
+#: numpy's floating-point warnings off inside an integration: a trial step of DOP853 that overshoots into
+#: z ~ 1e300 or z - 1 < 0 overflows in the closure's coefficients; its error estimate is then not finite, so
+#: scipy rejects the step and retries it 5 times shorter.  The accepted steps are finite (a state that
+#: cannot be stepped ends the integration unsuccessfully, which the callers raise as HydroError), so the
+#: warnings said nothing to a user; the floats are the same with them on.
+QUIET_TRIAL_STEPS = {"over": "ignore", "invalid": "ignore", "divide": "ignore"}
+
+
 def _shoot(closure: Closure, length: float, start: float, dense: bool = False, rtol: float = 1e-11):
     """Integrate from x = L to x = 0 with m' = -1/z (m(L) = 0); returns the OdeResult.
 
@@ -292,8 +300,9 @@ def _shoot(closure: Closure, length: float, start: float, dense: bool = False, r
             return [y[1] / big_a[0], big_b[0], -1.0 / (1.0 + eps)]
 
         atol = [1e-13 * max(start, 1e-3), 1e-14, 1e-12 * length]
-    return solve_ivp(rhs, (length, 0.0), [start, 0.0, 0.0], method="DOP853", rtol=rtol,
-                     atol=atol, dense_output=dense)
+    with np.errstate(**QUIET_TRIAL_STEPS):
+        return solve_ivp(rhs, (length, 0.0), [start, 0.0, 0.0], method="DOP853", rtol=rtol,
+                         atol=atol, dense_output=dense)
 
 
 def _accessor(closure: Closure, sol, x_lo: float = 0.0, x_hi: float | None = None):
