@@ -16,7 +16,7 @@ import numpy as np
 
 from cycler import cycler  # matplotlib's own dependency
 
-from granlmp.analysis.stats.ensemble import pareto_front
+from granlmp.analysis.stats.pareto import pareto_front
 
 LABELS = {
     "density_ratio": r"$\rho/\rho_c$",
@@ -262,7 +262,7 @@ def plot_tradeoff(wall_time, error, groups, labels, quantity: str = "density_rat
     markers : {group: marker}, optional
         Series drawn, in this order; default every group, in order of appearance.
 
-    The Pareto front (no cheaper run is more accurate, :func:`granlmp.analysis.stats.ensemble.pareto_front`)
+    The Pareto front (no cheaper run is more accurate, :func:`granlmp.analysis.stats.pareto.pareto_front`)
     is drawn as a line.  Returns the Axes.
     """
     ax = _axes(ax)

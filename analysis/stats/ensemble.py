@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from granlmp.analysis.stats.agreement import compare_quantity
+from granlmp.analysis.stats.pareto import pareto_front  # noqa: F401  (its home is pareto, which needs no scipy)
 
 
 def profile_errors(a: dict, b: dict, quantity: str, n_blocks_a: int, n_blocks_b: int) -> dict:
@@ -138,25 +139,3 @@ class Ensemble:
         ratio = sg[ok] / errs[ok]
         return {"rms_ratio": float(np.sqrt(np.mean(ratio ** 2))) if ok.any() else math.nan,
                 "seeds": self.k, "bins": int(ok.sum())}
-
-
-def pareto_front(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """Indices of the points no other point beats in both cost and error, by cost.
-
-    Parameters
-    ----------
-    cost, error : array_like, shape (M,)
-        Non-finite points are left out.
-
-    Returns
-    -------
-    ndarray of int, shape (F,)
-    """
-    cost, error = np.asarray(cost, float), np.asarray(error, float)
-    ok = np.flatnonzero(np.isfinite(cost) & np.isfinite(error))
-    front, best = [], math.inf
-    for i in ok[np.lexsort((error[ok], cost[ok]))]:
-        if error[i] < best:
-            front.append(int(i))
-            best = error[i]
-    return np.array(front, dtype=int)

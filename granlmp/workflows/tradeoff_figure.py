@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from granlmp.analysis.plots import save_figure, styled
-from granlmp.analysis.stats.ensemble import pareto_front
+from granlmp.analysis.stats.pareto import pareto_front
 from granlmp.rundir import write_json, write_text
 from granlmp.scene import VALIDATE_TOLERANCES, Scene
 from granlmp.workflows.tradeoff_grid import DEFAULT_SETTING, QUANTITIES, Setting
