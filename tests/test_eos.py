@@ -202,11 +202,21 @@ def test_measured_contact_value_in_the_closures():
 def test_paper_closure_with_the_measured_eos():
     """eos="measured" in the paper closure (~10 s): a normalised profile reaching area fraction 0.45, within
     2% of the same closure with Luding's EOS (the two Z differ by under 1% below 0.55)."""
-    from granlmp.analysis.theory import hydro
+    from granlmp.analysis.theory import eos_measured, hydro
 
     c = hydro.solve(100, 10.0, 20.0, 0.99, eos="measured", grid=41)
     d = hydro.solve(100, 10.0, 20.0, 0.99, eos="luding", grid=41)
-    assert c.success and abs(c.normalisation_error) < 1e-9 and c.max_residual < 1e-4
+    assert c.success and abs(c.normalisation_error) < 1e-9
+    # the profile against the quadrature of the first integral (no ODE solver): measured 1.6e-6, the
+    # quadrature's 4001 points linearly interpolated
+    q = hydro.solve_quadrature(100, 10.0, 20.0, 0.99, eos="measured")
+    order = np.argsort(q.x)
+    assert np.max(np.abs(c.z / np.interp(c.x, q.x[order], q.z[order]) - 1)) < 1e-5
+    # the residual is small (measured median 2.3e-7) except at the EOS's kink, the C1 join to Henderson's
+    # at 0.40, where the interpolant's flux is off within the step that spans it (measured 4.8e-3 there)
+    phi = c.density_ratio * eos.AREA_FRACTION_CLOSE
+    assert np.median(c.residual) < 1e-6
+    assert np.all(c.residual[np.abs(phi - eos_measured.JOIN_HENDERSON) > 0.01] < 1e-4)
     assert c.density_ratio.max() * eos.AREA_FRACTION_CLOSE > 0.44
     np.testing.assert_allclose(c.density_ratio, d.density_ratio, rtol=0.02)
 

@@ -163,7 +163,11 @@ class HydroSolution:
     z_heated_wall, z_far_wall : float, z(x_lo) and z(x_hi) (z(0) and z(L) on the box)
     residual : ndarray (K,)
         Relative residual of eq. zgen in conservative form, |(A z')' - B| / (|(A z')'| + |B|),
-        (A z')' from the dense interpolant by central differences; 0 where both vanish.
+        (A z')' from the dense interpolant by central differences; 0 where both vanish.  A diagnostic
+        of the interpolant, not of the solution where A has a kink: with the measured EOS (a C1 spline,
+        joined to Henderson's at area fraction 0.40) the interpolant's flux A(z) z' is off near the
+        knot within the step that spans it, and the residual there reaches ~5e-3 while z agrees with
+        :func:`solve_quadrature` (no ODE solver) to ~2e-6 (tests/test_eos.py).
     max_residual : float
     normalisation_error : float, rho_c W int_{x_lo}^{x_hi} dx/z / N - 1
     parameters : dict (the inputs, ``domain``, ``x_lo``, ``x_hi``, ``rho_close``)
