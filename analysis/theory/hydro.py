@@ -276,11 +276,9 @@ def _check_inputs(n_particles, width, length, restitution, gamma, alpha, diamete
     return x_lo, x_hi
 
 
-#: numpy's floating-point warnings off inside an integration: a trial step of DOP853 that overshoots into
-#: z ~ 1e300 or z - 1 < 0 overflows in the closure's coefficients; its error estimate is then not finite, so
-#: scipy rejects the step and retries it 5 times shorter.  The accepted steps are finite (a state that
-#: cannot be stepped ends the integration unsuccessfully, which the callers raise as HydroError), so the
-#: warnings said nothing to a user; the floats are the same with them on.
+#: numpy's float warnings off in an integration: a DOP853 trial step overshooting to z ~ 1e300 overflows in
+#: the closure, its error estimate is not finite, and scipy retries it 5x shorter; accepted steps are finite
+#: (else the integration fails: HydroError), so the warnings told a user nothing; the floats are the same.
 QUIET_TRIAL_STEPS = {"over": "ignore", "invalid": "ignore", "divide": "ignore"}
 
 
