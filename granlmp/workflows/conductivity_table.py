@@ -17,14 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from granlmp.analysis.measure.bins import fully_reachable
-from granlmp.analysis.measure.frames import frames_from_lammps_dump
 from granlmp.analysis.stats.balance import energy_balance
 from granlmp.analysis.theory import enskog, transport_measured
-from granlmp.errors import InputError
 from granlmp.paths import SCENES_DIR
 from granlmp.rundir import RunDir, write_text
 from granlmp.scene import load_scene
-from granlmp.workflows.eos_table import BULK_MARGIN, commit
+from granlmp.workflows.eos_table import BULK_MARGIN, block_estimates, commit, window_rows
 from granlmp.workflows.runner import RunTask, run_state, run_tasks
 
 SCENES = SCENES_DIR / "conductivity"
@@ -32,8 +30,6 @@ SCENES = SCENES_DIR / "conductivity"
 SEED_STEP = 1000
 #: the central bins: at least this fraction of L and KNUDSEN_PATHS measured mean free paths from each wall
 CENTRAL_FRACTION, KNUDSEN_PATHS = 0.25, 5.0
-#: blocks of the trajectory frames for the error of the frames' side-wall ratio
-FRAME_BLOCKS = 10
 
 
 def scene_files(only=None) -> list[Path]:
@@ -110,30 +106,25 @@ def frames_side_wall_ratio(run_dir, scene, summary: dict, x_range, margin: float
     """c from the run's trajectory frames of the sampling window: the density of centres at least
     ``margin`` from every wall (eos_table's bulk, which leaves out the walls' depleted band 3-7 d out) over
     the full-width density (per unit of W), both in the x range ``x_range`` cut to ``margin`` from the
-    thermal walls, in the same frames; the error from :data:`FRAME_BLOCKS` blocks of frames.  Also the same
+    thermal walls, in the same frames; the error from eos_table's blocks of frames.  Also the same
     ratio at the summary's ``bulk_margin`` (3 d), to compare with :func:`side_wall_ratio`."""
     s = scene.system
-    path = RunDir(run_dir).trajectory_file
     m3 = float(summary["bulk_margin"])
     lo, hi = max(x_range[0], margin), min(x_range[1], s.length - margin)
-    rows = []
-    for f in frames_from_lammps_dump(path, s.length, s.width, float(summary["trajectory_time_unit"])):
-        if f.time >= scene.run.equilibration_time - 1e-9:
-            x, y = f.positions[:, 0], f.positions[:, 1]
-            slab = (x >= lo) & (x <= hi)
-            rows.append((np.sum(slab & (y >= margin) & (y <= s.width - margin)), np.sum(slab),
-                         np.sum(slab & (y >= m3) & (y <= s.width - m3))))
-    rows = np.array(rows, float)
-    if len(rows) < 2 * FRAME_BLOCKS:
-        raise InputError(f"{path}: {len(rows)} frames in the sampling window; allowed >= {2 * FRAME_BLOCKS} "
-                         "(measure.trajectory_interval)")
+
+    def counts(f):
+        x, y = f.positions[:, 0], f.positions[:, 1]
+        slab = (x >= lo) & (x <= hi)
+        return (np.sum(slab & (y >= margin) & (y <= s.width - margin)), np.sum(slab),
+                np.sum(slab & (y >= m3) & (y <= s.width - m3)))
+
+    rows = window_rows(run_dir, scene, summary, counts)
 
     def ratios(r):
         full = r[:, 1].sum() / s.width
         return r[:, 0].sum() / (s.width - 2 * margin) / full, r[:, 2].sum() / (s.width - 2 * m3) / full
 
-    value = np.array(ratios(rows))
-    err = np.array([ratios(b) for b in np.array_split(rows, FRAME_BLOCKS)]).std(axis=0, ddof=1) / math.sqrt(FRAME_BLOCKS)
+    value, err = block_estimates(rows, ratios)
     return {"ratio": float(value[0]), "ratio_err": float(err[0]), "ratio_summary_margin": float(value[1]),
             "ratio_summary_margin_err": float(err[1]), "frames": len(rows), "x_range": (lo, hi)}
 

@@ -52,33 +52,43 @@ def bulk_sums(frame, length: float, width: float, margin: float) -> tuple[float,
     return float(inside.sum()), float((v * v).sum())
 
 
+def window_rows(run_dir: Path, scene, summary: dict, row_of, hint: str = "measure.trajectory_interval") -> np.ndarray:
+    """``row_of(frame)`` for each trajectory frame of the run's sampling window, as an array (InputError
+    naming ``hint`` without a trajectory or with fewer than 2 x :data:`FRAME_BLOCKS` frames)."""
+    s = scene.system
+    path = RunDir(run_dir).trajectory_file
+    if not path.is_file():
+        raise InputError(f"{path}: no trajectory ({hint})")
+    rows = np.array([row_of(f) for f in frames_from_lammps_dump(path, s.length, s.width, float(summary["trajectory_time_unit"]))
+                     if f.time >= scene.run.equilibration_time - 1e-9], float)
+    if len(rows) < 2 * FRAME_BLOCKS:
+        raise InputError(f"{path}: {len(rows)} frames in the sampling window; allowed >= {2 * FRAME_BLOCKS} "
+                         "(measure.trajectory_interval)")
+    return rows
+
+
+def block_estimates(rows: np.ndarray, estimates) -> tuple[np.ndarray, np.ndarray]:
+    """``estimates(rows)`` and its error from :data:`FRAME_BLOCKS` consecutive blocks of the rows."""
+    blocks = np.array([estimates(b) for b in np.array_split(rows, FRAME_BLOCKS)])
+    return np.array(estimates(rows)), blocks.std(axis=0, ddof=1) / math.sqrt(FRAME_BLOCKS)
+
+
 def bulk_correction(run_dir: Path, scene, summary: dict, margin: float = BULK_MARGIN) -> dict:
     """The bulk at ``margin`` from the run's trajectory frames of the sampling window: its density (and
     error, from :data:`FRAME_BLOCKS` blocks of frames) and ``factor`` = rho T of the summary's bulk
     (``bulk_margin``) over rho T of this one, in the same frames, with its error: Z = P / (rho T) of the
     summary times ``factor`` is Z of this bulk, the ratio's covariance of P and T kept (T is one in both)."""
     s = scene.system
-    path = RunDir(run_dir).trajectory_file
-    if not path.is_file():
-        raise InputError(f"{path}: no trajectory (the eos_dense scenes set measure.trajectory_interval)")
     inner_area = (s.length - 2 * margin) * (s.width - 2 * margin)
     m0 = float(summary["bulk_margin"])
     outer_area = (s.length - 2 * m0) * (s.width - 2 * m0)
-    rows = []
-    for f in frames_from_lammps_dump(path, s.length, s.width, float(summary["trajectory_time_unit"])):
-        if f.time >= scene.run.equilibration_time - 1e-9:
-            rows.append(bulk_sums(f, s.length, s.width, m0) + bulk_sums(f, s.length, s.width, margin))
-    rows = np.array(rows)
-    if len(rows) < 2 * FRAME_BLOCKS:
-        raise InputError(f"{path}: {len(rows)} frames in the sampling window; allowed >= {2 * FRAME_BLOCKS} "
-                         "(measure.trajectory_interval)")
+    rows = window_rows(run_dir, scene, summary, lambda f: bulk_sums(f, s.length, s.width, m0)
+                       + bulk_sums(f, s.length, s.width, margin), "the eos_dense scenes set measure.trajectory_interval")
 
     def estimates(r):
         return r[:, 2].sum() / (len(r) * inner_area), (r[:, 1].sum() / outer_area) / (r[:, 3].sum() / inner_area)
 
-    value = np.array(estimates(rows))
-    blocks = np.array([estimates(b) for b in np.array_split(rows, FRAME_BLOCKS)])
-    err = blocks.std(axis=0, ddof=1) / math.sqrt(FRAME_BLOCKS)
+    value, err = block_estimates(rows, estimates)
     return {"bulk_density": float(value[0]), "bulk_density_err": float(err[0]), "factor": float(value[1]),
             "factor_err": float(err[1]), "frames": len(rows),
             "outer_density": float(rows[:, 0].sum() / (len(rows) * outer_area))}
